@@ -1,0 +1,1 @@
+"""State estimation on robolab's environments: Kalman filters, LMMSE, Bayesian (later issues)."""

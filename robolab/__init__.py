@@ -1,0 +1,41 @@
+"""robolab: MuJoCo robots as Gymnasium environments for robot-learning experiments.
+
+``import robolab`` registers the environment ids below with Gymnasium::
+
+    import gymnasium, robolab
+    env = gymnasium.make("robolab/CartPole-v0", render_mode="rgb_array")
+"""
+
+from robolab._gl import select_gl_backend
+
+# MuJoCo reads MUJOCO_GL when it is imported: choose before anything imports it.
+select_gl_backend()
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
+
+__version__ = "0.1.0"
+
+# id -> (entry point, max_episode_steps, kwargs)
+ENV_IDS: dict[str, tuple[str, int, dict]] = {
+    "robolab/CartPole-v0": (
+        "robolab.envs.cartpole:CartPoleEnv",
+        500,
+        {"task": "balance", "action_type": "discrete"},
+    ),
+    "robolab/CartPoleContinuous-v0": (
+        "robolab.envs.cartpole:CartPoleEnv",
+        500,
+        {"task": "balance", "action_type": "continuous"},
+    ),
+    "robolab/CartPoleSwingup-v0": (
+        "robolab.envs.cartpole:CartPoleEnv",
+        1000,
+        {"task": "swingup", "action_type": "continuous"},
+    ),
+}
+
+for _id, (_entry, _steps, _kwargs) in ENV_IDS.items():
+    if _id not in registry:
+        register(id=_id, entry_point=_entry, max_episode_steps=_steps, kwargs=_kwargs)
+
+__all__ = ["ENV_IDS", "__version__"]

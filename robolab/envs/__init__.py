@@ -1,0 +1,1 @@
+"""robolab's environments, one module each, on the shared :mod:`robolab.envs.base`."""

@@ -1,0 +1,288 @@
+"""Cart-pole on MuJoCo: balance (discrete or continuous force) and swing-up."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from robolab import assets
+from robolab.envs.base import MujocoEnv
+from robolab.rewards import tolerance
+
+TASKS = ("balance", "swingup")
+ACTION_TYPES = ("discrete", "continuous")
+TWO_PI = 2.0 * math.pi
+_INT_TYPES = frozenset((int, np.int64, np.int32, np.intp))
+
+
+def wrap_angle(theta: float) -> float:
+    """An angle in radians mapped to [-pi, pi)."""
+    return (theta + math.pi) % TWO_PI - math.pi
+
+
+class CartPoleEnv(MujocoEnv):
+    """
+    ## Description
+    A cart moves on a horizontal rail (``models/cartpole.xml``); a pole is hinged to it. One
+    motor pushes the cart. In the ``balance`` task the pole starts near upright and must be
+    kept there (the classic problem of Barto, Sutton and Anderson, 1983, with the same masses
+    and lengths); in ``swingup`` it starts hanging and must be swung up and held, as in
+    dm_control's ``cartpole.swingup``. The pole angle is 0 upright and positive when the pole
+    leans towards +x.
+
+    ## Action Space
+    ``action_type="discrete"``: ``Discrete(force_levels)``; action ``i`` applies the force
+    ``F_max * (-1 + 2 i / (force_levels - 1))`` (default 2 levels: push left, push right).
+
+    ``action_type="continuous"``: ``Box(-1, 1, (1,), float32)``; values outside [-1, 1] are
+    clipped.
+
+    | Num | Action                     | Min | Max | MJCF name    | Unit                |
+    |-----|----------------------------|-----|-----|--------------|---------------------|
+    | 0   | force on the cart along x  | -1  | 1   | `cart_force` | x gear (10 N)       |
+
+    ## Observation Space
+    ``balance``: ``Box(-inf, inf, (4,), float64)``; ``swingup``: ``Box(-inf, inf, (5,))``,
+    the angle given as its cosine and sine so that nothing jumps at the bottom.
+
+    | Num (balance) | Num (swingup) | Observation               | MJCF name | Unit  |
+    |---------------|---------------|---------------------------|-----------|-------|
+    | 0             | 0             | cart position x           | `slider`  | m     |
+    | 1             | -             | pole angle, in [-pi, pi)  | `hinge`   | rad   |
+    | -             | 1             | cos(pole angle)           | `hinge`   | -     |
+    | -             | 2             | sin(pole angle)           | `hinge`   | -     |
+    | 2             | 3             | cart velocity             | `slider`  | m/s   |
+    | 3             | 4             | pole angular velocity     | `hinge`   | rad/s |
+
+    ## Rewards
+    ``balance``: 1 for every step after which the episode goes on, 0 for the step that
+    ends it (as Gymnasium's InvertedPendulum-v5); ``info["reward_alive"]``.
+
+    ``swingup``: the product of four terms, each in [0, 1] and each in ``info``:
+    ``reward_upright = (1 + cos theta) / 2``, ``reward_centered = (1 + tol(x, margin 2)) / 2``,
+    ``reward_small_control = (4 + tol(u, margin 1, quadratic)) / 5``,
+    ``reward_small_velocity = (1 + tol(theta_dot, margin 5)) / 2`` (``tol`` is
+    :func:`robolab.rewards.tolerance`). A perfect episode scores 1000.
+
+    ## Starting State
+    ``balance``: every state variable uniform in ``[-reset_noise_scale, reset_noise_scale]``.
+    ``swingup``: the same, with ``pi`` added to the angle (hanging).
+
+    ## Episode End
+    Termination (``balance`` only): ``|theta| > angle_threshold`` or
+    ``|x| > position_threshold`` (strict inequalities, tested by :meth:`is_terminal`).
+    Truncation: 500 steps (balance) or 1000 steps (swingup), set at registration; also when
+    MuJoCo reports a physics warning (``info["physics_warning"]`` says which), in which case the
+    observation is the last finite one.
+
+    ## Arguments
+    | Name                 | Type        | Default      | Meaning                                        |
+    |----------------------|-------------|--------------|------------------------------------------------|
+    | `task`               | str         | `"balance"`  | `"balance"` or `"swingup"`                     |
+    | `action_type`        | str         | `"discrete"` | `"discrete"` or `"continuous"`                 |
+    | `force_levels`       | int         | 2            | number of discrete forces, evenly spaced in [-F, F] |
+    | `frame_skip`         | int         | 2            | physics steps (0.01 s) per env step            |
+    | `reset_noise_scale`  | float       | 0.05         | half-width of the uniform initial-state noise  |
+    | `angle_threshold`    | float       | 12 deg (rad) | balance termination angle                      |
+    | `position_threshold` | float       | 2.4          | balance termination cart position (m)          |
+    | `model`              | str, Path   | `"cartpole"` | MJCF name or path (same joint and actuator names) |
+    | `render_mode`        | str or None | None         | `"rgb_array"`, `"depth_array"` or `"human"`    |
+    | `width`, `height`    | int         | 640, 480     | frame size in pixels                           |
+    | `camera`             | str or int  | `"fixed"`    | `"fixed"`, `"track"` (follows the cart) or an index |
+
+    ``info`` of every step: the reward terms, and ``"state"``, the true
+    ``[x, theta, x_dot, theta_dot]`` (theta wrapped to [-pi, pi)).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    def __init__(
+        self,
+        task: str = "balance",
+        action_type: str = "discrete",
+        force_levels: int = 2,
+        frame_skip: int = 2,
+        reset_noise_scale: float = 0.05,
+        angle_threshold: float = math.radians(12.0),
+        position_threshold: float = 2.4,
+        model: str | Path = "cartpole",
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera: str | int = "fixed",
+    ) -> None:
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+        if action_type not in ACTION_TYPES:
+            raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
+        if isinstance(force_levels, bool) or not isinstance(force_levels, int) or force_levels < 2:
+            raise ValueError(f"force_levels must be an integer >= 2, got {force_levels!r}")
+        for name, value in (
+            ("reset_noise_scale", reset_noise_scale),
+            ("angle_threshold", angle_threshold),
+            ("position_threshold", position_threshold),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        mj_model = assets.load_model(model)
+        for kind, name in (("joint", "slider"), ("joint", "hinge"), ("actuator", "cart_force")):
+            try:
+                getattr(mj_model, kind)(name)
+            except KeyError:
+                raise ValueError(f"model {model!r} has no {kind} named {name!r}") from None
+        super().__init__(
+            mj_model,
+            frame_skip=frame_skip,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera=camera,
+        )
+        self._task = task
+        self._action_type = action_type
+        self._reset_noise_scale = float(reset_noise_scale)
+        self._angle_threshold = float(angle_threshold)
+        self._position_threshold = float(position_threshold)
+        self._x_adr = mj_model.joint("slider").qposadr[0]
+        self._theta_adr = mj_model.joint("hinge").qposadr[0]
+        self._xd_adr = mj_model.joint("slider").dofadr[0]
+        self._thetad_adr = mj_model.joint("hinge").dofadr[0]
+        self._plain_layout = (
+            mj_model.nq == 2
+            and mj_model.nv == 2
+            and (self._x_adr, self._theta_adr, self._xd_adr, self._thetad_adr) == (0, 1, 0, 1)
+        )
+        self._act = mj_model.actuator("cart_force").id
+        self.max_force = float(mj_model.actuator_gear[self._act, 0])
+
+        if action_type == "discrete":
+            self._levels = np.linspace(-1.0, 1.0, force_levels).tolist()
+            self._force_of = dict(enumerate(self._levels))
+            self.action_space = spaces.Discrete(force_levels)
+        else:
+            self._levels = []
+            self._force_of = {}
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        obs_dim = 4 if task == "balance" else 5
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
+
+    # -- accessors ----------------------------------------------------------------------
+    def cart_position(self) -> float:
+        return float(self._qpos[self._x_adr])
+
+    def pole_angle(self) -> float:
+        """Pole angle in [-pi, pi), 0 upright."""
+        return wrap_angle(float(self._qpos[self._theta_adr]))
+
+    def state(self) -> np.ndarray:
+        """The true state ``[x, theta, x_dot, theta_dot]``, theta wrapped to [-pi, pi)."""
+        x, theta, xd, thetad = self._read_state()
+        return np.array((x, wrap_angle(theta), xd, thetad))
+
+    def _read_state(self) -> tuple[float, float, float, float]:
+        if self._plain_layout:  # the shipped model: qpos = [x, theta], qvel = [x_dot, theta_dot]
+            (x, theta), (xd, thetad) = self._qpos.tolist(), self._qvel.tolist()
+            return x, theta, xd, thetad
+        q, v = self._qpos, self._qvel
+        return (
+            float(q[self._x_adr]),
+            float(q[self._theta_adr]),
+            float(v[self._xd_adr]),
+            float(v[self._thetad_adr]),
+        )
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Put the simulation in ``[x, theta, x_dot, theta_dot]`` (recomputes derived quantities)."""
+        import mujoco
+
+        x, theta, xd, thetad = (float(s) for s in state)
+        self._qpos[self._x_adr], self._qpos[self._theta_adr] = x, theta
+        self._qvel[self._xd_adr], self._qvel[self._thetad_adr] = xd, thetad
+        mujoco.mj_forward(self.model, self.data)
+        self._last_obs = self._get_obs()
+
+    def is_terminal(self, state: np.ndarray) -> bool:
+        """Balance termination: ``|theta| > angle_threshold`` or ``|x| > position_threshold``."""
+        if self._task != "balance":
+            return False
+        return abs(state[1]) > self._angle_threshold or abs(state[0]) > self._position_threshold
+
+    # -- MujocoEnv ----------------------------------------------------------------------
+    def _reset_model(self) -> None:
+        s = self._reset_noise_scale
+        noise = self.np_random.uniform(-s, s, size=4)
+        if self._task == "swingup":
+            noise[1] += math.pi
+        self._qpos[self._x_adr], self._qpos[self._theta_adr] = noise[0], noise[1]
+        self._qvel[self._xd_adr], self._qvel[self._thetad_adr] = noise[2], noise[3]
+
+    def _get_obs(self) -> np.ndarray:
+        self._reset_state = self.state()
+        return self._obs_of(self._reset_state)
+
+    def _obs_of(self, state: np.ndarray) -> np.ndarray:
+        if self._task == "balance":
+            return state.copy()
+        x, theta, xd, thetad = state.tolist()
+        return np.array((x, math.cos(theta), math.sin(theta), xd, thetad))
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {"state": self._reset_state.copy()}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._action_type == "discrete":
+            # Fast path for plain integers (what agents pass); anything else is checked fully.
+            u = self._force_of.get(action) if type(action) in _INT_TYPES else None
+            if u is None:
+                u = self._levels[self._check_discrete(action, len(self._levels))]
+        else:
+            u = float(self._check_box(action, (1,))[0])
+        self._ctrl[self._act] = u
+        warning = self._step_physics()
+
+        if self._plain_layout:  # _read_state, inlined on the hot path
+            (x, theta), (xd, thetad) = self._qpos.tolist(), self._qvel.tolist()
+        else:
+            x, theta, xd, thetad = self._read_state()
+        theta = (theta + math.pi) % TWO_PI - math.pi  # wrap_angle, inlined
+        state = np.array((x, theta, xd, thetad))
+
+        if self._task == "balance":
+            obs = state.copy()
+            terminated = abs(theta) > self._angle_threshold or abs(x) > self._position_threshold
+            reward = 0.0 if terminated else 1.0
+            info: dict[str, Any] = {"reward_alive": reward, "state": state}
+        else:
+            obs = self._obs_of(state)
+            terminated = False
+            upright = (1.0 + math.cos(theta)) / 2.0
+            centered = (1.0 + tolerance(x, margin=2.0)) / 2.0
+            small_control = (
+                4.0 + tolerance(u, margin=1.0, value_at_margin=0.0, sigmoid="quadratic")
+            ) / 5.0
+            small_velocity = (1.0 + tolerance(thetad, margin=5.0)) / 2.0
+            reward = upright * centered * small_control * small_velocity
+            info = {
+                "reward_upright": upright,
+                "reward_centered": centered,
+                "reward_small_control": small_control,
+                "reward_small_velocity": small_velocity,
+                "state": state,
+            }
+
+        truncated = False
+        if warning is not None:
+            # MuJoCo has reset the data: report the last finite observation, end the episode.
+            assert self._last_obs is not None
+            obs, reward, terminated, truncated = self._last_obs.copy(), 0.0, False, True
+            info["physics_warning"] = warning
+        else:
+            self._last_obs = obs
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,81 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import imageio_ffmpeg
+import pytest
+
+import robolab
+from robolab.cli import main
+
+
+def test_envs_json_lists_every_id(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["envs", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [row["id"] for row in out["envs"]] == list(robolab.ENV_IDS)
+    cartpole = out["envs"][0]
+    assert cartpole["action_space"] == "Discrete(2)" and cartpole["max_episode_steps"] == 500
+
+
+def test_envs_table(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    for env_id in robolab.ENV_IDS:
+        assert env_id in out
+
+
+def test_render_writes_the_video_and_says_where(tmp_path, capsys) -> None:
+    out = tmp_path / "lqr.gif"
+    code = main(
+        [
+            "render",
+            "--env",
+            "robolab/CartPoleContinuous-v0",
+            "--policy",
+            "lqr",
+            "--episodes",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--width",
+            "96",
+            "--height",
+            "64",
+            "--json",
+        ]
+    )
+    assert code == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["path"] == str(out) and stats["returns"] == [500.0]
+    reader = imageio_ffmpeg.read_frames(str(out))
+    next(reader)
+    assert sum(1 for _ in reader) == stats["frames"] == 501
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["render", "--env", "robolab/Nope-v0"], "unknown env 'robolab/Nope-v0'"),
+        (["render", "--policy", "ppo"], "unknown policy 'ppo'"),
+        (["render", "--episodes", "0"], "--episodes must be >= 1"),
+        (["render", "--out", "video.avi"], "must end in .mp4 or .gif"),
+        (["render", "--camera", "top"], "no camera named 'top'"),
+    ],
+)
+def test_bad_input_is_one_clear_line(argv, message, tmp_path, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_console_script_help() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "robolab.cli", "--help"], capture_output=True, text=True, check=True
+    )
+    for command in ("envs", "render", "demo"):
+        assert command in result.stdout

@@ -1,0 +1,127 @@
+from __future__ import annotations
+
+import gymnasium as gym
+import imageio_ffmpeg
+import numpy as np
+import pytest
+
+from robolab import _gl, render
+from robolab.controllers import LQRController
+from robolab.render import VideoWriter, overlay_text, record_episodes
+
+
+def _count_frames(path) -> int:
+    reader = imageio_ffmpeg.read_frames(str(path))
+    next(reader)  # metadata
+    return sum(1 for _ in reader)
+
+
+def _frames(n: int, size=(48, 64)) -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    return [rng.integers(0, 255, size=(*size, 3), dtype=np.uint8) for _ in range(n)]
+
+
+@pytest.mark.parametrize(
+    "environ, libraries, expected",
+    [
+        ({"MUJOCO_GL": "osmesa"}, {"EGL"}, "osmesa"),  # the user's choice stands
+        ({"DISPLAY": ":0"}, {"EGL"}, "glfw"),
+        ({}, {"EGL", "OSMesa"}, "egl"),
+        ({}, {"OSMesa"}, "osmesa"),
+        ({}, set(), None),
+    ],
+)
+def test_gl_backend_selection(environ, libraries, expected) -> None:
+    env = dict(environ)
+    chosen = _gl.select_gl_backend(
+        env, find_library=lambda name: name if name in libraries else None
+    )
+    assert chosen == expected
+    if expected in ("egl", "osmesa") and "MUJOCO_GL" not in environ:
+        assert env["MUJOCO_GL"] == expected and env["PYOPENGL_PLATFORM"] == expected
+    if expected is None:
+        assert "MUJOCO_GL" not in env
+    _gl.select_gl_backend()  # restore the real decision for the other tests
+
+
+def test_no_backend_gives_one_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(_gl, "chosen", None)
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    env = gym.make("robolab/CartPole-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="libEGL"):
+        env.render()
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_video_decodes_to_the_frames_written(tmp_path, suffix: str) -> None:
+    path = tmp_path / f"clip{suffix}"
+    with VideoWriter(path, fps=25) as video:
+        for frame in _frames(37):
+            video.write(frame)
+    assert video.frames == 37
+    assert _count_frames(path) == 37
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_interrupted_recording_keeps_a_complete_shorter_video(tmp_path) -> None:
+    path = tmp_path / "cut.mp4"
+    with pytest.raises(KeyboardInterrupt):
+        with VideoWriter(path, fps=25) as video:
+            for i, frame in enumerate(_frames(30)):
+                if i == 12:
+                    raise KeyboardInterrupt
+                video.write(frame)
+    assert _count_frames(path) == 12
+
+
+def test_video_writer_rejects_bad_input(tmp_path) -> None:
+    with pytest.raises(ValueError, match=".mp4 or .gif"):
+        VideoWriter(tmp_path / "clip.avi", fps=25)
+    with pytest.raises(ValueError, match="fps"):
+        VideoWriter(tmp_path / "clip.mp4", fps=0)
+    video = VideoWriter(tmp_path / "odd.mp4", fps=25)
+    with pytest.raises(ValueError, match="even"):
+        video.write(np.zeros((33, 64, 3), dtype=np.uint8))
+    video = VideoWriter(tmp_path / "x.mp4", fps=25)
+    with pytest.raises(ValueError, match="uint8"):
+        video.write(np.zeros((32, 64, 3), dtype=np.float32))
+    video.write(np.zeros((32, 64, 3), dtype=np.uint8))
+    with pytest.raises(ValueError, match="shape changed"):
+        video.write(np.zeros((64, 64, 3), dtype=np.uint8))
+    video.close()
+
+
+def test_overlay_draws_text() -> None:
+    frame = np.full((120, 160, 3), 200, dtype=np.uint8)
+    out = overlay_text(frame, ["step 3", "return 2.0"])
+    assert out.shape == frame.shape
+    assert np.any(out != frame)
+    assert np.all(out[-20:, -40:] == 200)  # far from the text: untouched
+    assert np.all(frame == 200)  # the input is not modified
+
+
+def test_record_episodes_writes_every_step(tmp_path) -> None:
+    env = gym.make("robolab/CartPole-v0", render_mode="rgb_array", width=160, height=120)
+    policy = LQRController(env)
+    stats = record_episodes(env, policy, tmp_path / "lqr.mp4", episodes=2, seed=0, progress=False)
+    assert stats["returns"] == [500.0, 500.0]
+    assert stats["frames"] == 2 * 501 == _count_frames(tmp_path / "lqr.mp4")
+
+
+def test_camera_resolution() -> None:
+    env = gym.make("robolab/CartPole-v0").unwrapped
+    assert render.camera_id(env.model, "fixed") == 0
+    assert render.camera_id(env.model, "track") == 1
+    assert render.camera_id(env.model, -1) == -1
+    with pytest.raises(ValueError, match="no camera named"):
+        render.camera_id(env.model, "top")
+    with pytest.raises(ValueError, match="index"):
+        render.camera_id(env.model, 5)
+
+
+def test_large_frames_grow_the_offscreen_buffer() -> None:
+    env = gym.make("robolab/CartPole-v0", render_mode="rgb_array", width=1600, height=900)
+    env.reset(seed=0)
+    assert env.render().shape == (900, 1600, 3)
+    env.close()

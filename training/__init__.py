@@ -1,0 +1,1 @@
+"""Learning on robolab's environments: tabular learners and stable-baselines3 (later issues)."""
