@@ -32,6 +32,17 @@ ENV_IDS: dict[str, tuple[str, int, dict]] = {
         1000,
         {"task": "swingup", "action_type": "continuous"},
     ),
+    "robolab/Cleaner-v0": (
+        "robolab.envs.cleaner:CleanerEnv",
+        3000,
+        {"action_type": "continuous"},
+    ),
+    "robolab/CleanerDiscrete-v0": (
+        "robolab.envs.cleaner:CleanerEnv",
+        500,
+        {"action_type": "discrete"},
+    ),
+    "robolab/GridRoom-v0": ("robolab.envs.grid_room:GridRoomEnv", 1000, {}),
 }
 
 for _id, (_entry, _steps, _kwargs) in ENV_IDS.items():

@@ -12,7 +12,7 @@ import scipy.linalg
 
 from robolab.linearize import LinearModel, linearize
 
-BUILTIN_POLICIES = ("random", "lqr")
+BUILTIN_POLICIES = ("random", "lqr", "boustrophedon", "exact", "bounce")
 
 
 class LQRController:
@@ -91,11 +91,130 @@ class RandomPolicy:
 
 
 def builtin_policy(name: str, env: gym.Env, seed: int | None = None) -> Callable[[np.ndarray], Any]:
-    """A built-in policy by name: ``random`` or ``lqr``."""
+    """A built-in policy by name.
+
+    ``random`` (any env), ``lqr`` (cart-pole), and for the continuous cleaner ``boustrophedon``
+    and ``exact`` (:class:`TileWalkFollower` on the lawn-mower walk or the exact minimum
+    covering walk of the env's layout) and ``bounce`` (:class:`RandomBounce`).
+    """
     if name == "random":
         return RandomPolicy(env, seed)
     if name == "lqr":
         return LQRController(env)
+    if name in ("boustrophedon", "exact"):
+        from robolab import planning
+
+        layout = env.unwrapped.layout.without_push_tiles()
+        plan = (
+            planning.boustrophedon(layout)
+            if name == "boustrophedon"
+            else planning.exact_coverage(layout)
+        )
+        return TileWalkFollower(env, plan.tiles)
+    if name == "bounce":
+        return RandomBounce(env, seed)
     raise ValueError(
         f"unknown policy {name!r}: built-in policies are {', '.join(BUILTIN_POLICIES)}"
     )
+
+
+class TileWalkFollower:
+    """Drive the continuous cleaner (``robolab/Cleaner-v0``) along a walk of tiles.
+
+    The walk is a sequence of 4-neighbour tiles such as :mod:`robolab.planning` returns
+    (boustrophedon or the exact minimum covering walk). The follower reads the robot's pose
+    from the observation (x, y, cos, sin of the heading), turns in place towards the next
+    tile centre when it is more than ``turn_in_place`` radians off, and otherwise drives at
+    full speed with proportional steering, slowing before a turn. It stops at the end of
+    the walk. Call :meth:`reset` at the start of an episode.
+    """
+
+    def __init__(self, env: gym.Env, tiles: Any, *, turn_in_place: float = 0.6) -> None:
+        from robolab.envs.cleaner import CleanerEnv
+
+        raw = env.unwrapped
+        if not isinstance(raw, CleanerEnv) or raw._action_type != "continuous":
+            raise ValueError("TileWalkFollower drives the continuous cleaner (robolab/Cleaner-v0)")
+        tiles = [tuple(t) for t in tiles]
+        if not tiles:
+            raise ValueError("the walk has no tiles")
+        for a, b in zip(tiles, tiles[1:], strict=False):
+            if abs(a[0] - b[0]) + abs(a[1] - b[1]) != 1:
+                raise ValueError(f"tiles {a} and {b} of the walk are not neighbours")
+        self.env = raw
+        self.tiles = tiles
+        self.points = [raw.frame.center(t) for t in tiles]
+        self.turn_in_place = turn_in_place
+        self.reset()
+
+    def reset(self) -> None:
+        self.index = 1 if len(self.points) > 1 else 0
+
+    @property
+    def finished(self) -> bool:
+        return self.index >= len(self.points)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x, y = float(obs[0]), float(obs[1])
+        heading = math.atan2(obs[3], obs[2])
+        while not self.finished:
+            tx, ty = self.points[self.index]
+            if math.hypot(tx - x, ty - y) > 0.06:
+                break
+            self.index += 1
+        if self.finished:
+            return np.zeros(2, dtype=np.float32)
+        tx, ty = self.points[self.index]
+        distance = math.hypot(tx - x, ty - y)
+        error = math.remainder(math.atan2(ty - y, tx - x) - heading, 2 * math.pi)
+        if abs(error) > self.turn_in_place:
+            v, w = 0.0, float(np.clip(4.0 * error, -3.0, 3.0))
+        else:
+            turning_next = self._turn_after(self.index)
+            speed = 0.4 if not turning_next else float(np.clip(1.2 * distance + 0.08, 0.08, 0.4))
+            v, w = speed * math.cos(error), float(np.clip(5.0 * error, -3.0, 3.0))
+        return np.array(self.env._wheels(v, w), dtype=np.float32)
+
+    def _turn_after(self, i: int) -> bool:
+        """Whether the walk changes direction (or ends) at point i."""
+        if i + 1 >= len(self.points) or i == 0:
+            return True
+        (r0, c0), (r1, c1), (r2, c2) = self.tiles[i - 1], self.tiles[i], self.tiles[i + 1]
+        return (r1 - r0, c1 - c0) != (r2 - r1, c2 - c1)
+
+
+class RandomBounce:
+    """The naive household robot vacuum: drive straight until something is close ahead,
+    then spin in place by a random angle and drive on (seeded).
+
+    Works from the observation alone: it watches the rangefinders ahead (``range_0`` and its
+    two neighbours in the ring) of ``robolab/Cleaner-v0``.
+    """
+
+    def __init__(self, env: gym.Env, seed: int | None = None, clearance: float = 0.08) -> None:
+        from robolab.envs.cleaner import CleanerEnv
+
+        raw = env.unwrapped
+        if not isinstance(raw, CleanerEnv) or raw._action_type != "continuous":
+            raise ValueError("RandomBounce drives the continuous cleaner (robolab/Cleaner-v0)")
+        self.rng = np.random.default_rng(seed)
+        self.clearance = clearance
+        n = len(raw._range_adr)
+        self._ahead = [7, 7 + 1, 7 + n - 1]  # range_0, range_1, range_{n-1} in the observation
+        self._spin_steps = 0
+        self._direction = 1.0
+
+    def reset(self) -> None:
+        self._spin_steps = 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self._spin_steps > 0:
+            self._spin_steps -= 1
+            return np.array([-self._direction, self._direction], dtype=np.float32) * 0.6
+        if min(float(obs[i]) for i in self._ahead) < self.clearance:
+            self._direction = float(self.rng.choice([-1.0, 1.0]))
+            # At 0.6 of full wheel speed the robot spins at about 2.1 rad/s: 0.05 s steps.
+            angle = self.rng.uniform(math.pi / 2, 3 * math.pi / 2)
+            self._spin_steps = int(angle / (2.1 * 0.05))
+            return self(obs)
+        return np.ones(2, dtype=np.float32)

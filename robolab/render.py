@@ -250,6 +250,8 @@ def record_episodes(
 
         for episode in range(episodes):
             obs, _ = env.reset(seed=None if seed is None else seed + episode)
+            if hasattr(policy, "reset"):
+                policy.reset()
             ret, step = 0.0, 0
             emit(step, ret)
             done = False

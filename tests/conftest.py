@@ -1,10 +1,12 @@
-import os
-
+import gymnasium as gym
 import pytest
 
 import robolab
+from robolab.envs.base import MujocoEnv
 
 ENV_IDS = list(robolab.ENV_IDS)
+# The envs simulated by MuJoCo (GridRoom is a tile grid without physics).
+MUJOCO_IDS = [i for i in ENV_IDS if isinstance(gym.make(i).unwrapped, MujocoEnv)]
 
 
 @pytest.fixture(params=ENV_IDS)
@@ -12,6 +14,6 @@ def env_id(request: pytest.FixtureRequest) -> str:
     return request.param
 
 
-def pytest_configure(config: pytest.Config) -> None:
-    # Tests render offscreen; robolab chooses EGL itself when there is no display.
-    os.environ.setdefault("IMAGEIO_FFMPEG_NO_PREVENT_SIGINT", "")
+@pytest.fixture(params=MUJOCO_IDS)
+def mujoco_id(request: pytest.FixtureRequest) -> str:
+    return request.param

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import robolab
+from tests.conftest import ENV_IDS
 
 # Gymnasium warns about any infinite Box bound; velocities are unbounded here on purpose,
 # as in Gymnasium's own MuJoCo environments.
@@ -32,8 +32,8 @@ def _rollout(env: gym.Env, seed: int, steps: int) -> np.ndarray:
         trajectory.append(np.append(obs, reward))
         if terminated or truncated:
             obs, _ = env.reset()
-            trajectory.append(obs)
-    return np.concatenate(trajectory)
+            trajectory.append(np.atleast_1d(obs))
+    return np.concatenate([np.atleast_1d(t) for t in trajectory])
 
 
 def test_gymnasium_check_env(env_id: str) -> None:
@@ -58,14 +58,21 @@ def test_same_seed_same_trajectory(env_id: str) -> None:
     np.testing.assert_array_equal(a, b)
 
 
-def test_reset_is_randomized(env_id: str) -> None:
+def test_reset_is_randomized(mujoco_id: str) -> None:
+    env_id = mujoco_id
     env = gym.make(env_id)
-    starts = np.array([env.reset(seed=s)[0] for s in range(5)])
-    assert len({tuple(row) for row in starts}) == 5
-    assert np.all(starts.std(axis=0) > 0)
+    raw = env.unwrapped
+    starts, states = [], []
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        starts.append(tuple(obs))
+        states.append(np.concatenate([raw.data.qpos, raw.data.qvel]))
+    assert len(set(starts)) == 5
+    assert len({tuple(s) for s in states}) == 5
 
 
-def test_every_mjcf_object_is_named(env_id: str) -> None:
+def test_every_mjcf_object_is_named(mujoco_id: str) -> None:
+    env_id = mujoco_id
     model = gym.make(env_id).unwrapped.model
     kinds = {
         "body": (model.nbody, model.body, 1),  # body 0 is MuJoCo's world body
@@ -86,7 +93,8 @@ def test_every_mjcf_object_is_named(env_id: str) -> None:
     assert model.ncam >= 2
 
 
-def test_one_second_of_random_control_raises_no_warning(env_id: str) -> None:
+def test_one_second_of_random_control_raises_no_warning(mujoco_id: str) -> None:
+    env_id = mujoco_id
     env = gym.make(env_id)
     env.reset(seed=0)
     env.action_space.seed(0)
@@ -99,15 +107,19 @@ def test_one_second_of_random_control_raises_no_warning(env_id: str) -> None:
             env.reset()
 
 
-def test_render_fps_matches_control_step(env_id: str) -> None:
+def test_render_fps_matches_control_step(mujoco_id: str) -> None:
+    env_id = mujoco_id
     env = gym.make(env_id)
-    assert env.metadata["render_fps"] == round(1.0 / env.unwrapped.dt) == 50
-    slow = gym.make(env_id, frame_skip=4)
-    assert slow.unwrapped.dt == pytest.approx(0.04)
-    assert slow.metadata["render_fps"] == 25
+    raw = env.unwrapped
+    assert env.metadata["render_fps"] == round(1.0 / raw.dt)
+    assert raw.dt == pytest.approx(raw.model.opt.timestep * raw._frame_skip)
+    slow = gym.make(env_id, frame_skip=2 * raw._frame_skip)
+    assert slow.unwrapped.dt == pytest.approx(2 * raw.dt)
+    assert slow.metadata["render_fps"] == round(env.metadata["render_fps"] / 2)
 
 
-def test_rendered_frame_is_not_blank(env_id: str) -> None:
+def test_rendered_frame_is_not_blank(mujoco_id: str) -> None:
+    env_id = mujoco_id
     env = gym.make(env_id, render_mode="rgb_array", width=320, height=240)
     env.reset(seed=0)
     frame = env.render()
@@ -139,9 +151,7 @@ def test_bad_actions_raise_clear_errors(env_id: str) -> None:
             env.unwrapped.step("push")
 
 
-CONTINUOUS_IDS = [
-    i for i in robolab.ENV_IDS if isinstance(gym.make(i).action_space, gym.spaces.Box)
-]
+CONTINUOUS_IDS = [i for i in ENV_IDS if isinstance(gym.make(i).action_space, gym.spaces.Box)]
 
 
 @pytest.mark.parametrize("continuous_id", CONTINUOUS_IDS)
@@ -150,10 +160,13 @@ def test_continuous_actions_are_clipped(continuous_id: str) -> None:
     env.reset(seed=3)
     start = mujoco.MjData(env.model)
     mujoco.mj_copyData(start, env.model, env.data)
-    clipped, *_ = env.step(np.full(env.action_space.shape, 7.5))
+    env.step(np.full(env.action_space.shape, 7.5))
+    clipped = np.concatenate([env.data.qpos, env.data.qvel])
     mujoco.mj_copyData(env.data, env.model, start)
-    at_limit, *_ = env.step(np.ones(env.action_space.shape))
+    env.step(np.ones(env.action_space.shape))
+    at_limit = np.concatenate([env.data.qpos, env.data.qvel])
     np.testing.assert_array_equal(clipped, at_limit)
+    assert env.data.ctrl.max() == env.model.actuator_ctrlrange[:, 1].max()
 
 
 def test_bad_constructor_arguments() -> None:

@@ -1,0 +1,63 @@
+<!--
+  Room: the scene the cleaner drives in. It holds the floor, lights, skybox, the materials
+  of walls, no-entry and push tiles, and the top-down camera, and includes the robot.
+
+  The walls themselves depend on the layout (robolab/layouts.py) and are added by
+  robolab.envs.cleaner with mujoco.MjSpec when an env is made, which also places the top
+  camera over the room. Compiled as it is, this file is the robot on an empty floor.
+-->
+<mujoco model="room">
+  <compiler angle="radian" autolimits="true"/>
+  <!-- implicitfast, not RK4: mujoco.mjd_transitionFD refuses RK4. -->
+  <option timestep="0.005" integrator="implicitfast" gravity="0 0 -9.81"/>
+
+  <include file="cleaner.xml"/>
+
+  <visual>
+    <global offwidth="1280" offheight="1280"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
+    <!-- As in cartpole.xml: no multisampling, for Mesa's software renderer. -->
+    <quality shadowsize="1024" offsamples="0"/>
+    <rgba rangefinder="1 0.85 0.2 0.25"/>
+  </visual>
+
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.45 0.6 0.8" rgb2="0.05 0.05 0.1"
+      width="512" height="3072"/>
+    <texture name="tiles" type="2d" builtin="checker" rgb1="0.78 0.74 0.66" rgb2="0.72 0.68 0.6"
+      mark="edge" markrgb="0.6 0.57 0.5" width="256" height="256"/>
+    <material name="floor" texture="tiles" texrepeat="1 1" texuniform="true"/>
+    <material name="wall" rgba="0.25 0.25 0.28 1"/>
+    <material name="no_entry" rgba="0.95 0.55 0.1 1"/>
+    <material name="push_yellow" rgba="0.95 0.85 0.1 0.85"/>
+    <material name="push_blue" rgba="0.15 0.35 0.95 0.85"/>
+    <material name="push_red" rgba="0.9 0.15 0.1 0.85"/>
+    <material name="push_green" rgba="0.15 0.75 0.25 0.85"/>
+    <material name="entrance" rgba="0.55 0.35 0.85 0.7"/>
+    <material name="exit" rgba="0.95 0.45 0.75 0.7"/>
+  </asset>
+
+  <default>
+    <default class="room">
+      <default class="wall">
+        <geom type="box" contype="2" conaffinity="2" condim="3" friction="0.3 0.005 0.0001"
+          material="wall"/>
+      </default>
+      <default class="marking">
+        <geom type="box" contype="0" conaffinity="0" group="1"/>
+      </default>
+    </default>
+  </default>
+
+  <worldbody>
+    <light name="sun" directional="true" pos="0 0 6" dir="0.2 0.3 -1" diffuse="0.5 0.5 0.5"
+      castshadow="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="floor" contype="1" conaffinity="1"
+      condim="3" friction="0.7 0.005 0.0001"/>
+    <camera name="top" pos="0 0 5" xyaxes="1 0 0 0 1 0" fovy="45"/>
+  </worldbody>
+
+  <keyframe>
+    <key name="home" qpos="0 0 0 1 0 0 0 0 0"/>
+  </keyframe>
+</mujoco>

@@ -1,0 +1,464 @@
+"""A differential-drive cleaning robot in a walled room of tiles (continuous and macro actions)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from robolab.envs.base import MujocoEnv
+from robolab.envs.room import CoverageGrid, RoomFrame, build_room, push_direction
+from robolab.layouts import Layout, Tile, get_layout
+
+ACTION_TYPES = ("continuous", "discrete")
+MACROS = ("forward", "turn_left", "turn_right")
+DEFAULT_REWARDS = {"clean": 1.0, "collision": -0.1, "time": -0.01, "complete": 10.0}
+RANGE_MAX = 5.0  # m; a rangefinder that sees nothing reads this
+_CARDINALS = (0.0, math.pi / 2, math.pi, -math.pi / 2)
+
+
+def _wrap(angle: float) -> float:
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+class CleanerEnv(MujocoEnv):
+    """
+    ## Description
+    A round robot vacuum (``models/cleaner.xml``: radius 0.17 m, two driven wheels 0.23 m
+    apart, top speed 0.4 m/s) in a room of square tiles built from a text layout
+    (:mod:`robolab.layouts`) into ``models/room.xml`` with ``mujoco.MjSpec``: walls and
+    no-entry tiles are solid boxes, push tiles are coloured floor patches that push the
+    robot while its centre is over them. The robot starts on the entrance tile facing into the
+    room and must clean (pass its footprint over: 0.5 m wide with its side brushes) ``coverage_goal`` of the
+    free floor, and, with ``return_to_entrance``, end on the entrance again.
+
+    Coverage is tracked on a grid of ``cells_per_tile``^2 cells per tile, swept along the
+    path of the footprint (see :class:`robolab.envs.room.CoverageGrid`).
+
+    ## Action Space
+    ``action_type="continuous"`` (``robolab/Cleaner-v0``): ``Box(-1, 1, (2,), float32)``;
+    values outside [-1, 1] are clipped.
+
+    | Num | Action                 | Min | Max | MJCF name     | Unit                   |
+    |-----|------------------------|-----|-----|---------------|------------------------|
+    | 0   | left wheel speed       | -1  | 1   | `left_motor`  | x 11.4 rad/s (0.4 m/s) |
+    | 1   | right wheel speed      | -1  | 1   | `right_motor` | x 11.4 rad/s           |
+
+    ``action_type="discrete"`` (``robolab/CleanerDiscrete-v0``): ``Discrete(3)``, macro-actions
+    run by a small closed-loop controller until done (or a time-out): 0 forward one tile to
+    the centre of the next tile in the nearest cardinal direction, 1 turn left 90 degrees,
+    2 turn right 90 degrees (in place, to the next cardinal heading).
+
+    ## Observation Space
+    ``Box(-inf, inf, (8 + n + p*p,), float64)`` for ``n = rangefinders`` (default 8) and
+    ``p = patch_size`` (default 7): 71 by default.
+
+    | Num          | Observation                                          | Unit  |
+    |--------------|------------------------------------------------------|-------|
+    | 0, 1         | robot position x, y (map frame, origin bottom-left)  | m     |
+    | 2, 3         | cos, sin of the heading (0 = facing +x, east)        | -     |
+    | 4, 5         | forward and leftward body velocity                   | m/s   |
+    | 6            | yaw rate                                             | rad/s |
+    | 7 .. 6+n     | rangefinders `range_0..`, counter-clockwise from ahead, noisy | m (5 if nothing) |
+    | 7+n .. 6+n+p*p | egocentric coverage patch, row-major, first row ahead: 1 cleaned, 0 dirty, -1 blocked | - |
+    | 7+n+p*p      | fraction of the free floor cleaned                   | -     |
+
+    ## Rewards
+    Per step, each term in ``info``: ``reward_clean`` = ``rewards["clean"]`` x newly cleaned
+    area in tiles; ``reward_collision`` = ``rewards["collision"]`` while the bumper touches a
+    wall or obstacle; ``reward_time`` = ``rewards["time"]`` per control step;
+    ``reward_complete`` = ``rewards["complete"]`` on the step that finishes the task.
+    Defaults: clean 1.0, collision -0.1, time -0.01, complete 10.0. A macro-action's reward
+    is the sum over the control steps it ran.
+
+    ## Starting State
+    On the entrance tile's centre, facing the free neighbour tile, with a uniform position
+    noise of +-``reset_noise_scale`` m and heading noise of +-``reset_noise_scale`` rad.
+
+    ## Episode End
+    Termination: coverage >= ``coverage_goal`` (and, with ``return_to_entrance``, the robot's
+    centre on the entrance tile). Truncation: registered (``Cleaner-v0`` 3000 control steps of
+    0.05 s; ``CleanerDiscrete-v0`` 500 macro-actions), or a MuJoCo physics warning
+    (``info["physics_warning"]``).
+
+    ## Arguments
+    | Name                 | Type          | Default         | Meaning                                   |
+    |----------------------|---------------|-----------------|-------------------------------------------|
+    | `layout`             | str, Path, Layout | `"seed-room-a"` | built-in name, map text, file, or Layout |
+    | `action_type`        | str           | `"continuous"`  | `"continuous"` or `"discrete"` (macros)    |
+    | `tile_size`          | float         | 0.5             | tile edge (m)                             |
+    | `cells_per_tile`     | int           | 4               | coverage cells along a tile edge          |
+    | `coverage_goal`      | float         | 0.95            | fraction of free floor to clean           |
+    | `return_to_entrance` | bool          | False           | also end on the entrance tile             |
+    | `push_force`         | float         | 30.0            | N applied on push tiles                   |
+    | `sensor_noise`       | float         | 1.0             | scale on the MJCF rangefinder noise       |
+    | `rangefinders`       | int           | 8               | rangefinders in the ring                  |
+    | `patch_size`         | int           | 7               | coverage patch edge (cells, odd)          |
+    | `rewards`            | dict          | see Rewards     | reward weights to override                |
+    | `frame_skip`         | int           | 10              | physics steps (0.005 s) per control step  |
+    | `reset_noise_scale`  | float         | 0.02            | start pose noise                          |
+    | `render_mode`, `width`, `height`, `camera` |   | None, 640, 480, `"top"` | as the cart-pole; cameras `top`, `chase` |
+
+    ``info`` also has ``coverage``, ``collisions`` (contacts begun), ``distance`` (m
+    travelled), ``tile`` and ``heading`` (cardinal index 0 east, 1 north, 2 west, 3 south).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {**MujocoEnv.metadata, "render_fps": 20}
+
+    def __init__(
+        self,
+        layout: str | Path | Layout = "seed-room-a",
+        action_type: str = "continuous",
+        tile_size: float = 0.5,
+        cells_per_tile: int = 4,
+        coverage_goal: float = 0.95,
+        return_to_entrance: bool = False,
+        push_force: float = 30.0,
+        sensor_noise: float = 1.0,
+        rangefinders: int = 8,
+        patch_size: int = 7,
+        rewards: dict[str, float] | None = None,
+        frame_skip: int = 10,
+        reset_noise_scale: float = 0.02,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera: str | int = "top",
+    ) -> None:
+        if action_type not in ACTION_TYPES:
+            raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
+        if not (isinstance(tile_size, (int, float)) and 0.4 <= tile_size <= 5.0):
+            raise ValueError(
+                f"tile_size must be in [0.4, 5] m (the robot is 0.34 m wide), got {tile_size!r}"
+            )
+        for name, value, low in (
+            ("cells_per_tile", cells_per_tile, 1),
+            ("rangefinders", rangefinders, 1),
+            ("patch_size", patch_size, 1),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if patch_size % 2 == 0:
+            raise ValueError(
+                f"patch_size must be odd so the robot sits in its centre cell, got {patch_size}"
+            )
+        if not 0.0 < coverage_goal <= 1.0:
+            raise ValueError(f"coverage_goal must be in (0, 1], got {coverage_goal!r}")
+        for name, value in (
+            ("push_force", push_force),
+            ("sensor_noise", sensor_noise),
+            ("reset_noise_scale", reset_noise_scale),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        unknown = set(rewards or {}) - set(DEFAULT_REWARDS)
+        if unknown:
+            raise ValueError(
+                f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(DEFAULT_REWARDS)}"
+            )
+
+        self.layout = get_layout(layout)
+        self.frame = RoomFrame(self.layout, float(tile_size))
+        model = build_room(self.layout, float(tile_size), rangefinders)
+        super().__init__(
+            model,
+            frame_skip=frame_skip,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera=camera,
+        )
+        self._action_type = action_type
+        self._coverage_goal = float(coverage_goal)
+        self._return = bool(return_to_entrance)
+        self._push_force = float(push_force)
+        self._sensor_noise = float(sensor_noise)
+        self._patch = patch_size
+        self._rewards = {**DEFAULT_REWARDS, **(rewards or {})}
+        self._reset_noise_scale = float(reset_noise_scale)
+
+        m = self.model
+        self._robot = m.body("robot").id
+        self._bumper = m.geom("body").id
+        self._root_qpos = m.jnt_qposadr[m.joint("root").id]
+        self._root_qvel = m.jnt_dofadr[m.joint("root").id]
+        self._max_speed = float(m.actuator_ctrlrange[m.actuator("left_motor").id, 1])
+        self._wheel_radius = float(m.geom_size[m.geom("left_wheel").id, 0])
+        self._track = float(2 * abs(m.body("left_wheel").pos[1]))
+        footprint = m.site("footprint").id
+        self.coverage = CoverageGrid(self.frame, cells_per_tile, float(m.site_size[footprint, 0]))
+        self._tile_area_cells = cells_per_tile**2
+        self._range_adr = np.array(
+            [m.sensor_adr[m.sensor(f"range_{i}").id] for i in range(rangefinders)]
+        )
+        self._range_sigma = np.array(
+            [m.sensor_noise[m.sensor(f"range_{i}").id] for i in range(rangefinders)]
+        )
+        self._xfrc = self.data.xfrc_applied[self._robot]
+
+        if action_type == "continuous":
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(len(MACROS))
+        obs_dim = 8 + rangefinders + patch_size * patch_size
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
+        self.trail: deque[tuple[float, float]] = deque(maxlen=600)
+        self._free_steps = 10**9
+        self._collisions = 0
+        self._distance = 0.0
+        self._done = False
+
+    # -- accessors ----------------------------------------------------------------------
+    def robot_position(self) -> tuple[float, float]:
+        q = self._qpos
+        return float(q[self._root_qpos]), float(q[self._root_qpos + 1])
+
+    def robot_heading(self) -> float:
+        """Yaw in radians, 0 facing +x (east), counter-clockwise positive."""
+        w, x, y, z = self._qpos[self._root_qpos + 3 : self._root_qpos + 7]
+        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+    def robot_tile(self) -> Tile:
+        return self.frame.tile_at(*self.robot_position())
+
+    def heading_index(self) -> int:
+        """The nearest cardinal heading: 0 east, 1 north, 2 west, 3 south."""
+        return int(round(self.robot_heading() / (math.pi / 2))) % 4
+
+    def body_velocity(self) -> tuple[float, float, float]:
+        """Forward and leftward speed (m/s) and yaw rate (rad/s)."""
+        v = self._qvel[self._root_qvel : self._root_qvel + 6]
+        h = self.robot_heading()
+        return (
+            float(v[0] * math.cos(h) + v[1] * math.sin(h)),
+            float(-v[0] * math.sin(h) + v[1] * math.cos(h)),
+            float(v[5]),
+        )
+
+    def rangefinder_readings(self) -> np.ndarray:
+        reading = self.data.sensordata[self._range_adr]
+        reading[reading < 0] = RANGE_MAX  # MuJoCo's -1: no surface within range
+        if self._sensor_noise > 0:
+            reading += self._range_sigma * self.np_random.standard_normal(len(reading))
+        return np.minimum(np.maximum(reading, 0.0), RANGE_MAX)
+
+    def set_pose(self, x: float, y: float, heading: float) -> None:
+        """Place the robot at rest at (x, y) facing ``heading``; coverage is not changed."""
+        q = self._root_qpos
+        self._qpos[q : q + 3] = (x, y, 0.0)
+        self._qpos[q + 3 : q + 7] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+        self._qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    # -- MujocoEnv ----------------------------------------------------------------------
+    def _reset_model(self) -> None:
+        entrance = self.layout.entrance
+        inside = self.layout.neighbours(entrance)
+        dr, dc = (inside[0][0] - entrance[0], inside[0][1] - entrance[1]) if inside else (-1, 0)
+        heading = math.atan2(-dr, dc)
+        x, y = self.frame.center(entrance)
+        s = self._reset_noise_scale
+        nx, ny, nh = self.np_random.uniform(-s, s, size=3)
+        self.set_pose(x + nx, y + ny, heading + nh)
+        # Let the robot settle on its wheels.
+        self._ctrl[:] = 0.0
+        mujoco.mj_step(self.model, self.data, nstep=20)
+        self.data.time = 0.0
+        self.coverage.reset()
+        px, py = self.robot_position()
+        self.coverage.sweep(px, py, px, py)
+        self.trail.clear()
+        self.trail.append((px, py))
+        self._free_steps = 10**9
+        self._collisions = 0
+        self._distance = 0.0
+        self._done = False
+
+    def _get_obs(self) -> np.ndarray:
+        x, y = self.robot_position()
+        h = self.robot_heading()
+        return np.concatenate(
+            (
+                (x, y, math.cos(h), math.sin(h)),
+                self.body_velocity(),
+                self.rangefinder_readings(),
+                self.coverage.patch(x, y, h, self._patch).ravel(),
+                (self.coverage.fraction,),
+            )
+        )
+
+    def _reset_info(self) -> dict[str, Any]:
+        return self._info({})
+
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        return {
+            **terms,
+            "coverage": self.coverage.fraction,
+            "collisions": self._collisions,
+            "distance": self._distance,
+            "tile": self.robot_tile(),
+            "heading": self.heading_index(),
+        }
+
+    # -- one control step ------------------------------------------------------------------
+    def _control_step(self, left: float, right: float, terms: dict[str, float]) -> str | None:
+        """Run one control step with wheel speed commands in [-1, 1]; add to the reward terms."""
+        x0, y0 = self.robot_position()
+        self._ctrl[0], self._ctrl[1] = left * self._max_speed, right * self._max_speed
+        push = push_direction(self.layout, self.frame.tile_at(x0, y0)) if self._push_force else None
+        if push is None:
+            self._xfrc[:3] = 0.0
+        else:
+            self._xfrc[:3] = (push[0] * self._push_force, push[1] * self._push_force, 0.0)
+        warning = self._step_physics()
+        if warning is not None:
+            return warning
+        x1, y1 = self.robot_position()
+        self._distance += math.hypot(x1 - x0, y1 - y0)
+        new = self.coverage.sweep(x0, y0, x1, y1)
+        if (
+            len(self.trail) == 0
+            or math.hypot(x1 - self.trail[-1][0], y1 - self.trail[-1][1]) > 0.03
+        ):
+            self.trail.append((x1, y1))
+        contacts = self.data.contact.geom[: self.data.ncon]
+        touching = bool((contacts == self._bumper).any())
+        # A collision is a contact that begins after at least 0.25 s without one, so a
+        # bumper rattling against a wall counts once.
+        if touching:
+            if self._free_steps * self.dt >= 0.25:
+                self._collisions += 1
+            self._free_steps = 0
+        else:
+            self._free_steps += 1
+        terms["reward_clean"] += self._rewards["clean"] * new / self._tile_area_cells
+        terms["reward_collision"] += self._rewards["collision"] * touching
+        terms["reward_time"] += self._rewards["time"]
+        return None
+
+    def _task_done(self) -> bool:
+        if self.coverage.fraction < self._coverage_goal:
+            return False
+        return not self._return or self.robot_tile() == self.layout.entrance
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        terms = {
+            "reward_clean": 0.0,
+            "reward_collision": 0.0,
+            "reward_time": 0.0,
+            "reward_complete": 0.0,
+        }
+        if self._action_type == "continuous":
+            a = self._check_box(action, (2,))
+            warning = self._control_step(float(a[0]), float(a[1]), terms)
+        else:
+            warning = self._run_macro(self._check_discrete(action, len(MACROS)), terms)
+        terminated = False
+        if warning is None and self._task_done() and not self._done:
+            terms["reward_complete"] = self._rewards["complete"]
+            terminated = self._done = True
+        reward = sum(terms.values())
+        info = self._info(terms)
+        truncated = False
+        if warning is not None:
+            assert self._last_obs is not None
+            obs, reward, truncated = self._last_obs.copy(), 0.0, True
+            info["physics_warning"] = warning
+        else:
+            obs = self._get_obs()
+            self._last_obs = obs
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    # -- macro-actions (CleanerDiscrete) --------------------------------------------------
+    def _wheels(self, v: float, w: float) -> tuple[float, float]:
+        """Wheel commands in [-1, 1] for forward speed v (m/s) and yaw rate w (rad/s)."""
+        scale = self._wheel_radius * self._max_speed
+        left = (v - w * self._track / 2) / scale
+        right = (v + w * self._track / 2) / scale
+        peak = max(1.0, abs(left), abs(right))
+        return left / peak, right / peak
+
+    def _run_macro(self, macro: int, terms: dict[str, float]) -> str | None:
+        heading_index = self.heading_index()
+        if MACROS[macro] == "forward":
+            target_heading = _CARDINALS[heading_index]
+            dr, dc = ((0, 1), (-1, 0), (0, -1), (1, 0))[heading_index]
+            r, c = self.robot_tile()
+            tx, ty = self.frame.center((r + dr, c + dc))
+            limit = 3.0
+        else:
+            turn = 1 if MACROS[macro] == "turn_left" else -1
+            target_heading = _CARDINALS[(heading_index + turn) % 4]
+            tx = ty = None
+            limit = 2.5
+        steps = max(1, int(limit / self.dt))
+        for _ in range(steps):
+            x, y = self.robot_position()
+            h = self.robot_heading()
+            if tx is None:
+                err = _wrap(target_heading - h)
+                if abs(err) < math.radians(2.0) and abs(self.body_velocity()[2]) < 0.2:
+                    break
+                v, w = 0.0, float(np.clip(4.0 * err, -3.0, 3.0))
+            else:
+                ex, ey = tx - x, ty - y
+                along = ex * math.cos(target_heading) + ey * math.sin(target_heading)
+                if along < 0.01:
+                    break
+                aim = math.atan2(ey, ex) if along > 0.05 else target_heading
+                err = _wrap(aim - h)
+                v = float(np.clip(2.0 * along, 0.05, 0.4)) * max(0.0, math.cos(err))
+                w = float(np.clip(5.0 * err, -3.0, 3.0))
+            warning = self._control_step(*self._wheels(v, w), terms)
+            if warning is not None:
+                return warning
+        # Come to rest so the next macro starts from standstill.
+        for _ in range(3):
+            warning = self._control_step(0.0, 0.0, terms)
+            if warning is not None:
+                return warning
+        return None
+
+    # -- rendering -------------------------------------------------------------------------
+    def _decorate_scene(self, scene: mujoco.MjvScene) -> None:
+        paint = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
+        eye = np.eye(3).ravel()
+        for x0, x1, y0, y1 in self.coverage.cleaned_boxes():
+            if scene.ngeom >= scene.maxgeom:
+                return
+            mujoco.mjv_initGeom(
+                scene.geoms[scene.ngeom],
+                mujoco.mjtGeom.mjGEOM_BOX,
+                np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
+                np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
+                eye,
+                paint,
+            )
+            scene.ngeom += 1
+        trail = list(self.trail)
+        color = np.array([1.0, 0.45, 0.1, 0.9], dtype=np.float32)
+        for (xa, ya), (xb, yb) in zip(trail, trail[1:], strict=False):
+            if scene.ngeom >= scene.maxgeom:
+                return
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(
+                geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, color
+            )
+            mujoco.mjv_connector(
+                geom,
+                mujoco.mjtGeom.mjGEOM_CAPSULE,
+                0.012,
+                np.array([xa, ya, 0.006]),
+                np.array([xb, yb, 0.006]),
+            )
+            scene.ngeom += 1

@@ -1,0 +1,396 @@
+"""GridRoom: a cleaning robot's room as a tile grid, for tabular learning and exact questions."""
+
+from __future__ import annotations
+
+import math
+import operator
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from robolab.layouts import ENTRANCE, EXIT, MOVES, PUSH, Layout, Tile
+from robolab.layouts import get_layout as _get_layout
+
+TASKS = ("coverage", "goal")
+OBSERVATIONS = ("position", "neighbours", "visited")
+BLOCKED_CODE, FREE_CODE, CLEANED_CODE = 0, 1, 2  # a neighbour's status in "neighbours"
+MAX_VISITED_TILES = 40
+MAX_MODEL_STATES = 2048
+_INT_TYPES = frozenset((int, np.int64, np.int32, np.intp))
+# Walls, floor, no-entry, then the push tiles Y B R G in their colours.
+_COLOURS = {"#": (0, 0, 0), ".": (200, 200, 200), "X": (255, 140, 0), "Y": (235, 205, 0)}
+_COLOURS |= {"B": (40, 90, 220), "R": (210, 40, 40), "G": (40, 170, 60)}
+_CLEANED, _ENTRANCE, _EXIT, _ROBOT = (170, 215, 240), (0, 150, 0), (220, 50, 50), (40, 40, 40)
+
+
+def _check_number(name: str, value: Any, what: str, lo: float, hi: float) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not (ok and lo <= value <= hi):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+
+
+class DecodedState(NamedTuple):
+    """An observation taken apart: the tile, and what the observation mode tells beyond it."""
+
+    tile: Tile
+    cleaned: np.ndarray | None  # "visited": the bool mask over free tiles, else None
+    neighbours: tuple[int, int, int, int] | None  # codes up, down, left, right; not "position"
+
+
+class GridRoomEnv(gym.Env):
+    """
+    ## Description
+    A tile map of a room (:mod:`robolab.layouts`): walls ``#``, floor ``.``, an entrance ``E``
+    in the outer wall, optionally an exit ``O``, no-entry tiles ``X`` and push tiles
+    ``Y B R G`` (down, up, right, left). The robot moves one tile per step. ``coverage``: clean
+    every free tile (a tile is cleaned where the robot ends a move) and leave by the entrance,
+    i.e. finish a move on the entrance once all are cleaned (room cleaning). ``goal``: reach the
+    exit ``O`` (maze walking, rat and food). Ending a move on a push tile pushes the robot one
+    tile on with probability ``push_prob`` (if that tile is free; pushes do not chain, and a
+    bump never pushes); the tile pushed from stays uncleaned. With ``sensing_error`` e, on a tile with at least one blocked
+    neighbour the robot misreads, with probability e, a blocked neighbour as free and wastes
+    the step (it stays, costs ``reward_bump``, ``info["wasted"]``). Not a MuJoCo model.
+
+    ## Action Space
+    ``Discrete(4)``: 0 up (north), 1 down, 2 left (west), 3 right, in the order of
+    :data:`robolab.layouts.MOVES`.
+
+    ## Observation Space
+    ``n`` is the number of free tiles, ``p`` the robot's index in ``Layout.free_tiles``
+    (reading order); every observation is ``p * K + extra``:
+
+    | `observation`  | Space                   | K        | extra                                  |
+    |----------------|-------------------------|----------|----------------------------------------|
+    | `"position"`   | `Discrete(n)`           | 1        | 0                                      |
+    | `"neighbours"` | `Discrete(n * 81)`      | 81       | `27 up + 9 down + 3 left + right`, each 0 blocked, 1 free not yet cleaned, 2 cleaned |
+    | `"visited"`    | `Discrete(n * 2**n)`    | `2**n`   | cleaned mask, bit i = free tile i (n <= 40) |
+
+    Only ``"visited"`` is Markov for the coverage task (the others hide which tiles are left).
+    ``"position"`` is Markov in the motion for the goal task, but the revisit penalty still
+    depends on the history. Push tiles are never shown: the robot does not know them.
+
+    ## Rewards
+    Exactly one term a step, each in ``info`` (0 when not applied): ``reward_move`` for a move
+    ending on a tile not yet cleaned, ``reward_revisit`` for one ending on a cleaned tile (after
+    any push), ``reward_bump`` for bumping into a wall, a no-entry tile or the map edge (the
+    robot stays) or a wasted step, and ``reward_complete`` instead of the move's cost for the
+    move that completes the task. ``info`` also has ``tile``, ``cleaned`` (count),
+    ``coverage`` (fraction of free tiles), ``moves`` (actions this episode, bumps included),
+    ``pushed`` and ``wasted``.
+
+    ## Starting State
+    The robot on the entrance, which counts as cleaned; nothing else cleaned. The start is the
+    same every episode; pushes and sensing errors draw on ``self.np_random``.
+
+    ## Episode End
+    Termination: the task completes. Truncation: 1000 steps, set at registration.
+
+    ## Arguments
+    | Name              | Type          | Default         | Meaning                                     |
+    |-------------------|---------------|-----------------|---------------------------------------------|
+    | `layout`          | str or Layout | `"seed-room-a"` | built-in name, map text, file or `Layout`   |
+    | `task`            | str           | `"coverage"`    | `"coverage"` or `"goal"` (needs an `O`)     |
+    | `observation`     | str           | `"position"`    | `"position"`, `"neighbours"` or `"visited"` |
+    | `push_prob`       | float         | 0.5             | chance a push tile pushes, in [0, 1]        |
+    | `sensing_error`   | float         | 0.0             | chance of a wasted step by a wall, in [0, 1] |
+    | `reward_move`     | float         | -0.05           | move onto a tile not yet cleaned            |
+    | `reward_revisit`  | float         | -0.25           | move onto a cleaned tile                    |
+    | `reward_bump`     | float         | -0.5            | bump or wasted step                         |
+    | `reward_complete` | float         | 1.0             | the move that completes the task            |
+    | `render_mode`     | str or None   | None            | `"rgb_array"` (drawn with NumPy)            |
+    | `tile_pixels`     | int           | 32              | pixels per tile side in frames              |
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        layout: str | Path | Layout = "seed-room-a",
+        task: str = "coverage",
+        observation: str = "position",
+        push_prob: float = 0.5,
+        sensing_error: float = 0.0,
+        reward_move: float = -0.05,
+        reward_revisit: float = -0.25,
+        reward_bump: float = -0.5,
+        reward_complete: float = 1.0,
+        render_mode: str | None = None,
+        tile_pixels: int = 32,
+    ) -> None:
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        for name, value in (("push_prob", push_prob), ("sensing_error", sensing_error)):
+            _check_number(name, value, "a probability in [0, 1]", 0.0, 1.0)
+        for name, value in (
+            ("reward_move", reward_move),
+            ("reward_revisit", reward_revisit),
+            ("reward_bump", reward_bump),
+            ("reward_complete", reward_complete),
+        ):
+            _check_number(name, value, "a finite number", -math.inf, math.inf)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        if isinstance(tile_pixels, bool) or not isinstance(tile_pixels, int) or tile_pixels < 4:
+            raise ValueError(f"tile_pixels must be an integer >= 4, got {tile_pixels!r}")
+        lay = _get_layout(layout)  # LayoutError (a ValueError) names the fault
+        n = len(lay.free_tiles)
+        if n < 2:
+            raise ValueError(f"layout {lay.name!r} has {n} free tile; give the room some floor")
+        if task == "goal" and lay.exit is None:
+            raise ValueError(
+                f"task='goal' needs an exit tile 'O' and layout {lay.name!r} has none; "
+                "add one 'O' to the map (e.g. layout='seed-maze') or use task='coverage'"
+            )
+        if observation == "visited" and n > MAX_VISITED_TILES:
+            raise ValueError(
+                f"observation='visited' has n * 2**n states and takes rooms of at most "
+                f"{MAX_VISITED_TILES} free tiles; layout {lay.name!r} has {n}: use "
+                "observation='position' or 'neighbours', or a smaller layout"
+            )
+        self._layout, self._task, self._observation = lay, task, observation
+        self._push_prob, self._sensing_error = float(push_prob), float(sensing_error)
+        self._reward_move, self._reward_revisit = float(reward_move), float(reward_revisit)
+        self._reward_bump, self._reward_complete = float(reward_bump), float(reward_complete)
+        self.render_mode, self._tile_pixels = render_mode, tile_pixels
+        self._n = n
+        self._k = {"position": 1, "neighbours": 81, "visited": 1 << n}[observation]
+        self.action_space = spaces.Discrete(4)
+        self.observation_space = spaces.Discrete(n * self._k)
+        # Per free tile: the tile index each action leads to (-1: blocked), where a push sends
+        # the robot (-1: none), and whether any neighbour is blocked (sensing errors).
+        index, tiles = lay.index, lay.free_tiles
+        self._next = [[index.get((r + dr, c + dc), -1) for dr, dc in MOVES] for r, c in tiles]
+        self._push_to = []
+        for r, c in tiles:
+            d = PUSH.get(lay.char((r, c)))
+            self._push_to.append(-1 if d is None else index.get((r + d[0], c + d[1]), -1))
+        self._by_wall = [min(row) < 0 for row in self._next]
+        self._start = index[lay.entrance]
+        self._goal = index[lay.exit] if task == "goal" else self._start
+        self._full = (1 << n) - 1
+        self._pos, self._mask, self._moves = self._start, 1 << self._start, 0
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def layout(self) -> Layout:
+        return self._layout
+
+    @property
+    def dt(self) -> float:
+        """Seconds a step takes in frames and tools (``1 / render_fps``); no physics here."""
+        return 1.0 / self.metadata["render_fps"]
+
+    def position(self) -> Tile:
+        """The robot's tile (row, column)."""
+        return self._layout.free_tiles[self._pos]
+
+    def cleaned_mask(self) -> np.ndarray:
+        """Bool array over ``layout.free_tiles``: which tiles are cleaned."""
+        return self._bits(self._mask)
+
+    def tile_of(self, obs: int) -> Tile:
+        """The robot's tile in an observation of this env's mode."""
+        return self.decode_state(obs).tile
+
+    def encode_state(self, tile: Tile, cleaned_mask: Any = None) -> int:
+        """The observation of the robot on ``tile`` with ``cleaned_mask`` (over free tiles)."""
+        p = self._layout.index.get(tuple(tile))  # type: ignore[arg-type]
+        if p is None:
+            raise ValueError(f"tile {tile!r} is not a free tile of layout {self._layout.name!r}")
+        if self._observation == "position":
+            return p
+        mask = np.asarray(cleaned_mask, dtype=bool) if cleaned_mask is not None else None
+        if mask is None or mask.shape != (self._n,):
+            raise ValueError(
+                f"cleaned_mask must be a bool array of shape ({self._n},), got {cleaned_mask!r}"
+            )
+        return self._encode(p, sum(1 << i for i in np.flatnonzero(mask).tolist()))
+
+    def decode_state(self, obs: int) -> DecodedState:
+        """An observation taken apart; raises ValueError for one that cannot occur."""
+        try:
+            s = operator.index(obs)
+        except TypeError:
+            raise ValueError(f"expected an integer observation, got {obs!r}") from None
+        if not 0 <= s < self.observation_space.n:
+            raise ValueError(f"observation {s} is outside [0, {self.observation_space.n - 1}]")
+        p, extra = divmod(s, self._k)
+        tile = self._layout.free_tiles[p]
+        if self._observation == "position":
+            return DecodedState(tile, None, None)
+        if self._observation == "visited":
+            return DecodedState(tile, self._bits(extra), self._codes(p, extra))
+        codes = (extra // 27, extra // 9 % 3, extra // 3 % 3, extra % 3)
+        if any((c == BLOCKED_CODE) != (j < 0) for c, j in zip(codes, self._next[p], strict=True)):
+            raise ValueError(f"observation {s}: the neighbour codes {codes} do not fit {tile}")
+        return DecodedState(tile, None, codes)  # type: ignore[arg-type]
+
+    def _bits(self, mask: int) -> np.ndarray:
+        return np.array([(mask >> i) & 1 for i in range(self._n)], dtype=bool)
+
+    def _codes(self, p: int, mask: int) -> tuple[int, int, int, int]:
+        return tuple(  # type: ignore[return-value]
+            BLOCKED_CODE if j < 0 else CLEANED_CODE if (mask >> j) & 1 else FREE_CODE
+            for j in self._next[p]
+        )
+
+    def _encode(self, p: int, mask: int) -> int:
+        if self._observation == "position":
+            return p
+        if self._observation == "visited":
+            return p * self._k + mask
+        u, d, left, right = self._codes(p, mask)
+        return p * 81 + 27 * u + 9 * d + 3 * left + right
+
+    def _info(self, terms: tuple[float, float, float, float], pushed: bool, wasted: bool) -> dict:
+        cleaned = self._mask.bit_count()
+        return {
+            "reward_move": terms[0],
+            "reward_revisit": terms[1],
+            "reward_bump": terms[2],
+            "reward_complete": terms[3],
+            "tile": self.position(),
+            "cleaned": cleaned,
+            "coverage": cleaned / self._n,
+            "moves": self._moves,
+            "pushed": pushed,
+            "wasted": wasted,
+        }
+
+    # -- episode -------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[int, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._pos, self._mask, self._moves = self._start, 1 << self._start, 0
+        return self._encode(self._pos, self._mask), self._info((0.0, 0.0, 0.0, 0.0), False, False)
+
+    def step(self, action: Any) -> tuple[int, float, bool, bool, dict[str, Any]]:
+        a = action if type(action) in _INT_TYPES and 0 <= action < 4 else None
+        if a is None:
+            try:
+                a = operator.index(action)
+            except TypeError:
+                raise ValueError(
+                    f"expected an integer action in [0, 3], got {action!r} ({type(action).__name__})"
+                ) from None
+            if not 0 <= a < 4:
+                raise ValueError(f"expected an integer action in [0, 3], got {a}")
+        self._moves += 1
+        p = self._pos
+        wasted = (
+            self._sensing_error > 0.0
+            and self._by_wall[p]
+            and self.np_random.random() < self._sensing_error
+        )
+        dest = -1 if wasted else self._next[p][a]
+        pushed = terminated = False
+        if dest < 0:
+            terms = (0.0, 0.0, self._reward_bump, 0.0)
+        else:
+            to = self._push_to[dest]
+            if to >= 0 and self._push_prob > 0.0 and self.np_random.random() < self._push_prob:
+                dest, pushed = to, True
+            revisit = (self._mask >> dest) & 1
+            self._pos, self._mask = dest, self._mask | (1 << dest)
+            terminated = dest == self._goal and (self._task == "goal" or self._mask == self._full)
+            if terminated:
+                terms = (0.0, 0.0, 0.0, self._reward_complete)
+            elif revisit:
+                terms = (0.0, self._reward_revisit, 0.0, 0.0)
+            else:
+                terms = (self._reward_move, 0.0, 0.0, 0.0)
+        info = self._info(terms, pushed, wasted)
+        return self._encode(self._pos, self._mask), sum(terms), terminated, False, info
+
+    # -- exact model ---------------------------------------------------------------------
+    def transition_model(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(P, R, terminal)``: ``P[s, a, s']``, expected ``R[s, a]`` and a bool mask of
+        terminal states, over this env's observations; terminal states are absorbing with
+        reward 0. Exact for ``"visited"`` (rooms of <= 2048 states, i.e. <= 8 free tiles);
+        for ``"position"`` only with the goal task, where a move costs ``reward_move`` whether
+        or not the tile was visited before (the revisit penalty needs the visited mask)."""
+        if self._observation == "neighbours" or (
+            self._observation == "position" and self._task != "goal"
+        ):
+            raise ValueError(
+                "transition_model needs observation='visited', or observation='position' with "
+                f"task='goal' (got observation={self._observation!r}, task={self._task!r})"
+            )
+        n_s = self.observation_space.n
+        if n_s > MAX_MODEL_STATES:
+            raise ValueError(f"{n_s} states is too many for dense P (at most {MAX_MODEL_STATES})")
+        P, R = np.zeros((n_s, 4, n_s)), np.zeros((n_s, 4))
+        terminal = np.zeros(n_s, dtype=bool)
+        visited = self._observation == "visited"
+        for s in range(n_s):
+            p, mask = divmod(s, self._k) if visited else (s, 0)
+            if visited and not (mask >> p) & 1:
+                P[s, :, s] = 1.0  # the robot's tile is always cleaned: unreachable, absorbing
+                continue
+            if p == self._goal and (self._task == "goal" or mask == self._full):
+                terminal[s], P[s, :, s] = True, 1.0
+                continue
+            waste = self._sensing_error if self._by_wall[p] else 0.0
+            for a, dest in enumerate(self._next[p]):
+                if dest < 0:
+                    outcomes = [(1.0, -1)]
+                elif self._push_to[dest] < 0:
+                    outcomes = [(waste, -1), (1.0 - waste, dest)]
+                else:
+                    q = self._push_prob
+                    outcomes = [(waste, -1), ((1.0 - waste) * q, self._push_to[dest])]
+                    outcomes.append(((1.0 - waste) * (1.0 - q), dest))
+                for prob, d in outcomes:
+                    if prob == 0.0:
+                        continue
+                    if d < 0:
+                        P[s, a, s] += prob
+                        R[s, a] += prob * self._reward_bump
+                        continue
+                    new = mask | (1 << d) if visited else 0
+                    done = d == self._goal and (self._task == "goal" or new == self._full)
+                    cost = (
+                        self._reward_revisit if visited and (mask >> d) & 1 else self._reward_move
+                    )
+                    P[s, a, d * self._k + new if visited else d] += prob
+                    R[s, a] += prob * (self._reward_complete if done else cost)
+        return P, R, terminal
+
+    # -- rendering -----------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() was called without a render_mode; pass render_mode='rgb_array' "
+                "to get frames."
+            )
+            return None
+        lay, t = self._layout, self._tile_pixels
+        frame = np.empty((lay.height * t, lay.width * t, 3), dtype=np.uint8)
+        cleaned = self.cleaned_mask()
+        for r, row in enumerate(lay.rows):
+            for c, ch in enumerate(row):
+                cell = frame[r * t : (r + 1) * t, c * t : (c + 1) * t]
+                i = lay.index.get((r, c))
+                done = i is not None and cleaned[i]
+                cell[:] = _COLOURS.get(ch, _CLEANED if done else _COLOURS["."])
+                if ch in PUSH and done:
+                    cell[t // 4 : t - t // 4, t // 4 : t - t // 4] = _CLEANED
+                if ch == EXIT:
+                    cell[:] = (cell * 0.5 + np.array(_EXIT) * 0.5).astype(np.uint8)
+                if ch == ENTRANCE:
+                    b = max(1, t // 10)
+                    cell[:b], cell[-b:], cell[:, :b], cell[:, -b:] = (_ENTRANCE,) * 4
+        r, c = self.position()
+        yy, xx = np.mgrid[0:t, 0:t] + 0.5
+        disc = (yy - t / 2) ** 2 + (xx - t / 2) ** 2 <= (0.35 * t) ** 2
+        frame[r * t : (r + 1) * t, c * t : (c + 1) * t][disc] = _ROBOT
+        return frame
