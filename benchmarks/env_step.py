@@ -64,7 +64,6 @@ def main() -> None:
         if terminated or truncated:
             ends[i] = True
             raw.reset()
-    mean_length = steps / max(1, int(ends.sum()))
     action_list = [np.int64(a) for a in actions]  # what action_space.sample() gives an agent
     end_list = ends.tolist()
 
@@ -91,12 +90,33 @@ def main() -> None:
     peer.action_space.seed(args.seed)
     peer_actions = [peer.action_space.sample() for _ in range(steps)]
 
+    peer_ends = []
+    peer.reset(seed=args.seed)
+    for a in peer_actions:
+        _, _, terminated, truncated, _ = peer.step(a)
+        peer_ends.append(bool(terminated or truncated))
+        if terminated or truncated:
+            peer.reset()
+
     def run_peer() -> None:
         peer.reset(seed=args.seed)
         for a in peer_actions:
             _, _, terminated, truncated, _ = peer.step(a)
             if terminated or truncated:
                 peer.reset()
+
+    peer_raw = peer.unwrapped
+    peer_model, peer_data = peer_raw.model, peer_raw.data
+    peer_ctrl = peer_data.ctrl
+    peer_controls = [float(a[0]) for a in peer_actions]
+
+    def run_peer_bare() -> None:
+        mujoco.mj_resetData(peer_model, peer_data)
+        for u, end in zip(peer_controls, peer_ends, strict=True):
+            peer_ctrl[0] = u
+            mujoco.mj_step(peer_model, peer_data, nstep=peer_raw.frame_skip)
+            if end:
+                mujoco.mj_resetData(peer_model, peer_data)
 
     common = {
         "steps": steps,
@@ -110,13 +130,19 @@ def main() -> None:
         "unwrapped": _best_rate(lambda: run_env(raw), steps, repeats),
         "bare_physics": _best_rate(run_bare, steps, repeats),
         "peer": _best_rate(run_peer, steps, repeats),
+        "peer_bare_physics": _best_rate(run_peer_bare, steps, repeats),
     }
     names = {
         "make": 'gymnasium.make("robolab/CartPole-v0")',
         "unwrapped": "robolab/CartPole-v0 unwrapped",
         "bare_physics": f"mujoco.mj_step(nstep={frame_skip}) on cartpole.xml",
         "peer": 'gymnasium.make("InvertedPendulum-v5")',
+        "peer_bare_physics": f"mujoco.mj_step(nstep={peer_raw.frame_skip}) on inverted_pendulum.xml (RK4)",
     }
+    dts = {"make": raw.dt, "unwrapped": raw.dt, "bare_physics": raw.dt}
+    dts |= {"peer": peer_raw.dt, "peer_bare_physics": peer_raw.dt}
+    lengths = {k: steps / max(1, int(ends.sum())) for k in ("make", "unwrapped", "bare_physics")}
+    lengths |= {k: steps / max(1, sum(peer_ends)) for k in ("peer", "peer_bare_physics")}
     for key, rate in rates.items():
         _emit(
             benchmark="env_step",
@@ -124,8 +150,22 @@ def main() -> None:
             what=names[key],
             steps_per_second=round(rate),
             microseconds_per_step=round(1e6 / rate, 3),
-            mean_episode_length=round(mean_length, 1) if key != "peer" else None,
+            simulated_seconds_per_step=dts[key],
+            simulated_seconds_per_wall_second=round(rate * dts[key]),
+            mean_episode_length=round(lengths[key], 1),
             **common,
+        )
+    # The peer integrates with RK4 at 0.02 s (2 x 0.02 s per step) and robolab with
+    # implicitfast at 0.01 s (2 x 0.01 s): compare the Python overheads too, not only the totals.
+    for env_key, bare_key, name in (
+        ("make", "bare_physics", "robolab/CartPole-v0"),
+        ("peer", "peer_bare_physics", "InvertedPendulum-v5"),
+    ):
+        _emit(
+            benchmark="env_step",
+            measurement="overhead_above_bare_physics",
+            env=name,
+            microseconds_per_step=round(1e6 / rates[env_key] - 1e6 / rates[bare_key], 3),
         )
     cost_ratio = rates["bare_physics"] / rates["unwrapped"]
     speed_ratio = rates["make"] / rates["peer"]

@@ -22,9 +22,11 @@ NO_BACKEND_HELP = (
     "or set MUJOCO_GL to a backend that works on this machine."
 )
 
-# What select_gl_backend decided and why, for error messages and `robolab envs`.
+# What select_gl_backend decided and why, for error messages.
 chosen: str | None = None
 reason: str = "not selected yet"
+# Whether mujoco had been imported (and so had fixed its backend) before robolab chose one.
+mujoco_was_imported_first: bool = False
 
 
 def _has_display(environ: os._Environ[str] | dict[str, str]) -> bool:
@@ -40,9 +42,11 @@ def select_gl_backend(
     Returns the backend that will be used (``"egl"``, ``"osmesa"``, ``"glfw"``, or the
     user's value), or ``None`` when no offscreen backend exists on this machine.
     """
-    global chosen, reason
+    global chosen, reason, mujoco_was_imported_first
     env = os.environ if environ is None else environ
     user = env.get("MUJOCO_GL", "").strip().lower()
+    if environ is None:
+        mujoco_was_imported_first = "mujoco" in sys.modules and not user
     if user:
         chosen, reason = user, "MUJOCO_GL was set by the user"
     elif _has_display(env):
@@ -61,5 +65,5 @@ def select_gl_backend(
 
 
 def mujoco_imported_too_early() -> bool:
-    """True when mujoco was imported before robolab could choose a backend."""
-    return "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL")
+    """True when mujoco was imported, with MUJOCO_GL unset, before robolab chose a backend."""
+    return mujoco_was_imported_first and chosen in ("egl", "osmesa")

@@ -31,21 +31,26 @@ def models_dir() -> Path:
 
 
 def model_path(name: str | Path) -> Path:
-    """Resolve a model name (``"cartpole"``, ``"cartpole.xml"``) or a path to an existing file."""
-    path = Path(name)
-    if path.suffix != ".xml":
-        path = path.with_suffix(".xml")
-    if path.is_file():
-        return path.resolve()
-    if len(path.parts) == 1:
-        shipped = models_dir() / path.name
+    """Resolve a shipped model's name (``"cartpole"`` or ``"cartpole.xml"``) or a file path.
+
+    A plain name (a string without a directory part) always means a shipped model, so a file
+    of the same name in the working directory never replaces it; to load your own file, pass
+    a ``Path`` or a string with a directory (``"./cartpole.xml"``).
+    """
+    is_name = isinstance(name, str) and "/" not in name and "\\" not in name
+    if is_name:
+        stem = name[:-4] if name.endswith(".xml") else name
+        shipped = models_dir() / f"{stem}.xml"
         if shipped.is_file():
             return shipped
         available = sorted(p.stem for p in models_dir().glob("*.xml"))
         raise ModelError(
-            f"no model named {str(name)!r}: robolab ships {', '.join(available)}; "
-            "pass one of those names or the path of an MJCF file."
+            f"no model named {name!r}: robolab ships {', '.join(available)}; "
+            "pass one of those names or the path of an MJCF file (e.g. './my_model.xml')."
         )
+    path = Path(name)
+    if path.is_file():
+        return path.resolve()
     raise ModelError(f"model file {str(path)!r} does not exist; pass the path of an MJCF file.")
 
 

@@ -83,7 +83,10 @@ class RandomPolicy:
     """Uniform random actions from the env's action space, seeded."""
 
     def __init__(self, env: gym.Env, seed: int | None = None) -> None:
-        self.space = env.action_space
+        import copy
+
+        # A copy, so that seeding it leaves the env's own action_space (and its seed) alone.
+        self.space = copy.deepcopy(env.action_space)
         self.space.seed(seed)
 
     def __call__(self, obs: np.ndarray) -> Any:

@@ -1,10 +1,11 @@
 """Discrete-time linear models of a MuJoCo model about an operating point.
 
-``x[t+1] - x0 = A (x[t] - x0) + B (u[t] - u0)`` and ``y[t] - y0 = C (x[t] - x0) + D (u[t] - u0)``,
-from ``mujoco.mjd_transitionFD`` on the same MJCF the environments simulate, so the
+``x[t+1] - x0 = drift + A (x[t] - x0) + B (u[t] - u0)`` and
+``y[t] - y0 = C (x[t] - x0) + D (u[t] - u0)``, from ``mujoco.mjd_transitionFD`` on the same MJCF the environments simulate, so the
 controllers and estimators use MuJoCo's dynamics, not hand-derived equations. The state is
 MuJoCo's: position differences in the tangent space (nv), velocities (nv), actuator
 activations (na); ``u`` is ``data.ctrl``; ``y`` is ``data.sensordata`` (without noise).
+``drift`` is where one step takes the operating point itself (zero at an equilibrium).
 
 ``mjd_transitionFD`` refuses the RK4 integrator: robolab's models use ``implicitfast``.
 """
@@ -30,6 +31,7 @@ class LinearModel:
     qvel0: np.ndarray
     ctrl0: np.ndarray
     y0: np.ndarray  # sensor readings at the operating point
+    drift: np.ndarray  # x[t+1] - x0 from the operating point itself (0 at an equilibrium)
 
     @property
     def n(self) -> int:
@@ -81,6 +83,20 @@ def linearize(
     D = np.zeros((model.nsensordata, model.nu))
     mujoco.mjd_transitionFD(model, data, eps, centered, A, B, C, D)
 
+    # Where one step (frame_skip steps with the control held) takes the operating point.
+    after = mujoco.MjData(model)
+    after.qpos[:], after.qvel[:], after.act[:], after.ctrl[:] = (
+        data.qpos,
+        data.qvel,
+        data.act,
+        data.ctrl,
+    )
+    mujoco.mj_step(model, after, nstep=frame_skip)
+    drift = np.zeros(n)
+    mujoco.mj_differentiatePos(model, drift[: model.nv], 1.0, data.qpos, after.qpos)
+    drift[model.nv : 2 * model.nv] = after.qvel - data.qvel
+    drift[2 * model.nv :] = after.act - data.act
+
     Ak, Bk = A, B
     if frame_skip > 1:
         Ak = np.linalg.matrix_power(A, frame_skip)
@@ -95,4 +111,5 @@ def linearize(
         qvel0=data.qvel.copy(),
         ctrl0=data.ctrl.copy(),
         y0=y0,
+        drift=drift,
     )

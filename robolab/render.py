@@ -43,16 +43,18 @@ def backend_error(err: BaseException | None = None) -> RuntimeError:
     """The one message for 'offscreen rendering does not work here', with what to do."""
     if _gl.chosen is None:
         text = _gl.NO_BACKEND_HELP
-    elif _gl.mujoco_imported_too_early() and not os.environ.get("DISPLAY"):
+    elif _gl.mujoco_imported_too_early():
         text = (
             "mujoco was imported before robolab, with MUJOCO_GL unset and no display, so it "
-            "picked GLFW, which cannot open a window here. Import robolab before mujoco, or "
-            "set MUJOCO_GL=egl in the environment."
+            "chose GLFW, which cannot open a window here. Import robolab before mujoco, or "
+            f"set MUJOCO_GL={_gl.chosen} in the environment."
         )
     else:
         text = (
-            f"MuJoCo could not create an OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} "
-            f"({_gl.reason}). " + _gl.NO_BACKEND_HELP
+            f"MuJoCo could not create an OpenGL context with MUJOCO_GL="
+            f"{os.environ.get('MUJOCO_GL')!r} ({_gl.reason}). Check that the GL library "
+            "works (for EGL: Mesa's libegl1 and libgl1-mesa-dri), or set MUJOCO_GL to another "
+            "backend (egl, osmesa, glfw)."
         )
     if err is not None:
         text += f" (MuJoCo said: {err})"
@@ -168,14 +170,32 @@ class VideoWriter:
         elif frame.shape != self._shape:
             raise ValueError(f"frame shape changed from {self._shape} to {frame.shape}")
         assert self._gen is not None
-        self._gen.send(np.ascontiguousarray(frame))
+        try:
+            self._gen.send(np.ascontiguousarray(frame))
+        except Exception:
+            self._discard()  # ffmpeg died (killed, disk full): keep nothing half-written
+            raise
         self.frames += 1
 
+    def _discard(self) -> None:
+        gen, self._gen = self._gen, None
+        if gen is not None:
+            try:
+                gen.close()
+            except Exception:
+                pass
+        self._tmp.unlink(missing_ok=True)
+
     def close(self) -> None:
+        """Finish the file and give it its final name (or, if ffmpeg fails, remove it)."""
         if self._gen is None:
             return
         gen, self._gen = self._gen, None
-        gen.close()  # ffmpeg finishes the file
+        try:
+            gen.close()  # ffmpeg finishes the file; imageio-ffmpeg raises if ffmpeg failed
+        except Exception:
+            self._tmp.unlink(missing_ok=True)
+            raise
         os.replace(self._tmp, self.path)
 
     def __enter__(self) -> VideoWriter:
@@ -214,11 +234,13 @@ def record_episodes(
     overlay: bool = True,
     label: str = "",
     progress: bool = True,
+    max_steps: int | None = None,
 ) -> dict[str, Any]:
     """Run ``policy`` for ``episodes`` episodes of ``env`` and stream the frames to ``path``.
 
     ``env`` must have ``render_mode="rgb_array"``. Returns per-episode returns and lengths
-    and the number of frames written. On Ctrl-C the video so far is kept.
+    and the number of frames written. ``max_steps`` ends each episode early. On Ctrl-C the
+    video so far is kept.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -260,7 +282,7 @@ def record_episodes(
                 ret += float(reward)
                 step += 1
                 emit(step, ret)
-                done = terminated or truncated
+                done = terminated or truncated or (max_steps is not None and step >= max_steps)
             returns.append(ret)
             lengths.append(step)
             bar.set_postfix(episode=f"{episode + 1}/{episodes}", last_return=f"{ret:.1f}")

@@ -208,9 +208,11 @@ class CartPoleEnv(MujocoEnv):
 
     def is_terminal(self, state: np.ndarray) -> bool:
         """Balance termination: ``|theta| > angle_threshold`` or ``|x| > position_threshold``."""
-        if self._task != "balance":
-            return False
-        return abs(state[1]) > self._angle_threshold or abs(state[0]) > self._position_threshold
+        return self._task == "balance" and self._beyond_limits(float(state[0]), float(state[1]))
+
+    def _beyond_limits(self, x: float, theta: float) -> bool:
+        # The one termination predicate, used by step() and is_terminal().
+        return abs(theta) > self._angle_threshold or abs(x) > self._position_threshold
 
     # -- MujocoEnv ----------------------------------------------------------------------
     def _reset_model(self) -> None:
@@ -222,8 +224,8 @@ class CartPoleEnv(MujocoEnv):
         self._qvel[self._xd_adr], self._qvel[self._thetad_adr] = noise[2], noise[3]
 
     def _get_obs(self) -> np.ndarray:
-        self._reset_state = self.state()
-        return self._obs_of(self._reset_state)
+        self._last_state = self.state()
+        return self._obs_of(self._last_state)
 
     def _obs_of(self, state: np.ndarray) -> np.ndarray:
         if self._task == "balance":
@@ -232,7 +234,7 @@ class CartPoleEnv(MujocoEnv):
         return np.array((x, math.cos(theta), math.sin(theta), xd, thetad))
 
     def _reset_info(self) -> dict[str, Any]:
-        return {"state": self._reset_state.copy()}
+        return {"state": self._last_state.copy()}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._action_type == "discrete":
@@ -254,7 +256,7 @@ class CartPoleEnv(MujocoEnv):
 
         if self._task == "balance":
             obs = state.copy()
-            terminated = abs(theta) > self._angle_threshold or abs(x) > self._position_threshold
+            terminated = self._beyond_limits(x, theta)
             reward = 0.0 if terminated else 1.0
             info: dict[str, Any] = {"reward_alive": reward, "state": state}
         else:
@@ -277,12 +279,15 @@ class CartPoleEnv(MujocoEnv):
 
         truncated = False
         if warning is not None:
-            # MuJoCo has reset the data: report the last finite observation, end the episode.
+            # MuJoCo has reset the data: report the last finite observation and state, no
+            # reward, and end the episode.
             assert self._last_obs is not None
             obs, reward, terminated, truncated = self._last_obs.copy(), 0.0, False, True
+            info = {k: 0.0 for k in info if k.startswith("reward_")}
+            info["state"] = self._last_state.copy()
             info["physics_warning"] = warning
         else:
-            self._last_obs = obs
+            self._last_obs, self._last_state = obs, state
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info

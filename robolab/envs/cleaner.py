@@ -369,8 +369,10 @@ class CleanerEnv(MujocoEnv):
         info = self._info(terms)
         truncated = False
         if warning is not None:
+            # MuJoCo has reset the data: the last finite observation, no reward, episode over.
             assert self._last_obs is not None
             obs, reward, truncated = self._last_obs.copy(), 0.0, True
+            info.update({k: 0.0 for k in terms})
             info["physics_warning"] = warning
         else:
             obs = self._get_obs()
@@ -451,13 +453,14 @@ class CleanerEnv(MujocoEnv):
             if scene.ngeom >= scene.maxgeom:
                 return
             geom = scene.geoms[scene.ngeom]
+            # GL lines, not capsules: a few hundred tessellated capsules cut the frame rate 8x.
             mujoco.mjv_initGeom(
-                geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, color
+                geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye, color
             )
             mujoco.mjv_connector(
                 geom,
-                mujoco.mjtGeom.mjGEOM_CAPSULE,
-                0.012,
+                mujoco.mjtGeom.mjGEOM_LINE,
+                3.0,
                 np.array([xa, ya, 0.006]),
                 np.array([xb, yb, 0.006]),
             )

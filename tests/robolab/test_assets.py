@@ -31,6 +31,13 @@ def test_unknown_name_lists_what_is_shipped() -> None:
         assets.load_model("hexapod")
 
 
+def test_a_file_in_the_working_directory_does_not_shadow_a_shipped_model(tmp_path, monkeypatch):
+    (tmp_path / "cartpole.xml").write_text("<mujoco><worldbody/></mujoco>")
+    monkeypatch.chdir(tmp_path)
+    assert assets.model_path("cartpole") == assets.models_dir() / "cartpole.xml"
+    assert assets.load_model("./cartpole.xml").nbody == 1  # a path means the file
+
+
 def test_missing_file_names_the_file(tmp_path) -> None:
     with pytest.raises(assets.ModelError, match="does not exist"):
         assets.load_model(tmp_path / "nothere.xml")

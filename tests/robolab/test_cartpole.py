@@ -35,6 +35,23 @@ def test_termination_thresholds_are_exact() -> None:
     assert env.is_terminal(np.array([-2.4 - eps, 0.0, 0, 0]))
 
 
+@pytest.mark.parametrize("index, limit", [(0, 2.4), (1, THRESHOLD)])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_step_terminates_exactly_past_each_limit(index: int, limit: float, sign: float) -> None:
+    # Without gravity a state at rest stays where it is, so step() sees the state we set.
+    env = gym.make("robolab/CartPoleContinuous-v0").unwrapped
+    env.model.opt.gravity[:] = 0.0
+    env.reset(seed=0)
+    for offset, expected in ((-1e-9, False), (1e-9, True)):
+        state = np.zeros(4)
+        state[index] = sign * (limit + offset)
+        env.set_state(state)
+        _, reward, terminated, _, info = env.step(np.zeros(1, dtype=np.float32))
+        assert info["state"][index] == pytest.approx(state[index], abs=1e-12)
+        assert terminated is expected
+        assert reward == (0.0 if expected else 1.0)
+
+
 @pytest.mark.parametrize("action", [0, 1])
 def test_episode_ends_on_the_first_step_past_a_threshold(action: int) -> None:
     env = gym.make("robolab/CartPole-v0")
@@ -109,13 +126,16 @@ def test_bad_arguments(kwargs: dict, match: str) -> None:
 def test_unstable_simulation_truncates_with_a_warning_and_finite_obs(tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to ./MUJOCO_LOG.TXT
     env = gym.make("robolab/CartPoleContinuous-v0")
-    obs, _ = env.reset(seed=0)
+    obs, info = env.reset(seed=0)
+    before = info["state"]
     raw = env.unwrapped
     raw.data.qvel[1] = 1e30  # MuJoCo will flag this as a diverged state
     obs, reward, terminated, truncated, info = env.step(np.zeros(1, dtype=np.float32))
     assert truncated and not terminated
     assert "BADQVEL" in info["physics_warning"]
     assert np.all(np.isfinite(obs))
+    assert reward == 0.0 and info["reward_alive"] == 0.0
+    np.testing.assert_array_equal(info["state"], before)  # the last finite state, not qpos0
     env.reset(seed=1)
     assert raw.physics_warnings() == {}
 

@@ -39,6 +39,8 @@ def test_render_writes_the_video_and_says_where(tmp_path, capsys) -> None:
             "1",
             "--seed",
             "3",
+            "--max-steps",
+            "120",
             "--out",
             str(out),
             "--width",
@@ -50,10 +52,10 @@ def test_render_writes_the_video_and_says_where(tmp_path, capsys) -> None:
     )
     assert code == 0
     stats = json.loads(capsys.readouterr().out)
-    assert stats["path"] == str(out) and stats["returns"] == [500.0]
+    assert stats["path"] == str(out) and stats["returns"] == [120.0]
     reader = imageio_ffmpeg.read_frames(str(out))
     next(reader)
-    assert sum(1 for _ in reader) == stats["frames"] == 501
+    assert sum(1 for _ in reader) == stats["frames"] == 121
 
 
 @pytest.mark.parametrize(
@@ -79,3 +81,74 @@ def test_console_script_help() -> None:
     )
     for command in ("envs", "render", "demo"):
         assert command in result.stdout
+
+
+def test_plan_json_gives_the_proven_optimum(capsys) -> None:
+    assert main(["plan", "--layout", "seed-room-a", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["exact"]["moves"] == out["exact"]["lower_bound"] == 34
+    assert out["exact"]["optimal"] is True
+    assert out["boustrophedon"]["moves"] >= out["exact"]["moves"]
+    assert "maze" not in out
+
+
+def test_plan_maze_both_ways(capsys) -> None:
+    assert main(["plan", "--layout", "seed-maze"]) == 0
+    text = capsys.readouterr().out
+    assert "proven optimal" in text
+    assert "entry->exit 18 moves, exit->entry 18 moves, mean 18.0" in text
+
+
+def test_plan_refuses_a_bad_layout_clearly(capsys, tmp_path) -> None:
+    bad = tmp_path / "room.txt"
+    bad.write_text("#####\n#.#.#\n##E##\n")
+    assert main(["plan", "--layout", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be reached" in err and "row 2, column 4" in err
+
+
+def test_render_the_grid_and_the_cleaner(tmp_path, capsys) -> None:
+    grid = tmp_path / "grid.gif"
+    assert (
+        main(
+            [
+                "render",
+                "--env",
+                "robolab/GridRoom-v0",
+                "--layout",
+                "seed-maze",
+                "--out",
+                str(grid),
+                "--json",
+            ]
+        )
+        == 0
+    )
+    assert json.loads(capsys.readouterr().out)["frames"] > 1
+    clean = tmp_path / "clean.mp4"
+    code = main(
+        [
+            "render",
+            "--env",
+            "robolab/Cleaner-v0",
+            "--policy",
+            "exact",
+            "--layout",
+            "empty-6x6",
+            "--width",
+            "160",
+            "--height",
+            "120",
+            "--out",
+            str(clean),
+            "--max-steps",
+            "80",
+            "--json",
+        ]
+    )
+    assert code == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["lengths"] == [80] and stats["frames"] == 81
+    assert stats["returns"][0] > 0  # the exact walk cleans from the first steps
+    assert main(["render", "--env", "robolab/GridRoom-v0", "--camera", "top"]) == 2
+    assert "no cameras" in capsys.readouterr().err

@@ -49,6 +49,8 @@ def test_linearization_matches_finite_differences_of_the_step(qpos, qvel, ctrl) 
     np.testing.assert_allclose(lin.A, A, atol=1e-6)
     np.testing.assert_allclose(lin.B, B, atol=1e-6)
     assert lin.dt == pytest.approx(0.01)
+    x0 = np.concatenate([qpos, qvel])
+    np.testing.assert_allclose(lin.drift, _step(model, qpos, qvel, ctrl) - x0, atol=1e-12)
 
 
 def test_control_step_model_matches_finite_differences_at_equilibrium() -> None:
@@ -67,6 +69,7 @@ def test_sensor_matrices() -> None:
     np.testing.assert_allclose(lin.C, np.eye(4), atol=1e-6)
     np.testing.assert_allclose(lin.D, np.zeros((4, 1)), atol=1e-6)
     np.testing.assert_allclose(lin.y0, np.zeros(4))
+    np.testing.assert_allclose(lin.drift, np.zeros(4), atol=1e-12)  # upright is an equilibrium
 
 
 def test_upright_is_unstable_and_gravity_sign_is_right() -> None:

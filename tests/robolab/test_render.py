@@ -1,12 +1,14 @@
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import imageio_ffmpeg
 import numpy as np
 import pytest
 
 from robolab import _gl, render
-from robolab.controllers import LQRController
+from robolab.controllers import LQRController, RandomPolicy
 from robolab.render import VideoWriter, overlay_text, record_episodes
 
 
@@ -41,7 +43,28 @@ def test_gl_backend_selection(environ, libraries, expected) -> None:
         assert env["MUJOCO_GL"] == expected and env["PYOPENGL_PLATFORM"] == expected
     if expected is None:
         assert "MUJOCO_GL" not in env
-    _gl.select_gl_backend()  # restore the real decision for the other tests
+    _gl.select_gl_backend(dict(os.environ))  # restore the real decision for the other tests
+
+
+def test_importing_mujoco_first_is_explained() -> None:
+    import subprocess
+    import sys
+
+    script = (
+        "import mujoco, robolab, gymnasium as gym\n"
+        "env = gym.make('robolab/CartPole-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "try:\n    env.render()\nexcept RuntimeError as err:\n    print(err)\n"
+    )
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env
+    ).stdout
+    assert "Import robolab before mujoco" in out
 
 
 def test_no_backend_gives_one_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -75,6 +98,19 @@ def test_interrupted_recording_keeps_a_complete_shorter_video(tmp_path) -> None:
     assert _count_frames(path) == 12
 
 
+def test_a_dead_ffmpeg_leaves_no_file(tmp_path) -> None:
+    path = tmp_path / "broken.mp4"
+    video = VideoWriter(path, fps=25)
+    frames = _frames(5)
+    video.write(frames[0])
+    video._gen.gi_frame.f_locals["p"].kill()  # the ffmpeg process, as imageio-ffmpeg names it
+    with pytest.raises(OSError):
+        for frame in frames * 2000:  # fills the pipe until the write fails
+            video.write(frame)
+    video.close()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_video_writer_rejects_bad_input(tmp_path) -> None:
     with pytest.raises(ValueError, match=".mp4 or .gif"):
         VideoWriter(tmp_path / "clip.avi", fps=25)
@@ -104,9 +140,17 @@ def test_overlay_draws_text() -> None:
 def test_record_episodes_writes_every_step(tmp_path) -> None:
     env = gym.make("robolab/CartPole-v0", render_mode="rgb_array", width=160, height=120)
     policy = LQRController(env)
-    stats = record_episodes(env, policy, tmp_path / "lqr.mp4", episodes=2, seed=0, progress=False)
-    assert stats["returns"] == [500.0, 500.0]
-    assert stats["frames"] == 2 * 501 == _count_frames(tmp_path / "lqr.mp4")
+    stats = record_episodes(
+        env, policy, tmp_path / "lqr.mp4", episodes=2, seed=0, progress=False, max_steps=60
+    )
+    assert stats["returns"] == [60.0, 60.0] and stats["lengths"] == [60, 60]
+    assert stats["frames"] == 2 * 61 == _count_frames(tmp_path / "lqr.mp4")
+    random = gym.make("robolab/CartPole-v0", render_mode="rgb_array", width=160, height=120)
+    stats = record_episodes(
+        random, RandomPolicy(random, 0), tmp_path / "r.mp4", seed=0, progress=False
+    )
+    assert stats["lengths"][0] < 60  # a random episode ends by termination, every step drawn
+    assert stats["frames"] == stats["lengths"][0] + 1 == _count_frames(tmp_path / "r.mp4")
 
 
 def test_camera_resolution() -> None:

@@ -71,6 +71,9 @@ def test_wheel_in_a_fresh_venv_finds_the_models(tmp_path: Path) -> None:
         env = gymnasium.make("robolab/CartPole-v0")
         obs, _ = env.reset(seed=0)
         env.step(0)
+        cleaner = gymnasium.make("robolab/Cleaner-v0", layout="seed-room-b")  # room.xml + cleaner.xml
+        cleaner.reset(seed=0)
+        cleaner.step(cleaner.action_space.sample())
         print(json.dumps({"robolab": robolab.__file__,
                           "models": str(robolab.assets.models_dir())}))
         """

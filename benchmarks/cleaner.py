@@ -1,0 +1,170 @@
+"""Cleaner and GridRoom: step speed, coverage planners, and the physical baselines.
+
+Prints one JSON object per measurement, all measured in this one process:
+
+* ``cleaner_steps``: steps/s of ``gymnasium.make("robolab/Cleaner-v0")`` under random actions,
+  next to its bare physics (``mj_step(nstep=frame_skip)`` with the same controls) and the ratio;
+* ``gridroom_steps``: steps/s of ``gymnasium.make("robolab/GridRoom-v0")`` under random actions;
+* ``planner``: per built-in layout, the exact minimum covering walk (moves, proof, seconds)
+  and the boustrophedon walk's moves and its ratio to the optimum;
+* ``baseline``: on ``seed-room-a`` and ``seed-office``, the boustrophedon follower, the
+  exact-walk follower and random bounce driving the MuJoCo cleaner: coverage reached and
+  simulated time to the coverage goal (0.95), and the ratio of each to the exact follower.
+
+Run: ``python benchmarks/cleaner.py`` (or ``make bench``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import mujoco
+
+import robolab  # noqa: F401  (registers the ids)
+from robolab import planning
+from robolab.controllers import builtin_policy
+from robolab.layouts import BUILTIN, get_layout
+
+EPISODE_LIMITS = {"seed-room-a": 3000, "seed-office": 12000}  # control steps of 0.05 s
+
+
+def _emit(**record: object) -> None:
+    print(json.dumps(record), flush=True)
+
+
+def bench_cleaner_steps(steps: int, seed: int) -> None:
+    env = gym.make("robolab/Cleaner-v0")
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    env_rate = steps / (time.perf_counter() - start)
+    raw = env.unwrapped
+    model, data = raw.model, raw.data
+    raw.reset(seed=seed)
+    scale = raw._max_speed
+    start = time.perf_counter()
+    for a in actions:
+        data.ctrl[:] = a * scale
+        mujoco.mj_step(model, data, nstep=raw._frame_skip)
+    bare_rate = steps / (time.perf_counter() - start)
+    _emit(
+        benchmark="cleaner",
+        measurement="cleaner_steps",
+        env="robolab/Cleaner-v0",
+        layout="seed-room-a",
+        steps=steps,
+        steps_per_second=round(env_rate),
+        bare_physics_steps_per_second=round(bare_rate),
+        env_cost_over_bare_physics=round(bare_rate / env_rate, 3),
+        simulated_seconds_per_wall_second=round(env_rate * raw.dt, 1),
+    )
+
+
+def bench_gridroom_steps(steps: int, seed: int) -> None:
+    for observation in ("position", "neighbours"):
+        env = gym.make("robolab/GridRoom-v0", observation=observation)
+        env.action_space.seed(seed)
+        actions = [int(env.action_space.sample()) for _ in range(steps)]
+        env.reset(seed=seed)
+        start = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        rate = steps / (time.perf_counter() - start)
+        _emit(
+            benchmark="cleaner",
+            measurement="gridroom_steps",
+            env="robolab/GridRoom-v0",
+            observation=observation,
+            steps=steps,
+            steps_per_second=round(rate),
+        )
+
+
+def bench_planner() -> None:
+    for name in BUILTIN:
+        layout = get_layout(name)
+        calm = layout.without_push_tiles()
+        exact = planning.exact_coverage(calm)
+        sweep = planning.boustrophedon(calm)
+        _emit(
+            benchmark="cleaner",
+            measurement="planner",
+            layout=name,
+            push_tiles_removed=layout.has_push_tiles,
+            free_tiles=len(layout.free_tiles),
+            optimum_moves=exact.moves,
+            proven_optimal=exact.optimal and exact.lower_bound == exact.moves,
+            lower_bound=exact.lower_bound,
+            exact_seconds=round(exact.seconds, 4),
+            boustrophedon_moves=sweep.moves,
+            boustrophedon_over_optimum=round(sweep.moves / exact.moves, 3),
+        )
+
+
+def _drive(layout: str, policy_name: str, seed: int) -> dict:
+    limit = EPISODE_LIMITS[layout]
+    env = gym.make("robolab/Cleaner-v0", layout=layout, max_episode_steps=limit)
+    policy = builtin_policy(policy_name, env, seed=seed)
+    obs, _ = env.reset(seed=seed)
+    steps, terminated, truncated, info = 0, False, False, {}
+    start = time.perf_counter()
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        steps += 1
+        if getattr(policy, "finished", False) and not terminated:
+            break  # the walk is done and the goal was not reached: it never will be
+    return {
+        "coverage": round(info["coverage"], 4),
+        "reached_goal": bool(terminated),
+        "control_steps": steps,
+        "simulated_seconds": round(steps * env.unwrapped.dt, 2),
+        "collisions": info["collisions"],
+        "distance_m": round(info["distance"], 2),
+        "wall_seconds": round(time.perf_counter() - start, 2),
+    }
+
+
+def bench_baselines(seed: int) -> None:
+    for layout in EPISODE_LIMITS:
+        results = {
+            name: _drive(layout, name, seed) for name in ("exact", "boustrophedon", "bounce")
+        }
+        reference = results["exact"]["simulated_seconds"]
+        for name, result in results.items():
+            _emit(
+                benchmark="cleaner",
+                measurement="baseline",
+                layout=layout,
+                policy=name,
+                coverage_goal=0.95,
+                episode_limit_steps=EPISODE_LIMITS[layout],
+                time_over_exact=round(result["simulated_seconds"] / reference, 3)
+                if result["reached_goal"]
+                else None,
+                **result,
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20_000, help="steps per speed measurement")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    bench_cleaner_steps(args.steps, args.seed)
+    bench_gridroom_steps(args.steps * 5, args.seed)
+    bench_planner()
+    bench_baselines(args.seed)
+
+
+if __name__ == "__main__":
+    main()
