@@ -381,7 +381,7 @@ class GridRoomEnv(gym.Env):
                 cell = frame[r * t : (r + 1) * t, c * t : (c + 1) * t]
                 i = lay.index.get((r, c))
                 done = i is not None and cleaned[i]
-                cell[:] = _COLOURS.get(ch, _CLEANED if done else _COLOURS["."])
+                cell[:] = _CLEANED if done and ch not in PUSH else _COLOURS.get(ch, _COLOURS["."])
                 if ch in PUSH and done:
                     cell[t // 4 : t - t // 4, t // 4 : t - t // 4] = _CLEANED
                 if ch == EXIT:

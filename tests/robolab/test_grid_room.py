@@ -286,6 +286,9 @@ def test_render_draws_the_robot_where_it_is() -> None:
     frame = env.render()
     assert centre((6, 3)) == ROBOT and centre((7, 3)) == (170, 215, 240)  # cleaned, light blue
     assert tuple(frame[7 * 32, 3 * 32].tolist()) == (0, 150, 0)  # entrance border, green
+    env.step(LEFT)
+    frame = env.render()
+    assert centre((6, 3)) == (170, 215, 240)  # a floor tile it has left: cleaned, light blue
     small = GridRoomEnv(layout="seed-room-b", render_mode="rgb_array", tile_pixels=8)
     small.reset(seed=0)
     frame = small.render()
