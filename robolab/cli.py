@@ -1,8 +1,9 @@
 """The ``robolab`` command.
 
 Subcommands: ``envs`` (list the environments), ``render`` (record episodes of a policy to a
-video), ``plan`` (exact and boustrophedon coverage walks of a room), ``demo`` (what
-``make demo`` runs). Later issues add ``train``, ``evaluate``, ``estimate`` and ``bench``. Figures go to stdout (``--json``: one JSON object);
+video), ``plan`` (exact and boustrophedon coverage walks of a room), ``train`` (tabular
+learners into a run directory), ``evaluate`` (a run or a built-in policy), ``demo`` (what
+``make demo`` runs). Later issues add ``estimate`` and ``bench``. Figures go to stdout (``--json``: one JSON object);
 progress and logs go to stderr. This is the one module of ``robolab`` that may import
 ``training`` and ``estimation``.
 """
@@ -91,16 +92,34 @@ def _constructor_arguments(env_id: str) -> set[str]:
     return set(inspect.signature(entry).parameters)
 
 
-def _load_policy(name: str, env: Any, seed: int | None):
-    from robolab.controllers import BUILTIN_POLICIES, builtin_policy
+def _is_builtin(policy: str) -> bool:
+    from robolab.controllers import BUILTIN_POLICIES
 
-    if name not in BUILTIN_POLICIES:
-        raise CLIError(f"unknown policy {name!r}; built-in policies: {', '.join(BUILTIN_POLICIES)}")
-    return builtin_policy(name, env, seed)
+    return policy in BUILTIN_POLICIES
+
+
+def _policy_env_id(policy: str, env_id: str | None) -> str:
+    """The env a policy acts in: --env for a built-in, the run's own env for a run."""
+    if _is_builtin(policy):
+        return env_id or "robolab/CartPole-v0"
+    from training import runs
+
+    path = Path(policy)
+    if not path.exists():
+        from robolab.controllers import BUILTIN_POLICIES
+
+        raise CLIError(
+            f"unknown policy {policy!r}; give a built-in policy ({', '.join(BUILTIN_POLICIES)}), "
+            "a run directory, or a q_table.npz"
+        )
+    config = runs.load_config(path.parent if path.suffix == ".npz" else path)
+    if env_id is not None and env_id != config["env"]:
+        raise CLIError(f"{policy} was trained on {config['env']}, not {env_id}; drop --env")
+    return config["env"]
 
 
 def render_video(
-    env_id: str,
+    env_id: str | None,
     policy_name: str,
     out: Path,
     *,
@@ -115,21 +134,27 @@ def render_video(
     max_steps: int | None = None,
 ) -> dict[str, Any]:
     from robolab.render import record_episodes
+    from training.policies import load_policy
 
+    env_id = _policy_env_id(policy_name, env_id)
     kwargs: dict[str, Any] = {"render_mode": "depth_array" if depth else "rgb_array"}
     accepted = _constructor_arguments(env_id)
-    for name, value in (("width", width), ("height", height), ("layout", layout)):
+    for name, value in (("width", width), ("height", height)):
         if name in accepted and value is not None:
             kwargs[name] = value
     if camera is not None:
         if "camera" not in accepted:
             raise CLIError(f"{env_id} has no cameras to choose from; drop --camera")
         kwargs["camera"] = int(camera) if camera.lstrip("-").isdigit() else camera
-    if layout is not None and "layout" not in accepted:
-        raise CLIError(f"{env_id} takes no layout; drop --layout")
-    env = make_env(env_id, **kwargs)
+    if layout is not None:
+        if "layout" not in accepted:
+            raise CLIError(f"{env_id} takes no layout; drop --layout")
+        if not _is_builtin(policy_name):
+            raise CLIError("a trained policy acts in the layout it was trained on; drop --layout")
+        kwargs["layout"] = layout
+    env, policy = load_policy(policy_name, env_id, **kwargs)
+    label = policy_name if _is_builtin(policy_name) else Path(policy_name).name.split("__")[1]
     try:
-        policy = _load_policy(policy_name, env, seed)
         stats = record_episodes(
             env,
             policy,
@@ -137,12 +162,96 @@ def render_video(
             episodes=episodes,
             seed=seed,
             overlay=overlay,
-            label=policy_name,
+            label=label,
             max_steps=max_steps,
         )
     finally:
         env.close()
     return {"env": env_id, "policy": policy_name, "seed": seed, **stats}
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from training.config import TABULAR_ALGOS, ConfigError, parse_overrides, resolve
+    from training.train import train_tabular
+
+    if args.algo not in TABULAR_ALGOS:
+        raise CLIError(
+            f"unknown algorithm {args.algo!r}; robolab trains {', '.join(TABULAR_ALGOS)}"
+        )
+    make_env(args.env).close()  # an unknown id fails here, before anything trains
+    try:
+        config = resolve(
+            args.env,
+            args.algo,
+            config_file=args.config,
+            overrides=parse_overrides(args.overrides),
+            episodes=args.episodes,
+            seed=args.seed,
+        )
+        make_env(config.env, **config.env_kwargs).close()  # bad env arguments fail early too
+    except ConfigError as err:
+        raise CLIError(str(err)) from err
+    result = train_tabular(config, runs_root=args.runs, progress=not args.json)
+    summary = {
+        "run": str(result.run),
+        "env": config.env,
+        "algo": config.algo,
+        "seed": config.seed,
+        "episodes": result.episodes,
+        "timesteps": result.timesteps,
+        "seconds": round(result.seconds, 3),
+        "interrupted": result.interrupted,
+        "solved_at_episode": result.solved_at,
+        "last_eval": None
+        if result.last_eval is None
+        else {k: v for k, v in result.last_eval.items() if k != "returns"},
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        if result.interrupted:
+            print(
+                f"interrupted after {result.episodes} episodes; kept the Q-table and metrics so far"
+            )
+        print(
+            f"wrote {result.run} ({result.episodes} episodes, {result.timesteps} steps, {result.seconds:.1f} s)"
+        )
+        if result.last_eval:
+            ev = result.last_eval
+            print(
+                f"last greedy evaluation: return {ev['mean_return']:.2f} +- {ev['std_return']:.2f}"
+            )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from training.policies import evaluate, load_policy
+
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    env_id = _policy_env_id(args.policy, args.env)
+    kwargs: dict[str, Any] = {}
+    if args.layout is not None:
+        if not _is_builtin(args.policy):
+            raise CLIError("a trained policy acts in the layout it was trained on; drop --layout")
+        kwargs["layout"] = args.layout
+    env, policy = load_policy(args.policy, env_id, **kwargs)
+    result = evaluate(env, policy, args.episodes, seed=args.seed)
+    result = {
+        "policy": args.policy,
+        "env": env_id,
+        **{k: v for k, v in result.items() if k != "returns"},
+    }
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    line = f"{args.policy} on {env_id}: return {result['mean_return']:.2f} +- {result['std_return']:.2f} over {args.episodes} episodes"
+    if result["success_rate"] is not None:
+        line += f", success {100 * result['success_rate']:.0f}%"
+    if "mean_coverage" in result:
+        line += f", coverage {result['mean_coverage']:.3f}"
+    print(line)
+    return 0
 
 
 def cmd_render(args: argparse.Namespace) -> int:
@@ -241,12 +350,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_envs)
 
+    p = sub.add_parser("train", help="train a tabular learner headless into a run directory")
+    p.add_argument("--env", required=True, help="environment id, e.g. robolab/CartPole-v0")
+    p.add_argument(
+        "--algo",
+        required=True,
+        help="q-learning, sarsa, expected-sarsa, n-step-sarsa, mc, mc-off-policy",
+    )
+    p.add_argument(
+        "--episodes", type=int, default=None, help="training episodes (default: the config's)"
+    )
+    p.add_argument("--seed", type=int, default=None, help="seed (default 0)")
+    p.add_argument("--config", default=None, help="YAML file of settings")
+    p.add_argument("--runs", default="runs", help="where run directories go")
+    p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="key=value",
+        help="settings, e.g. alpha=0.5 env_kwargs.layout=seed-room-b",
+    )
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="mean +- std return and success rate of a policy")
+    p.add_argument("policy", help="a run directory, a q_table.npz, or a built-in policy")
+    p.add_argument("--env", default=None, help="environment id (for built-in policies)")
+    p.add_argument("--layout", default=None, help="room layout (built-in policies)")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_evaluate)
+
     p = sub.add_parser("render", help="record episodes of a policy to a video (MP4 or GIF)")
-    p.add_argument("--env", default="robolab/CartPole-v0", help="environment id")
+    p.add_argument(
+        "--env", default=None, help="environment id (default: the run's, or robolab/CartPole-v0)"
+    )
     p.add_argument(
         "--policy",
         default="random",
-        help="built-in policy: random, lqr (cart-pole), boustrophedon, exact, bounce (cleaner)",
+        help="a run directory, or a built-in: random, lqr (cart-pole), boustrophedon, exact, bounce (cleaner)",
     )
     p.add_argument("--episodes", type=int, default=1, help="episodes to record")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
@@ -282,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     except CLIError as err:
         print(f"robolab {args.command}: error: {err}", file=sys.stderr)
         return 2
-    except (ValueError, RuntimeError, FileNotFoundError) as err:
+    except (ValueError, RuntimeError, OSError) as err:
         print(f"robolab {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -15,7 +15,7 @@ from robolab.layouts import ENTRANCE, EXIT, MOVES, PUSH, Layout, Tile
 from robolab.layouts import get_layout as _get_layout
 
 TASKS = ("coverage", "goal")
-OBSERVATIONS = ("position", "neighbours", "visited")
+OBSERVATIONS = ("position", "neighbours", "visited", "frontier")
 BLOCKED_CODE, FREE_CODE, CLEANED_CODE = 0, 1, 2  # a neighbour's status in "neighbours"
 MAX_VISITED_TILES = 40
 MAX_MODEL_STATES = 2048
@@ -67,6 +67,7 @@ class GridRoomEnv(gym.Env):
     | `"position"`   | `Discrete(n)`           | 1        | 0                                      |
     | `"neighbours"` | `Discrete(n * 81)`      | 81       | `27 up + 9 down + 3 left + right`, each 0 blocked, 1 free not yet cleaned, 2 cleaned |
     | `"visited"`    | `Discrete(n * 2**n)`    | `2**n`   | cleaned mask, bit i = free tile i (n <= 40) |
+    | `"frontier"`   | `Discrete(n * 405)`     | 405      | `5 * neighbours + d`: d is the first move towards the nearest tile not yet cleaned (0 none, 1 up, 2 down, 3 left, 4 right), found by breadth-first search over cleaned tiles (what the robot has seen, as in the office exercise); when all are clean, towards the entrance (coverage) or exit (goal) |
 
     Only ``"visited"`` is Markov for the coverage task (the others hide which tiles are left).
     ``"position"`` is Markov in the motion for the goal task, but the revisit penalty still
@@ -93,7 +94,7 @@ class GridRoomEnv(gym.Env):
     |-------------------|---------------|-----------------|---------------------------------------------|
     | `layout`          | str or Layout | `"seed-room-a"` | built-in name, map text, file or `Layout`   |
     | `task`            | str           | `"coverage"`    | `"coverage"` or `"goal"` (needs an `O`)     |
-    | `observation`     | str           | `"position"`    | `"position"`, `"neighbours"` or `"visited"` |
+    | `observation`     | str           | `"position"`    | `"position"`, `"neighbours"`, `"visited"` or `"frontier"` |
     | `push_prob`       | float         | 0.5             | chance a push tile pushes, in [0, 1]        |
     | `sensing_error`   | float         | 0.0             | chance of a wasted step by a wall, in [0, 1] |
     | `reward_move`     | float         | -0.05           | move onto a tile not yet cleaned            |
@@ -161,13 +162,15 @@ class GridRoomEnv(gym.Env):
         self._reward_bump, self._reward_complete = float(reward_bump), float(reward_complete)
         self.render_mode, self._tile_pixels = render_mode, tile_pixels
         self._n = n
-        self._k = {"position": 1, "neighbours": 81, "visited": 1 << n}[observation]
+        self._k = {"position": 1, "neighbours": 81, "visited": 1 << n, "frontier": 405}[observation]
         self.action_space = spaces.Discrete(4)
         self.observation_space = spaces.Discrete(n * self._k)
         # Per free tile: the tile index each action leads to (-1: blocked), where a push sends
         # the robot (-1: none), and whether any neighbour is blocked (sensing errors).
         index, tiles = lay.index, lay.free_tiles
         self._next = [[index.get((r + dr, c + dc), -1) for dr, dc in MOVES] for r, c in tiles]
+        self._home = index[lay.entrance]
+        self._exit = index[lay.exit] if lay.exit is not None else None
         self._push_to = []
         for r, c in tiles:
             d = PUSH.get(lay.char((r, c)))
@@ -228,6 +231,8 @@ class GridRoomEnv(gym.Env):
             return DecodedState(tile, None, None)
         if self._observation == "visited":
             return DecodedState(tile, self._bits(extra), self._codes(p, extra))
+        if self._observation == "frontier":
+            extra //= 5
         codes = (extra // 27, extra // 9 % 3, extra // 3 % 3, extra % 3)
         if any((c == BLOCKED_CODE) != (j < 0) for c, j in zip(codes, self._next[p], strict=True)):
             raise ValueError(f"observation {s}: the neighbour codes {codes} do not fit {tile}")
@@ -248,7 +253,28 @@ class GridRoomEnv(gym.Env):
         if self._observation == "visited":
             return p * self._k + mask
         u, d, left, right = self._codes(p, mask)
-        return p * 81 + 27 * u + 9 * d + 3 * left + right
+        code = 27 * u + 9 * d + 3 * left + right
+        if self._observation == "neighbours":
+            return p * 81 + code
+        return p * 405 + code * 5 + self._frontier_move(p, mask)
+
+    def _frontier_move(self, p: int, mask: int) -> int:
+        """1 + the first move of a shortest path to the nearest uncleaned tile (0 if none left
+        and already home). The search runs over cleaned tiles, which the robot has seen."""
+        goal_when_clean = self._home if self._task == "coverage" else self._exit
+        first: dict[int, int] = {p: -1}
+        queue = [p]
+        for q in queue:  # breadth-first: queue grows while we walk it
+            for move, j in enumerate(self._next[q]):
+                if j < 0 or j in first:
+                    continue
+                first[j] = move if q == p else first[q]
+                if not (mask >> j) & 1:
+                    return first[j] + 1
+                queue.append(j)
+        if goal_when_clean is None or goal_when_clean == p or goal_when_clean not in first:
+            return 0
+        return first[goal_when_clean] + 1
 
     def _info(self, terms: tuple[float, float, float, float], pushed: bool, wasted: bool) -> dict:
         cleaned = self._mask.bit_count()
@@ -318,7 +344,7 @@ class GridRoomEnv(gym.Env):
         reward 0. Exact for ``"visited"`` (rooms of <= 2048 states, i.e. <= 8 free tiles);
         for ``"position"`` only with the goal task, where a move costs ``reward_move`` whether
         or not the tile was visited before (the revisit penalty needs the visited mask)."""
-        if self._observation == "neighbours" or (
+        if self._observation in ("neighbours", "frontier") or (
             self._observation == "position" and self._task != "goal"
         ):
             raise ValueError(
