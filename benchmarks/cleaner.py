@@ -35,8 +35,8 @@ def _emit(**record: object) -> None:
     print(json.dumps(record), flush=True)
 
 
-def bench_cleaner_steps(steps: int, seed: int) -> None:
-    env = gym.make("robolab/Cleaner-v0")
+def _random_steps_per_second(env: gym.Env, steps: int, seed: int) -> tuple[float, list]:
+    """Steps per second of ``env`` under ``steps`` seeded random actions (and the actions)."""
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
     env.reset(seed=seed)
@@ -45,7 +45,12 @@ def bench_cleaner_steps(steps: int, seed: int) -> None:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
-    env_rate = steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - start), actions
+
+
+def bench_cleaner_steps(steps: int, seed: int) -> None:
+    env = gym.make("robolab/Cleaner-v0")
+    env_rate, actions = _random_steps_per_second(env, steps, seed)
     raw = env.unwrapped
     model, data = raw.model, raw.data
     raw.reset(seed=seed)
@@ -71,15 +76,7 @@ def bench_cleaner_steps(steps: int, seed: int) -> None:
 def bench_gridroom_steps(steps: int, seed: int) -> None:
     for observation in ("position", "neighbours"):
         env = gym.make("robolab/GridRoom-v0", observation=observation)
-        env.action_space.seed(seed)
-        actions = [int(env.action_space.sample()) for _ in range(steps)]
-        env.reset(seed=seed)
-        start = time.perf_counter()
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
-                env.reset()
-        rate = steps / (time.perf_counter() - start)
+        rate, _ = _random_steps_per_second(env, steps, seed)
         _emit(
             benchmark="cleaner",
             measurement="gridroom_steps",

@@ -327,6 +327,12 @@ DEMO_VIDEOS = (
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    import shutil
+
+    from training.bandits import plot_testbed, run_testbed
+    from training.config import resolve
+    from training.train import train_tabular
+
     out = Path(args.out)
     for env_id, policy, name in DEMO_VIDEOS:
         path = out / name
@@ -335,6 +341,30 @@ def cmd_demo(args: argparse.Namespace) -> int:
             env_id, policy, path, episodes=1, seed=args.seed, width=640, height=480, camera=None
         )
         print(f"wrote {stats['path']} ({stats['frames']} frames, return {stats['returns'][0]:.1f})")
+
+    _log("demo: Q-learning on robolab/CartPole-v0 until a greedy evaluation averages 475")
+    config = resolve("robolab/CartPole-v0", "q-learning", seed=args.seed, target_return=475.0)
+    result = train_tabular(config, runs_root=out / "runs")
+    curve = out / "cartpole_q_learning_curve.png"
+    shutil.copyfile(result.run / "learning_curve.png", curve)
+    print(f"wrote {result.run} ({result.episodes} episodes, {result.seconds:.1f} s) and {curve}")
+    stats = render_video(
+        None,
+        str(result.run),
+        out / "cartpole_q_learning.mp4",
+        episodes=1,
+        seed=args.seed,
+        width=640,
+        height=480,
+        camera=None,
+    )
+    print(f"wrote {stats['path']} (greedy policy, return {stats['returns'][0]:.0f})")
+
+    _log("demo: the 10-armed bandit testbed (2000 runs x 1000 plays)")
+    figure = plot_testbed(
+        run_testbed(seed=args.seed), out / "bandits.png", title="10-armed testbed, 2000 runs"
+    )
+    print(f"wrote {figure}")
     return 0
 
 
@@ -409,7 +439,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_plan)
 
-    p = sub.add_parser("demo", help="what 'make demo' runs: cart-pole and cleaner videos")
+    p = sub.add_parser(
+        "demo", help="what 'make demo' runs: videos, a Q-learning run and the bandit testbed"
+    )
     p.add_argument("--out", default="runs/demo", help="directory for the demo's files")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_demo)

@@ -197,20 +197,30 @@ class TabularAgent:
         return agent
 
 
-class QLearning(TabularAgent):
-    """Off-policy TD control: Q(s,a) <- Q(s,a) + alpha [r + gamma max_a' Q(s',a') - Q(s,a)]."""
+class TDAgent(TabularAgent):
+    """One-step TD control: Q(s,a) <- Q(s,a) + alpha [target - Q(s,a)]; subclasses give the target."""
 
-    algo = "q-learning"
+    def _target(self, r: float, s2: int, terminated: bool, a2: int | None) -> float:
+        raise NotImplementedError
 
     def update(
         self, s: int, a: int, r: float, s2: int, terminated: bool, a2: int | None = None
     ) -> float:
+        """One TD update of Q(s, a); returns the TD error."""
         q = self.Q.row(s)
-        # target = r + gamma max_a' Q(s', a'), with no future after a terminal state
-        target = r if terminated else r + self.gamma * float(self.Q.peek(s2).max())
-        delta = target - q[a]
+        delta = self._target(r, s2, terminated, a2) - q[a]
         q[a] += self._alpha(s, a) * delta
         return delta
+
+
+class QLearning(TDAgent):
+    """Off-policy TD control: target r + gamma max_a' Q(s', a')."""
+
+    algo = "q-learning"
+
+    def _target(self, r: float, s2: int, terminated: bool, a2: int | None) -> float:
+        # no future after a terminal state
+        return r if terminated else r + self.gamma * float(self.Q.peek(s2).max())
 
     def observe(self, r: float, s2: int, terminated: bool, truncated: bool) -> int | None:
         self.update(self._s, self._a, r, s2, terminated)
@@ -222,25 +232,17 @@ class QLearning(TabularAgent):
         return self._a
 
 
-class Sarsa(TabularAgent):
-    """On-policy TD control: Q(s,a) <- Q(s,a) + alpha [r + gamma Q(s',a') - Q(s,a)], a' ~ behaviour."""
+class Sarsa(TDAgent):
+    """On-policy TD control: target r + gamma Q(s', a') with a' from the behaviour policy."""
 
     algo = "sarsa"
 
-    def update(
-        self, s: int, a: int, r: float, s2: int, terminated: bool, a2: int | None = None
-    ) -> float:
-        q = self.Q.row(s)
+    def _target(self, r: float, s2: int, terminated: bool, a2: int | None) -> float:
         if terminated:
-            target = r
-        else:
-            if a2 is None:
-                raise ValueError("SARSA needs the next action a2 for a non-terminal step")
-            # target = r + gamma Q(s', a')
-            target = r + self.gamma * float(self.Q.peek(s2)[a2])
-        delta = target - q[a]
-        q[a] += self._alpha(s, a) * delta
-        return delta
+            return r
+        if a2 is None:
+            raise ValueError("SARSA needs the next action a2 for a non-terminal step")
+        return r + self.gamma * float(self.Q.peek(s2)[a2])
 
     def observe(self, r: float, s2: int, terminated: bool, truncated: bool) -> int | None:
         self.t += 1
@@ -257,25 +259,17 @@ class Sarsa(TabularAgent):
         return a2
 
 
-class ExpectedSarsa(TabularAgent):
+class ExpectedSarsa(TDAgent):
     """TD control on the expectation: target r + gamma sum_a' pi(a'|s') Q(s', a')."""
 
     algo = "expected-sarsa"
 
-    def update(
-        self, s: int, a: int, r: float, s2: int, terminated: bool, a2: int | None = None
-    ) -> float:
-        q = self.Q.row(s)
+    def _target(self, r: float, s2: int, terminated: bool, a2: int | None) -> float:
         if terminated:
-            target = r
-        else:
-            q2 = self.Q.peek(s2)
-            pi = self.explorer.probabilities(q2, self.N.peek(s2), self.t)
-            # target = r + gamma sum_a' pi(a'|s') Q(s', a')
-            target = r + self.gamma * float(pi @ q2)
-        delta = target - q[a]
-        q[a] += self._alpha(s, a) * delta
-        return delta
+            return r
+        q2 = self.Q.peek(s2)
+        pi = self.explorer.probabilities(q2, self.N.peek(s2), self.t)
+        return r + self.gamma * float(pi @ q2)
 
     observe = QLearning.observe
 

@@ -27,15 +27,18 @@ robolab/CartPoleContinuous-v0:
   eval_every: 25
 
 robolab/GridRoom-v0:
+  # The maze's goal task by default; for coverage use env_kwargs.task=coverage with
+  # env_kwargs.observation=frontier (see the GridRoom docstring) and ~12000 episodes.
   episodes: 2000
   gamma: 1.0
   alpha: 0.5
   epsilon: 1.0
-  epsilon_end: 0.02
+  epsilon_end: 0.01
   epsilon_schedule: exponential
-  epsilon_decay: 0.995
+  epsilon_decay: 0.999
   env_kwargs: {layout: seed-maze, task: goal, observation: position}
-  eval_every: 100
+  max_episode_steps: 300
+  eval_every: 250
   eval_episodes: 1
 
 robolab/CleanerDiscrete-v0:

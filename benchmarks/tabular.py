@@ -1,0 +1,189 @@
+"""Tabular learning targets (issue 4), one JSON object per measurement, all in this process.
+
+* ``cartpole_q_learning``: per seed (5), the training episodes and wall seconds until
+  Q-learning's greedy policy on ``robolab/CartPole-v0`` averages >= 475 over 100
+  evaluation episodes (checked every 25 episodes: 10 episodes first, then the full 100).
+  Target: every seed within 1000 episodes and 60 s.
+* ``gridroom_coverage``: on ``seed-room-a`` and ``seed-room-b``, the moves of the best
+  greedy walk Q-learning finds (coverage task, ``frontier`` observation), against the exact
+  optimum of :func:`robolab.planning.exact_coverage`. Target: at most 1.1x.
+* ``gridroom_wind``: on ``seed-room-wind`` (push tiles push with probability 0.5), the
+  learned policy's mean moves over 100 episodes, against the optimum of the same room
+  without push tiles.
+* ``bandit_testbed``: seconds for the 10-armed testbed (5 agents x 2000 runs x 1000 plays).
+
+Run: ``python benchmarks/tabular.py`` (or ``make bench``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import robolab  # noqa: F401
+from robolab import planning
+from robolab.layouts import get_layout
+from training.bandits import run_testbed
+from training.config import resolve
+from training.policies import GreedyTabularPolicy, evaluate, make_run_env
+from training.train import make_tabular_agent, run_episode
+
+
+def _emit(**record: object) -> None:
+    print(json.dumps(record), flush=True)
+
+
+def bench_cartpole(seeds: int, max_episodes: int) -> None:
+    config = resolve("robolab/CartPole-v0", "q-learning")
+    for seed in range(seeds):
+        config.seed = seed
+        env = make_run_env(config.to_dict())
+        eval_env = make_run_env(config.to_dict())
+        env.reset(seed=seed)
+        agent = make_tabular_agent(config, env.observation_space.n, env.action_space.n)
+        policy = GreedyTabularPolicy(agent)
+        train_seconds = eval_seconds = 0.0
+        solved, steps, final = None, 0, None
+        for episode in range(1, max_episodes + 1):
+            start = time.perf_counter()
+            steps += run_episode(env, agent)[1]
+            train_seconds += time.perf_counter() - start
+            if episode % 25:
+                continue
+            start = time.perf_counter()
+            quick = evaluate(eval_env, policy, 10, seed=10**6 + episode)["mean_return"]
+            if quick >= 475:
+                final = evaluate(eval_env, policy, 100, seed=2 * 10**6 + episode)["mean_return"]
+            eval_seconds += time.perf_counter() - start
+            if final is not None and final >= 475:
+                solved = episode
+                break
+            final = None
+        _emit(
+            benchmark="tabular",
+            measurement="cartpole_q_learning",
+            seed=seed,
+            solved_at_episode=solved,
+            eval_mean_return_100=final,
+            train_steps=steps,
+            train_seconds=round(train_seconds, 2),
+            eval_seconds=round(eval_seconds, 2),
+            total_seconds=round(train_seconds + eval_seconds, 2),
+            target="<= 1000 episodes and <= 60 s",
+            met=solved is not None and train_seconds + eval_seconds <= 60,
+        )
+
+
+def _greedy_moves(env: gym.Env, agent, seed: int) -> int | None:
+    obs, _ = env.reset(seed=seed)
+    moves, done = 0, False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(agent.greedy(obs))
+        moves += 1
+        done = terminated or truncated
+    return moves if terminated else None
+
+
+def _learn_grid(layout: str, episodes: int, seed: int, push_prob: float = 0.5):
+    overrides = {
+        "env_kwargs": {
+            "layout": layout,
+            "task": "coverage",
+            "observation": "frontier",
+            "push_prob": push_prob,
+        }
+    }
+    config = resolve(
+        "robolab/GridRoom-v0", "q-learning", overrides=overrides, episodes=episodes, seed=seed
+    )
+    env = make_run_env(config.to_dict())
+    env.reset(seed=seed)
+    agent = make_tabular_agent(config, env.observation_space.n, env.action_space.n)
+    best, best_table, start = None, None, time.perf_counter()
+    for episode in range(1, episodes + 1):
+        run_episode(env, agent)
+        if episode % 250 == 0:
+            moves = _greedy_moves(env, agent, seed=episode)
+            if moves is not None and (best is None or moves < best):
+                best, best_table = moves, agent.Q.to_arrays()["values"].copy()
+    return config, env, agent, best, best_table, time.perf_counter() - start
+
+
+def bench_gridroom(episodes: int, seed: int) -> None:
+    for layout in ("seed-room-a", "seed-room-b"):
+        _, _, _, best, _, seconds = _learn_grid(layout, episodes, seed)
+        optimum = planning.exact_coverage(layout).moves
+        ratio = None if best is None else best / optimum
+        _emit(
+            benchmark="tabular",
+            measurement="gridroom_coverage",
+            layout=layout,
+            algo="q-learning",
+            observation="frontier",
+            episodes=episodes,
+            learned_greedy_moves=best,
+            optimum_moves=optimum,
+            ratio=None if ratio is None else round(ratio, 3),
+            train_seconds=round(seconds, 1),
+            target="<= 1.1",
+            met=ratio is not None and ratio <= 1.1,
+        )
+    config, env, agent, best, table, seconds = _learn_grid("seed-room-wind", episodes, seed)
+    if table is not None:
+        agent.Q.load_arrays({"values": table})
+    moves = [
+        m for m in (_greedy_moves(env, agent, seed=10**6 + i) for i in range(100)) if m is not None
+    ]
+    optimum = planning.exact_coverage(get_layout("seed-room-wind").without_push_tiles()).moves
+    _emit(
+        benchmark="tabular",
+        measurement="gridroom_wind",
+        layout="seed-room-wind",
+        push_prob=0.5,
+        episodes=episodes,
+        completed_episodes=len(moves),
+        mean_moves=None if not moves else round(float(np.mean(moves)), 2),
+        calm_optimum_moves=optimum,
+        ratio=None if not moves else round(float(np.mean(moves)) / optimum, 3),
+        train_seconds=round(seconds, 1),
+    )
+
+
+def bench_bandits(seed: int) -> None:
+    start = time.perf_counter()
+    result = run_testbed(seed=seed)
+    seconds = time.perf_counter() - start
+    _emit(
+        benchmark="tabular",
+        measurement="bandit_testbed",
+        agents=list(result),
+        runs=2000,
+        plays=1000,
+        seconds=round(seconds, 2),
+        final_average_reward={
+            k: round(float(v["average_reward"][-1]), 4) for k, v in result.items()
+        },
+        final_optimal_action={
+            k: round(float(v["optimal_action"][-1]), 4) for k, v in result.items()
+        },
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--max-episodes", type=int, default=1000)
+    parser.add_argument("--grid-episodes", type=int, default=12000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    bench_bandits(args.seed)
+    bench_cartpole(args.seeds, args.max_episodes)
+    bench_gridroom(args.grid_episodes, args.seed)
+
+
+if __name__ == "__main__":
+    main()
