@@ -37,6 +37,9 @@ class Bins:
         self._strides = np.array(
             [int(np.prod(self.shape[i + 1 :])) for i in range(len(self.shape))]
         )
+        # Uniform bins index by arithmetic, in plain Python: several times faster than a
+        # searchsorted per dimension, and this runs on every step of tabular training.
+        self._uniform: list[tuple[float, float, int, int]] | None = None
 
     @classmethod
     def uniform(cls, low: Sequence[float], high: Sequence[float], bins: Sequence[int]) -> Bins:
@@ -52,20 +55,40 @@ class Bins:
             if k > 1 and not hi > lo:
                 raise ValueError(f"high[{i}] must exceed low[{i}], got low {lo}, high {hi}")
             edges.append(np.linspace(lo, hi, k + 1)[1:-1])
-        return cls(edges)
+        result = cls(edges)
+        strides = result._strides.tolist()
+        result._uniform = [
+            (float(lo), (k / (hi - lo)) if k > 1 else 0.0, int(k) - 1, stride)
+            for lo, hi, k, stride in zip(low, high, bins, strides, strict=True)
+        ]
+        return result
 
     def digitize(self, x: np.ndarray) -> tuple[int, ...]:
         """Bin index per dimension."""
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (len(self.edges),):
             raise ValueError(f"expected a vector of {len(self.edges)} values, got shape {x.shape}")
+        if self._uniform is not None:
+            return tuple(self._uniform_bins(x))
         return tuple(
             int(np.searchsorted(e, v, side="right")) for e, v in zip(self.edges, x, strict=True)
         )
 
     def index(self, x: np.ndarray) -> int:
         """The flat state index of ``x`` (row-major over the bin tuple)."""
+        if self._uniform is not None and len(x) == len(self._uniform):
+            return sum(i * u[3] for i, u in zip(self._uniform_bins(x), self._uniform, strict=True))
         return int(np.dot(self.digitize(x), self._strides))
+
+    def _uniform_bins(self, x: np.ndarray) -> list[int]:
+        # floor((x - low) / width), clipped to [0, k - 1]; a value exactly on an inner edge
+        # may land on either side by rounding.
+        assert self._uniform is not None
+        out = []
+        for v, (lo, inv_width, last, _) in zip(x.tolist(), self._uniform, strict=True):
+            i = int((v - lo) * inv_width) if v > lo else 0  # int() truncates: floor for v > lo
+            out.append(i if i < last else last)
+        return out
 
     def ravel(self, bins: Sequence[int]) -> int:
         return int(np.ravel_multi_index(tuple(bins), self.shape))
