@@ -170,15 +170,73 @@ def render_video(
     return {"env": env_id, "policy": policy_name, "seed": seed, **stats}
 
 
+def _report_deep(result, config: dict[str, Any], as_json: bool) -> int:
+    summary = {
+        "run": str(result.run),
+        "env": config["env"],
+        "algo": config["algo"],
+        "seed": config["seed"],
+        "timesteps": result.timesteps,
+        "seconds": round(result.seconds, 3),
+        "interrupted": result.interrupted,
+        "reached_target_at": result.reached_target_at,
+        "resumed_from": result.resumed_from,
+    }
+    if as_json:
+        print(json.dumps(summary))
+    elif result.interrupted:
+        print(
+            f"interrupted at {result.timesteps} timesteps; checkpoint and metrics saved in {result.run}"
+        )
+        print(f"resume with: robolab train --resume {result.run}")
+    else:
+        print(f"wrote {result.run} ({result.timesteps} timesteps, {result.seconds:.1f} s)")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from training.config import TABULAR_ALGOS, ConfigError, parse_overrides, resolve
+    from training.deep import DEEP_ALGOS, resolve_deep, resume_deep, train_deep
     from training.train import train_tabular
 
-    if args.algo not in TABULAR_ALGOS:
+    if args.resume is not None:
+        if args.env or args.algo or args.config or args.overrides or args.episodes:
+            raise CLIError(
+                "--resume continues a run with its own config; drop --env, --algo, --config, "
+                "--episodes and key=value"
+            )
+        try:
+            result = resume_deep(args.resume, progress=not args.json)
+        except ConfigError as err:
+            raise CLIError(str(err)) from err
+        from training import runs
+
+        return _report_deep(result, runs.load_config(result.run), args.json)
+    if not args.env or not args.algo:
+        raise CLIError("give --env and --algo (or --resume RUN)")
+    if args.algo not in TABULAR_ALGOS + DEEP_ALGOS:
         raise CLIError(
-            f"unknown algorithm {args.algo!r}; robolab trains {', '.join(TABULAR_ALGOS)}"
+            f"unknown algorithm {args.algo!r}; robolab trains "
+            f"{', '.join(TABULAR_ALGOS + DEEP_ALGOS)}"
         )
     make_env(args.env).close()  # an unknown id fails here, before anything trains
+    if args.algo in DEEP_ALGOS:
+        if args.episodes is not None:
+            raise CLIError("deep algorithms train for timesteps: use --timesteps N")
+        try:
+            config = resolve_deep(
+                args.env,
+                args.algo,
+                config_file=args.config,
+                overrides=parse_overrides(args.overrides),
+                seed=args.seed,
+                n_timesteps=args.timesteps,
+            )
+            make_env(config["env"], **config["env_kwargs"]).close()
+            result = train_deep(config, runs_root=args.runs, progress=not args.json)
+        except ConfigError as err:
+            raise CLIError(str(err)) from err
+        return _report_deep(result, config, args.json)
     try:
         config = resolve(
             args.env,
@@ -360,6 +418,33 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
     print(f"wrote {stats['path']} (greedy policy, return {stats['returns'][0]:.0f})")
 
+    _log("demo: PPO (stable-baselines3) on robolab/CartPole-v0 until an evaluation averages 475")
+    from training.deep import resolve_deep, train_deep
+
+    deep = train_deep(
+        resolve_deep(
+            "robolab/CartPole-v0",
+            "ppo",
+            seed=args.seed,
+            overrides={"target_return": 475.0, "eval_freq": 2500},
+        ),
+        runs_root=out / "runs",
+    )
+    curve = out / "cartpole_ppo_curve.png"
+    shutil.copyfile(deep.run / "learning_curve.png", curve)
+    print(f"wrote {deep.run} ({deep.timesteps} timesteps, {deep.seconds:.1f} s) and {curve}")
+    stats = render_video(
+        None,
+        str(deep.run),
+        out / "cartpole_ppo.mp4",
+        episodes=1,
+        seed=args.seed,
+        width=640,
+        height=480,
+        camera=None,
+    )
+    print(f"wrote {stats['path']} (PPO policy, return {stats['returns'][0]:.0f})")
+
     _log("demo: the 10-armed bandit testbed (2000 runs x 1000 plays)")
     figure = plot_testbed(
         run_testbed(seed=args.seed), out / "bandits.png", title="10-armed testbed, 2000 runs"
@@ -380,15 +465,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_envs)
 
-    p = sub.add_parser("train", help="train a tabular learner headless into a run directory")
-    p.add_argument("--env", required=True, help="environment id, e.g. robolab/CartPole-v0")
+    p = sub.add_parser("train", help="train a learner headless into a run directory")
+    p.add_argument("--env", default=None, help="environment id, e.g. robolab/CartPole-v0")
     p.add_argument(
         "--algo",
-        required=True,
-        help="q-learning, sarsa, expected-sarsa, n-step-sarsa, mc, mc-off-policy",
+        default=None,
+        help="tabular: q-learning, sarsa, expected-sarsa, n-step-sarsa, mc, mc-off-policy; "
+        "deep: ppo, a2c, dqn, sac, td3",
     )
     p.add_argument(
-        "--episodes", type=int, default=None, help="training episodes (default: the config's)"
+        "--episodes", type=int, default=None, help="tabular: episodes (default: the config's)"
+    )
+    p.add_argument(
+        "--timesteps", type=int, default=None, help="deep: timesteps (default: the config's)"
+    )
+    p.add_argument(
+        "--resume", default=None, metavar="RUN", help="continue a deep run from its checkpoint"
     )
     p.add_argument("--seed", type=int, default=None, help="seed (default 0)")
     p.add_argument("--config", default=None, help="YAML file of settings")

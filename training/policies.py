@@ -1,8 +1,8 @@
 """Load any policy as ``obs -> action``, with the env it acts in, and evaluate it.
 
 A policy is a built-in name (``random``, ``lqr``, ``boustrophedon``, ``exact``, ``bounce``:
-see :func:`robolab.controllers.builtin_policy`), a tabular run directory, or its
-``q_table.npz``. :func:`load_policy` returns the env the policy expects (for a tabular run,
+see :func:`robolab.controllers.builtin_policy`), a tabular run directory or its
+``q_table.npz``, or a deep (stable-baselines3) run directory. :func:`load_policy` returns the env the policy expects (for a tabular run,
 the env wrapped the way it was trained: bins, action levels, env arguments) and the policy.
 """
 
@@ -83,6 +83,13 @@ def load_policy(
                 f"has {env.observation_space.n} states and {env.action_space.n} actions"
             )
         return env, GreedyTabularPolicy(agent)
+    from training.deep import DEEP_ALGOS, DeepPolicy
+
+    if config["algo"] in DEEP_ALGOS:
+        kwargs = dict(config.get("env_kwargs") or {}) | make_kwargs
+        if config.get("max_episode_steps"):
+            kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
+        return gym.make(config["env"], **kwargs), DeepPolicy(run)
     raise ValueError(f"{run} was trained with {config['algo']!r}, which this robolab cannot load")
 
 

@@ -1,0 +1,75 @@
+# PPO hyperparameters by env id, in RL Zoo's format. Keys other than the run settings
+# (n_envs, n_timesteps, policy, normalize, env_kwargs, vec_env, eval_freq, eval_episodes,
+# checkpoint_freq, target_return) are PPO's own arguments; "lin_X" is a schedule that falls
+# linearly from X to 0 over training.
+robolab/CartPole-v0:
+  n_envs: 8
+  n_timesteps: 50000
+  policy: MlpPolicy
+  n_steps: 32
+  batch_size: 256
+  gae_lambda: 0.8
+  gamma: 0.98
+  n_epochs: 20
+  ent_coef: 0.0
+  learning_rate: lin_0.001
+  clip_range: lin_0.2
+
+robolab/CartPoleContinuous-v0:
+  n_envs: 8
+  n_timesteps: 50000
+  policy: MlpPolicy
+  n_steps: 64
+  batch_size: 256
+  gae_lambda: 0.9
+  gamma: 0.98
+  n_epochs: 10
+  ent_coef: 0.0
+  learning_rate: lin_0.001
+  clip_range: lin_0.2
+
+robolab/CartPoleSwingup-v0:
+  n_envs: 8
+  n_timesteps: 300000
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 256
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.99
+  n_epochs: 10
+  learning_rate: 0.0003
+
+robolab/Cleaner-v0:
+  n_envs: 4
+  n_timesteps: 1000000
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 512
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.995
+  n_epochs: 10
+  ent_coef: 0.001
+  learning_rate: 0.0003
+  policy_kwargs: "dict(net_arch=[128, 128])"
+
+robolab/CleanerDiscrete-v0:
+  n_envs: 4
+  n_timesteps: 200000
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 128
+  batch_size: 128
+  gamma: 0.99
+  learning_rate: 0.0003
+
+robolab/GridRoom-v0:
+  n_envs: 8
+  n_timesteps: 100000
+  policy: MlpPolicy
+  n_steps: 128
+  batch_size: 256
+  gamma: 0.99
+  ent_coef: 0.01
+  learning_rate: 0.0003
