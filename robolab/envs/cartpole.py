@@ -206,6 +206,42 @@ class CartPoleEnv(MujocoEnv):
         mujoco.mj_forward(self.model, self.data)
         self._last_obs = self._get_obs()
 
+    def show_estimate(self, state: np.ndarray | None) -> None:
+        """Draw a translucent "ghost" cart-pole at ``state`` ([x, theta, ...]) in rendered
+        frames, beside the true one (an estimator's belief); ``None`` removes it."""
+        self._ghost = None if state is None else (float(state[0]), float(state[1]))
+
+    def _decorate_scene(self, scene) -> None:
+        import mujoco
+
+        ghost = getattr(self, "_ghost", None)
+        if ghost is None or scene.ngeom + 2 > scene.maxgeom:
+            return
+        x, theta = ghost
+        cart_z = float(self.model.body("cart").pos[2])
+        y = float(self.model.body("pole").pos[1]) - 0.05  # just in front of the true pole
+        color = np.array([1.0, 0.2, 0.6, 0.55], dtype=np.float32)
+        eye = np.eye(3).ravel()
+        box = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(
+            box,
+            mujoco.mjtGeom.mjGEOM_BOX,
+            np.array([0.2, 0.02, 0.08]),
+            np.array([x, y, cart_z]),
+            eye,
+            color,
+        )
+        scene.ngeom += 1
+        rod = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(
+            rod, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, color
+        )
+        tip = np.array([x + math.sin(theta), y, cart_z + math.cos(theta)])
+        mujoco.mjv_connector(
+            rod, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.02, np.array([x, y, cart_z]), tip
+        )
+        scene.ngeom += 1
+
     def is_terminal(self, state: np.ndarray) -> bool:
         """Balance termination: ``|theta| > angle_threshold`` or ``|x| > position_threshold``."""
         return self._task == "balance" and self._beyond_limits(float(state[0]), float(state[1]))
