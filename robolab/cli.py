@@ -445,6 +445,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
     print(f"wrote {stats['path']} (PPO policy, return {stats['returns'][0]:.0f})")
 
+    _log("demo: a Kalman filter's estimate drawn beside the true pole (encoder noise x25)")
+    from estimation.video import record_estimate_video
+
+    video = record_estimate_video(
+        out / "cartpole_kalman.mp4", "kf", steps=400, seed=args.seed, noise_scale=25.0
+    )
+    print(
+        f"wrote {video['path']} (balanced: {video['balanced']}, angle RMSE {video['rmse'][1]:.4f} rad)"
+    )
+
     _log("demo: the 10-armed bandit testbed (2000 runs x 1000 plays)")
     figure = plot_testbed(
         run_testbed(seed=args.seed), out / "bandits.png", title="10-armed testbed, 2000 runs"
