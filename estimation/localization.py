@@ -855,7 +855,7 @@ class _Localizer:
             raise RuntimeError(f"{type(self).__name__}.step before reset(x0, P0)")
         odo = _check_u(u)
         z = self._check_z(z)
-        self._predict(odo)
+        self._checked_predict(odo)
         self.steps += 1
         self.nis, self.nis_dof = None, 0
         if z is not None and self.range_model is not None:
@@ -863,7 +863,8 @@ class _Localizer:
             self.dropped += int(np.count_nonzero(~valid))
             self.skipped += int(np.count_nonzero(~valid))
             if valid.any():
-                self._update(z, valid)
+                with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                    self._update(z, valid)
         x, P = self._get()
         self.x, self.P = x, P
         return x.copy(), P.copy()
@@ -888,6 +889,23 @@ class _Localizer:
         if np.any(np.isinf(z)):
             raise ValueError("z holds inf; mark a missing reading with NaN")
         return z
+
+    def _checked_predict(self, odo: tuple[float, float, float]) -> None:
+        """The prediction, refused (ValueError, the state unchanged) if it is not finite."""
+        x0, P0 = (a.copy() for a in self._get())
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                self._predict(odo)
+                x, P = self._get()
+                ok = bool(np.all(np.isfinite(x)) and np.all(np.isfinite(P)))
+            except (np.linalg.LinAlgError, ValueError):
+                ok = False
+        if not ok:
+            self._set(x0, P0)
+            raise ValueError(
+                f"the odometry input u = {list(odo)} gives a non-finite prediction from "
+                f"x = {x0.tolist()}; it is not a plausible step of the robot"
+            )
 
     def _odometry(self, x: np.ndarray, odo: tuple[float, float, float]) -> np.ndarray:
         return odometry_step(x, *odo, self.dt, self.wheel_radius, self.track, self.use_gyro)
@@ -962,7 +980,7 @@ class DeadReckoning(_Localizer):
             raise RuntimeError("DeadReckoning.step before reset(x0, P0)")
         odo = _check_u(u)
         self._check_z(z)
-        self._predict(odo)
+        self._checked_predict(odo)
         self.steps += 1
         return self.x.copy(), self.P.copy()
 
@@ -1016,7 +1034,7 @@ class EKFLocalization(_Localizer):
         R = r2 * np.eye(len(hk))
         try:
             kf.update(z[keep], HJacobian=lambda _x: Hk, Hx=lambda _x: hk, R=R)
-        except np.linalg.LinAlgError:
+        except (np.linalg.LinAlgError, ValueError):
             kf.x, kf.P = x, P
             self.rejected += 1
             return
@@ -1025,10 +1043,13 @@ class EKFLocalization(_Localizer):
         if not self._accept(kf.x, kf.P):
             kf.x, kf.P = x, P
             return
+        nis = float(kf.y @ kf.SI @ kf.y)
+        if not math.isfinite(nis):
+            kf.x, kf.P = x, P
+            self.rejected += 1
+            return
         self.updates += 1
-        y = kf.y
-        self.nis = float(y @ kf.SI @ y)
-        self.nis_dof = len(y)
+        self.nis, self.nis_dof = nis, len(kf.y)
 
 
 class UKFLocalization(_Localizer):
@@ -1097,7 +1118,7 @@ class UKFLocalization(_Localizer):
         kf.Q = Q
         try:
             kf.predict(odo=odo)
-        except np.linalg.LinAlgError:
+        except (np.linalg.LinAlgError, ValueError):
             kf.x, kf.P, _ = self._linear_predict(x0, P0, odo)
             self.rejected += 1
             kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)
@@ -1128,7 +1149,7 @@ class UKFLocalization(_Localizer):
         R = r2 * np.eye(int(keep.sum()))
         try:
             kf.update(z[keep], R=R, keep=keep)
-        except np.linalg.LinAlgError:
+        except (np.linalg.LinAlgError, ValueError):
             kf.x, kf.P = x, P
             self.rejected += 1
             return
@@ -1139,10 +1160,13 @@ class UKFLocalization(_Localizer):
         if not self._accept(kf.x, kf.P):
             kf.x, kf.P = x, P
             return
+        nis = float(kf.y @ kf.SI @ kf.y)
+        if not math.isfinite(nis):
+            kf.x, kf.P = x, P
+            self.rejected += 1
+            return
         self.updates += 1
-        y = kf.y
-        self.nis = float(y @ kf.SI @ y)
-        self.nis_dof = len(y)
+        self.nis, self.nis_dof = nis, len(kf.y)
 
 
 _CLASSES: dict[str, type[_Localizer]] = {
@@ -1213,13 +1237,22 @@ def run_localization(
     (m, mean over runs), ``anees`` (mean NEES over runs and steps), ``anees_band`` (the 95 %
     band of a per-step average over ``runs`` runs), ``anees_in_band`` (the fraction of steps
     whose run-averaged NEES lies in it), ``anis`` (mean NIS), ``anis_per_dof`` (sum of NIS
-    over sum of readings used, 1 for a consistent filter), counters, and ``us_per_step``.
+    over sum of readings used, 1 for a consistent filter), counters, and ``us_per_step``
+    (the mean wall time of ``step``).
+
+    The runs follow the same walk, so at a given step they see much the same walls and
+    their NEES are correlated: the per-step band, drawn for independent runs, is stricter
+    than it looks, and ``anees_in_band`` falls as ``runs`` grows even for a filter whose
+    time-averaged ANEES is close to 3 (measured on seed-room-a, EKF: 0.90 of the steps for 3
+    runs x 300 steps, 0.55 for 20 runs x 400 steps, at ANEES 2.8 and 3.25).
     """
     import gymnasium as gym
 
     from robolab.controllers import TileWalkFollower, builtin_policy
 
-    if not (isinstance(noise_scale, (int, float)) and math.isfinite(noise_scale)):
+    if not (
+        isinstance(noise_scale, (int, float)) and math.isfinite(noise_scale) and noise_scale >= 0
+    ):
         raise ValueError(f"noise_scale must be a finite number >= 0, got {noise_scale!r}")
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")

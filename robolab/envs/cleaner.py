@@ -244,6 +244,14 @@ class CleanerEnv(MujocoEnv):
         )
 
     def rangefinder_readings(self) -> np.ndarray:
+        """Noisy rangefinder distances (m) at the current pose.
+
+        ``mj_step`` computes sensors before it integrates, so after a step ``sensordata``
+        describes the pose one physics step (5 ms) earlier; the position-stage computations
+        are redone here so the readings match the pose the observation reports.
+        """
+        mujoco.mj_fwdPosition(self.model, self.data)
+        mujoco.mj_sensorPos(self.model, self.data)
         reading = self.data.sensordata[self._range_adr]
         reading[reading < 0] = RANGE_MAX  # MuJoCo's -1: no surface within range
         if self._sensor_noise > 0:

@@ -469,10 +469,30 @@ def test_runner_uses_synchronised_sensors() -> None:
     env, raw = _env("seed-room-a", 2)
     for _ in range(8):  # to full speed, past the pitch of the start (1.5 degrees)
         env.step(np.array([1.0, 1.0], dtype=np.float32))
-    stale = raw.data.sensordata[raw._range_adr].copy()
+    # The env refreshes its rangefinders after a step (they would lag 5 ms, 2.8 mm at
+    # speed): what it leaves in sensordata already matches a full mj_forward.
+    after_step = raw.data.sensordata[raw._range_adr].copy()
     mujoco.mj_forward(raw.model, raw.data)
     fresh = raw.data.sensordata[raw._range_adr]
     model = RangeModel.from_env(raw)
-    # Measured: 4e-6 m against the refreshed readings, 2.8e-3 m against the stale ones.
+    # Measured: 4e-6 m against the refreshed readings.
     assert np.abs(model.ranges(_pose(raw)) - fresh).max() < 1e-4
-    assert np.abs(stale - fresh).max() > 2e-3  # what read_sensors' refresh is for
+    np.testing.assert_allclose(after_step, fresh, atol=1e-12)
+
+
+def test_absurd_inputs_never_give_a_nan_estimate(estimator) -> None:
+    estimator.reset(X0, P0)
+    # Readings of 1e308 m: gated, or (ungated) an overflowing update that is refused.
+    x, P = estimator.step(STILL, np.full(8, 1e308))
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(P))
+    ungated = type(estimator)(estimator.range_model, gate=None, smooth_spread=None)
+    ungated.reset(X0, P0)
+    x, P = ungated.step(STILL, np.full(8, 1e308))
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(P))
+    if ungated.name != "dr":
+        assert ungated.rejected == 1 and ungated.updates == 0
+    # Wheel increments whose covariance overflows: ValueError, the state as it was.
+    before = estimator.x.copy()
+    with pytest.raises(ValueError, match="non-finite prediction"):
+        estimator.step({"d_left": 1e308, "d_right": 1e308, "gyro_z": 0.0}, None)
+    assert np.array_equal(estimator.x, before) and np.all(np.isfinite(estimator.P))
