@@ -339,6 +339,30 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_estimate(args: argparse.Namespace) -> int:
+    from estimation.compare import compare
+
+    if args.env not in robolab.ENV_IDS:
+        make_env(args.env)  # the unknown-id error, with the list of ids
+    result = compare(
+        args.env,
+        args.estimators,
+        runs=args.runs,
+        steps=args.steps,
+        noise_scale=args.noise_scale,
+        mode=args.mode,
+        seed=args.seed,
+        progress=None if args.json else _log,
+    )
+    files = result.write(args.out)
+    if args.json:
+        print(json.dumps(result.to_dict() | {"files": {k: str(v) for k, v in files.items()}}))
+        return 0
+    print(result.table())
+    print(f"wrote {', '.join(str(p) for p in files.values())}")
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from robolab import planning
     from robolab.layouts import get_layout
@@ -455,6 +479,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"wrote {video['path']} (balanced: {video['balanced']}, angle RMSE {video['rmse'][1]:.4f} rad)"
     )
 
+    _log("demo: estimators compared on the cart-pole, LQR acting on each estimate")
+    from estimation.compare import compare
+
+    comparison = compare(
+        "robolab/CartPoleContinuous-v0",
+        "kf,ukf,lmmse,fd",
+        runs=20,
+        steps=300,
+        mode="closed-loop",
+        seed=args.seed,
+        progress=_log,
+    )
+    files = comparison.write(out / "estimate")
+    print(comparison.table())
+    print(f"wrote {out / 'estimate'} ({', '.join(p.name for p in files.values())})")
+
     _log("demo: the 10-armed bandit testbed (2000 runs x 1000 plays)")
     figure = plot_testbed(
         run_testbed(seed=args.seed), out / "bandits.png", title="10-armed testbed, 2000 runs"
@@ -534,6 +574,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-overlay", action="store_true", help="no step/return text on frames")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("estimate", help="compare state estimators on the cart-pole (Monte Carlo)")
+    p.add_argument("--env", default="robolab/CartPoleContinuous-v0", help="a cart-pole id")
+    p.add_argument(
+        "--estimators",
+        default="kf,ukf,lmmse,fd",
+        help="comma-separated: fd, kf, sskf, ekf, ukf, lmmse",
+    )
+    p.add_argument("--runs", type=int, default=50, help="Monte Carlo runs")
+    p.add_argument("--steps", type=int, default=500, help="control steps per run")
+    p.add_argument("--noise-scale", type=float, default=1.0, help="factor on the MJCF sensor noise")
+    p.add_argument(
+        "--mode",
+        default="open-loop",
+        help="open-loop (LQR on the truth) or closed-loop (LQR on each estimate)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="runs/estimate", help="directory for the CSV, JSON and plots")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_estimate)
 
     p = sub.add_parser("plan", help="exact minimum covering walk of a room, and boustrophedon")
     p.add_argument("--layout", default="seed-room-a", help="built-in name, map file or map text")

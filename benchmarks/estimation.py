@@ -1,0 +1,232 @@
+"""State estimators on the cart-pole (issue: estimation), one JSON object per measurement,
+all measured in this one process.
+
+* ``timing``: microseconds per step (``predict(u)`` + ``update(z)``) of each estimator of
+  :mod:`estimation.filters` on the same readings and controls (LQR on the true state, noise
+  scale 1), next to a bare ``filterpy.kalman.KalmanFilter`` (``predict(u)`` + ``update(z)``)
+  on the same linear model; best of ``--repeats`` timed passes over ``--timing-runs`` runs.
+* ``comparison``: per noise scale (``--noise-scales``, default 0.5, 1, 2, 4), mode (open
+  loop: LQR on the true state; closed loop: LQR on the estimate) and estimator, from
+  :func:`estimation.compare.compare` with ``--runs`` x ``--steps``: RMSE per state
+  component, ANEES and its 95 % chi-square band, ANIS, the closed-loop fraction of runs
+  balanced, and for the LMMSE its empirical / theoretical MSE.
+* ``target``: the issue's targets, each with its value and whether it is met: KF and UKF
+  ANEES inside the band at noise 1 (open loop); LQR + KF balances >= 95 % of the closed-loop
+  runs at noise 1; the LMMSE's empirical MSE within 5 % of its theoretical value (open loop,
+  noise 1, every component; its Monte Carlo standard error is given beside it).
+
+The default (50 runs x 500 steps, six estimators, four noise scales, both modes) takes about
+three minutes. Run: ``python benchmarks/estimation.py`` (``--help`` for the options).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+# Run as a script, this file's directory comes first on sys.path, and "estimation" would be
+# this file (benchmarks/estimation.py) instead of the package: drop that entry.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
+if isinstance(sys.modules.get("estimation"), type(sys)) and not hasattr(
+    sys.modules["estimation"], "__path__"
+):
+    del sys.modules["estimation"]  # imported as this script's module name
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import filterpy  # noqa: E402
+import filterpy.kalman  # noqa: E402
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+import robolab  # noqa: E402, F401  (registers the ids)
+from estimation.compare import DEFAULT_ENV, compare  # noqa: E402
+from estimation.filters import ESTIMATORS, make_estimator  # noqa: E402
+from estimation.models import ENCODERS, CartPoleModels, simulate  # noqa: E402
+from robolab.sensors import SensorModel  # noqa: E402
+
+
+def _emit(**record: object) -> None:
+    print(json.dumps(record), flush=True)
+
+
+def _best(run, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def timing(env_id: str, estimators: list[str], runs: int, steps: int, repeats: int, seed: int):
+    env = gym.make(env_id)
+    models = CartPoleModels(env)
+    sensors = SensorModel(models.model, names=ENCODERS)
+    traj = simulate(models, sensors, runs, steps, seed=seed)
+    x0, P0 = models.initial_belief()
+    # what the loops feed: Python floats for u (as simulate gives), (m,) arrays for z
+    us = [[float(u) for u in traj.controls[r]] for r in range(runs)]
+    zs = [[traj.readings[r, t].copy() for t in range(steps + 1)] for r in range(runs)]
+    n_steps = runs * steps
+
+    # the bare filterpy Kalman filter on the same model
+    R, Q = sensors.noise_covariance(), models.process_noise(1.0)
+    bare = filterpy.kalman.KalmanFilter(dim_x=4, dim_z=models.m, dim_u=1)
+    bare.F, bare.B, bare.H, bare.Q, bare.R = models.A, models.B, models.H, Q, R
+    u_arrays = [[np.array([u]) for u in row] for row in us]
+
+    def run_bare() -> None:
+        for r in range(runs):
+            bare.x, bare.P = x0.copy(), P0.copy()
+            bare.update(zs[r][0])
+            z, u = zs[r], u_arrays[r]
+            for t in range(1, steps + 1):
+                bare.predict(u=u[t - 1])
+                bare.update(z[t])
+
+    bare_us = 1e6 * _best(run_bare, repeats) / n_steps
+    _emit(
+        measurement="timing",
+        estimator="filterpy.KalmanFilter",
+        us_per_step=round(bare_us, 2),
+        steps=n_steps,
+        repeats=repeats,
+        note="bare filterpy predict(u) + update(z), same F, B, H, Q, R",
+    )
+
+    training = simulate(models, sensors, 100, steps, seed=seed + 1)
+    for name in estimators:
+        kw = {"training": training} if name == "lmmse" else {}
+        est = make_estimator(name, models, sensors, **kw)
+
+        def run_est(est=est) -> None:
+            for r in range(runs):
+                est.reset(x0, P0)
+                est.update(zs[r][0])
+                z, u = zs[r], us[r]
+                predict, update = est.predict, est.update
+                for t in range(1, steps + 1):
+                    predict(u[t - 1])
+                    update(z[t])
+
+        us_step = 1e6 * _best(run_est, repeats) / n_steps
+        _emit(
+            measurement="timing",
+            estimator=name,
+            us_per_step=round(us_step, 2),
+            vs_filterpy=round(us_step / bare_us, 2),
+            steps=n_steps,
+            repeats=repeats,
+        )
+    env.close()
+
+
+def _rounded(d: dict[str, float | None], digits: int = 6) -> dict[str, float | None]:
+    return {k: (None if v is None else float(f"{v:.{digits}g}")) for k, v in d.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default=DEFAULT_ENV)
+    parser.add_argument("--estimators", default=",".join(ESTIMATORS))
+    parser.add_argument("--runs", type=int, default=50, help="Monte Carlo runs per comparison")
+    parser.add_argument("--steps", type=int, default=500, help="control steps per run")
+    parser.add_argument("--noise-scales", default="0.5,1,2,4")
+    parser.add_argument("--timing-runs", type=int, default=10, help="runs per timed pass")
+    parser.add_argument("--repeats", type=int, default=3, help="timed passes; the best is kept")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    estimators = [s.strip() for s in args.estimators.split(",") if s.strip()]
+    scales = [float(s) for s in args.noise_scales.split(",")]
+
+    _emit(
+        measurement="config",
+        env=args.env,
+        estimators=estimators,
+        runs=args.runs,
+        steps=args.steps,
+        noise_scales=scales,
+        seed=args.seed,
+        python=platform.python_version(),
+        machine=platform.machine(),
+        mujoco=mujoco.__version__,
+        filterpy=filterpy.__version__,
+        numpy=np.__version__,
+    )
+    started = time.perf_counter()
+    timing(args.env, estimators, args.timing_runs, args.steps, args.repeats, args.seed)
+
+    at_one: dict[str, object] = {}
+    for scale in scales:
+        for mode in ("open-loop", "closed-loop"):
+            res = compare(
+                args.env, estimators, args.runs, args.steps, scale, mode=mode, seed=args.seed
+            )
+            if scale == 1.0:
+                at_one[mode] = res
+            for name, r in res.estimators.items():
+                d = r.to_dict()
+                record = {
+                    "measurement": "comparison",
+                    "noise_scale": scale,
+                    "mode": mode,
+                    "estimator": name,
+                    "runs": r.runs,
+                    "runs_scored": r.runs_scored,
+                    "burn_in": res.burn_in,
+                    "rmse": _rounded(d["rmse"], 4),
+                    "anees": None if d["anees"] is None else round(d["anees"], 3),
+                    "anees_band": [round(b, 3) for b in r.anees_band],
+                    "anees_inside": r.anees_inside,
+                    "anis": None if r.anis is None else round(r.anis, 3),
+                    "anis_inside": r.anis_inside,
+                    "us_per_step": round(r.us_per_step, 1),
+                    "balanced_fraction": r.balanced_fraction,
+                }
+                if r.lmmse is not None:
+                    record["lmmse_mse_ratio"] = _rounded(d["lmmse"]["ratio"], 4)
+                    record["lmmse_mse_ratio_se"] = _rounded(d["lmmse"]["ratio_se"], 2)
+                _emit(**record)
+
+    if "open-loop" in at_one:
+        open_loop = at_one["open-loop"]
+        for name in ("kf", "ukf"):
+            if name in open_loop.estimators:
+                r = open_loop.estimators[name]
+                _emit(
+                    measurement="target",
+                    target=f"{name} ANEES inside its 95 % band at noise 1 (open loop)",
+                    value=round(r.anees, 3),
+                    band=[round(b, 3) for b in r.anees_band],
+                    met=r.anees_inside,
+                )
+        if "lmmse" in open_loop.estimators:
+            lm = open_loop.estimators["lmmse"].lmmse
+            worst = float(np.max(np.abs(lm["ratio"] - 1.0)))
+            _emit(
+                measurement="target",
+                target="lmmse empirical MSE within 5 % of its theoretical MSE (open loop, noise 1)",
+                ratio=[round(float(v), 4) for v in lm["ratio"]],
+                ratio_se=[round(float(v), 4) for v in lm["ratio_se"]],
+                worst_deviation=round(worst, 4),
+                met=worst <= 0.05,
+            )
+    if "closed-loop" in at_one and "kf" in at_one["closed-loop"].estimators:
+        r = at_one["closed-loop"].estimators["kf"]
+        _emit(
+            measurement="target",
+            target="LQR + KF balances >= 95 % of the closed-loop runs at noise 1",
+            value=r.balanced_fraction,
+            met=r.balanced_fraction >= 0.95,
+        )
+    _emit(measurement="total", seconds=round(time.perf_counter() - started, 1))
+
+
+if __name__ == "__main__":
+    main()
