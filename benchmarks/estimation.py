@@ -10,10 +10,13 @@ all measured in this one process.
   :func:`estimation.compare.compare` with ``--runs`` x ``--steps``: RMSE per state
   component, ANEES and its 95 % chi-square band, ANIS, the closed-loop fraction of runs
   balanced, and for the LMMSE its empirical / theoretical MSE.
+  In closed loop the LMMSE is also run without the controls in its window
+  (``use_controls: false``): with them, its window holds its own past estimates.
 * ``target``: the issue's targets, each with its value and whether it is met: KF and UKF
   ANEES inside the band at noise 1 (open loop); LQR + KF balances >= 95 % of the closed-loop
   runs at noise 1; the LMMSE's empirical MSE within 5 % of its theoretical value (open loop,
-  noise 1, every component; its Monte Carlo standard error is given beside it).
+  noise 1, every component; its Monte Carlo standard error is given beside it), on the
+  comparison's runs and on ``--lmmse-runs`` (200) runs with as many training runs.
 
 The default (50 runs x 500 steps, six estimators, four noise scales, both modes) takes about
 three minutes. Run: ``python benchmarks/estimation.py`` (``--help`` for the options).
@@ -52,7 +55,7 @@ from robolab.sensors import SensorModel  # noqa: E402
 
 
 def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
+    print(json.dumps(record, allow_nan=False), flush=True)
 
 
 def _best(run, repeats: int) -> float:
@@ -140,6 +143,9 @@ def main() -> None:
     parser.add_argument("--noise-scales", default="0.5,1,2,4")
     parser.add_argument("--timing-runs", type=int, default=10, help="runs per timed pass")
     parser.add_argument("--repeats", type=int, default=3, help="timed passes; the best is kept")
+    parser.add_argument(
+        "--lmmse-runs", type=int, default=200, help="runs (and training runs) of the LMMSE check"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     estimators = [s.strip() for s in args.estimators.split(",") if s.strip()]
@@ -170,7 +176,22 @@ def main() -> None:
             )
             if scale == 1.0:
                 at_one[mode] = res
-            for name, r in res.estimators.items():
+            results = list(res.estimators.items())
+            if mode == "closed-loop" and "lmmse" in estimators:
+                # the LMMSE without the controls in its window, which in closed loop are its
+                # own past estimates
+                alt = compare(
+                    args.env,
+                    ["lmmse"],
+                    args.runs,
+                    args.steps,
+                    scale,
+                    mode=mode,
+                    seed=args.seed,
+                    lmmse_controls=False,
+                )
+                results += list(alt.estimators.items())
+            for name, r in results:
                 d = r.to_dict()
                 record = {
                     "measurement": "comparison",
@@ -182,13 +203,15 @@ def main() -> None:
                     "burn_in": res.burn_in,
                     "rmse": _rounded(d["rmse"], 4),
                     "anees": None if d["anees"] is None else round(d["anees"], 3),
-                    "anees_band": [round(b, 3) for b in r.anees_band],
+                    "anees_band": [None if b is None else round(b, 3) for b in d["anees_band"]],
                     "anees_inside": r.anees_inside,
                     "anis": None if r.anis is None else round(r.anis, 3),
                     "anis_inside": r.anis_inside,
                     "us_per_step": round(r.us_per_step, 1),
                     "balanced_fraction": r.balanced_fraction,
                 }
+                if name == "lmmse":
+                    record["use_controls"] = d["lmmse"]["use_controls"]
                 if r.lmmse is not None:
                     record["lmmse_mse_ratio"] = _rounded(d["lmmse"]["ratio"], 4)
                     record["lmmse_mse_ratio_se"] = _rounded(d["lmmse"]["ratio_se"], 2)
@@ -207,16 +230,32 @@ def main() -> None:
                     met=r.anees_inside,
                 )
         if "lmmse" in open_loop.estimators:
-            lm = open_loop.estimators["lmmse"].lmmse
-            worst = float(np.max(np.abs(lm["ratio"] - 1.0)))
-            _emit(
-                measurement="target",
-                target="lmmse empirical MSE within 5 % of its theoretical MSE (open loop, noise 1)",
-                ratio=[round(float(v), 4) for v in lm["ratio"]],
-                ratio_se=[round(float(v), 4) for v in lm["ratio_se"]],
-                worst_deviation=round(worst, 4),
-                met=worst <= 0.05,
+            # the comparison's own runs, and (the Monte Carlo error of the x component is
+            # 3 % at 50 runs) a larger set of runs and training runs
+            big = compare(
+                args.env,
+                ["lmmse"],
+                args.lmmse_runs,
+                args.steps,
+                1.0,
+                seed=args.seed,
+                lmmse_training_runs=args.lmmse_runs,
             )
+            for label, res in (("comparison", open_loop), ("large", big)):
+                lm = res.estimators["lmmse"].lmmse
+                worst = float(np.max(np.abs(lm["ratio"] - 1.0)))
+                _emit(
+                    measurement="target",
+                    target="lmmse empirical MSE within 5 % of its theoretical MSE (open loop, noise 1)",
+                    runs=res.runs,
+                    training_runs=lm["training_runs"],
+                    components=list(res.state_names),
+                    ratio=[round(float(v), 4) for v in lm["ratio"]],
+                    ratio_se=[round(float(v), 4) for v in lm["ratio_se"]],
+                    worst_deviation=round(worst, 4),
+                    met=worst <= 0.05,
+                    measured_on=label,
+                )
     if "closed-loop" in at_one and "kf" in at_one["closed-loop"].estimators:
         r = at_one["closed-loop"].estimators["kf"]
         _emit(

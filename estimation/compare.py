@@ -49,7 +49,14 @@ input) do not, so in open loop its lead over them is the controller's informatio
 better estimator. It is trained on data of the mode being evaluated (another seed, the
 same steps): open loop, LQR on the true state; closed loop, LQR on a Kalman filter's
 estimate (it cannot be trained on its own loop before it exists). The result's ``notes``
-say so.
+say so. Two consequences, measured (50 runs x 500 steps): in closed loop the LMMSE with the
+controls in its window balanced 0 to 38 % of the runs at noise scales 0.5 to 4: its window
+then holds its own past estimates (``u = -K x_hat``), and coefficients learned to read the
+Kalman filter's estimate through u, fed back with its own, make the loop unstable;
+``lmmse_controls=False`` leaves the controls out. And its P is one matrix, the error
+covariance averaged over every training window, the transient after the reset included:
+after the burn-in its errors are smaller than P says (ANEES below n, the more so the higher
+the noise), which is why its MSE check is over the windows it was trained on.
 
 :class:`ComparisonResult` has ``to_dict()`` (JSON-serialisable), ``table()`` (fixed-width
 text) and ``write(outdir)``: ``comparison.json``, ``comparison.csv``, ``timeseries.csv``,
