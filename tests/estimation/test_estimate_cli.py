@@ -1,0 +1,104 @@
+"""`robolab estimate` on the cart-pole and the cleaner."""
+
+from __future__ import annotations
+
+import json
+
+from robolab.cli import main
+
+
+def test_estimate_cartpole_json_and_files(tmp_path, capsys) -> None:
+    out = tmp_path / "est"
+    code = main(
+        [
+            "estimate",
+            "--estimators",
+            "kf,fd",
+            "--runs",
+            "4",
+            "--steps",
+            "120",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    kf, fd = result["estimators"]["kf"], result["estimators"]["fd"]
+    assert kf["rmse"]["x_dot"] < fd["rmse"]["x_dot"]
+    for name in (
+        "comparison.json",
+        "comparison.csv",
+        "timeseries.csv",
+        "estimates.png",
+        "rmse_vs_time.png",
+        "anees_vs_time.png",
+    ):
+        assert (out / name).is_file(), name
+
+
+def test_estimate_closed_loop_table(tmp_path, capsys) -> None:
+    code = main(
+        [
+            "estimate",
+            "--estimators",
+            "kf,lmmse",
+            "--runs",
+            "3",
+            "--steps",
+            "120",
+            "--mode",
+            "closed-loop",
+            "--lmmse-no-controls",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    table = capsys.readouterr().out
+    assert "closed-loop" in table and "kf" in table and "lmmse" in table
+
+
+def test_estimate_cleaner_localisation(tmp_path, capsys) -> None:
+    code = main(
+        [
+            "estimate",
+            "--env",
+            "robolab/Cleaner-v0",
+            "--runs",
+            "1",
+            "--steps",
+            "80",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ]
+    )
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    rows = result["estimators"]
+    assert set(rows) == {"dr", "ekf", "ukf"}
+    assert rows["ekf"]["rmse_position"] < rows["dr"]["rmse_position"]
+    assert (tmp_path / "localization.json").is_file()
+
+
+def test_estimate_refuses_bad_input(tmp_path, capsys) -> None:
+    assert main(["estimate", "--estimators", "kf,magic", "--out", str(tmp_path)]) == 2
+    assert "magic" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "estimate",
+                "--env",
+                "robolab/Cleaner-v0",
+                "--estimators",
+                "kf",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 2
+    )
+    assert "the cleaner has dr, ekf, ukf" in capsys.readouterr().err
+    assert main(["estimate", "--runs", "0", "--out", str(tmp_path)]) == 2
