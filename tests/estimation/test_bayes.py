@@ -276,3 +276,27 @@ def test_grid_posterior_accepts_a_constant_prior_and_0d_arguments() -> None:
     assert gaussian_posterior(r, np.array(1.0), 0.2)[0] == pytest.approx(
         gaussian_posterior(r, 1.0, 0.2)[0]
     )
+
+
+def test_sensor_bias_of_the_cart_pole_estimated_from_readings_at_rest() -> None:
+    # The testbed's application: the robot stands still (upright, at rest: an equilibrium),
+    # its encoders carry an unknown constant bias, and the MMSE / MAP / MMAE of the bias
+    # come from N readings minus the known true value.
+    import gymnasium as gym
+
+    import robolab  # noqa: F401
+    from robolab.sensors import SensorModel
+
+    env = gym.make("robolab/CartPoleContinuous-v0").unwrapped
+    env.reset(seed=0)
+    env.set_state(np.zeros(4))
+    true_bias = {"cart_position": 0.004, "pole_angle": -0.003}
+    sensors = SensorModel(env.model, names=list(true_bias), bias=true_bias, seed=5)
+    readings = np.array([sensors.read(env.data) for _ in range(300)])
+    truth = sensors.read_true(env.data)
+    for name in ("mmse", "map", "mmae"):
+        est = estimate_bias(readings - truth, sensors.sigma, "gaussian", scale=0.01, estimator=name)
+        assert np.all(np.abs(est.bias - np.array(list(true_bias.values()))) < 3 * est.std)
+        assert np.all(
+            est.std < 0.0002
+        )  # 0.002 / sqrt(300) = 0.000115, shrunk a little by the prior
