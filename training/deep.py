@@ -52,6 +52,10 @@ RUN_SETTINGS: dict[str, Any] = {
     "target_return": None,
     "noise_type": None,
     "noise_std": 0.1,
+    # Threads for torch. On the 2-core machines here one thread ran SAC 30x faster than two
+    # (6 s against 185 s for 1,000 steps of a 128x128 network): small networks gain nothing
+    # from more threads and lose much to their contention.
+    "torch_threads": 1,
 }
 DISCRETE_ONLY, CONTINUOUS_ONLY = {"dqn"}, {"sac", "td3"}
 _NOT_SETTABLE = {
@@ -141,6 +145,7 @@ def resolve_deep(
         "eval_episodes",
         "checkpoint_freq",
         "keep_checkpoints",
+        "torch_threads",
     ):
         value = config[name]
         if (
@@ -205,6 +210,9 @@ def _normalize_kwargs(config: dict[str, Any]) -> dict[str, Any] | None:
 def build_model(config: dict[str, Any], venv, tensorboard_log: str | None):
     import copy
 
+    import torch
+
+    torch.set_num_threads(int(config.get("torch_threads") or 1))
     cls = algo_class(config["algo"])
     # A copy: stable-baselines3 adds to policy_kwargs, and the config is saved as it was given.
     kwargs = {k: _schedule(v) for k, v in copy.deepcopy(config["algo_kwargs"]).items()}
