@@ -223,9 +223,15 @@ class ComparisonResult:
     seconds: float = 0.0
     state_names: tuple[str, ...] = STATE_NAMES
     state_units: tuple[str, ...] = STATE_UNITS
+    # For other problems than the cart-pole (the cleaner): what drives the robot, and the
+    # table's second line in place of the cart-pole's readings / force / burn-in line.
+    controller_label: str | None = None
+    setting_line: str | None = None
 
     @property
     def controller(self) -> str:
+        if self.controller_label is not None:
+            return self.controller_label
         return "LQR on the true state" if self.mode == "open-loop" else "LQR on the estimate"
 
     def to_dict(self, *, timeseries: bool = False) -> dict[str, Any]:
@@ -276,7 +282,9 @@ class ComparisonResult:
             f"{self.steps} steps, noise scale {self.noise_scale:g}, seed {self.seed}",
             f"readings: {', '.join(self.measured)}; force disturbance sigma "
             f"{self.sigma_force:g} N; burn-in {self.burn_in} steps "
-            f"({self.burn_in * self.dt:g} s); bands: two-sided {100 * CONFIDENCE:.0f} % chi-square",
+            f"({self.burn_in * self.dt:g} s); bands: two-sided {100 * CONFIDENCE:.0f} % chi-square"
+            if self.setting_line is None
+            else self.setting_line,
             "",
         ]
         rmse_heads = [f"{s} [{u}]" for s, u in zip(self.state_names, self.state_units, strict=True)]
@@ -1031,6 +1039,135 @@ def compare(
         )
     finally:
         env.close()
+
+
+CLEANER_ENV = "robolab/Cleaner-v0"
+CLEANER_STATE_NAMES = ("px", "py", "heading")
+CLEANER_STATE_UNITS = ("m", "m", "rad")
+
+
+def compare_cleaner(
+    layout: str = "seed-room-a",
+    estimators: Sequence[str] | str = ("dr", "ekf", "ukf"),
+    runs: int = 20,
+    steps: int = 400,
+    noise_scale: float = 1.0,
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> ComparisonResult:
+    """Compare the cleaner's localisation estimators (:mod:`estimation.localization`) over
+    ``runs`` runs x ``steps`` steps of the covering walk on ``layout``, scored like the
+    cart-pole's (:func:`score_estimates`, heading error wrapped to [-pi, pi)).
+
+    Open loop: the walk follower steers from the true pose; every estimator watches the
+    same readings. Run ``j`` has seed ``seed + j``. The averages leave out t = 0 only (the
+    filters start from the reset's own prior, so there is no transient to skip).
+
+    Raises:
+        ValueError: an unknown estimator (the message lists them), runs or steps < 1, a
+            bad noise_scale or seed.
+    """
+    from estimation.localization import ESTIMATORS as LOC_ESTIMATORS
+    from estimation.localization import run_localization, wrap_angle
+
+    if isinstance(estimators, str):
+        estimators = [s.strip() for s in estimators.split(",") if s.strip()]
+    try:
+        names = tuple(estimators)
+    except TypeError:
+        raise ValueError(
+            f"estimators must be names or a comma-separated string, got {estimators!r}"
+        ) from None
+    if not names:
+        raise ValueError(f"no estimators to compare: choose from {', '.join(LOC_ESTIMATORS)}")
+    unknown = [n for n in names if n not in LOC_ESTIMATORS]
+    if unknown:
+        raise ValueError(
+            f"unknown estimator(s) {', '.join(map(repr, unknown))}: the estimators are "
+            f"{', '.join(LOC_ESTIMATORS)}"
+        )
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"estimator(s) listed more than once: {', '.join(repeated)}")
+    for what, value in (("runs", runs), ("steps", steps)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    if not _is_number(noise_scale) or not (math.isfinite(noise_scale) and noise_scale > 0):
+        raise ValueError(f"noise_scale must be a finite number > 0, got {noise_scale!r}")
+    runs, steps, seed, noise_scale = int(runs), int(steps), int(seed), float(noise_scale)
+    say = progress or (lambda message: None)
+    started = time.perf_counter()
+    say(f"compare_cleaner: {layout}, {runs} x {steps} steps, {', '.join(names)}")
+    out = run_localization(
+        layout, steps=steps, seed=seed, estimators=names, runs=runs, noise_scale=noise_scale
+    )
+    truth = out["true"]
+    burn = 1
+    results: dict[str, EstimatorResult] = {}
+    notes = [
+        f"the {runs} runs follow the same covering walk, so at a given step they see much the "
+        "same walls and their NEES are correlated: the per-step ANEES band, drawn for "
+        "independent runs, is stricter than it looks (anees_steps_inside falls as runs grow "
+        "even for a consistent filter)",
+        "skipped counts range readings not used (dropped, unstable or gated); "
+        "skipped_updates counts rejected updates or predictions",
+    ]
+    for name in names:
+        e = out["estimators"][name]
+        x, P = e["x"], e["P"]
+        errors = truth - x
+        errors[..., 2] = wrap_angle(errors[..., 2])
+        pad = np.full((runs, 1), np.nan)
+        nis = np.concatenate([pad, np.asarray(e["nis"], dtype=float)], axis=1)
+        nis_dof = np.concatenate([np.zeros((runs, 1)), np.asarray(e["nis_dof"], float)], axis=1)
+        diverged = ~np.isfinite(x).all(axis=(1, 2)) | ~np.isfinite(P).all(axis=(1, 2, 3))
+        res = score_estimates(
+            name,
+            truth,
+            x,
+            P,
+            nis,
+            nis_dof,
+            burn_in=burn,
+            seconds=e["us_per_step"] * runs * steps / 1e6,
+            skipped=e["skipped"],
+            skipped_updates=e["rejected"],
+            diverged=diverged,
+            errors=errors,
+        )
+        if res.diverged_runs:
+            notes.append(f"{name}: the estimate became non-finite in {res.diverged_runs} run(s)")
+        results[name] = res
+        say(f"compare_cleaner: {name}: ANEES {_fixed(res.anees)}, {res.us_per_step:.1f} us/step")
+    return ComparisonResult(
+        env_id=f"{CLEANER_ENV} ({out['layout']})",
+        mode="open-loop",
+        runs=runs,
+        steps=steps,
+        noise_scale=noise_scale,
+        seed=seed,
+        sigma_force=math.nan,
+        reset_noise=math.nan,
+        dropout=0.0,
+        burn_in=burn,
+        dt=float(out["dt"]),
+        measured=("left_encoder", "right_encoder", "gyro_z", "ranges"),
+        angle_threshold=math.nan,
+        position_threshold=math.nan,
+        estimators=results,
+        notes=notes,
+        seconds=time.perf_counter() - started,
+        state_names=CLEANER_STATE_NAMES,
+        state_units=CLEANER_STATE_UNITS,
+        controller_label="walk follower on the true pose",
+        setting_line=(
+            f"readings: wheel encoders, gyro z, rangefinders; covering walk; burn-in {burn} "
+            f"step ({burn * float(out['dt']):g} s); bands: two-sided "
+            f"{100 * CONFIDENCE:.0f} % chi-square (runs correlated, see notes)"
+        ),
+    )
 
 
 def _lmmse_check(

@@ -339,81 +339,37 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def _estimate_cleaner(args: argparse.Namespace) -> int:
-    """Localisation of the cleaner along the exact covering walk: a table and one JSON."""
-    from estimation.localization import ESTIMATORS, run_localization
-
-    names = args.estimators.split(",") if args.estimators != "kf,ukf,lmmse,fd" else list(ESTIMATORS)
-    unknown = [n for n in names if n not in ESTIMATORS]
-    if unknown:
-        raise CLIError(
-            f"unknown cleaner estimator(s) {unknown}; the cleaner has {', '.join(ESTIMATORS)}"
-        )
-    result = run_localization(
-        args.layout,
-        steps=args.steps,
-        seed=args.seed,
-        estimators=names,
-        runs=args.runs,
-        noise_scale=args.noise_scale,
-    )
-    rows = {}
-    for name, r in result["estimators"].items():
-        rows[name] = {
-            k: (list(v) if isinstance(v, tuple) else v)
-            for k, v in r.items()
-            if not hasattr(v, "shape")
-        }
-    summary = {
-        "env": args.env,
-        "layout": args.layout,
-        "runs": args.runs,
-        "steps": args.steps,
-        "noise_scale": args.noise_scale,
-        "estimators": rows,
-    }
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    from training.runs import atomic_write_text
-
-    atomic_write_text(out / "localization.json", json.dumps(summary, indent=1))
-    if args.json:
-        print(json.dumps(summary))
-        return 0
-    print(
-        f"{args.env} on {args.layout}: {args.runs} runs x {args.steps} steps along the exact covering walk, noise x{args.noise_scale:g}"
-    )
-    print(
-        f"{'estimator':<10} {'RMSE pos [m]':>13} {'RMSE heading [rad]':>19} {'ANEES':>7} {'band':>16} {'us/step':>8}"
-    )
-    for name, r in rows.items():
-        lo, hi = r["anees_band"]
-        print(
-            f"{name:<10} {r['rmse_position']:>13.4f} {r['rmse_heading']:>19.4f} {r['anees']:>7.2f} {f'[{lo:.2f}, {hi:.2f}]':>16} {r['us_per_step']:>8.0f}"
-        )
-    print(f"wrote {out / 'localization.json'}")
-    return 0
-
-
 def cmd_estimate(args: argparse.Namespace) -> int:
     from estimation.compare import compare
 
     if args.env not in robolab.ENV_IDS:
         make_env(args.env)  # the unknown-id error, with the list of ids
     if args.env == "robolab/Cleaner-v0":
-        return _estimate_cleaner(args)
-    result = compare(
-        args.env,
-        args.estimators,
-        runs=args.runs,
-        steps=args.steps,
-        noise_scale=args.noise_scale,
-        mode=args.mode,
-        seed=args.seed,
-        sigma_force=args.sigma_force,
-        lmmse_controls=not args.lmmse_no_controls,
-        progress=None if args.json else _log,
-    )
+        from estimation.compare import compare_cleaner
+
+        names = "dr,ekf,ukf" if args.estimators == "kf,ukf,lmmse,fd" else args.estimators
+        result = compare_cleaner(
+            args.layout,
+            names,
+            runs=args.runs,
+            steps=args.steps,
+            noise_scale=args.noise_scale,
+            seed=args.seed,
+            progress=None if args.json else _log,
+        )
+    else:
+        result = compare(
+            args.env,
+            args.estimators,
+            runs=args.runs,
+            steps=args.steps,
+            noise_scale=args.noise_scale,
+            mode=args.mode,
+            seed=args.seed,
+            sigma_force=args.sigma_force,
+            lmmse_controls=not args.lmmse_no_controls,
+            progress=None if args.json else _log,
+        )
     files = result.write(args.out)
     if args.json:
         print(json.dumps(result.to_dict() | {"files": {k: str(v) for k, v in files.items()}}))

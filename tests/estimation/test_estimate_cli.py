@@ -79,8 +79,9 @@ def test_estimate_cleaner_localisation(tmp_path, capsys) -> None:
     result = json.loads(capsys.readouterr().out)
     rows = result["estimators"]
     assert set(rows) == {"dr", "ekf", "ukf"}
-    assert rows["ekf"]["rmse_position"] < rows["dr"]["rmse_position"]
-    assert (tmp_path / "localization.json").is_file()
+    assert rows["ekf"]["rmse"]["px"] < rows["dr"]["rmse"]["px"]
+    for name in ("comparison.json", "comparison.csv", "timeseries.csv", "estimates.png"):
+        assert (tmp_path / name).is_file(), name
 
 
 def test_estimate_refuses_bad_input(tmp_path, capsys) -> None:
@@ -100,5 +101,6 @@ def test_estimate_refuses_bad_input(tmp_path, capsys) -> None:
         )
         == 2
     )
-    assert "the cleaner has dr, ekf, ukf" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "'kf'" in err and "dr" in err and "ukf" in err
     assert main(["estimate", "--runs", "0", "--out", str(tmp_path)]) == 2
