@@ -749,6 +749,40 @@ def derived_seeds(seed: int) -> tuple[int, int]:
     return int(a.generate_state(1)[0]), int(b.generate_state(1)[0])
 
 
+def _check_common(
+    estimators: Any, known: Sequence[str], runs: Any, steps: Any, seed: Any, noise_scale: Any
+) -> tuple[str, ...]:
+    """The estimator names (a sequence or a comma-separated string), checked against
+    ``known``, and the checks shared by every comparison."""
+    if isinstance(estimators, str):
+        estimators = [s.strip() for s in estimators.split(",") if s.strip()]
+    try:
+        names = tuple(estimators)
+    except TypeError:
+        raise ValueError(
+            f"estimators must be names or a comma-separated string, got {estimators!r}"
+        ) from None
+    if not names:
+        raise ValueError(f"no estimators to compare: choose from {', '.join(known)}")
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError(
+            f"unknown estimator(s) {', '.join(map(repr, unknown))}: the estimators are "
+            f"{', '.join(known)}"
+        )
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"estimator(s) listed more than once: {', '.join(repeated)}")
+    for what, value in (("runs", runs), ("steps", steps)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    if not _is_number(noise_scale) or not (math.isfinite(noise_scale) and noise_scale > 0):
+        raise ValueError(f"noise_scale must be a finite number > 0, got {noise_scale!r}")
+    return names
+
+
 def _check_args(
     env_id: Any,
     estimators: Any,
@@ -761,32 +795,7 @@ def _check_args(
     burn_in: Any,
     dropout: Any,
 ) -> tuple[tuple[str, ...], gym.Env]:
-    if isinstance(estimators, str):
-        estimators = [s.strip() for s in estimators.split(",") if s.strip()]
-    try:
-        names = tuple(estimators)
-    except TypeError:
-        raise ValueError(
-            f"estimators must be names or a comma-separated string, got {estimators!r}"
-        ) from None
-    if not names:
-        raise ValueError(f"no estimators to compare: choose from {', '.join(ESTIMATORS)}")
-    unknown = [n for n in names if n not in ESTIMATORS]
-    if unknown:
-        raise ValueError(
-            f"unknown estimator(s) {', '.join(map(repr, unknown))}: the estimators are "
-            f"{', '.join(ESTIMATORS)}"
-        )
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(f"estimator(s) listed more than once: {', '.join(repeated)}")
-    for what, value in (("runs", runs), ("steps", steps)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    if not _is_number(noise_scale) or not (math.isfinite(noise_scale) and noise_scale > 0):
-        raise ValueError(f"noise_scale must be a finite number > 0, got {noise_scale!r}")
+    names = _check_common(estimators, ESTIMATORS, runs, steps, seed, noise_scale)
     if not _is_number(sigma_force) or not (math.isfinite(sigma_force) and sigma_force > 0):
         raise ValueError(
             f"sigma_force must be a finite number > 0 (the filters' process noise), got {sigma_force!r}"
@@ -1070,32 +1079,7 @@ def compare_cleaner(
     from estimation.localization import ESTIMATORS as LOC_ESTIMATORS
     from estimation.localization import run_localization, wrap_angle
 
-    if isinstance(estimators, str):
-        estimators = [s.strip() for s in estimators.split(",") if s.strip()]
-    try:
-        names = tuple(estimators)
-    except TypeError:
-        raise ValueError(
-            f"estimators must be names or a comma-separated string, got {estimators!r}"
-        ) from None
-    if not names:
-        raise ValueError(f"no estimators to compare: choose from {', '.join(LOC_ESTIMATORS)}")
-    unknown = [n for n in names if n not in LOC_ESTIMATORS]
-    if unknown:
-        raise ValueError(
-            f"unknown estimator(s) {', '.join(map(repr, unknown))}: the estimators are "
-            f"{', '.join(LOC_ESTIMATORS)}"
-        )
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(f"estimator(s) listed more than once: {', '.join(repeated)}")
-    for what, value in (("runs", runs), ("steps", steps)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{what} must be an integer >= 1, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    if not _is_number(noise_scale) or not (math.isfinite(noise_scale) and noise_scale > 0):
-        raise ValueError(f"noise_scale must be a finite number > 0, got {noise_scale!r}")
+    names = _check_common(estimators, LOC_ESTIMATORS, runs, steps, seed, noise_scale)
     runs, steps, seed, noise_scale = int(runs), int(steps), int(seed), float(noise_scale)
     say = progress or (lambda message: None)
     started = time.perf_counter()
