@@ -963,6 +963,22 @@ class _Localizer:
         pass
 
 
+    def _finish_update(self, kf: Any, x: np.ndarray, P: np.ndarray) -> None:
+        """After a filterpy update: wrap the heading, symmetrise P, and keep the update only
+        if it is acceptable and its NIS finite (else restore the prediction ``x``, ``P``)."""
+        kf.x[2] = wrap_angle(kf.x[2])
+        kf.P = 0.5 * (kf.P + kf.P.T)
+        if not self._accept(kf.x, kf.P):
+            kf.x, kf.P = x, P
+            return
+        nis = float(kf.y @ kf.SI @ kf.y)
+        if not math.isfinite(nis):
+            kf.x, kf.P = x, P
+            self.rejected += 1
+            return
+        self.updates += 1
+        self.nis, self.nis_dof = nis, len(kf.y)
+
 class DeadReckoning(_Localizer):
     """Odometry only: ``x <- f(x, u)``, ``P <- F P F^T + L M L^T``; range readings are ignored.
 
@@ -1038,18 +1054,7 @@ class EKFLocalization(_Localizer):
             kf.x, kf.P = x, P
             self.rejected += 1
             return
-        kf.x[2] = wrap_angle(kf.x[2])
-        kf.P = 0.5 * (kf.P + kf.P.T)
-        if not self._accept(kf.x, kf.P):
-            kf.x, kf.P = x, P
-            return
-        nis = float(kf.y @ kf.SI @ kf.y)
-        if not math.isfinite(nis):
-            kf.x, kf.P = x, P
-            self.rejected += 1
-            return
-        self.updates += 1
-        self.nis, self.nis_dof = nis, len(kf.y)
+        self._finish_update(kf, x, P)
 
 
 class UKFLocalization(_Localizer):
@@ -1155,18 +1160,7 @@ class UKFLocalization(_Localizer):
             return
         finally:
             self._h_cache = {}
-        kf.x[2] = wrap_angle(kf.x[2])
-        kf.P = 0.5 * (kf.P + kf.P.T)
-        if not self._accept(kf.x, kf.P):
-            kf.x, kf.P = x, P
-            return
-        nis = float(kf.y @ kf.SI @ kf.y)
-        if not math.isfinite(nis):
-            kf.x, kf.P = x, P
-            self.rejected += 1
-            return
-        self.updates += 1
-        self.nis, self.nis_dof = nis, len(kf.y)
+        self._finish_update(kf, x, P)
 
 
 _CLASSES: dict[str, type[_Localizer]] = {

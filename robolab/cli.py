@@ -424,8 +424,26 @@ DEMO_VIDEOS = (
 )
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
+def _demo_show_run(run: Path, out: Path, name: str, seed: int) -> None:
+    """Copy a run's learning curve to ``out/<name>_curve.png`` and record its policy."""
     import shutil
+
+    curve = out / f"{name}_curve.png"
+    shutil.copyfile(run / "learning_curve.png", curve)
+    stats = render_video(
+        None,
+        str(run),
+        out / f"{name}.mp4",
+        episodes=1,
+        seed=seed,
+        width=640,
+        height=480,
+        camera=None,
+    )
+    print(f"wrote {curve} and {stats['path']} (return {stats['returns'][0]:.0f})")
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
 
     from training.bandits import plot_testbed, run_testbed
     from training.config import resolve
@@ -443,20 +461,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     _log("demo: Q-learning on robolab/CartPole-v0 until a greedy evaluation averages 475")
     config = resolve("robolab/CartPole-v0", "q-learning", seed=args.seed, target_return=475.0)
     result = train_tabular(config, runs_root=out / "runs")
-    curve = out / "cartpole_q_learning_curve.png"
-    shutil.copyfile(result.run / "learning_curve.png", curve)
-    print(f"wrote {result.run} ({result.episodes} episodes, {result.seconds:.1f} s) and {curve}")
-    stats = render_video(
-        None,
-        str(result.run),
-        out / "cartpole_q_learning.mp4",
-        episodes=1,
-        seed=args.seed,
-        width=640,
-        height=480,
-        camera=None,
-    )
-    print(f"wrote {stats['path']} (greedy policy, return {stats['returns'][0]:.0f})")
+    print(f"wrote {result.run} ({result.episodes} episodes, {result.seconds:.1f} s)")
+    _demo_show_run(result.run, out, "cartpole_q_learning", args.seed)
 
     _log("demo: PPO (stable-baselines3) on robolab/CartPole-v0 until an evaluation averages 475")
     from training.deep import resolve_deep, train_deep
@@ -470,20 +476,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         ),
         runs_root=out / "runs",
     )
-    curve = out / "cartpole_ppo_curve.png"
-    shutil.copyfile(deep.run / "learning_curve.png", curve)
-    print(f"wrote {deep.run} ({deep.timesteps} timesteps, {deep.seconds:.1f} s) and {curve}")
-    stats = render_video(
-        None,
-        str(deep.run),
-        out / "cartpole_ppo.mp4",
-        episodes=1,
-        seed=args.seed,
-        width=640,
-        height=480,
-        camera=None,
-    )
-    print(f"wrote {stats['path']} (PPO policy, return {stats['returns'][0]:.0f})")
+    print(f"wrote {deep.run} ({deep.timesteps} timesteps, {deep.seconds:.1f} s)")
+    _demo_show_run(deep.run, out, "cartpole_ppo", args.seed)
 
     _log("demo: a Kalman filter's estimate drawn beside the true pole (encoder noise x25)")
     from estimation.video import record_estimate_video
