@@ -39,6 +39,13 @@ ENV_IDS: dict[str, tuple[str, int, dict]] = {
     ),
     # The learning cleaner: multi-scale egocentric maps (Dict) and a total-variation reward.
     "robolab/Cleaner-v1": ("robolab.envs.cleaner_maps:CleanerMapsEnv", 3000, {}),
+    # The learning cleaner on tile moves (forward, left, right, back to a neighbour tile's
+    # centre, driven in MuJoCo); a time limit in moves (about 1,300 s for the slowest moves).
+    "robolab/CleanerTiles-v1": (
+        "robolab.envs.cleaner_maps:CleanerMapsEnv",
+        1000,
+        {"action_type": "tiles"},
+    ),
     "robolab/CleanerDiscrete-v0": (
         "robolab.envs.cleaner:CleanerEnv",
         500,

@@ -303,6 +303,10 @@ class DeepConfig:
     policy: str = "MlpPolicy"  # SB3 policy name (MultiInputPolicy for Dict observations)
     normalize: bool | dict[str, Any] = False  # VecNormalize (True, or a mapping of its kwargs)
     env_kwargs: dict[str, Any] = field(default_factory=dict)  # passed to gymnasium.make
+    # Laid over env_kwargs for the training envs only; evaluations (the run's own and
+    # ``robolab evaluate``/``render``) use env_kwargs. For a cheaper twin of the env to train
+    # on, e.g. the tile cleaner's dynamics=kinematic, while the best model is chosen in MuJoCo.
+    train_env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None  # overrides the registered time limit
     vec_env: str = "dummy"  # "dummy" (one process) or "subproc" (one process per env)
     eval_freq: int = 5000  # deterministic evaluation every this many timesteps (0: never)
@@ -354,6 +358,8 @@ class DeepConfig:
             raise ConfigError(f"policy must be an SB3 policy name, got {self.policy!r}")
         if not isinstance(self.env_kwargs, dict):
             raise ConfigError(f"env_kwargs must be a mapping, got {self.env_kwargs!r}")
+        if not isinstance(self.train_env_kwargs, dict):
+            raise ConfigError(f"train_env_kwargs must be a mapping, got {self.train_env_kwargs!r}")
         if self.vec_env not in ("dummy", "subproc"):
             raise ConfigError(f"vec_env must be 'dummy' or 'subproc', got {self.vec_env!r}")
         if self.noise_type not in (None, "normal"):

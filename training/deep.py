@@ -106,17 +106,26 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
     extractor = value.get("features_extractor_class")
     if isinstance(extractor, str):  # a class named in YAML, e.g. training.extractors:MapsExtractor
         try:
-            value = {**value, "features_extractor_class": import_named(extractor, "features_extractor_class")}
+            value = {
+                **value,
+                "features_extractor_class": import_named(extractor, "features_extractor_class"),
+            }
         except ValueError as err:
             raise ConfigError(str(err)) from None
     return value
 
 
-def make_vec(config: DeepConfig, n_envs: int | None = None, seed_offset: int = 0):
+def make_vec(
+    config: DeepConfig, n_envs: int | None = None, seed_offset: int = 0, training: bool = False
+):
+    """The vectorised envs of ``config``: the training envs (``training``: ``env_kwargs``
+    with ``train_env_kwargs`` over them) or evaluation envs (``env_kwargs``)."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     env_kwargs = dict(config.env_kwargs or {})
+    if training:
+        env_kwargs.update(config.train_env_kwargs or {})
     if config.max_episode_steps:
         env_kwargs["max_episode_steps"] = config.max_episode_steps
     return make_vec_env(
@@ -515,7 +524,7 @@ def train_deep(
 
     config.validate()
     _probe(config)
-    venv = make_vec(config)
+    venv = make_vec(config, training=True)
     try:
         norm = _normalize_kwargs(config)
         if norm is not None:
@@ -560,7 +569,7 @@ def _resume(config: DeepConfig, run: Path, progress: bool) -> DeepResult:
             )
             continue
         files = manifest["files"]
-        venv = make_vec(config)
+        venv = make_vec(config, training=True)
         try:
             if "vecnormalize" in files:
                 venv = load_vecnormalize(folder / files["vecnormalize"], venv)

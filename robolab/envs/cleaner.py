@@ -18,10 +18,29 @@ from robolab.generate import LayoutSource
 from robolab.geometry import wrap_angle
 from robolab.layouts import Layout, Tile
 
-__all__ = ["ACTION_TYPES", "DEFAULT_REWARDS", "MACROS", "RANGE_MAX", "CleanerEnv"]
+__all__ = [
+    "ACTION_TYPES",
+    "DEFAULT_REWARDS",
+    "DYNAMICS",
+    "MACROS",
+    "RANGE_MAX",
+    "TILE_MOVES",
+    "CleanerEnv",
+]
 
-ACTION_TYPES = ("continuous", "discrete")
+ACTION_TYPES = ("continuous", "discrete", "tiles")
 MACROS = ("forward", "turn_left", "turn_right")
+# action_type="tiles": drive to a neighbour tile, named relative to the robot's heading.
+TILE_MOVES = ("forward", "left", "right", "back")
+DYNAMICS = ("mujoco", "kinematic")
+# dynamics="kinematic": what a tile move takes in MuJoCo, measured with the tile-move controller
+# on empty-10x10 (900 random moves; sd 0.02-0.09 s): straight on 1.26-1.30 s, a quarter turn
+# and on 1.77 s, a half turn and on 2.27 s; into a wall 0.39 s ahead, 0.94 s after a turn.
+_KINEMATIC_MOVE_S = {0: 1.28, 1: 1.77, 2: 1.77, 3: 2.27}
+_KINEMATIC_BUMP_S = {0: 0.4, 1: 0.95, 2: 0.95, 3: 1.45}
+# Refused (off the map, out through the entrance): the turn to face it and 0.25 s standing,
+# measured on seed-room-a's entrance: 0.30-0.35 s ahead, 1.2 s a quarter turn, 1.85 s a half.
+_KINEMATIC_REFUSE_S = {0: 0.3, 1: 1.2, 2: 1.2, 3: 1.85}
 DEFAULT_REWARDS = {"clean": 1.0, "collision": -0.1, "time": -0.01, "complete": 10.0}
 RANGE_MAX = 5.0  # m; a rangefinder that sees nothing reads this
 ROBOT_RADIUS = 0.17  # m, the bumper of models/cleaner.xml (checked against it in the tests)
@@ -137,6 +156,13 @@ class CleanerEnv(MujocoEnv):
     # only after a control step: compute the sensors in its last physics step only.
     _sensors_last_step_only = True
     _DATA_VIEWS = (*MujocoEnv._DATA_VIEWS, "_xfrc")
+    # The reward terms in ``info``; they add up to the reward.
+    _REWARD_TERMS: tuple[str, ...] = (
+        "reward_clean",
+        "reward_collision",
+        "reward_time",
+        "reward_complete",
+    )
 
     def __init__(
         self,
@@ -153,6 +179,7 @@ class CleanerEnv(MujocoEnv):
         rewards: dict[str, float] | None = None,
         frame_skip: int = 10,
         reset_noise_scale: float = 0.02,
+        dynamics: str = "mujoco",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -161,6 +188,13 @@ class CleanerEnv(MujocoEnv):
         self._init_kwargs = init_kwargs(locals())
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+        if dynamics == "kinematic" and action_type != "tiles":
+            raise ValueError(
+                "dynamics='kinematic' moves the robot from tile to tile: it needs "
+                f"action_type='tiles', got action_type={action_type!r}"
+            )
         try:
             tile_size = check_number("tile_size", tile_size, 0.4, 5.0)
         except ValueError as err:
@@ -176,7 +210,9 @@ class CleanerEnv(MujocoEnv):
             )
         coverage_goal = check_number("coverage_goal", coverage_goal, 0.0, 1.0, low_open=True)
         if not isinstance(return_to_entrance, (bool, np.bool_)):
-            raise ValueError(f"return_to_entrance must be True or False, got {return_to_entrance!r}")
+            raise ValueError(
+                f"return_to_entrance must be True or False, got {return_to_entrance!r}"
+            )
         push_force = check_number("push_force", push_force, 0.0)
         sensor_noise = check_number("sensor_noise", sensor_noise, 0.0)
         if rewards is not None and not isinstance(rewards, dict):
@@ -193,7 +229,9 @@ class CleanerEnv(MujocoEnv):
         # the walls on either side of it.
         noise_limit = round(tile_size / 2 - ROBOT_RADIUS, 9)  # 0.25 - 0.17 is 0.0799...
         try:
-            reset_noise_scale = check_number("reset_noise_scale", reset_noise_scale, 0.0, noise_limit)
+            reset_noise_scale = check_number(
+                "reset_noise_scale", reset_noise_scale, 0.0, noise_limit
+            )
         except ValueError as err:
             raise ValueError(
                 f"{err} (m and rad: the robot must start on the entrance tile clear of its walls, "
@@ -219,6 +257,7 @@ class CleanerEnv(MujocoEnv):
             camera=camera,
         )
         self._action_type = action_type
+        self._kinematic = dynamics == "kinematic"
         self._coverage_goal = coverage_goal
         self._return = bool(return_to_entrance)
         self._push_force = push_force
@@ -230,6 +269,8 @@ class CleanerEnv(MujocoEnv):
 
         if action_type == "continuous":
             self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        elif action_type == "tiles":
+            self.action_space = spaces.Discrete(len(TILE_MOVES))
         else:
             self.action_space = spaces.Discrete(len(MACROS))
         obs_dim = 8 + rangefinders + patch_size * patch_size
@@ -252,7 +293,9 @@ class CleanerEnv(MujocoEnv):
         self._wheel_radius = float(m.geom_size[m.geom("left_wheel").id, 0])
         self._track = float(2 * abs(m.body("left_wheel").pos[1]))
         footprint = m.site("footprint").id
-        self.coverage = CoverageGrid(self.frame, self._cells_per_tile, float(m.site_size[footprint, 0]))
+        self.coverage = CoverageGrid(
+            self.frame, self._cells_per_tile, float(m.site_size[footprint, 0])
+        )
         self._tile_area_cells = self._cells_per_tile**2
         self._range_adr = np.array(
             [m.sensor_adr[m.sensor(f"range_{i}").id] for i in range(self._rangefinders)]
@@ -407,6 +450,10 @@ class CleanerEnv(MujocoEnv):
         self._free_steps = 10**9
         self._collisions = 0
         self._distance = 0.0
+        # action_type="tiles": the tile the robot is on and its heading, by the moves made.
+        self._move_tile = entrance
+        self._move_heading = int(round(heading / (math.pi / 2))) % 4
+        self._move_blocked = False  # the last tile move did not reach its tile
 
     def _get_obs(self) -> np.ndarray:
         x, y = self.robot_position()
@@ -452,13 +499,7 @@ class CleanerEnv(MujocoEnv):
         if warning is not None:
             return warning
         x1, y1 = self.robot_position()
-        self._distance += math.hypot(x1 - x0, y1 - y0)
-        new = self.coverage.sweep(x0, y0, x1, y1)
-        if (
-            len(self.trail) == 0
-            or math.hypot(x1 - self.trail[-1][0], y1 - self.trail[-1][1]) > 0.03
-        ):
-            self.trail.append((x1, y1))
+        self._sweep(x0, y0, x1, y1, terms)
         contacts = self.data.contact.geom[: self.data.ncon]
         touching = bool((contacts == self._bumper).any())
         # A collision is a contact that begins after at least 0.25 s without one, so a
@@ -469,10 +510,22 @@ class CleanerEnv(MujocoEnv):
             self._free_steps = 0
         else:
             self._free_steps += 1
-        terms["reward_clean"] += self._rewards["clean"] * new / self._tile_area_cells
         terms["reward_collision"] += self._rewards["collision"] * touching
         terms["reward_time"] += self._rewards["time"]
         return None
+
+    def _sweep(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> int:
+        """Clean along the footprint's path from (x0, y0) to (x1, y1): coverage, distance,
+        trail and ``reward_clean``; the number of cells newly cleaned."""
+        self._distance += math.hypot(x1 - x0, y1 - y0)
+        new = self.coverage.sweep(x0, y0, x1, y1)
+        if (
+            len(self.trail) == 0
+            or math.hypot(x1 - self.trail[-1][0], y1 - self.trail[-1][1]) > 0.03
+        ):
+            self.trail.append((x1, y1))
+        terms["reward_clean"] += self._rewards["clean"] * new / self._tile_area_cells
+        return new
 
     def _task_done(self) -> bool:
         if self.coverage.fraction < self._coverage_goal:
@@ -486,15 +539,17 @@ class CleanerEnv(MujocoEnv):
                 if self._needs_reset == "before reset"
                 else episode_over(str(self._needs_reset))
             )
-        terms = {
-            "reward_clean": 0.0,
-            "reward_collision": 0.0,
-            "reward_time": 0.0,
-            "reward_complete": 0.0,
-        }
+        terms = dict.fromkeys(self._REWARD_TERMS, 0.0)
         if self._action_type == "continuous":
             a = self._check_box(action, (2,))
             warning = self._control_step(float(a[0]), float(a[1]), terms)
+        elif self._action_type == "tiles":
+            move = self._check_discrete(action, len(TILE_MOVES))
+            if self._kinematic:
+                self._kinematic_move(move, terms)
+                warning = None
+            else:
+                warning = self._run_tile_move(move, terms)
         else:
             warning = self._run_macro(self._check_discrete(action, len(MACROS)), terms)
         terminated = False
@@ -565,6 +620,145 @@ class CleanerEnv(MujocoEnv):
         # Come to rest so the next macro starts from standstill.
         for _ in range(3):
             warning = self._control_step(0.0, 0.0, terms)
+            if warning is not None:
+                return warning
+        return None
+
+    # -- tile moves (action_type="tiles") ---------------------------------------------
+    def _tile_target(self, move: int) -> tuple[Tile, int]:
+        """The tile ``TILE_MOVES[move]`` leads to and the cardinal heading it faces."""
+        heading = (self._move_heading + (0, 1, 3, 2)[move]) % 4
+        dr, dc = ((0, 1), (-1, 0), (0, -1), (1, 0))[heading]
+        r, c = self._move_tile
+        return (r + dr, c + dc), heading
+
+    def _on_map(self, tile: Tile) -> bool:
+        return 0 <= tile[0] < self.layout.height and 0 <= tile[1] < self.layout.width
+
+    def _run_tile_move(self, move: int, terms: dict[str, float]) -> str | None:
+        """Drive to the centre of the neighbour tile ``TILE_MOVES[move]`` of the robot's
+        heading: turn in place while the target is more than 0.6 rad off, otherwise drive at
+        full speed with proportional steering (:class:`robolab.controllers.TileWalkFollower`'s
+        law). The move ends within 6 cm of the target centre without braking, so moves
+        straight on flow into each other; on a bumper contact towards the target (a wall, a
+        no-entry tile) the robot reverses to its tile's centre; after 4 s in any case. A
+        target off the map (out through the entrance) is refused: the robot turns to face it
+        and waits 0.25 s."""
+        actual = self.robot_tile()
+        if actual != self._move_tile and self.layout.is_free(actual):
+            self._move_tile = actual  # pushed off its tile: move on from where it is
+        target, heading = self._tile_target(move)
+        self._move_heading = heading
+        self._move_blocked = True
+        if not self._on_map(target):
+            return self._refuse_move(heading, terms)
+        tx, ty = self.frame.center(target)
+        # A push tile pushes the robot off its centre: arriving on it anywhere will do.
+        push = self.layout.push(target) is not None
+        for _ in range(max(1, int(4.0 / self.dt))):
+            x, y = self.robot_position()
+            distance = math.hypot(tx - x, ty - y)
+            if distance < 0.06 or (push and self.frame.tile_at(x, y) == target):
+                self._move_tile = target
+                self._move_blocked = False
+                return None
+            error = wrap_angle(math.atan2(ty - y, tx - x) - self.robot_heading())
+            if abs(error) > 0.6:
+                v, w = 0.0, float(np.clip(4.0 * error, -3.0, 3.0))
+            else:
+                v, w = 0.4 * math.cos(error), float(np.clip(5.0 * error, -3.0, 3.0))
+            warning = self._control_step(*self.wheel_speeds(v, w), terms)
+            if warning is not None:
+                return warning
+            if self._free_steps == 0 and self._blocked_towards(tx, ty):
+                return self._return_to_tile(terms)
+        return None
+
+    def _refuse_move(self, heading: int, terms: dict[str, float]) -> str | None:
+        """Turn in place to face ``heading`` (at most 2 s), then stand for 0.25 s."""
+        for _ in range(max(1, int(2.0 / self.dt))):
+            error = wrap_angle(_CARDINALS[heading] - self.robot_heading())
+            if abs(error) < 0.05 and abs(self.body_velocity()[2]) < 0.3:
+                break
+            warning = self._control_step(
+                *self.wheel_speeds(0.0, float(np.clip(4.0 * error, -3.0, 3.0))), terms
+            )
+            if warning is not None:
+                return warning
+        for _ in range(max(1, round(0.25 / self.dt))):
+            warning = self._control_step(0.0, 0.0, terms)
+            if warning is not None:
+                return warning
+        return None
+
+    def _blocked_towards(self, tx: float, ty: float) -> bool:
+        """Whether the bumper touches something on the side of (tx, ty) (within 60 degrees
+        of it): the way to the target is blocked, not just grazed while turning or pushed."""
+        x, y = self.robot_position()
+        aim = math.atan2(ty - y, tx - x)
+        d = self.data
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            if self._bumper not in (contact.geom1, contact.geom2):
+                continue
+            px, py = contact.pos[0] - x, contact.pos[1] - y
+            if abs(wrap_angle(math.atan2(py, px) - aim)) < math.pi / 3:
+                return True
+        return False
+
+    def _kinematic_move(self, move: int, terms: dict[str, float]) -> None:
+        """``dynamics="kinematic"``: the tile move without physics, for fast training. The
+        robot is put on the target tile's centre facing the move's direction (moving on at
+        0.4 m/s, as the controller leaves it); the footprint cleans the straight path
+        between the centres; the clock and the time reward advance by what the move takes
+        in MuJoCo (``_KINEMATIC_MOVE_S``). A move into a wall or a no-entry tile is a
+        collision: the robot turns to face it and stays; one off the map is refused as in
+        MuJoCo (no collision). Push tiles do not push."""
+        target, heading = self._tile_target(move)
+        self._move_heading = heading
+        yaw = _CARDINALS[heading]
+        x0, y0 = self.frame.center(self._move_tile)
+        self._move_blocked = True
+        if self.layout.is_free(target):
+            seconds = _KINEMATIC_MOVE_S[move]
+            x1, y1 = self.frame.center(target)
+            self._move_tile = target
+            self._move_blocked = False
+            speed = 0.4
+        elif not self._on_map(target):
+            seconds = _KINEMATIC_REFUSE_S[move]
+            x1, y1 = x0, y0
+            speed = 0.0
+        else:
+            seconds = _KINEMATIC_BUMP_S[move]
+            x1, y1 = x0, y0
+            self._collisions += 1
+            terms["reward_collision"] += self._rewards["collision"]  # MuJoCo: about 1 step touching
+            speed = 0.0
+        self.set_pose(x1, y1, yaw)
+        self._qvel[self._root_qvel : self._root_qvel + 2] = (
+            speed * math.cos(yaw),
+            speed * math.sin(yaw),
+        )
+        self._sweep(x0, y0, x1, y1, terms)
+        steps = max(1, round(seconds / self.dt))
+        self.data.time += steps * self.dt
+        terms["reward_time"] += self._rewards["time"] * steps
+
+    def _return_to_tile(self, terms: dict[str, float]) -> str | None:
+        """Reverse to the centre of ``self._move_tile`` after a bumper contact (at most 2 s)."""
+        tx, ty = self.frame.center(self._move_tile)
+        for _ in range(max(1, int(2.0 / self.dt))):
+            x, y = self.robot_position()
+            if math.hypot(tx - x, ty - y) < 0.06:
+                break
+            h = self.robot_heading()
+            # Reverse along the line to the centre: the robot faces away from it.
+            error = wrap_angle(math.atan2(y - ty, x - tx) - h)
+            v = -0.25 * max(0.0, math.cos(error))
+            warning = self._control_step(
+                *self.wheel_speeds(v, float(np.clip(5.0 * error, -3.0, 3.0))), terms
+            )
             if warning is not None:
                 return warning
         return None

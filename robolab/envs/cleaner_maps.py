@@ -50,7 +50,8 @@ class CleanerMapsEnv(CleanerEnv):
       46 / 80 / 162 CPU ms at 16 / 24 / 32 pixels on a busy 2-core machine, 1.8 / 3.1 / 6.3
       CPU s of updates per 1,000 env steps at the PPO config's 10 epochs
       (``python benchmarks/cleaner_maps.py --only update``).
-    * ``"vector"``: ``Box(-1, 1, (n + 4,), float32)``:
+    * ``"vector"``: ``Box(-1, 1, (n + 4 + t,), float32)``, ``t`` = 1 with tile moves
+      (``action_type="tiles"``, ``robolab/CleanerTiles-v1``), else 0:
 
       | Num        | Observation                                   | Unit                  |
       |------------|-----------------------------------------------|-----------------------|
@@ -58,6 +59,7 @@ class CleanerMapsEnv(CleanerEnv):
       | n, n+1     | forward and leftward body velocity (clipped)  | / 0.4 m/s (top speed) |
       | n+2        | yaw rate (clipped)                            | / 3.5 rad/s (top rate)|
       | n+3        | fraction of the free floor cleaned            | -                     |
+      | n+4        | (t = 1) 1 if the last tile move was blocked   | -                     |
 
     ``observation="flat"``: the ``Box`` observation of ``Cleaner-v0`` (pose, velocities,
     rangefinders, coverage patch, coverage), with this env's reward.
@@ -138,12 +140,17 @@ class CleanerMapsEnv(CleanerEnv):
         self._bind_maps()
         if observation == "maps":
             n = len(self._range_adr)
+            # Tile moves: one more entry, whether the last move was blocked (it did not reach
+            # its tile), so that a blocked move changes the observation.
+            self._vector_extra = 1 if self.action_type == "tiles" else 0
             self.observation_space = spaces.Dict(
                 {
                     "maps": spaces.Box(
                         0, 255, shape=(3 * map_scales, map_size, map_size), dtype=np.uint8
                     ),
-                    "vector": spaces.Box(-1.0, 1.0, shape=(n + 4,), dtype=np.float32),
+                    "vector": spaces.Box(
+                        -1.0, 1.0, shape=(n + 4 + self._vector_extra,), dtype=np.float32
+                    ),
                 }
             )
             angles = 2 * math.pi * np.arange(n) / n
@@ -152,6 +159,8 @@ class CleanerMapsEnv(CleanerEnv):
             self._velocity_scale = np.array(
                 [1 / top_speed, 1 / top_speed, self.track / (2 * top_speed)]
             )
+
+    _REWARD_TERMS = (*CleanerEnv._REWARD_TERMS, "reward_tv")
 
     def _bind_maps(self) -> None:
         """The total variation and the maps over this room's coverage grid (in ``__init__``
@@ -195,15 +204,11 @@ class CleanerMapsEnv(CleanerEnv):
             self._maps.reset()
             self._maps.sync(cleaned)
 
-    def _control_step(self, left: float, right: float, terms: dict[str, float]) -> str | None:
-        terms.setdefault("reward_tv", 0.0)
-        x0, y0 = self.robot_position()
-        before = self.coverage.count
-        warning = super()._control_step(left, right, terms)
-        if warning is not None or self.coverage.count == before:
-            return warning
+    def _sweep(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> int:
+        new = super()._sweep(x0, y0, x1, y1, terms)
+        if not new:
+            return new
         # The new cells lie in the window the footprint swept.
-        x1, y1 = self.robot_position()
         grid = self.coverage
         r, c = grid.radius, grid.cell
         ny, nx = grid.free.shape
@@ -217,7 +222,7 @@ class CleanerMapsEnv(CleanerEnv):
         terms["reward_tv"] -= self._tv_weight * change / self._tv_edges_per_tile
         if self._maps is not None:
             self._maps.add_cleaned(iy, ix)
-        return warning
+        return new
 
     def _get_obs(self) -> Any:
         if self._maps is None:
@@ -232,12 +237,15 @@ class CleanerMapsEnv(CleanerEnv):
                 # Half a cell past the surface: the cell the ray ended in, not the one before.
                 reach = _RANGE_RADIUS + ranges[hit] + 0.5 * self.coverage.cell
                 self._maps.mark_obstacles(x + reach * np.cos(angle), y + reach * np.sin(angle))
-        vector = np.empty(len(ranges) + 4, dtype=np.float32)
-        vector[: len(ranges)] = ranges / RANGE_MAX
-        vector[len(ranges) : -1] = np.clip(
+        n = len(ranges)
+        vector = np.empty(n + 4 + self._vector_extra, dtype=np.float32)
+        vector[:n] = ranges / RANGE_MAX
+        vector[n : n + 3] = np.clip(
             np.asarray(self.body_velocity()) * self._velocity_scale, -1.0, 1.0
         )
-        vector[-1] = self.coverage.fraction
+        vector[n + 3] = self.coverage.fraction
+        if self._vector_extra:
+            vector[n + 4] = float(self._move_blocked)
         return {"maps": self._maps.observe(x, y, h), "vector": vector}
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:

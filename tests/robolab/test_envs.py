@@ -261,8 +261,9 @@ def test_a_pickled_env_is_small(env_id: str) -> None:
     env = gym.make(env_id)
     env.reset(seed=0)
     # The compiled model (11 MB with its skybox) is rebuilt on unpickling, not stored.
-    # Cleaner-v1 also carries its maps' state (about 0.2 MB of uint8 grids at 16 px x 4 scales).
-    limit = 400_000 if env_id == "robolab/Cleaner-v1" else 20_000
+    # The map envs also carry their maps' state (about 0.2 MB of uint8 grids at 16 px x 4 scales).
+    maps = env_id in ("robolab/Cleaner-v1", "robolab/CleanerTiles-v1")
+    limit = 400_000 if maps else 20_000
     assert len(pickle.dumps(env)) < limit
 
 
@@ -370,10 +371,13 @@ def test_the_documented_observation_size_is_the_real_one(env_id: str) -> None:
         names = {"map_size": raw.maps.size, "map_scales": raw.maps.scales}
         assert eval(f"({formula})", {}, names) == space["maps"].shape
         n = len(raw.range_sensor_names)
+        t = int(raw.action_type == "tiles")  # tile moves add one entry
         vector = re.search(r'"vector"``: ``Box\(-1, 1, \((.+?),\)', section).group(1)
         rows = _table(section[section.index('"vector"') :])
-        assert eval(vector, {}, {"n": n}) == max(_last_index(r[0], {"n": n}) for r in rows) + 1
-        assert eval(vector, {}, {"n": n}) == space["vector"].shape[0]
+        rows = [r for r in rows if t or "(t = 1)" not in r[1]]
+        size = eval(vector, {}, {"n": n, "t": t})
+        assert size == max(_last_index(r[0], {"n": n}) for r in rows) + 1
+        assert size == space["vector"].shape[0]
         return
     real = space.n if isinstance(space, gym.spaces.Discrete) else space.shape[0]
     assert _documented_size(env) == real

@@ -94,3 +94,26 @@ robolab/Cleaner-v1:
   ent_coef: 0.001
   learning_rate: 0.0003
   policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
+
+# The learned cleaner (the README's headline): tile moves, trained on generated rooms in the
+# kinematic twin (the same env without physics, about 25x faster: a tile move's clock and
+# reward as MuJoCo's within 1 %, measured on the exact walks of seed-room-a and seed-office),
+# evaluated and chosen in MuJoCo on generated rooms (never a built-in: those are the test rooms).
+robolab/CleanerTiles-v1:
+  n_envs: 8
+  n_timesteps: 1200000
+  policy: MultiInputPolicy
+  env_kwargs: {layout: random}
+  # Training episodes end after 500 moves (the test rooms' exact walks take 32 to 140).
+  train_env_kwargs: {dynamics: kinematic, max_episode_steps: 500}
+  eval_freq: 100000
+  eval_episodes: 5
+  checkpoint_freq: 100000
+  n_steps: 128
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.99
+  n_epochs: 4
+  ent_coef: 0.01
+  learning_rate: 0.0003
+  policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
