@@ -109,10 +109,11 @@ def _is_builtin(policy: str) -> bool:
     return policy in BUILTIN_POLICIES
 
 
-def _policy_env_id(policy: str, env_id: str | None) -> str:
-    """The env a policy acts in: --env for a built-in, the run's own env for a run."""
+def _policy_env_id(policy: str, env_id: str | None, layout: str | None = None) -> str:
+    """The env a policy acts in: --env for a built-in (without it, the cleaner when a layout
+    is given, else the cart-pole), the run's own env for a run."""
     if _is_builtin(policy):
-        return env_id or "robolab/CartPole-v0"
+        return env_id or ("robolab/Cleaner-v0" if layout is not None else "robolab/CartPole-v0")
     from training import runs
     from training.policies import run_of
 
@@ -141,7 +142,7 @@ def render_video(
     from robolab.render import record_episodes
     from training.policies import load_policy
 
-    env_id = _policy_env_id(policy_name, env_id)
+    env_id = _policy_env_id(policy_name, env_id, layout)
     kwargs: dict[str, Any] = {"render_mode": "depth_array" if depth else "rgb_array"}
     accepted = _constructor_arguments(env_id)
     for name, value in (("width", width), ("height", height)):
@@ -155,7 +156,9 @@ def render_video(
         if "layout" not in accepted:
             raise CLIError(f"{env_id} takes no layout; drop --layout")
         if not _is_builtin(policy_name):
-            raise CLIError("a trained policy acts in the layout it was trained on; drop --layout")
+            from training.cleaning import check_layout_policy
+
+            check_layout_policy(policy_name, env_id)  # a deep run on a cleaner env
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(layout, seed=seed)
@@ -339,11 +342,27 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     _check_seed(args.seed)
-    env_id = _policy_env_id(args.policy, args.env)
+    env_id = _policy_env_id(args.policy, args.env, args.layout)
     kwargs: dict[str, Any] = {}
     if args.layout is not None:
-        if not _is_builtin(args.policy):
-            raise CLIError("a trained policy acts in the layout it was trained on; drop --layout")
+        from training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env
+
+        if is_cleaner_env(env_id):
+            result = evaluate_cleaning(
+                args.policy,
+                args.layout,
+                args.episodes,
+                args.seed,
+                env_id=env_id,
+                which=_which(args),
+            )
+            print(json.dumps(result) if args.json else format_cleaning(result))
+            return 0
+        if not _is_builtin(args.policy) or "layout" not in _constructor_arguments(env_id):
+            raise CLIError(
+                f"--layout evaluates the cleaner envs (and built-in policies on the grid); "
+                f"{env_id} is not one: drop --layout"
+            )
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(args.layout, seed=args.seed)
@@ -662,7 +681,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="mean +- std return and success rate of a policy")
     p.add_argument("policy", help="a run directory, a q_table.npz, or a built-in policy")
     p.add_argument("--env", default=None, help="environment id (for built-in policies)")
-    p.add_argument("--layout", default=None, help="room layout (built-in policies)")
+    p.add_argument(
+        "--layout",
+        default=None,
+        help="evaluate a cleaner (run or built-in) on this room: coverage, time to the goal, "
+        "collisions/min, against the exact and boustrophedon followers",
+    )
     p.add_argument("--episodes", type=int, default=100)
     _add_episode_seed(p)
     _add_final(p)

@@ -338,6 +338,11 @@ class CleanerEnv(MujocoEnv):
         return self._reset_noise_scale
 
     @property
+    def coverage_goal(self) -> float:
+        """The fraction of the free floor an episode must clean to end (terminated)."""
+        return self._coverage_goal
+
+    @property
     def sensor_noise(self) -> float:
         return self._sensor_noise
 
