@@ -2,10 +2,11 @@
 
 Subcommands (each with ``--help``): ``envs`` (the registered environments and their spaces),
 ``train`` (tabular learners and stable-baselines3 algorithms into a run directory, ``--resume``
-for deep runs), ``evaluate`` (a run, a policy file or a built-in policy), ``render`` (episodes
-of a policy to an MP4 or GIF), ``estimate`` (state estimators compared by Monte Carlo on the
-cart-pole or the cleaner), ``plan`` (the exact minimum covering walk of a room, and
-boustrophedon), ``demo`` (what ``make demo`` runs).
+for deep runs), ``evaluate`` (a run, a policy file or a built-in policy; ``--layout`` scores a
+cleaner on a room: coverage, time to the goal, collisions per minute, against the followers:
+:mod:`training.cleaning`), ``render`` (episodes of a policy to an MP4 or GIF), ``estimate``
+(state estimators compared by Monte Carlo on the cart-pole or the cleaner), ``plan`` (the exact
+minimum covering walk of a room, and boustrophedon), ``demo`` (what ``make demo`` runs).
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
@@ -358,10 +359,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             )
             print(json.dumps(result) if args.json else format_cleaning(result))
             return 0
-        if not _is_builtin(args.policy) or "layout" not in _constructor_arguments(env_id):
+        if "layout" not in _constructor_arguments(env_id):
+            raise CLIError(f"{env_id} takes no layout; --layout evaluates cleaners: drop it")
+        if not _is_builtin(args.policy):
             raise CLIError(
-                f"--layout evaluates the cleaner envs (and built-in policies on the grid); "
-                f"{env_id} is not one: drop --layout"
+                f"{env_id} is not a cleaner: a policy trained on it acts in the layout it was "
+                "trained on; drop --layout"
             )
         from robolab.generate import load_layout
 

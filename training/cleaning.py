@@ -402,39 +402,43 @@ def format_cleaning(result: dict[str, Any]) -> str:
 
 
 def plot_coverage(
-    curves: dict[str, list[CleaningEpisode]], path: str | Path, title: str = ""
+    panels: dict[str, dict[str, list[CleaningEpisode]]], path: str | Path, title: str = ""
 ) -> Path:
-    """Coverage against simulated time, one line per episode, one colour per label; written
-    atomically as a PNG (matplotlib's Figure API)."""
+    """Coverage against simulated time: one panel per key of ``panels`` (e.g. a layout), in
+    it one colour per label and one line per episode; written atomically as a PNG
+    (matplotlib's Figure API)."""
     import io
 
     from matplotlib.figure import Figure
 
     from robolab.fileio import atomic_write_bytes
 
-    fig = Figure(figsize=(7, 4), dpi=110)
-    ax = fig.add_subplot()
+    fig = Figure(figsize=(6 * max(1, len(panels)), 4), dpi=110, layout="constrained")
     colours = ("#08519c", "#e6550d", "#31a354", "#756bb1", "#636363", "#d6616b")
-    goal = None
-    for (label, episodes), colour in zip(curves.items(), colours * 4, strict=False):
-        for i, e in enumerate(episodes):
-            goal = e.goal
-            ax.plot(
-                e.times,
-                e.coverage,
-                color=colour,
-                lw=1.2,
-                alpha=0.8,
-                label=label if i == 0 else None,
-            )
-    if goal is not None:
-        ax.axhline(goal, color="k", lw=0.6, ls="--", label=f"goal {100 * goal:g}%")
-    ax.set_xlabel("simulated time (s)")
-    ax.set_ylabel("coverage (fraction of free floor)")
-    ax.set_ylim(0, 1.02)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    axes = fig.subplots(1, max(1, len(panels)), squeeze=False)[0]
+    for ax, (panel, curves) in zip(axes, panels.items(), strict=False):
+        goal = None
+        for (label, episodes), colour in zip(curves.items(), colours * 4, strict=False):
+            for i, e in enumerate(episodes):
+                goal = e.goal
+                ax.plot(
+                    e.times,
+                    e.coverage,
+                    color=colour,
+                    lw=1.2,
+                    alpha=0.8,
+                    label=label if i == 0 else None,
+                )
+        if goal is not None:
+            ax.axhline(goal, color="k", lw=0.6, ls="--", label=f"goal {100 * goal:g}%")
+        ax.set_xlabel("simulated time (s)")
+        ax.set_ylabel("coverage (fraction of free floor)")
+        ax.set_ylim(0, 1.02)
+        ax.set_title(panel)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    if title:
+        fig.suptitle(title)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     path = Path(path)

@@ -189,4 +189,4 @@ def test_layout_on_a_non_cleaner_env_is_one_line(capsys) -> None:
     argv = ["evaluate", "random", "--env", "robolab/CartPole-v0", "--layout", "seed-room-a"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "robolab/CartPole-v0 is not one: drop --layout" in err
+    assert err.count("\n") == 1 and "robolab/CartPole-v0 takes no layout" in err
