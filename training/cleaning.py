@@ -39,6 +39,7 @@ __all__ = [
     "BUILTIN_ENV",
     "BUILTIN_SECONDS",
     "FOLLOWERS",
+    "STALL_SECONDS",
     "CleaningEpisode",
     "check_layout_policy",
     "evaluate_cleaning",
@@ -57,6 +58,10 @@ FOLLOWERS = ("exact", "boustrophedon")
 # take, the least time the tile cleaner's 1000-move limit (robolab/CleanerTiles-v1) allows.
 # The followers stop earlier, when their walk ends.
 BUILTIN_SECONDS = 1280.0
+# A walk follower that cleans nothing new for this long is stuck (measured: on seed-room-wind
+# the push tiles hold both followers between tiles (1, 4) and (2, 4) for good); the exact
+# walk's longest stretch over cleaned floor on the test layouts is far shorter.
+STALL_SECONDS = 60.0
 
 
 @dataclass
@@ -116,6 +121,7 @@ class CleaningEpisode:
             "steps": self.steps,
             "seconds": self.seconds,
             "return": self.episode_return,
+            "stalled": bool(self.extra.get("stalled", False)),
         }
 
 
@@ -140,12 +146,14 @@ def run_episode(
     *,
     goal: float | None = None,
     max_seconds: float | None = None,
+    stall_seconds: float | None = None,
 ) -> CleaningEpisode:
     """One episode of ``policy`` (``obs -> action``) on a cleaner ``env`` from ``reset(seed)``.
 
     It ends when the env ends it, when a walk follower has finished its walk (it stands
-    still from then on), or once the clock reaches ``max_seconds``. ``goal`` defaults to the
-    env's ``coverage_goal``.
+    still from then on), once the clock reaches ``max_seconds``, or when coverage has not
+    grown for ``stall_seconds`` (``extra["stalled"]``). ``goal`` defaults to the env's
+    ``coverage_goal``.
     """
     raw = _raw_cleaner(env)
     goal = raw.coverage_goal if goal is None else check_number("goal", goal, 0, 1, low_open=True)
@@ -157,7 +165,8 @@ def run_episode(
         [info["coverage"]],
         [info["collisions"]],
     )
-    total, terminated, truncated = 0.0, False, False
+    total, terminated, truncated, stalled = 0.0, False, False, False
+    last_gain = times[0]
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         total += float(reward)
@@ -167,9 +176,12 @@ def run_episode(
         times.append(now)
         coverage.append(float(info["coverage"]))
         collisions.append(int(info["collisions"]))
+        if coverage[-1] > coverage[-2]:
+            last_gain = now
         if terminated or truncated or getattr(policy, "finished", False):
             break
-        if max_seconds is not None and now >= max_seconds:
+        stalled = stall_seconds is not None and now - last_gain >= stall_seconds
+        if stalled or (max_seconds is not None and now >= max_seconds):
             truncated = True
             break
     return CleaningEpisode(
@@ -182,6 +194,7 @@ def run_episode(
         terminated=bool(terminated),
         truncated=bool(truncated),
         layout=raw.layout.name,
+        extra={"stalled": stalled},
     )
 
 
@@ -208,6 +221,7 @@ def summarize(episodes: list[CleaningEpisode]) -> dict[str, Any]:
         "std_return": float(np.std(returns)),
         "mean_length": float(np.mean([e.steps for e in episodes])),
         "success_rate": float(np.mean([e.terminated for e in episodes])),
+        "stalled_fraction": float(np.mean([bool(e.extra.get("stalled")) for e in episodes])),
     }
 
 
@@ -297,7 +311,7 @@ def follower_episode(name: str, layout: Layout, seed: int, goal: float = 0.95) -
     if name not in FOLLOWERS:
         raise ValueError(f"the followers are {', '.join(FOLLOWERS)}, not {name!r}")
     env, policy = _follower(name, layout, goal)
-    return run_episode(env, policy, seed, max_seconds=BUILTIN_SECONDS)
+    return run_episode(env, policy, seed, max_seconds=BUILTIN_SECONDS, stall_seconds=STALL_SECONDS)
 
 
 def evaluate_cleaning(
@@ -329,8 +343,12 @@ def evaluate_cleaning(
         policy, room, env_id=env_id, which=which, max_steps=max_steps, **make_kwargs
     )
     limit = BUILTIN_SECONDS if str(policy) in BUILTIN_POLICIES and max_steps is None else None
+    stall = STALL_SECONDS if str(policy) in FOLLOWERS else None
     try:
-        played = [run_episode(env, act, seed + i, max_seconds=limit) for i in range(episodes)]
+        played = [
+            run_episode(env, act, seed + i, max_seconds=limit, stall_seconds=stall)
+            for i in range(episodes)
+        ]
     finally:
         env.close()
     result: dict[str, Any] = {
@@ -348,13 +366,22 @@ def evaluate_cleaning(
             ref = summarize([follower_episode(name, room, seed + i, goal) for i in range(episodes)])
             reference[name] = {
                 k: ref[k]
-                for k in ("mean_coverage", "reached_fraction", "mean_time_to_goal", "mean_seconds")
+                for k in (
+                    "mean_coverage",
+                    "reached_fraction",
+                    "mean_time_to_goal",
+                    "mean_seconds",
+                    "stalled_fraction",
+                )
             } | {"mean_collisions_per_minute": ref["mean_collisions_per_minute"]}
             ratio = None
             if ref["reached_fraction"] < 1:
+                stuck = ref["stalled_fraction"]
+                why = f" (stuck, cleaning nothing for {STALL_SECONDS:g} s, in {100 * stuck:.0f}%)"
                 notes.append(
                     f"the {name} follower reached {100 * goal:g}% coverage in "
-                    f"{100 * ref['reached_fraction']:.0f}% of the episodes: no ratio against it"
+                    f"{100 * ref['reached_fraction']:.0f}% of the episodes"
+                    f"{why if stuck else ''}: no ratio against it"
                 )
             elif result["mean_time_to_goal"] is not None:
                 ratio = result["mean_time_to_goal"] / ref["mean_time_to_goal"]

@@ -65,6 +65,15 @@ def test_tile_moves_are_timed_by_the_clock_and_collisions_per_minute_counted() -
     assert episode.time_to_goal is None
 
 
+def test_a_robot_that_cleans_nothing_new_is_stopped_as_stalled() -> None:
+    env = gym.make("robolab/Cleaner-v0", layout=ROOM, max_episode_steps=1000)
+    still = run_episode(env, lambda obs: np.zeros(2, np.float32), seed=0, stall_seconds=2.0)
+    assert still.extra["stalled"] and still.truncated and still.metrics()["stalled"]
+    assert still.seconds == pytest.approx(2.0, abs=0.06) and still.steps < 50
+    moving = run_episode(env, lambda obs: np.ones(2, np.float32), seed=0, max_seconds=1.0)
+    assert not moving.extra["stalled"] and moving.seconds == pytest.approx(1.0)
+
+
 def test_metrics_of_a_hand_made_trace() -> None:
     episode = CleaningEpisode(
         seed=3,
