@@ -24,7 +24,9 @@ Built-in policies run until the goal, the end of their walk, or ``BUILTIN_SECOND
 of simulated time (``training/cleaning.py``).
 
 Run: ``python benchmarks/learn_cleaner.py`` (3 seeds, the config's budget), or a smoke test
-``python benchmarks/learn_cleaner.py --seeds 1 --timesteps 2000 --episodes 1 n_envs=2``.
+``python benchmarks/learn_cleaner.py --seeds 1 --timesteps 2000 --episodes 1 --figure
+/tmp/coverage.png n_envs=2 max_episode_steps=40`` (the last override also shortens the
+evaluations: a run is evaluated with its own step limit).
 """
 
 from __future__ import annotations
@@ -88,8 +90,8 @@ def _evaluate(policy: str, layout: str, episodes: int, *env: str) -> dict[str, A
     return {k: result[k] for k in FIELDS}
 
 
-def bench_baselines(episodes: int) -> None:
-    for layout in LAYOUTS:
+def bench_baselines(episodes: int, layouts: list[str]) -> None:
+    for layout in layouts:
         for name in BASELINES:
             _log(f"learn_cleaner: {name} on {layout}")
             start = time.perf_counter()
@@ -141,7 +143,7 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
                 jobs.append((rooms, seed, trained["run"], info))
     table: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for rooms, seed, run, info in jobs:
-        for layout in LAYOUTS:
+        for layout in args.layouts:
             _log(f"learn_cleaner: evaluating {run} on {layout}")
             result = _evaluate(run, layout, args.episodes)
             record = {"trained_on": rooms, "seed": seed, "run": run, "layout": layout, **info}
@@ -201,11 +203,23 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
     return [run for rooms, _, run, _ in jobs if rooms == "generated"]
 
 
-def bench_plot(run: str | None, seed: int) -> None:
-    from training.cleaning import evaluate_cleaning, follower_episode, plot_coverage
+def bench_plot(
+    run: str | None,
+    seed: int,
+    figure: Path = FIGURE,
+    layouts: list[str] | None = None,
+    bounce_seconds: float | None = None,
+) -> None:
+    from training.cleaning import (
+        BUILTIN_SECONDS,
+        evaluate_cleaning,
+        follower_episode,
+        plot_coverage,
+    )
 
+    layouts = list(PLOT_LAYOUTS) if layouts is None else layouts
     panels = {}
-    for layout in PLOT_LAYOUTS:
+    for layout in layouts:
         curves = {}
         if run is not None:
             learned = evaluate_cleaning(run, layout, 1, seed, followers=False, keep_episodes=True)
@@ -215,17 +229,26 @@ def bench_plot(run: str | None, seed: int) -> None:
         room = load_layout(layout)
         curves["exact-walk follower"] = [follower_episode("exact", room, seed)]
         curves["boustrophedon follower"] = [follower_episode("boustrophedon", room, seed)]
-        bounce = evaluate_cleaning("bounce", layout, 1, seed, followers=False, keep_episodes=True)
+        bounce = evaluate_cleaning(
+            "bounce",
+            layout,
+            1,
+            seed,
+            followers=False,
+            keep_episodes=True,
+            max_seconds=bounce_seconds or BUILTIN_SECONDS,
+        )
         curves["random bounce"] = bounce["episode_objects"]
         panels[layout] = curves
-    path = plot_coverage(panels, FIGURE, title="coverage against simulated time")
+    path = plot_coverage(panels, figure, title="coverage against simulated time")
     _emit(
         benchmark="learn_cleaner",
         measurement="plot",
         path=str(path),
         learned_run=run,
         seed=seed,
-        layouts=list(PLOT_LAYOUTS),
+        layouts=layouts,
+        bounce_seconds=bounce_seconds or BUILTIN_SECONDS,
         final_coverage={
             layout: {label: eps[0].final_coverage for label, eps in curves.items()}
             for layout, curves in panels.items()
@@ -242,8 +265,15 @@ def main() -> None:
     parser.add_argument("--runs", nargs="+", default=None, help="evaluate these run directories")
     parser.add_argument("--plot-run", default=None, help="the learned run of the plot")
     parser.add_argument("--root", default=None, help="where new runs go (default: a temp dir)")
+    parser.add_argument("--figure", default=str(FIGURE), help="where the plot goes")
+    parser.add_argument("--layouts", default=",".join(LAYOUTS), help="test layouts")
+    parser.add_argument("--plot-layouts", default=",".join(PLOT_LAYOUTS))
+    parser.add_argument(
+        "--bounce-seconds", type=float, default=None, help="plot: random bounce's sim time"
+    )
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="training settings")
     args = parser.parse_args()
+    args.layouts = args.layouts.split(",")
     chosen = args.only.split(",")
     unknown = set(chosen) - {"baselines", "learned", "plot"}
     if unknown:
@@ -251,11 +281,17 @@ def main() -> None:
     root = args.root or tempfile.mkdtemp(prefix="robolab-bench-learn-cleaner-")
     learned: list[str] = []
     if "baselines" in chosen:
-        bench_baselines(args.episodes)
+        bench_baselines(args.episodes, args.layouts)
     if "learned" in chosen:
         learned = bench_learned(args, root)
     if "plot" in chosen:
-        bench_plot(args.plot_run or (learned[0] if learned else None), seed=0)
+        bench_plot(
+            args.plot_run or (learned[0] if learned else None),
+            0,
+            Path(args.figure),
+            args.plot_layouts.split(","),
+            args.bounce_seconds,
+        )
 
 
 if __name__ == "__main__":

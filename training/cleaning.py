@@ -325,6 +325,7 @@ def evaluate_cleaning(
     max_steps: int | None = None,
     followers: bool = True,
     keep_episodes: bool = False,
+    max_seconds: float = BUILTIN_SECONDS,
     **make_kwargs: Any,
 ) -> dict[str, Any]:
     """Mean cleaning metrics of ``policy`` on ``layout`` over episodes ``seed .. seed+N-1``,
@@ -335,14 +336,15 @@ def evaluate_cleaning(
     ``time_over_boustrophedon`` are None when the policy never reached the goal or the
     follower missed it on any seed (``notes`` says which). ``keep_episodes`` adds the
     :class:`CleaningEpisode` objects (traces) under ``"episode_objects"``; ``make_kwargs``
-    go to the policy's env (e.g. ``coverage_goal``; the followers take its goal).
+    go to the policy's env (e.g. ``coverage_goal``; the followers take its goal). A built-in
+    policy runs for at most ``max_seconds`` of simulated time (``max_steps`` steps if given).
     """
     episodes = int(check_number("episodes", episodes, 1, integer=True))
     room = load_layout(layout, seed=seed)
     env, act, env_id = make_cleaning_env(
         policy, room, env_id=env_id, which=which, max_steps=max_steps, **make_kwargs
     )
-    limit = BUILTIN_SECONDS if str(policy) in BUILTIN_POLICIES and max_steps is None else None
+    limit = max_seconds if str(policy) in BUILTIN_POLICIES and max_steps is None else None
     stall = STALL_SECONDS if str(policy) in FOLLOWERS else None
     try:
         played = [
