@@ -11,11 +11,12 @@ One JSON object per measurement on stdout (progress on stderr), in groups (``--o
   (``env_kwargs.layout=seed-room-a``): ``robolab train --env robolab/CleanerTiles-v1 --algo
   ppo --seed S [--timesteps T] [overrides] --json`` (its wall time), then ``robolab evaluate
   RUN --layout L --episodes N --json`` on each test layout (in MuJoCo, never the run's
-  kinematic training twin). ``--runs DIR...`` evaluates given runs instead of training. Then
-  per training rooms and layout the median and range over seeds, and the targets: trained
-  on generated rooms within 3,000,000 timesteps and 45 minutes, on seed-room-a coverage
-  >= 0.95 and time to 95 % <= 1.0x boustrophedon (stretch <= 1.2x exact), elsewhere
-  coverage >= 0.90 within the step limit.
+  kinematic training twin). ``--runs DIR...`` evaluates given runs instead of training (their
+  train time: the wall time of the last episode in ``metrics.csv``). Then per training rooms
+  and layout the median and range over seeds, and the targets: trained on generated rooms
+  within 3,000,000 timesteps and 45 minutes, on seed-room-a coverage >= 0.95 and time to 95 %
+  <= 1.0x boustrophedon (stretch <= 1.2x exact), elsewhere coverage >= 0.90 within the step
+  limit.
 * ``plot``: coverage against simulated time on seed-room-a and seed-office for a learned run
   (the first of ``learned``, or ``--plot-run``) against the exact and boustrophedon followers
   and random bounce: ``benchmarks/figures/cleaner_coverage.png``.
@@ -133,7 +134,14 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
 
         for run in args.runs:
             config = runs.load_config(run)
-            jobs.append((_trained_on(run), config["seed"], run, {}))
+            rows = runs.read_csv(Path(run) / runs.METRICS)  # the run's own clock
+            info = {}
+            if rows:
+                info = {
+                    "timesteps": int(rows[-1]["timesteps"]),
+                    "train_seconds": round(float(rows[-1]["wall_time"]), 1),
+                }
+            jobs.append((_trained_on(run), config["seed"], run, info))
     else:
         for seed in range(args.seeds):
             for rooms in TRAINING_ROOMS:

@@ -58,9 +58,10 @@ FOLLOWERS = ("exact", "boustrophedon")
 # take, the least time the tile cleaner's 1000-move limit (robolab/CleanerTiles-v1) allows.
 # The followers stop earlier, when their walk ends.
 BUILTIN_SECONDS = 1280.0
-# A walk follower that cleans nothing new for this long is stuck (measured: on seed-room-wind
-# the push tiles hold both followers between tiles (1, 4) and (2, 4) for good); the exact
-# walk's longest stretch over cleaned floor on the test layouts is far shorter.
+# A walk follower that cleans nothing new for this long is stuck. Measured (seed 0): on
+# seed-room-wind the push tiles hold both followers between tiles (1, 4) and (2, 4) for good
+# (at 41 % and 23 % coverage); on seed-room-a, seed-room-b and seed-office the longest
+# stretch without new floor is 5.4 s (exact) and 23.75 s (boustrophedon, seed-office).
 STALL_SECONDS = 60.0
 
 
