@@ -79,6 +79,21 @@ class CleanerEnv(MujocoEnv):
     the centre of the next tile in the nearest cardinal direction, 1 turn left 90 degrees,
     2 turn right 90 degrees (in place, to the next cardinal heading).
 
+    ``action_type="tiles"`` (``robolab/CleanerTiles-v1``): ``Discrete(4)``, tile moves 0 forward,
+    1 left, 2 right, 3 back: drive to the centre of that neighbour tile, relative to the
+    heading of the last move (turning in place first when it is more than 0.6 rad off, then at
+    full speed with proportional steering; the move ends within 6 cm of the centre without
+    braking, so straight moves flow into each other). A bumper contact towards the target (a
+    wall, a no-entry tile) ends the move: the robot reverses to its tile's centre. A move off
+    the map (out through the entrance) is refused: the robot turns to face it and stands for
+    0.25 s. A push tile is reached anywhere on it. Straight on takes about 1.26-1.30 s, a
+    quarter turn and on 1.77 s, a half turn and on 2.27 s (measured on empty-10x10). With
+    ``dynamics="kinematic"`` the same moves run without physics (about 25x faster, for
+    training): the robot is put on the target tile's centre, the footprint cleans the path
+    between the centres and the clock advances by the MuJoCo durations above; push tiles do
+    not push. On the exact walks of seed-room-a and seed-office the twin's clock and return are
+    MuJoCo's within 1 % (49.8 against 49.5 s, 219.4 against 218.5 s to 95 %).
+
     ## Observation Space
     ``Box(-inf, inf, (8 + n + p*p,), float64)`` for ``n = rangefinders`` (default 8) and
     ``p = patch_size`` (default 7): 65 by default.
@@ -131,6 +146,7 @@ class CleanerEnv(MujocoEnv):
     | `rewards`            | dict          | see Rewards     | reward weights to override (finite numbers) |
     | `frame_skip`         | int           | 10              | physics steps (0.005 s) per control step  |
     | `reset_noise_scale`  | float         | 0.02            | start pose noise (see Starting State)     |
+    | `dynamics`           | str           | `"mujoco"`      | `"kinematic"`: tile moves without physics  |
     | `render_mode`, `width`, `height`, `camera` |   | None, 640, 480, `"top"` | as the cart-pole; cameras `top`, `chase` |
 
     ``layout="random"`` (size drawn) or ``"random-WxH"`` (W x H interior tiles) draws a new
