@@ -311,6 +311,10 @@ class DeepConfig:
     vec_env: str = "dummy"  # "dummy" (one process) or "subproc" (one process per env)
     eval_freq: int = 5000  # deterministic evaluation every this many timesteps (0: never)
     eval_episodes: int = 10  # episodes per evaluation, >= 1
+    # Evaluations (the run's own, evaluate, render) act by the policy's most likely action
+    # (true), or sample it (false) from the seeded policy: a stochastic policy can leave a
+    # state its mode would repeat for ever (the tile cleaner's argmax bumping a wall).
+    deterministic: bool = True
     checkpoint_freq: int = 10_000  # checkpoint every this many timesteps (0: only at the end)
     keep_checkpoints: int = 3  # newest checkpoints kept, >= 1
     target_return: float | None = None  # stop once an evaluation's mean return reaches it
@@ -349,6 +353,8 @@ class DeepConfig:
             ("torch_threads", 1),
         ):
             check_number(name, getattr(self, name), low, integer=True)
+        if not isinstance(self.deterministic, bool):
+            raise ConfigError(f"deterministic must be true or false, got {self.deterministic!r}")
         if self.max_episode_steps is not None:
             check_number("max_episode_steps", self.max_episode_steps, 1, integer=True)
         if self.target_return is not None:

@@ -404,7 +404,7 @@ def _callbacks(
         callback_after_eval=write_eval,
         n_eval_episodes=config.eval_episodes,
         eval_freq=every,
-        deterministic=True,
+        deterministic=config.deterministic,
         verbose=0,
         warn=False,
     )

@@ -58,14 +58,16 @@ class GreedyTabularPolicy:
 
 
 class DeepPolicy:
-    """A deep run's policy as ``obs -> action``: normalised observations, deterministic actions.
+    """A deep run's policy as ``obs -> action``: normalised observations; the most likely
+    action, or with the run's ``deterministic: false`` a sample (torch's generator seeded with
+    ``seed``, so an evaluation is repeatable).
 
     ``which="best"`` (the default) is the policy of the run's best evaluation,
     ``best_model.zip`` with the normalisation statistics it was evaluated with;
     ``"final"`` is ``model.zip``. Without either, the newest intact checkpoint.
     """
 
-    def __init__(self, run: str | Path, which: str = "best") -> None:
+    def __init__(self, run: str | Path, which: str = "best", seed: int = 0) -> None:
         from training.deep import (
             BEST_MODEL,
             BEST_VECNORMALIZE,
@@ -102,6 +104,9 @@ class DeepPolicy:
         if norm_path is not None and norm_path.is_file():
             self.vecnormalize = load_vecnormalize(norm_path)
         self.config = config
+        self.deterministic = bool(config.get("deterministic", True))
+        if not self.deterministic:
+            self.model.set_random_seed(seed)
 
     def normalize(self, obs: Any) -> Any:
         """``obs`` as the policy saw it in training (SB3's ``VecNormalize.normalize_obs``)."""
@@ -112,7 +117,7 @@ class DeepPolicy:
     def __call__(self, obs: Any) -> Any:
         if not isinstance(obs, dict):
             obs = np.asarray(obs)
-        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+        action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
         return action
 
 

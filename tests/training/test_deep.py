@@ -509,6 +509,46 @@ def test_cleaner_v1_trains_through_its_config(tmp_path, capsys) -> None:
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
 
 
+def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, monkeypatch) -> None:
+    # train_env_kwargs reach the training envs only; the evaluation env is MuJoCo's.
+    import training.deep as deep
+
+    made = []
+    real = deep.make_vec
+
+    def spy(config, n_envs=None, seed_offset=0, training=False):
+        venv = real(config, n_envs=n_envs, seed_offset=seed_offset, training=training)
+        made.append((training, venv.get_attr("unwrapped")[0]._kinematic))
+        return venv
+
+    monkeypatch.setattr(deep, "make_vec", spy)
+    config = resolve_deep(
+        "robolab/CleanerTiles-v1",
+        "ppo",
+        overrides={"n_envs": 1, "n_steps": 32, "batch_size": 32, "n_epochs": 1,
+                   "eval_freq": 32, "eval_episodes": 1, "max_episode_steps": 8,
+                   "env_kwargs": {"layout": "empty-6x6"}},
+        n_timesteps=64,
+    )
+    assert config.train_env_kwargs == {"dynamics": "kinematic", "max_episode_steps": 500}
+    assert config.deterministic is False
+    result = train_deep(config, runs_root=tmp_path, progress=False)
+    assert sorted(made) == [(False, False), (True, True)]
+    assert len(runs.read_csv(result.run / runs.EVAL)) == 2
+    # A sampling policy: repeatable for a seed, and it does sample.
+    env = gym.make("robolab/CleanerTiles-v1", layout="empty-6x6")
+    obs, _ = env.reset(seed=0)
+    first = [int(DeepPolicy(result.run, seed=s)(obs)) for s in (1, 1)]
+    assert first[0] == first[1]
+    policy = DeepPolicy(result.run, seed=2)
+    assert len({int(policy(obs)) for _ in range(40)}) > 1
+
+
+def test_deterministic_must_be_a_bool() -> None:
+    with pytest.raises(ConfigError, match="deterministic must be true or false, got 'no'"):
+        resolve_deep("robolab/CartPole-v0", "ppo", overrides={"deterministic": "no"})
+
+
 def test_a_bad_extractor_name_is_refused_before_training(tmp_path) -> None:
     config = resolve_deep(
         "robolab/Cleaner-v1",

@@ -101,11 +101,14 @@ robolab/Cleaner-v1:
 # evaluated and chosen in MuJoCo on generated rooms (never a built-in: those are the test rooms).
 robolab/CleanerTiles-v1:
   n_envs: 8
-  n_timesteps: 1200000
+  n_timesteps: 1000000
   policy: MultiInputPolicy
   env_kwargs: {layout: random}
   # Training episodes end after 500 moves (the test rooms' exact walks take 32 to 140).
   train_env_kwargs: {dynamics: kinematic, max_episode_steps: 500}
+  # The mode of an early policy can bump a wall for ever (seen: 300 of 400 moves); sampled,
+  # the same policy covered those rooms. Evaluations sample (seeded).
+  deterministic: false
   eval_freq: 100000
   eval_episodes: 5
   checkpoint_freq: 100000
