@@ -41,6 +41,19 @@ _KINEMATIC_BUMP_S = {0: 0.4, 1: 0.95, 2: 0.95, 3: 1.45}
 # Refused (off the map, out through the entrance): the turn to face it and 0.25 s standing,
 # measured on seed-room-a's entrance: 0.30-0.35 s ahead, 1.2 s a quarter turn, 1.85 s a half.
 _KINEMATIC_REFUSE_S = {0: 0.3, 1: 1.2, 2: 1.2, 3: 1.85}
+# Push tiles (30 N), measured on seed-room-wind's four from every side: onto one 0.7 s
+# (reached anywhere on it); off it with the push 0.35-0.5 s straight on, 0.6 s after a turn;
+# across it 3.35-3.65 s straight on, 2.3 s after a turn; against it never (the 4 s time-out);
+# into a wall 2.85-4.4 s.
+_PUSH_S: dict = {
+    "onto": 0.7,
+    ("along", "straight"): 0.45,
+    ("along", "turn"): 0.6,
+    ("across", "straight"): 3.5,
+    ("across", "turn"): 2.3,
+    "against": 4.0,
+    "wall": 3.5,
+}
 DEFAULT_REWARDS = {"clean": 1.0, "collision": -0.1, "time": -0.01, "complete": 10.0}
 RANGE_MAX = 5.0  # m; a rangefinder that sees nothing reads this
 ROBOT_RADIUS = 0.17  # m, the bumper of models/cleaner.xml (checked against it in the tests)
@@ -90,8 +103,9 @@ class CleanerEnv(MujocoEnv):
     quarter turn and on 1.77 s, a half turn and on 2.27 s (measured on empty-10x10). With
     ``dynamics="kinematic"`` the same moves run without physics (about 25x faster, for
     training): the robot is put on the target tile's centre, the footprint cleans the path
-    between the centres and the clock advances by the MuJoCo durations above; push tiles do
-    not push. On the exact walks of seed-room-a and seed-office the twin's clock and return are
+    between the centres and the clock advances by the MuJoCo durations above; a push tile
+    cannot be left against its push (in MuJoCo the move times out), and moves on and off push
+    tiles take their measured times. On the exact walks of seed-room-a and seed-office the twin's clock and return are
     MuJoCo's within 1 % (49.8 against 49.5 s, 219.4 against 218.5 s to 95 %).
 
     ## Observation Space
@@ -729,14 +743,34 @@ class CleanerEnv(MujocoEnv):
         between the centres; the clock and the time reward advance by what the move takes
         in MuJoCo (``_KINEMATIC_MOVE_S``). A move into a wall or a no-entry tile is a
         collision: the robot turns to face it and stays; one off the map is refused as in
-        MuJoCo (no collision). Push tiles do not push."""
+        MuJoCo (no collision). Push tiles as measured in MuJoCo (``_PUSH_S``): they take
+        their own times, and the robot cannot leave one against its push."""
         target, heading = self._tile_target(move)
         self._move_heading = heading
         yaw = _CARDINALS[heading]
         x0, y0 = self.frame.center(self._move_tile)
         self._move_blocked = True
-        if self.layout.is_free(target):
-            seconds = _KINEMATIC_MOVE_S[move]
+        push = self.layout.push(self._move_tile)
+        step = (target[0] - self._move_tile[0], target[1] - self._move_tile[1])
+        turned = "turn" if move else "straight"
+        if push is not None and step == (-push[0], -push[1]):
+            # Against a push tile's push the robot cannot leave it: the move times out.
+            seconds = _PUSH_S["against"]
+            x1, y1 = x0, y0
+            speed = 0.0
+        elif push is not None and not self.layout.is_free(target):
+            seconds = _PUSH_S["wall"]  # pushed while it turns, then the bump
+            x1, y1 = x0, y0
+            self._collisions += 1
+            terms["reward_collision"] += self._rewards["collision"]
+            speed = 0.0
+        elif self.layout.is_free(target):
+            if push is not None:  # off a push tile, with its push or across it
+                seconds = _PUSH_S[("along" if step == push else "across", turned)]
+            elif self.layout.push(target) is not None:
+                seconds = _KINEMATIC_MOVE_S[move] + _PUSH_S["onto"] - _KINEMATIC_MOVE_S[0]
+            else:
+                seconds = _KINEMATIC_MOVE_S[move]
             x1, y1 = self.frame.center(target)
             self._move_tile = target
             self._move_blocked = False

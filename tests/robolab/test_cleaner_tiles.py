@@ -147,3 +147,24 @@ def test_the_twin_copies_and_steps_like_the_original() -> None:
         b = twin.step(int(move))
         np.testing.assert_array_equal(a[0]["maps"], b[0]["maps"])
         assert a[1] == b[1] and a[4]["coverage"] == b[4]["coverage"]
+
+
+@pytest.mark.parametrize("then, lands, blocked", [(0, (6, 1), False), (1, (6, 2), True)])
+def test_the_twin_pushes_as_mujoco_does(then: int, lands: tuple, blocked: bool) -> None:
+    # seed-room-wind's push-left tile (6, 2), entered from the east: straight on (west, with
+    # the push) the robot leaves it; left (south: a wall) it cannot: in both dynamics alike.
+    ends = {}
+    for dynamics in DYNAMICS:
+        env = CleanerMapsEnv("seed-room-wind", action_type="tiles", dynamics=dynamics)
+        env.reset(seed=0)
+        x, y = env.frame.center((6, 3))
+        env.set_pose(x, y, math.pi)  # on (6, 3) facing west
+        env._move_tile, env._move_heading = (6, 3), 2
+        env.step(0)  # onto the push tile
+        assert env._move_tile == (6, 2)
+        t0 = env.data.time
+        obs, _, _, _, _ = env.step(then)
+        ends[dynamics] = (env._move_tile, bool(obs["vector"][-1]), env.data.time - t0)
+    for tile, flag, _ in ends.values():
+        assert (tile, flag) == (lands, blocked)
+    assert ends["kinematic"][2] == pytest.approx(ends["mujoco"][2], abs=0.6)
