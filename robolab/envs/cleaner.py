@@ -139,7 +139,8 @@ class CleanerEnv(MujocoEnv):
     ## Episode End
     Termination: coverage >= ``coverage_goal`` (and, with ``return_to_entrance``, the robot's
     centre on the entrance tile). Truncation: registered (``Cleaner-v0`` 3000 control steps of
-    0.05 s; ``CleanerDiscrete-v0`` 500 macro-actions), or a MuJoCo physics warning
+    0.05 s; ``CleanerDiscrete-v0`` 500 macro-actions; ``CleanerTiles-v1`` 1000 tile moves), or
+    a MuJoCo physics warning
     (``info["physics_warning"]``). A ``step`` before ``reset``, or after a step that
     returned ``terminated`` or (by a physics warning) ``truncated``, raises
     :class:`robolab.envs.base.ResetNeeded` (also without Gymnasium's wrappers).
