@@ -391,6 +391,12 @@ def evaluate_cleaning(
             result[f"time_over_{name}"] = ratio
         if result["mean_time_to_goal"] is None:
             notes.append(f"the policy never reached {100 * goal:g}% coverage: no time ratios")
+        elif result["reached_fraction"] < 1:
+            notes.append(
+                f"the policy reached {100 * goal:g}% coverage in "
+                f"{100 * result['reached_fraction']:.0f}% of the episodes: its time to the goal "
+                "and the ratios are over those"
+            )
         result["followers"] = reference
     result["notes"] = notes
     result["episode_metrics"] = [e.metrics() for e in played]
