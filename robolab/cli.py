@@ -5,7 +5,7 @@ Subcommands (each with ``--help``): ``envs`` (the registered environments and th
 for deep runs), ``evaluate`` (a run, a policy file or a built-in policy), ``render`` (episodes
 of a policy to an MP4 or GIF), ``estimate`` (state estimators compared by Monte Carlo on the
 cart-pole or the cleaner), ``plan`` (the exact minimum covering walk of a room, and
-boustrophedon), ``demo`` (what ``make demo`` runs).
+boustrophedon), ``sweep`` (a grid of training trials on local workers or a Ray cluster), ``demo`` (what ``make demo`` runs).
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
@@ -442,6 +442,35 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from training.sweep import default_out, load_spec, run_sweep
+
+    spec = load_spec(args.spec)
+    out = Path(args.out) if args.out else default_out(args.spec)
+    result = run_sweep(spec, out, workers=args.workers, address=args.address)
+    summary = {
+        "out": str(result.out),
+        "trials": result.trials,
+        "done": result.done,
+        "kept": result.kept,
+        "ran": result.ran,
+        "failed": result.failed,
+        "interrupted": result.interrupted,
+        "seconds": round(result.seconds, 3),
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"wrote {result.out}: {result.done} of {result.trials} trials done "
+            f"({result.kept} kept from before, {result.ran} run now, {result.failed} failed; "
+            f"{result.seconds:.1f} s); trials.csv lists them"
+        )
+        if result.done < result.trials:
+            print(f"run the same command again to run the {result.trials - result.done} left")
+    return 130 if result.interrupted else 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from robolab import planning
     from robolab.generate import load_layout
@@ -736,6 +765,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=60.0, help="seconds for the exact solver")
     _add_json(p)
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "sweep", help="train the product of envs, algos, seeds and settings (local or Ray)"
+    )
+    p.add_argument("spec", help="a YAML spec: env, algo, seeds, overrides (lists are axes)")
+    p.add_argument(
+        "--out", default=None, help="sweep directory (default runs/sweeps/<spec name>); rerun resumes"
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: the cores)"
+    )
+    p.add_argument(
+        "--address", default=None, metavar="HOST:PORT", help="run the trials on this Ray cluster"
+    )
+    _add_json(p)
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser(
         "demo", help="what 'make demo' runs: videos, a Q-learning run and the bandit testbed"

@@ -46,6 +46,7 @@ __all__ = [
     "ModelFileError",
     "algo_class",
     "build_model",
+    "check_env_fits",
     "check_pair",
     "check_model_file",
     "load_model",
@@ -493,9 +494,9 @@ def _learn(
     )
 
 
-def _probe(config: DeepConfig) -> None:
+def check_env_fits(config: DeepConfig) -> None:
     """The checks that need the env: the algorithm fits its action space, normalize its
-    observations."""
+    observations (a ConfigError saying what to change). A sweep runs it before any trial."""
     probe = gym.make(config.env, **(config.env_kwargs or {}))
     wrap = resolve_wrapper(config.env_wrapper)
     probe = probe if wrap is None else wrap(probe)
@@ -513,9 +514,14 @@ def _probe(config: DeepConfig) -> None:
 
 
 def train_deep(
-    config: DeepConfig, runs_root: str | Path = "runs", progress: bool = True
+    config: DeepConfig,
+    runs_root: str | Path = "runs",
+    progress: bool = True,
+    *,
+    run_dir: str | Path | None = None,
 ) -> DeepResult:
-    """Train a new run of ``config`` (from :func:`resolve_deep`).
+    """Train a new run of ``config`` (from :func:`resolve_deep`) in a new directory under
+    ``runs_root``, or in ``run_dir`` itself when given (new or empty).
 
     Every setting is checked, and the model built, before the run directory is created: a
     refused config leaves nothing behind.
@@ -523,7 +529,7 @@ def train_deep(
     from stable_baselines3.common.vec_env import VecNormalize
 
     config.validate()
-    _probe(config)
+    check_env_fits(config)
     venv = make_vec(config, training=True)
     try:
         norm = _normalize_kwargs(config)
@@ -533,7 +539,14 @@ def train_deep(
     except BaseException:
         venv.close()
         raise
-    run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
+    try:
+        if run_dir is None:
+            run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
+        else:
+            run = runs.claim_run_dir(run_dir)
+    except BaseException:
+        venv.close()
+        raise
     with runs.lock(run):
         model.tensorboard_log = str(run)  # SB3 makes its logger when learn() starts
         runs.save_config(run, config.to_dict())

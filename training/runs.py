@@ -44,6 +44,7 @@ __all__ = [
     "StopSignals",
     "intact_checkpoints",
     "load_config",
+    "claim_run_dir",
     "lock",
     "new_run_dir",
     "plot_learning_curve",
@@ -91,6 +92,18 @@ def new_run_dir(root: str | Path, env: str, algo: str, seed: int) -> Path:
         except FileExistsError:
             continue
     raise RuntimeError(f"could not create a run directory under {root}")
+
+
+def claim_run_dir(path: str | Path) -> Path:
+    """``path`` as a new run directory (made with its parents), for a caller that chooses the
+    run's path itself (a sweep's trial); a directory already there is refused unless empty."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    if any(path.iterdir()):
+        raise FileExistsError(
+            f"{path} already holds files; a new run needs an empty or new directory"
+        )
+    return path
 
 
 def lock(run: str | Path) -> DirectoryLock:

@@ -145,12 +145,18 @@ def _save_checkpoint(run: Path, agent: TabularAgent, env, state: _Progress, keep
 
 
 def train_tabular(
-    config: TabularConfig, runs_root: str | Path = "runs", progress: bool = True
+    config: TabularConfig,
+    runs_root: str | Path = "runs",
+    progress: bool = True,
+    *,
+    run_dir: str | Path | None = None,
 ) -> TrainResult:
     """Train ``config.algo`` on ``config.env``; write and return the run directory.
 
-    Every setting is checked and the envs and the agent are built before the run directory
-    is made, so a refused config leaves nothing behind.
+    The run directory is a new one under ``runs_root``, or ``run_dir`` itself when given (new
+    or empty: a sweep names its trials' directories). Every setting is checked and the envs
+    and the agent are built before the run directory is made, so a refused config leaves
+    nothing behind.
     """
     config.validate()
     env, eval_env = _envs(config)
@@ -159,7 +165,10 @@ def train_tabular(
         "n_states": int(env.observation_space.n),
         "n_actions": int(env.action_space.n),
     }
-    run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
+    if run_dir is None:
+        run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
+    else:
+        run = runs.claim_run_dir(run_dir)
     lock = runs.lock(run).acquire()
     try:
         try:

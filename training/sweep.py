@@ -1,0 +1,901 @@
+"""Sweeps: the product of envs, algorithms, seeds and settings, each trial an ordinary run.
+
+``robolab sweep SPEC.yaml [--out DIR] [--workers N] [--address HOST:PORT]`` reads a spec::
+
+    env: robolab/CartPole-v0            # one id or a list
+    algo: [q-learning, sarsa]           # one or a list, tabular and deep alike
+    seeds: 5                            # a count (0..4) or a list of seeds >= 0
+    config: settings.yaml               # optional, as `robolab train --config` (relative to the spec)
+    overrides:                          # the key=value settings of `robolab train`; a list is an axis
+      episodes: 300                     # tabular trials (timesteps: for deep ones)
+      alpha: [0.1, 0.5]
+      env_kwargs.reset_noise_scale: [0.01, 0.05]   # or nested: {env_kwargs: {reset_noise_scale: [...]}}
+      bins.bins: [[3, 6, 3, 12]]        # a setting whose value is a list: wrap it in a list
+
+The sweep is the product of every list; each combination is a trial. Everything is checked
+before any trial runs (unknown keys with the nearest name, empty lists, settings each trial's
+``robolab train`` would refuse, an algorithm that cannot act in the env). A trial trains with
+the code of ``robolab train`` (``train_tabular``/``train_deep`` into a run directory of the
+sweep's choosing), so ``robolab evaluate DIR/<trial>`` and the rest take it as any run.
+
+The sweep directory (``--out``, default ``runs/sweeps/<spec name>``) holds:
+
+- ``sweep.yaml``: the spec resolved (lists of envs, algos and seeds, the overrides flat with
+  dotted keys, the config file's absolute path) and the trials in order. Rerunning with a
+  different spec into the same directory is refused.
+- one run directory per trial, ``<env>__<algo>__<seed>__<h>`` (``h``: 8 hex digits of a hash of
+  the trial's settings), the layout of ``robolab train``'s runs (``config.yaml``,
+  ``metrics.csv``, ``eval.csv``, policies, checkpoints), plus ``trial.json``, written last
+  when the trial ended: the trial's row below. A trial counts as done only with a
+  ``trial.json`` whose status is ``done``.
+- ``trials.csv``: one row a trial, rewritten (atomically) whenever a trial ends. Columns:
+
+  ========================  ===================================================================
+  ``index``                 the trial's place in the product (0-based; envs, algos, settings, seeds)
+  ``trial``                 the run directory's name, relative to the sweep directory
+  ``env``, ``algo``, ``seed``  as in ``robolab train``
+  ``<key>`` per setting     one column per override key (dotted, e.g. ``alpha``,
+                            ``env_kwargs.layout``), the value as JSON (strings unquoted)
+  ``overrides``             the trial's ``key=value`` words for ``robolab train``, space-separated
+  ``status``                ``pending`` (not run yet), ``done``, ``failed``, ``interrupted``
+  ``wall_time``             seconds the trial took (its worker's clock; empty if not run)
+  ``train_episodes``        training episodes (rows of ``metrics.csv``)
+  ``train_timesteps``       training env steps (``metrics.csv``'s last ``timesteps``)
+  ``evaluations``           rows of ``eval.csv`` (periodic greedy/deterministic evaluations)
+  ``final_return``          mean return of the last evaluation
+  ``final_success_rate``    its success rate (empty when the env has no notion of success)
+  ``final_coverage``        its mean coverage (cleaner envs; empty otherwise)
+  ``best_return``           the highest evaluation mean return (the policy ``evaluate`` uses)
+  ``best_episode``          the episode of that evaluation (deep runs: empty)
+  ``best_timesteps``        its training timesteps
+  ``error``                 a failed trial's one-line error
+  ========================  ===================================================================
+
+Rerunning the same command resumes: done trials are kept; failed, interrupted and pending
+ones are run again from scratch (their directories are emptied first), each once. Ctrl-C
+(or SIGTERM) stops the trials under way after their current episode (they count as
+interrupted), writes ``trials.csv`` and exits 130; a second Ctrl-C stops at once.
+
+Backends. Local (default): ``--workers`` processes on this machine (default: the number of
+cores), each trial one process at a time, torch held to one thread. Ray (``--address
+HOST:PORT``, ``pip install robolab[ray]``): every trial one Ray task (one CPU) on an
+existing cluster whose nodes have robolab installed. A task writes the run directory in the
+sweep directory when it sees that directory (a shared disk); otherwise it trains in a
+temporary directory and sends the run directory's files back as its result, and the driver
+writes them into the sweep directory (``trial.json`` last).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import difflib
+import hashlib
+import io
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from robolab.fileio import DirectoryLock, atomic_write_bytes, atomic_write_text
+from training import runs
+from training.config import (
+    DEEP_ALGOS,
+    TABULAR_ALGOS,
+    ConfigError,
+    load_yaml,
+    parse_overrides,
+    resolve,
+    resolve_deep,
+)
+
+__all__ = [
+    "SPEC_KEYS",
+    "STATUSES",
+    "TRIAL_FILE",
+    "TRIALS_CSV",
+    "SWEEP_YAML",
+    "Spec",
+    "SweepResult",
+    "Trial",
+    "check_trials",
+    "default_out",
+    "expand",
+    "load_spec",
+    "parse_spec",
+    "read_trials",
+    "run_sweep",
+    "run_trial",
+    "summarize_run",
+    "trial_config",
+]
+
+SPEC_KEYS = ("env", "algo", "seeds", "config", "overrides")
+STATUSES = ("pending", "done", "failed", "interrupted")
+TRIAL_FILE, TRIALS_CSV, SWEEP_YAML = "trial.json", "trials.csv", "sweep.yaml"
+_TOKEN = ".sweep-token"  # tells a Ray task that it sees the driver's sweep directory
+_SUMMARY_COLUMNS = (
+    "status",
+    "wall_time",
+    "train_episodes",
+    "train_timesteps",
+    "evaluations",
+    "final_return",
+    "final_success_rate",
+    "final_coverage",
+    "best_return",
+    "best_episode",
+    "best_timesteps",
+    "error",
+)
+# Settings that are not fields of a config but arguments of `robolab train`.
+_LENGTH_KEYS = {"episodes": "tabular", "timesteps": "deep"}
+
+
+class SpecError(ConfigError):
+    """A sweep spec that cannot run: named key, what is wrong, what to do."""
+
+
+# -- the spec --------------------------------------------------------------------------------------
+@dataclass
+class Spec:
+    """A sweep spec, resolved: every axis a non-empty list; overrides flat with dotted keys."""
+
+    envs: list[str]
+    algos: list[str]
+    seeds: list[int]
+    overrides: dict[str, list[Any]] = field(default_factory=dict)
+    config: str | None = None  # absolute path of a settings file, as `train --config`
+    name: str = "sweep"  # the spec file's stem (the default --out)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "env": list(self.envs),
+            "algo": list(self.algos),
+            "seeds": list(self.seeds),
+            "config": self.config,
+            "overrides": {k: list(v) for k, v in self.overrides.items()},
+        }
+
+
+def _nearest(key: str, known: Iterable[str]) -> str:
+    close = difflib.get_close_matches(key, list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _axis(name: str, value: Any) -> list[Any]:
+    """A spec value as a list of choices (a scalar is one choice); an empty list is refused."""
+    choices = list(value) if isinstance(value, list) else [value]
+    if not choices:
+        raise SpecError(f"{name} is an empty list; give at least one value")
+    seen: list[str] = []
+    for choice in choices:
+        text = json.dumps(choice, sort_keys=True, default=str)
+        if text in seen:
+            raise SpecError(f"{name} lists {choice!r} twice; give each value once")
+        seen.append(text)
+    return choices
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict) and value:
+        for key, inner in value.items():
+            _flatten(f"{prefix}.{key}" if prefix else str(key), inner, out)
+    else:
+        out[prefix] = value
+
+
+def parse_spec(
+    raw: Any, *, where: str = "spec", base: Path | None = None, name: str = "sweep"
+) -> Spec:
+    """A :class:`Spec` from a loaded YAML mapping, checked for shape (names are checked by
+    :func:`check_trials`)."""
+    import gymnasium as gym
+
+    import robolab
+
+    if not isinstance(raw, dict):
+        raise SpecError(f"{where}: a sweep spec is a mapping with env, algo, seeds and overrides")
+    for key in raw:
+        if key not in SPEC_KEYS:
+            raise SpecError(
+                f"{where}: there is no spec key {key!r}{_nearest(str(key), SPEC_KEYS)}; "
+                f"a spec has {', '.join(SPEC_KEYS)}"
+            )
+    for key in ("env", "algo"):
+        if key not in raw:
+            raise SpecError(f"{where}: {key} is missing; name one or a list")
+    envs = _axis("env", raw["env"])
+    for env in envs:
+        if not isinstance(env, str) or env not in gym.registry:
+            raise SpecError(
+                f"{where}: unknown env {env!r}{_nearest(str(env), robolab.ENV_IDS)}; robolab's "
+                f"envs are {', '.join(robolab.ENV_IDS)}"
+            )
+    algos = _axis("algo", raw["algo"])
+    known = TABULAR_ALGOS + DEEP_ALGOS
+    for algo in algos:
+        if algo not in known:
+            raise SpecError(
+                f"{where}: unknown algorithm {algo!r}{_nearest(str(algo), known)}; robolab "
+                f"trains {', '.join(known)}"
+            )
+    seeds_raw = raw.get("seeds", 1)
+    if isinstance(seeds_raw, int) and not isinstance(seeds_raw, bool):
+        if seeds_raw < 1:
+            raise SpecError(f"{where}: seeds must be a count >= 1 or a list, got {seeds_raw}")
+        seeds = list(range(seeds_raw))
+    else:
+        seeds = _axis("seeds", seeds_raw)
+        for seed in seeds:
+            if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+                raise SpecError(f"{where}: seeds must be integers >= 0, got {seed!r}")
+    raw_overrides = raw.get("overrides") or {}
+    if not isinstance(raw_overrides, dict):
+        raise SpecError(
+            f"{where}: overrides is a mapping of settings (key: value or key: [values])"
+        )
+    flat: dict[str, Any] = {}
+    _flatten("", raw_overrides, flat)
+    overrides: dict[str, list[Any]] = {}
+    for key, value in flat.items():
+        if key in ("env", "algo", "seed"):
+            raise SpecError(f"{where}: overrides.{key}: give {key} at the top of the spec")
+        overrides[key] = _axis(f"overrides.{key}", value)
+    config = raw.get("config")
+    if config is not None:
+        if not isinstance(config, str):
+            raise SpecError(f"{where}: config is the path of a settings file, got {config!r}")
+        path = Path(config)
+        if not path.is_absolute() and base is not None:
+            path = base / path
+        load_yaml(path)  # a missing or broken file fails here
+        config = str(path.resolve())
+    return Spec(envs, algos, seeds, overrides, config, name)
+
+
+def load_spec(path: str | Path) -> Spec:
+    """The spec in a YAML file (relative paths in it are relative to the file)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SpecError(f"sweep spec {str(path)!r} does not exist")
+    return parse_spec(load_yaml(path), where=str(path), base=path.parent, name=path.stem)
+
+
+def default_out(spec_path: str | Path) -> Path:
+    """Where a sweep goes without ``--out``: the same place each time, so a rerun resumes."""
+    return Path("runs") / "sweeps" / Path(spec_path).stem
+
+
+# -- trials ----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Trial:
+    """One combination of the product: what ``robolab train`` would be given."""
+
+    index: int
+    env: str
+    algo: str
+    seed: int
+    settings: tuple[tuple[str, Any], ...] = ()  # (dotted key, value), in the spec's order
+    config: str | None = None
+
+    @property
+    def name(self) -> str:
+        """The run directory's name: like robolab train's, with a hash of the settings
+        where the time would be (stable, so a rerun finds it)."""
+        text = json.dumps(
+            [self.env, self.algo, self.seed, list(map(list, self.settings)), self.config],
+            sort_keys=True,
+        )
+        digest = hashlib.sha256(text.encode()).hexdigest()[:8]
+        return f"{self.env.split('/')[-1]}__{self.algo}__{self.seed}__{digest}"
+
+    @property
+    def deep(self) -> bool:
+        return self.algo in DEEP_ALGOS
+
+    def overrides(self) -> list[str]:
+        """``key=value`` words for ``robolab train`` (values as JSON, which is YAML)."""
+        return [f"{k}={json.dumps(v)}" for k, v in self.settings]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "env": self.env,
+            "algo": self.algo,
+            "seed": self.seed,
+            "settings": [[k, v] for k, v in self.settings],
+            "config": self.config,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Trial:
+        return cls(
+            int(d["index"]),
+            d["env"],
+            d["algo"],
+            int(d["seed"]),
+            tuple((k, v) for k, v in d["settings"]),
+            d.get("config"),
+        )
+
+
+def expand(spec: Spec) -> list[Trial]:
+    """The product, in a fixed order: env, algo, each override's values, then seeds (so the
+    seeds of one setting are neighbours)."""
+    import itertools
+
+    keys = list(spec.overrides)
+    trials: list[Trial] = []
+    for env, algo in itertools.product(spec.envs, spec.algos):
+        for values in itertools.product(*(spec.overrides[k] for k in keys)):
+            settings = tuple(zip(keys, values, strict=True))
+            for seed in spec.seeds:
+                trials.append(Trial(len(trials), env, algo, seed, settings, spec.config))
+    return trials
+
+
+def trial_config(trial: Trial):
+    """The trial's checked config (TabularConfig or DeepConfig), as ``robolab train`` resolves
+    it; a refused setting is a ConfigError naming the trial."""
+    settings = [(k, v) for k, v in trial.settings if k not in _LENGTH_KEYS]
+    length = {k: v for k, v in trial.settings if k in _LENGTH_KEYS}
+    # A mixed sweep may give both lengths: each applies to the algorithms it fits.
+    what = f"trial {trial.name} ({trial.algo} on {trial.env})"
+    try:
+        overrides = parse_overrides([f"{k}={json.dumps(v)}" for k, v in settings])
+        if trial.deep:
+            return resolve_deep(
+                trial.env,
+                trial.algo,
+                config_file=trial.config,
+                overrides=overrides,
+                seed=trial.seed,
+                n_timesteps=length.get("timesteps"),
+            )
+        return resolve(
+            trial.env,
+            trial.algo,
+            config_file=trial.config,
+            overrides=overrides,
+            seed=trial.seed,
+            episodes=length.get("episodes"),
+        )
+    except ConfigError as err:
+        raise SpecError(f"{what}: {err}") from None
+    except TypeError as err:
+        raise SpecError(f"{what}: {err}") from None
+
+
+def check_trials(spec: Spec, trials: list[Trial]) -> None:
+    """Refuse, before anything runs, what any trial's ``robolab train`` would refuse: a
+    setting (with the nearest name), a length that fits none of the algorithms, an env's
+    arguments, an algorithm that cannot act in its env."""
+    kinds = {"deep" if a in DEEP_ALGOS else "tabular" for a in spec.algos}
+    for key, kind in _LENGTH_KEYS.items():
+        if key in spec.overrides and kind not in kinds:
+            other = "timesteps" if kind == "tabular" else "episodes"
+            raise SpecError(
+                f"overrides.{key}: {kind} algorithms train for {key} and this sweep has none; "
+                f"use {other}"
+            )
+    probed: set[str] = set()
+    for trial in trials:
+        config = trial_config(trial)
+        key = json.dumps([trial.algo, config.to_dict() | {"seed": 0}], sort_keys=True, default=str)
+        if key in probed:
+            continue
+        probed.add(key)
+        what = f"trial {trial.name} ({trial.algo} on {trial.env})"
+        try:
+            _probe(config)
+        except (ValueError, TypeError) as err:
+            raise SpecError(f"{what}: {' '.join(str(err).split())}") from None
+
+
+def _probe(config: Any) -> None:
+    """Build the trial's env as training would (deep: the action space fits the algorithm)."""
+    import gymnasium as gym
+
+    if config.algo in DEEP_ALGOS:
+        from training.deep import check_env_fits
+
+        check_env_fits(config)
+        return
+    from training.policies import make_run_env
+
+    env = make_run_env(config.to_dict())
+    try:
+        for what, space in (("observation", env.observation_space), ("action", env.action_space)):
+            if not isinstance(space, gym.spaces.Discrete):
+                raise ConfigError(
+                    f"{config.algo} needs a discrete {what} space (bins or a tabular env) but "
+                    f"{config.env} gives {space}; set bins, or use a deep algorithm"
+                )
+    finally:
+        env.close()
+
+
+# -- one trial -------------------------------------------------------------------------------------
+def _float(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return None if number != number else number  # NaN is "not there"
+
+
+def summarize_run(run: str | Path) -> dict[str, Any]:
+    """The trial row's figures from a run directory's ``metrics.csv`` and ``eval.csv``."""
+    run = Path(run)
+    metrics = runs.read_csv(run / runs.METRICS)
+    evals = runs.read_csv(run / runs.EVAL)
+    summary: dict[str, Any] = {
+        "train_episodes": len(metrics),
+        "train_timesteps": int(metrics[-1]["timesteps"]) if metrics else 0,
+        "evaluations": len(evals),
+    }
+    last = evals[-1] if evals else {}
+    best = max(evals, key=lambda r: r["mean_return"]) if evals else {}  # first among ties
+    deep = False
+    with contextlib.suppress(OSError, ValueError):
+        deep = runs.load_config(run)["algo"] in DEEP_ALGOS
+    summary |= {
+        "final_return": _float(last.get("mean_return")),
+        "final_success_rate": _float(last.get("success_rate")),
+        "final_coverage": _float(last.get("mean_coverage")),
+        "best_return": _float(best.get("mean_return")),
+        "best_episode": None if deep or not best else int(best["episode"]),
+        "best_timesteps": int(best["timesteps"]) if best else None,
+    }
+    return summary
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
+    """Train one trial (``Trial.to_dict()``) into ``run_dir`` with ``robolab train``'s code;
+    write ``trial.json`` last and return its row (status, wall time, figures). Never raises
+    for a failing trial: the error is the row's."""
+    import robolab  # noqa: F401  (registers the envs in this process)
+
+    t = Trial.from_dict(trial)
+    run = Path(run_dir)
+    start = time.perf_counter()
+    row: dict[str, Any] = {"status": "failed", "error": None}
+    try:
+        config = trial_config(t)
+        if t.deep:
+            from training.deep import train_deep
+
+            result = train_deep(config, progress=False, run_dir=run)
+        else:
+            from training.train import train_tabular
+
+            result = train_tabular(config, progress=False, run_dir=run)
+        row["status"] = "interrupted" if result.interrupted else "done"
+    except KeyboardInterrupt:
+        row["status"] = "interrupted"
+    except Exception as err:  # a trial's failure is its row, not the sweep's end
+        row["error"] = f"{type(err).__name__}: {_one_line(err)}"
+    row["wall_time"] = round(time.perf_counter() - start, 4)
+    if run.is_dir():
+        with contextlib.suppress(OSError, ValueError):
+            row |= summarize_run(run)
+        atomic_write_text(run / TRIAL_FILE, json.dumps({"trial": trial} | row, indent=1))
+    return row
+
+
+def _trial_done(run: Path) -> dict[str, Any] | None:
+    """The row in ``run/trial.json`` if the trial finished, else None."""
+    try:
+        saved = json.loads((run / TRIAL_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(saved, dict) or saved.get("status") != "done":
+        return None
+    return {k: v for k, v in saved.items() if k != "trial"}
+
+
+# -- trials.csv ------------------------------------------------------------------------------------
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, float):
+        return repr(value)
+    return json.dumps(value)
+
+
+def _columns(spec: Spec) -> list[str]:
+    return [
+        "index",
+        "trial",
+        "env",
+        "algo",
+        "seed",
+        *spec.overrides,
+        "overrides",
+        *_SUMMARY_COLUMNS,
+    ]
+
+
+def _write_trials_csv(out: Path, spec: Spec, trials: list[Trial], rows: dict[int, dict]) -> None:
+    columns = _columns(spec)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for t in trials:
+        row = rows.get(t.index) or {"status": "pending"}
+        cells = {
+            "index": t.index,
+            "trial": t.name,
+            "env": t.env,
+            "algo": t.algo,
+            "seed": t.seed,
+            "overrides": " ".join(t.overrides()),
+            **{k: v for k, v in t.settings},
+            **{k: row.get(k) for k in _SUMMARY_COLUMNS},
+        }
+        writer.writerow({k: _cell(cells.get(k)) for k in columns})
+    atomic_write_text(out / TRIALS_CSV, buffer.getvalue())
+
+
+def read_trials(out: str | Path) -> list[dict[str, str]]:
+    """``trials.csv`` of a sweep directory as rows of text (empty if there is none)."""
+    path = Path(out) / TRIALS_CSV
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# -- the sweep -------------------------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    out: Path
+    trials: int
+    done: int  # trials done now (kept from before plus run now)
+    kept: int  # done before this invocation
+    ran: int  # trials started by this invocation
+    failed: int
+    interrupted: bool  # stopped by a signal before every trial ran
+    seconds: float
+    rows: dict[int, dict[str, Any]]
+
+
+def _prepare(out: Path, spec: Spec, trials: list[Trial]) -> None:
+    """Write ``sweep.yaml``, or check that the one there is this spec."""
+    resolved = {"spec": spec.to_dict(), "trials": [t.name for t in trials]}
+    path = out / SWEEP_YAML
+    if path.is_file():
+        try:
+            saved = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError:
+            saved = None
+        if not isinstance(saved, dict) or saved.get("spec") != resolved["spec"]:
+            raise SpecError(
+                f"{out} holds another sweep (its {SWEEP_YAML} has a different spec); give "
+                "another --out, or the spec that made it to resume it"
+            )
+        return
+    atomic_write_text(path, yaml.safe_dump(resolved, sort_keys=False))
+
+
+def _clear(run: Path) -> None:
+    """Empty a trial's directory before it runs again; refuse one that a process still writes."""
+    if not run.exists():
+        return
+    with DirectoryLock(run, what="trial run"):
+        pass  # raises DirectoryLockedError (a RuntimeError naming the holder) when held
+    shutil.rmtree(run)
+
+
+def run_sweep(
+    spec: Spec,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    address: str | None = None,
+    log: Callable[[str], None] | None = None,
+    ship_files: bool = False,
+) -> SweepResult:
+    """Run (or resume) the sweep of ``spec`` into ``out``; see the module docstring.
+
+    ``ship_files``: Ray tasks always train in a temporary directory and send the files back
+    (what happens when the workers do not share the driver's disk), for tests.
+    """
+    log = log or (lambda message: print(message, file=sys.stderr, flush=True))
+    trials = expand(spec)
+    check_trials(spec, trials)
+    if workers is not None and workers < 1:
+        raise SpecError(f"--workers must be >= 1, got {workers}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    with DirectoryLock(out, what="sweep"):
+        _prepare(out, spec, trials)
+        rows: dict[int, dict[str, Any]] = {}
+        for t in trials:
+            row = _trial_done(out / t.name)
+            if row is not None:
+                rows[t.index] = row
+        kept = len(rows)
+        todo = [t for t in trials if t.index not in rows]
+        for t in todo:
+            _clear(out / t.name)
+        _write_trials_csv(out, spec, trials, rows)
+        log(
+            f"sweep: {len(trials)} trials in {out}: {kept} done before, {len(todo)} to run"
+            + (f" on the Ray cluster at {address}" if address else "")
+        )
+
+        def finished(t: Trial, row: dict[str, Any]) -> None:
+            rows[t.index] = row
+            _write_trials_csv(out, spec, trials, rows)
+            done = sum(1 for r in rows.values() if r.get("status") == "done")
+            extra = f": {row['error']}" if row.get("error") else ""
+            log(
+                f"sweep: [{done}/{len(trials)}] {t.name} {row['status']} ({row.get('wall_time', 0):.1f} s){extra}"
+            )
+
+        interrupted = False
+        if todo:
+            if address is None:
+                n = min(workers or os.cpu_count() or 1, len(todo))
+                interrupted = _run_local(out, todo, n, finished)
+            else:
+                interrupted = _run_ray(out, todo, address, finished, ship_files)
+        _write_trials_csv(out, spec, trials, rows)
+    statuses = [r.get("status") for r in rows.values()]
+    result = SweepResult(
+        out,
+        len(trials),
+        statuses.count("done"),
+        kept,
+        sum(1 for t in todo if t.index in rows),
+        statuses.count("failed"),
+        interrupted,
+        time.perf_counter() - start,
+        rows,
+    )
+    return result
+
+
+# -- local backend: a pool of worker processes ---------------------------------------------------
+def _die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when the sweep's process dies (even by SIGKILL), so no
+    orphan keeps writing a trial that a rerun will run again."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _worker(conn, parent: int) -> None:
+    """A pool process: trials in, rows out, until told to stop (None)."""
+    _die_with_parent()
+    if os.getppid() != parent:  # the sweep died before prctl took effect
+        return
+    os.setpgrp()  # a terminal's Ctrl-C reaches the sweep, which stops the trials itself
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, KeyboardInterrupt):
+            return
+        if job is None:
+            return
+        trial, run_dir = job
+        conn.send(run_trial(trial, run_dir))
+
+
+def _run_local(
+    out: Path, todo: list[Trial], n: int, finished: Callable[[Trial, dict[str, Any]], None]
+) -> bool:
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    queue = list(todo)
+    procs: list[Any] = []
+    busy: dict[int, Trial] = {}  # worker slot -> its trial
+    conns = []
+    for _ in range(n):
+        parent_end, child_end = ctx.Pipe()
+        p = ctx.Process(target=_worker, args=(child_end, os.getpid()), daemon=True)
+        p.start()
+        child_end.close()
+        procs.append(p)
+        conns.append(parent_end)
+    alive = set(range(n))
+
+    def assign(slot: int) -> None:
+        if queue:
+            t = queue.pop(0)
+            busy[slot] = t
+            conns[slot].send((t.to_dict(), str(out / t.name)))
+        else:
+            with contextlib.suppress(OSError):
+                conns[slot].send(None)
+
+    stopping = False
+    try:
+        with runs.StopSignals() as stop:
+            for slot in range(n):
+                assign(slot)
+            while busy:
+                if stop.requested is not None and not stopping:
+                    stopping = True
+                    queue.clear()
+                    for slot in busy:
+                        with contextlib.suppress(ProcessLookupError):
+                            os.kill(procs[slot].pid, signal.SIGINT)
+                ready = wait([conns[s] for s in busy] + [procs[s].sentinel for s in busy], 0.5)
+                for slot in list(busy):
+                    if conns[slot] in ready or procs[slot].sentinel in ready:
+                        t = busy.pop(slot)
+                        try:
+                            row = conns[slot].recv()
+                        except (EOFError, OSError):
+                            code = procs[slot].exitcode
+                            row = {
+                                "status": "interrupted" if stopping else "failed",
+                                "error": f"its worker process died (exit code {code})",
+                                "wall_time": None,
+                            }
+                            alive.discard(slot)
+                        finished(t, row)
+                        if slot in alive:
+                            assign(slot)
+                        elif queue and not stopping:  # replace the dead worker
+                            parent_end, child_end = ctx.Pipe()
+                            p = ctx.Process(
+                                target=_worker, args=(child_end, os.getpid()), daemon=True
+                            )
+                            p.start()
+                            child_end.close()
+                            procs[slot], conns[slot] = p, parent_end
+                            alive.add(slot)
+                            assign(slot)
+            return stopping
+    except KeyboardInterrupt:  # a second Ctrl-C: stop the workers now
+        for t in busy.values():
+            finished(t, {"status": "interrupted", "error": None, "wall_time": None})
+        busy.clear()
+        raise
+    finally:
+        for slot in range(len(procs)):
+            with contextlib.suppress(OSError):
+                conns[slot].send(None)
+        for p in procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.kill()
+                p.join()
+        for c in conns:
+            c.close()
+
+
+# -- Ray backend -----------------------------------------------------------------------------------
+def _collect_files(run: Path) -> dict[str, bytes]:
+    return {
+        str(path.relative_to(run)): path.read_bytes()
+        for path in sorted(run.rglob("*"))
+        if path.is_file() and path.name != DirectoryLock.FILE
+    }
+
+
+def _ray_task(trial: dict[str, Any], out: str, token: str, ship: bool) -> dict[str, Any]:
+    """A Ray task: the trial in the sweep directory if this node sees it, else in a temporary
+    directory whose files come back with the row."""
+    import tempfile
+
+    name = Trial.from_dict(trial).name
+    shared = False
+    if not ship:
+        with contextlib.suppress(OSError):
+            shared = (Path(out) / _TOKEN).read_text() == token
+    if shared:
+        return {"row": run_trial(trial, Path(out) / name)}
+    with tempfile.TemporaryDirectory(prefix="robolab-trial-") as tmp:
+        row = run_trial(trial, Path(tmp) / name)
+        files = _collect_files(Path(tmp) / name) if (Path(tmp) / name).is_dir() else {}
+    return {"row": row, "files": files}
+
+
+def _write_back(run: Path, files: dict[str, bytes]) -> None:
+    """A shipped run directory into the sweep directory, ``trial.json`` last."""
+    run.mkdir(parents=True, exist_ok=True)
+    for rel, data in sorted(files.items(), key=lambda item: item[0] == TRIAL_FILE):
+        path = run / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, data)
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError as err:
+        raise RuntimeError(
+            "--address runs the trials on a Ray cluster and Ray is not installed: "
+            "pip install 'robolab[ray]' (or drop --address for this machine's workers)"
+        ) from err
+    return ray
+
+
+def _run_ray(
+    out: Path,
+    todo: list[Trial],
+    address: str,
+    finished: Callable[[Trial, dict[str, Any]], None],
+    ship: bool,
+) -> bool:
+    ray = _import_ray()
+    token = uuid.uuid4().hex
+    atomic_write_text(out / _TOKEN, token)
+    owns = not ray.is_initialized()
+    if owns:
+        try:
+            import logging
+
+            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise RuntimeError(
+                f"could not reach a Ray cluster at {address} ({_one_line(err)}); start one "
+                "(ray start --head --port PORT) or drop --address"
+            ) from err
+    task = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+    pending = {task.remote(t.to_dict(), str(out.resolve()), token, ship): t for t in todo}
+    stopping = False
+    try:
+        with runs.StopSignals() as stop:
+            while pending:
+                if stop.requested is not None and not stopping:
+                    stopping = True
+                    for ref in pending:
+                        ray.cancel(ref)
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+                for ref in ready:
+                    t = pending.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except Exception as err:  # a cancelled or crashed task
+                        status = "interrupted" if stopping else "failed"
+                        finished(
+                            t, {"status": status, "error": _one_line(err)[:300], "wall_time": None}
+                        )
+                        continue
+                    if "files" in result:
+                        _clear(out / t.name)
+                        _write_back(out / t.name, result["files"])
+                    finished(t, result["row"])
+        return stopping
+    except KeyboardInterrupt:
+        for ref, t in pending.items():
+            ray.cancel(ref, force=True)
+            finished(t, {"status": "interrupted", "error": None, "wall_time": None})
+        raise
+    finally:
+        with contextlib.suppress(OSError):
+            (out / _TOKEN).unlink()
+        if owns:
+            ray.shutdown()
