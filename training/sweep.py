@@ -108,6 +108,7 @@ __all__ = [
     "SweepResult",
     "Trial",
     "check_trials",
+    "local_ray_head",
     "default_out",
     "expand",
     "load_spec",
@@ -245,7 +246,8 @@ def parse_spec(
             f"{where}: overrides is a mapping of settings (key: value or key: [values])"
         )
     flat: dict[str, Any] = {}
-    _flatten("", raw_overrides, flat)
+    if raw_overrides:
+        _flatten("", raw_overrides, flat)
     overrides: dict[str, list[Any]] = {}
     for key, value in flat.items():
         if key in ("env", "algo", "seed"):
@@ -715,6 +717,10 @@ def _run_local(
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    if ctx.get_start_method() == "fork" and any(not t.deep for t in todo):
+        # Imported once here, the forked workers start warm (seconds each on a busy machine).
+        import training.policies  # noqa: F401
+        import training.train  # noqa: F401
     queue = list(todo)
     procs: list[Any] = []
     busy: dict[int, Trial] = {}  # worker slot -> its trial
@@ -899,3 +905,77 @@ def _run_ray(
             (out / _TOKEN).unlink()
         if owns:
             ray.shutdown()
+
+
+@contextlib.contextmanager
+def local_ray_head(num_cpus: int = 2, *, timeout: float = 120.0):
+    """A Ray head of the caller's own on 127.0.0.1, for tests and benchmarks; yields its
+    ``HOST:PORT``.
+
+    It has its own temporary directory, free ports and an authentication token (Ray 2.5x
+    asks for one; ``RAY_AUTH_TOKEN_PATH`` is set in this process while the head is up, so
+    the sweep's driver connects). It is stopped by SIGTERM to the ``ray start --block``
+    process started here, which takes down what it started, then SIGKILL to that process's
+    own session: never ``ray stop``, which stops every Ray on the machine.
+    """
+    import secrets
+    import socket
+    import subprocess
+    import tempfile
+
+    def free_port() -> int:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    _import_ray()
+    temp = Path(tempfile.mkdtemp(prefix="rl-ray-", dir="/tmp"))  # short: Ray's sockets live here
+    token = temp / "token"
+    token.write_text(secrets.token_hex(32))
+    previous = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+    port = free_port()
+    command = [
+        str(Path(sys.executable).with_name("ray")),
+        "start",
+        "--head",
+        "--block",
+        "--node-ip-address=127.0.0.1",
+        f"--port={port}",
+        f"--num-cpus={num_cpus}",
+        f"--temp-dir={temp}",
+        f"--ray-client-server-port={free_port()}",
+        f"--dashboard-port={free_port()}",
+        f"--dashboard-agent-listen-port={free_port()}",
+        "--include-dashboard=false",
+        "--disable-usage-stats",
+    ]
+    log = (temp / "ray-start.log").open("w")
+    head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        end = time.monotonic() + timeout
+        while "--block" not in (temp / "ray-start.log").read_text():  # printed once it is up
+            if head.poll() is not None:
+                raise RuntimeError(
+                    f"ray start exited with {head.returncode}: "
+                    + " ".join((temp / "ray-start.log").read_text().split()[-40:])
+                )
+            if time.monotonic() > end:
+                raise RuntimeError(f"ray start did not come up within {timeout:.0f} s")
+            time.sleep(0.2)
+        yield f"127.0.0.1:{port}"
+    finally:
+        head.terminate()
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
+            head.wait()
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(head.pid, signal.SIGKILL)  # anything left of the session it led
+        log.close()
+        if previous is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = previous
+        shutil.rmtree(temp, ignore_errors=True)

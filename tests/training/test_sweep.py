@@ -1,0 +1,351 @@
+"""robolab sweep: the spec, the product, trials.csv, resume, signals, and the Ray backend."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from robolab.cli import main
+from training import runs
+from training.config import resolve
+from training.sweep import (
+    TRIAL_FILE,
+    SpecError,
+    expand,
+    load_spec,
+    parse_spec,
+    read_trials,
+    run_sweep,
+)
+from training.train import train_tabular
+
+ROOT = Path(__file__).resolve().parents[2]
+CARTPOLE = "robolab/CartPole-v0"
+# Tiny tabular trials: 20 episodes, one evaluation of 5 episodes at the end.
+SMALL = {"episodes": 20, "eval_every": 20, "eval_episodes": 5}
+
+
+def write_spec(path: Path, **spec) -> Path:
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def metrics_but_wall_time(run: Path) -> list[dict[str, str]]:
+    with (run / runs.METRICS).open() as f:
+        return [{k: v for k, v in row.items() if k != "wall_time"} for row in csv.DictReader(f)]
+
+
+# -- the spec --------------------------------------------------------------------------------------
+def test_product_counts_and_orders_trials():
+    spec = parse_spec(
+        {
+            "env": CARTPOLE,
+            "algo": ["q-learning", "sarsa"],
+            "seeds": 3,
+            "overrides": {"alpha": [0.1, 0.5], "env_kwargs": {"reset_noise_scale": [0.01, 0.05]}},
+        }
+    )
+    trials = expand(spec)
+    assert len(trials) == 2 * 3 * 2 * 2
+    assert spec.seeds == [0, 1, 2]
+    assert list(spec.overrides) == ["alpha", "env_kwargs.reset_noise_scale"]
+    # seeds of one setting are neighbours; the names are unique and stable
+    assert [t.seed for t in trials[:3]] == [0, 1, 2]
+    assert trials[0].overrides() == ["alpha=0.1", "env_kwargs.reset_noise_scale=0.01"]
+    assert len({t.name for t in trials}) == len(trials)
+    assert [t.name for t in expand(spec)] == [t.name for t in trials]
+    assert trials[0].name.startswith("CartPole-v0__q-learning__0__")
+
+
+@pytest.mark.parametrize(
+    "raw, words",
+    [
+        ({"env": CARTPOLE, "algo": "q-learning", "seed": 3}, ["'seed'", "did you mean 'seeds'"]),
+        ({"env": CARTPOLE, "algo": "q-learnin"}, ["q-learnin", "did you mean 'q-learning'"]),
+        ({"env": "robolab/CartPol-v0", "algo": "sarsa"}, ["unknown env", "did you mean"]),
+        ({"env": CARTPOLE, "algo": []}, ["algo is an empty list"]),
+        (
+            {"env": CARTPOLE, "algo": "sarsa", "overrides": {"alpha": []}},
+            ["overrides.alpha", "empty"],
+        ),
+        ({"env": CARTPOLE, "algo": "sarsa", "seeds": 0}, ["seeds must be a count >= 1"]),
+        ({"env": CARTPOLE, "algo": "sarsa", "seeds": [1, 1]}, ["seeds lists 1 twice"]),
+        ({"algo": "sarsa"}, ["env is missing"]),
+    ],
+)
+def test_bad_spec_shapes_are_refused(raw, words):
+    with pytest.raises(SpecError) as err:
+        parse_spec(raw)
+    for word in words:
+        assert word in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "raw, words",
+    [
+        # robolab train's own refusal, with its nearest name
+        (
+            {"env": CARTPOLE, "algo": "sarsa", "overrides": {"alpah": [0.1, 0.2]}},
+            ["no setting 'alpah'", "did you mean 'alpha'"],
+        ),
+        ({"env": CARTPOLE, "algo": "sarsa", "overrides": {"gamma": [0.9, 2.0]}}, ["gamma"]),
+        # an algorithm that cannot act in the env
+        ({"env": "robolab/CartPoleContinuous-v0", "algo": "dqn"}, ["DQN needs a discrete"]),
+        ({"env": CARTPOLE, "algo": "ppo", "overrides": {"episodes": 30}}, ["use timesteps"]),
+    ],
+)
+def test_specs_that_would_fail_are_refused_before_anything_runs(tmp_path, raw, words):
+    out = tmp_path / "out"
+    with pytest.raises(SpecError) as err:
+        run_sweep(parse_spec(raw), out)
+    for word in words:
+        assert word in str(err.value)
+    assert not out.exists()
+
+
+def test_cli_refuses_a_bad_spec_with_one_line(tmp_path, capsys):
+    spec = write_spec(tmp_path / "bad.yaml", env=CARTPOLE, algo="sarsa", overide={"alpha": 1})
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "robolab sweep: error:" in err and "did you mean 'overrides'" in err
+    assert "Traceback" not in err
+
+
+# -- running, determinism, resume ------------------------------------------------------------------
+@pytest.fixture
+def small_spec(tmp_path) -> Path:
+    return write_spec(
+        tmp_path / "small.yaml",
+        env=CARTPOLE,
+        algo="q-learning",
+        seeds=[0, 1],
+        overrides={**SMALL, "alpha": [0.1, 0.5]},
+    )
+
+
+def test_local_sweep_writes_runs_that_match_robolab_train(tmp_path, small_spec):
+    out = tmp_path / "sweep"
+    result = run_sweep(load_spec(small_spec), out, workers=2, log=lambda m: None)
+    assert (result.trials, result.done, result.ran, result.failed) == (4, 4, 4, 0)
+    rows = read_trials(out)
+    assert [r["status"] for r in rows] == ["done"] * 4
+    assert [r["alpha"] for r in rows] == ["0.1", "0.1", "0.5", "0.5"]
+    assert [r["seed"] for r in rows] == ["0", "1", "0", "1"]
+    for row in rows:
+        run = out / row["trial"]
+        evals = runs.read_csv(run / runs.EVAL)
+        assert int(row["train_episodes"]) == 20 and int(row["evaluations"]) == 1
+        assert float(row["final_return"]) == pytest.approx(evals[-1]["mean_return"])
+        assert float(row["best_return"]) == pytest.approx(max(e["mean_return"] for e in evals))
+        assert float(row["wall_time"]) > 0
+        assert json.loads((run / TRIAL_FILE).read_text())["status"] == "done"
+    saved = yaml.safe_load((out / "sweep.yaml").read_text())
+    assert saved["spec"]["seeds"] == [0, 1] and len(saved["trials"]) == 4
+    # a trial is what robolab train makes of the same settings
+    row = rows[3]
+    config = resolve(CARTPOLE, "q-learning", seed=1, overrides={**SMALL, "alpha": 0.5})
+    direct = train_tabular(config, runs_root=tmp_path / "direct", progress=False)
+    assert metrics_but_wall_time(out / row["trial"]) == metrics_but_wall_time(direct.run)
+    assert row["overrides"] == "episodes=20 eval_every=20 eval_episodes=5 alpha=0.5"
+
+
+def test_rerun_keeps_done_trials_and_runs_the_rest_once(tmp_path, small_spec):
+    out = tmp_path / "sweep"
+    spec = load_spec(small_spec)
+    run_sweep(spec, out, workers=2, log=lambda m: None)
+    rows = read_trials(out)
+    # trial 1 "interrupted" (no trial.json), trial 2 failed: both run again from scratch
+    (out / rows[1]["trial"] / TRIAL_FILE).unlink()
+    failed = out / rows[2]["trial"] / TRIAL_FILE
+    failed.write_text(json.dumps({"status": "failed", "error": "boom"}))
+    (out / rows[2]["trial"] / "stale.txt").write_text("left by the failed attempt")
+    kept = {r["trial"]: (out / r["trial"] / runs.METRICS).stat().st_mtime_ns for r in rows}
+    again = run_sweep(spec, out, workers=2, log=lambda m: None)
+    assert (again.kept, again.ran, again.done) == (2, 2, 4)
+    for i in (0, 3):
+        name = rows[i]["trial"]
+        assert (out / name / runs.METRICS).stat().st_mtime_ns == kept[name]
+    assert not (out / rows[2]["trial"] / "stale.txt").exists()
+    assert [r["status"] for r in read_trials(out)] == ["done"] * 4
+    # a third run has nothing left to do
+    third = run_sweep(spec, out, workers=2, log=lambda m: None)
+    assert (third.kept, third.ran) == (4, 0)
+
+
+def test_a_different_spec_is_refused_in_the_same_directory(tmp_path, small_spec):
+    out = tmp_path / "sweep"
+    spec = load_spec(small_spec)
+    spec.seeds = [0]
+    spec.overrides["alpha"] = [0.1]
+    run_sweep(spec, out, workers=1, log=lambda m: None)
+    other = load_spec(small_spec)
+    with pytest.raises(SpecError, match="holds another sweep"):
+        run_sweep(other, out, workers=1, log=lambda m: None)
+
+
+def test_a_failing_trial_is_its_row_not_the_sweeps_end(tmp_path, monkeypatch):
+    import training.train
+
+    real = training.train.train_tabular
+
+    def flaky(config, *args, **kwargs):
+        if config.seed == 0:
+            raise RuntimeError("the env could not be built on this worker")
+        return real(config, *args, **kwargs)
+
+    # the local pool forks, so its workers see the patched function
+    monkeypatch.setattr(training.train, "train_tabular", flaky)
+    spec = parse_spec({"env": CARTPOLE, "algo": "q-learning", "seeds": 2, "overrides": SMALL})
+    result = run_sweep(spec, tmp_path / "sweep", workers=2, log=lambda m: None)
+    rows = read_trials(tmp_path / "sweep")
+    assert [r["status"] for r in rows] == ["failed", "done"]
+    assert rows[0]["error"] == "RuntimeError: the env could not be built on this worker"
+    assert (result.done, result.failed) == (1, 1)
+    # the rerun runs the failed trial again, and only it
+    monkeypatch.setattr(training.train, "train_tabular", real)
+    again = run_sweep(spec, tmp_path / "sweep", workers=2, log=lambda m: None)
+    assert (again.kept, again.ran, again.done) == (1, 1, 2)
+
+
+# -- signals ---------------------------------------------------------------------------------------
+def _sweep_process(spec: Path, out: Path, workers: int = 2) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "robolab.cli",
+            "sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--workers",
+            str(workers),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for(condition, timeout: float = 300.0) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > end:
+            raise AssertionError("timed out")
+        time.sleep(0.1)
+
+
+def _training(out: Path) -> list[Path]:
+    """Trial directories with a metrics.csv that has rows (a trial under way or done)."""
+    return [p.parent for p in out.glob("*/" + runs.METRICS) if len(p.read_text().splitlines()) > 2]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path):
+    # many short episodes: a trial lasts seconds, and Ctrl-C finds it between two
+    episodes = 1000
+    spec = write_spec(
+        tmp_path / "long.yaml",
+        env=CARTPOLE,
+        algo="q-learning",
+        seeds=4,
+        overrides={"episodes": episodes, "eval_every": 0, "max_episode_steps": 20},
+    )
+    out = tmp_path / "sweep"
+    proc = _sweep_process(spec, out)
+    _wait_for(lambda: len(_training(out)) >= 2)
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=300)  # a busy machine: episodes can take seconds
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    rows = read_trials(out)
+    statuses = [r["status"] for r in rows]
+    assert set(statuses) <= {"done", "interrupted", "pending"}
+    assert statuses.count("interrupted") >= 1 and statuses.count("pending") >= 1, statuses
+    for row in rows:
+        if row["status"] == "interrupted":  # stopped after an episode, its files kept
+            assert 0 < int(row["train_episodes"]) < episodes
+            assert not (out / row["trial"] / TRIAL_FILE).read_text().count('"done"')
+    done = statuses.count("done")
+    result = run_sweep(load_spec(spec), out, workers=2, log=lambda m: None)
+    assert (result.kept, result.ran, result.done) == (done, 4 - done, 4)
+    for row in read_trials(out):  # each trial ran once, from its first episode
+        assert int(row["train_episodes"]) == episodes
+        assert len(runs.read_csv(out / row["trial"] / runs.METRICS)) == episodes
+
+
+@pytest.mark.slow
+def test_sigkill_half_way_loses_no_finished_trial(tmp_path):
+    spec = write_spec(
+        tmp_path / "kill.yaml",
+        env=CARTPOLE,
+        algo="q-learning",
+        seeds=6,
+        overrides={"episodes": 60, "eval_every": 60, "eval_episodes": 2},
+    )
+    out = tmp_path / "sweep"
+    proc = _sweep_process(spec, out)
+    _wait_for(lambda: sum(r["status"] == "done" for r in read_trials(out)) >= 2)
+    proc.kill()
+    proc.communicate(timeout=60)
+    done_before = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/" + TRIAL_FILE)}
+    assert len(done_before) >= 2
+    # the workers died with the sweep (PR_SET_PDEATHSIG): no trial is still being written
+    time.sleep(1.0)
+    for run in out.iterdir():
+        if run.is_dir():
+            with runs.lock(run):
+                pass
+    result = run_sweep(load_spec(spec), out, workers=2, log=lambda m: None)
+    assert result.done == 6 and result.kept == len(done_before)
+    assert result.ran == 6 - len(done_before)
+    for name, mtime in done_before.items():
+        assert (out / name / TRIAL_FILE).stat().st_mtime_ns == mtime
+
+
+# -- Ray -------------------------------------------------------------------------------------------
+@pytest.fixture
+def ray_head():
+    """A head this test starts and stops itself (see training.sweep.local_ray_head)."""
+    pytest.importorskip("ray")
+    from training.sweep import local_ray_head
+
+    with local_ray_head(num_cpus=2) as address:
+        yield address
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_local_backends_trials(tmp_path, small_spec, ray_head):
+    spec = load_spec(small_spec)
+    local = run_sweep(spec, tmp_path / "local", workers=2, log=lambda m: None)
+    # results sent back as files (workers without the driver's disk)
+    shipped = run_sweep(
+        spec, tmp_path / "ray", address=ray_head, ship_files=True, log=lambda m: None
+    )
+    assert (local.done, shipped.done) == (4, 4)
+    local_rows, ray_rows = read_trials(tmp_path / "local"), read_trials(tmp_path / "ray")
+    ignore = {"wall_time"}
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in ignore} for r in rows]  # noqa: E731
+    assert strip(ray_rows) == strip(local_rows)
+    for row in local_rows:
+        a, b = tmp_path / "local" / row["trial"], tmp_path / "ray" / row["trial"]
+        assert metrics_but_wall_time(a) == metrics_but_wall_time(b)
+        assert (b / "q_table_best.npz").is_file() and (b / TRIAL_FILE).is_file()
+    # and through the command, on the shared disk
+    cli = main(["sweep", str(small_spec), "--out", str(tmp_path / "cli"), "--address", ray_head])
+    assert cli == 0
+    assert strip(read_trials(tmp_path / "cli")) == strip(local_rows)
