@@ -908,7 +908,7 @@ def _run_ray(
 
 
 @contextlib.contextmanager
-def local_ray_head(num_cpus: int = 2, *, timeout: float = 120.0):
+def local_ray_head(num_cpus: int = 2, *, timeout: float = 300.0):
     """A Ray head of the caller's own on 127.0.0.1, for tests and benchmarks; yields its
     ``HOST:PORT``.
 
