@@ -908,7 +908,7 @@ def _run_ray(
 
 
 @contextlib.contextmanager
-def local_ray_head(num_cpus: int = 2, *, timeout: float = 300.0):
+def local_ray_head(num_cpus: int = 2, *, timeout: float = 600.0):
     """A Ray head of the caller's own on 127.0.0.1, for tests and benchmarks; yields its
     ``HOST:PORT``.
 
@@ -948,14 +948,33 @@ def local_ray_head(num_cpus: int = 2, *, timeout: float = 300.0):
         f"--dashboard-port={free_port()}",
         f"--dashboard-agent-listen-port={free_port()}",
         "--include-dashboard=false",
+        "--include-log-monitor=false",
         "--disable-usage-stats",
     ]
-    log = (temp / "ray-start.log").open("w")
-    head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    log = (temp / "ray-start.log").open("a")  # append: a retry truncates it
+
+    def start() -> subprocess.Popen:
+        return subprocess.Popen(
+            command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+
+    head = start()
     try:
         end = time.monotonic() + timeout
+        attempts = 1
         while "--block" not in (temp / "ray-start.log").read_text():  # printed once it is up
             if head.poll() is not None:
+                # Ray gives its raylet 30 s to register; a busy machine can miss that: retry.
+                if (
+                    attempts < 3
+                    and "timed out during startup" in (temp / "ray-start.log").read_text()
+                ):
+                    with contextlib.suppress(ProcessLookupError, PermissionError):
+                        os.killpg(head.pid, signal.SIGKILL)
+                    attempts += 1
+                    log.truncate(0)
+                    head = start()
+                    continue
                 raise RuntimeError(
                     f"ray start exited with {head.returncode}: "
                     + " ".join((temp / "ray-start.log").read_text().split()[-40:])
