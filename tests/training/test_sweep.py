@@ -349,3 +349,16 @@ def test_ray_backend_gives_the_local_backends_trials(tmp_path, small_spec, ray_h
     cli = main(["sweep", str(small_spec), "--out", str(tmp_path / "cli"), "--address", ray_head])
     assert cli == 0
     assert strip(read_trials(tmp_path / "cli")) == strip(local_rows)
+
+
+def test_train_tabular_writes_the_run_directory_it_is_given(tmp_path):
+    config = resolve(CARTPOLE, "q-learning", seed=0, overrides=SMALL)
+    run = tmp_path / "a" / "b" / "trial"
+    result = train_tabular(config, progress=False, run_dir=run)
+    assert result.run == run and len(runs.read_csv(run / runs.METRICS)) == 20
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "x.txt").write_text("someone's file")
+    with pytest.raises(FileExistsError, match="already holds files"):
+        train_tabular(config, progress=False, run_dir=busy)
+    assert sorted(p.name for p in busy.iterdir()) == ["x.txt"]
