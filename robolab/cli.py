@@ -5,7 +5,9 @@ Subcommands (each with ``--help``): ``envs`` (the registered environments and th
 for deep runs), ``evaluate`` (a run, a policy file or a built-in policy), ``render`` (episodes
 of a policy to an MP4 or GIF), ``estimate`` (state estimators compared by Monte Carlo on the
 cart-pole or the cleaner), ``plan`` (the exact minimum covering walk of a room, and
-boustrophedon), ``demo`` (what ``make demo`` runs).
+boustrophedon), ``compare`` (statistics across seeds with rliable: :mod:`training.stats`),
+``report`` (one self-contained HTML page: :mod:`training.report`), ``demo`` (what ``make
+demo`` runs).
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
@@ -269,6 +271,17 @@ def _config_sources(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    result = _train(args)
+    if args.report:
+        from training.report import write_report
+
+        page = write_report(result.run, progress=_log)
+        _log(f"train: wrote {page}")
+    return 0
+
+
+def _train(args: argparse.Namespace):
+    """Train (or resume) as ``args`` say, print the summary, return the result."""
     from training.config import TABULAR_ALGOS, ConfigError, resolve
     from training.deep import DEEP_ALGOS, resolve_deep, resume_deep, train_deep
     from training.train import resume_tabular, train_tabular
@@ -295,11 +308,13 @@ def cmd_train(args: argparse.Namespace) -> int:
                 result = resume_tabular(args.resume, progress=not args.json)
                 from training.config import from_run_config
 
-                return _report_tabular(result, from_run_config(config, args.resume), args.json)
+                _report_tabular(result, from_run_config(config, args.resume), args.json)
+                return result
             result = resume_deep(args.resume, progress=not args.json)
         except ConfigError as err:
             raise CLIError(str(err)) from err
-        return _report_deep(result, runs.load_config(result.run), args.json)
+        _report_deep(result, runs.load_config(result.run), args.json)
+        return result
     if not args.env or not args.algo:
         raise CLIError("give --env and --algo (or --resume RUN)")
     if args.algo not in TABULAR_ALGOS + DEEP_ALGOS:
@@ -319,14 +334,16 @@ def cmd_train(args: argparse.Namespace) -> int:
             result = train_deep(config, runs_root=args.runs, progress=not args.json)
         except ConfigError as err:
             raise CLIError(str(err)) from err
-        return _report_deep(result, config.to_dict(), args.json)
+        _report_deep(result, config.to_dict(), args.json)
+        return result
     try:
         config = resolve(args.env, args.algo, episodes=args.episodes, **_config_sources(args))
         make_env(config.env, **config.env_kwargs).close()  # bad env arguments fail early too
     except ConfigError as err:
         raise CLIError(str(err)) from err
     result = train_tabular(config, runs_root=args.runs, progress=not args.json)
-    return _report_tabular(result, config, args.json)
+    _report_tabular(result, config, args.json)
+    return result
 
 
 def _which(args: argparse.Namespace) -> str:
@@ -500,6 +517,41 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from training.stats import compare
+
+    result = compare(
+        args.dirs,
+        by=args.by or (),
+        score=args.score,
+        which="best" if args.best else "final",
+        target=args.target,
+        component=args.component,
+        reps=args.reps,
+        seed=args.seed,
+    )
+    out = (
+        Path(args.out)
+        if args.out
+        else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
+    )
+    files = result.write(out)
+    if args.json:
+        print(json.dumps(result.to_dict() | {"files": {k: str(v) for k, v in files.items()}}))
+        return 0
+    print(result.table())
+    print(f"wrote {', '.join(str(p) for p in files.values())}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from training.report import write_report
+
+    page = write_report(args.path, args.out, video=not args.no_video, progress=_log)
+    print(f"wrote {page}")
+    return 0
+
+
 DEMO_VIDEOS = (
     ("robolab/CartPole-v0", "lqr", "cartpole_lqr.mp4"),
     ("robolab/CartPole-v0", "random", "cartpole_random.mp4"),
@@ -651,6 +703,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="YAML file of settings")
     p.add_argument("--runs", default="runs", help="where run directories go")
     _add_json(p, "print one JSON object (no progress bar)")
+    p.add_argument("--report", action="store_true", help="write the run's report.html at the end")
     p.add_argument(
         "overrides",
         nargs="*",
@@ -736,6 +789,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=60.0, help="seconds for the exact solver")
     _add_json(p)
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "compare", help="statistics across seeds (rliable): IQM, intervals, P(improvement)"
+    )
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="sweep, run or 'estimate' directories")
+    p.add_argument(
+        "--by",
+        action="append",
+        metavar="KEY",
+        help="group by this setting (repeatable), e.g. alpha, env_kwargs.layout; default env and algo",
+    )
+    p.add_argument(
+        "--score",
+        default="return",
+        choices=("return", "coverage", "success"),
+        help="what a run is scored by: its evaluation's return, coverage or success rate",
+    )
+    p.add_argument(
+        "--best", action="store_true", help="score a run by its best evaluation, not its last"
+    )
+    p.add_argument(
+        "--target",
+        type=float,
+        default=None,
+        help="optimality gap threshold and level for steps to target (default: the runs' target_return)",
+    )
+    p.add_argument(
+        "--component", default=None, help="estimators: the RMSE component (default the first)"
+    )
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per interval")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument(
+        "--out", default=None, help="where compare.json, .csv and plots go (default DIR)"
+    )
+    _add_json(p)
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("report", help="one self-contained HTML page for a run, sweep or comparison")
+    p.add_argument(
+        "path", help="a run directory, a sweep directory or a 'robolab estimate' directory"
+    )
+    p.add_argument("--out", default=None, help="the HTML file (default PATH/report.html)")
+    p.add_argument(
+        "--no-video", action="store_true", help="do not record a video if the run has none"
+    )
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser(
         "demo", help="what 'make demo' runs: videos, a Q-learning run and the bandit testbed"

@@ -1,0 +1,785 @@
+"""Statistics across seeds with rliable: ``robolab compare``.
+
+Agarwal et al., "Deep RL at the Edge of the Statistical Precipice" (NeurIPS 2021): with few
+seeds a mean hides how unsure it is, so every aggregate here comes with a stratified
+bootstrap confidence interval, computed by rliable itself (``rliable.library``,
+``rliable.metrics``), not by hand.
+
+What is compared. :func:`find_trials` walks the given directories for
+
+* run directories (``config.yaml`` with ``env`` and ``algo``, as :mod:`training.runs`
+  writes them): one trial each, scored by its final evaluation (the last row of
+  ``eval.csv``: ``mean_return``, ``mean_coverage`` or ``success_rate``), or its best;
+* estimator comparisons (``comparison.json``, as ``robolab estimate`` writes it): one trial
+  per estimator, scored by its RMSE of one state component (lower is better).
+
+A ``trials.csv`` (written by ``robolab sweep``) beside run directories adds its columns as
+settings that ``--by`` can group on; rows whose ``status`` is not a finished one are left out.
+
+Groups. By default runs are grouped by env and algo (estimators by estimator). ``by`` names
+settings (dotted keys of ``config.yaml`` such as ``algo_kwargs.learning_rate`` or
+``env_kwargs.layout``, or columns of ``trials.csv``): runs are grouped by those values and
+the envs inside a group are rliable's tasks (a score matrix runs x tasks).
+
+Per group: IQM, mean, median and optimality gap (``gamma`` the target) with 95 % intervals;
+between groups the probability of improvement P(X > Y) with its interval; the timesteps and
+episodes at which a run's evaluation first reached the target (median, quartiles, and how
+many reached it); learning curves (IQM across seeds of the evaluations, with its interval).
+
+rliable's bootstrap draws from NumPy's global generator (``np.random.choice``), whatever
+``random_state`` it is given; :func:`compare` seeds that generator with ``seed`` for the
+call and puts its state back afterwards, so a comparison is reproducible and leaves no trace.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import difflib
+import io
+import json
+import math
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robolab.checks import check_number
+from robolab.fileio import atomic_write_bytes, atomic_write_text
+
+__all__ = [
+    "AGGREGATES",
+    "SCORES",
+    "Comparison",
+    "Trial",
+    "aggregate_func",
+    "iqm",
+    "probability_of_improvement",
+    "compare",
+    "find_trials",
+    "global_seed",
+]
+
+# The aggregates, in the order of rliable's examples (and of the arrays below).
+AGGREGATES = ("iqm", "mean", "median", "optimality_gap")
+AGGREGATE_TITLES = {
+    "iqm": "IQM",
+    "mean": "Mean",
+    "median": "Median",
+    "optimality_gap": "Optimality gap",
+}
+# What a run is scored by: the eval.csv column.
+SCORES = {"return": "mean_return", "coverage": "mean_coverage", "success": "success_rate"}
+# trials.csv statuses of a trial that finished (others are left out of a comparison).
+_FINISHED = {"", "done", "finished", "ok", "success", "succeeded", "complete", "completed"}
+_RUN_COLUMNS = ("run", "run_dir", "dir", "path", "directory")
+CONFIDENCE = 0.95
+
+
+@dataclass
+class Trial:
+    """One scored trial: a run directory, or one estimator of an estimator comparison."""
+
+    path: Path
+    kind: str  # "run" or "estimator"
+    settings: dict[str, Any]  # flattened (dotted keys) config and trials.csv columns
+    score: float  # final (or best) evaluation; an estimator's RMSE
+    task: str  # rliable's task: the env id
+    # (timesteps, episodes, score) of every evaluation, for learning curves and targets
+    curve: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+def _flatten(mapping: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            out |= _flatten(value, f"{name}.")
+        else:
+            out[name] = value
+    return out
+
+
+def _read_trials_csv(folder: Path) -> dict[Path, dict[str, str]]:
+    """``trials.csv`` of a sweep directory, keyed by each row's run directory (resolved)."""
+    path = folder / "trials.csv"
+    if not path.is_file():
+        return {}
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        column = next((c for c in _RUN_COLUMNS if c in (reader.fieldnames or [])), None)
+        if column is None:
+            return {}
+        rows = {}
+        for row in reader:
+            if row.get(column):
+                run = Path(row[column])
+                run = run if run.is_absolute() else folder / run
+                rows[run.resolve()] = {k: v for k, v in row.items() if k != column}
+    return rows
+
+
+def _walk(root: Path) -> Iterator[Path]:
+    """Directories under ``root`` (itself included) that hold a run or an estimator
+    comparison; a run's own subdirectories (checkpoints, TensorBoard) are not entered."""
+    if (root / "config.yaml").is_file():
+        yield root
+        return
+    if (root / "comparison.json").is_file():
+        yield root
+    for child in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        yield from _walk(child)
+
+
+def _run_trial(run: Path, sweep_row: dict[str, str] | None, score: str, which: str) -> Trial | None:
+    from training import runs
+
+    config = runs.load_config(run)
+    evals = runs.read_csv(run / runs.EVAL)
+    column = SCORES[score]
+    curve = [
+        (row.get("timesteps", math.nan), row.get("episode", math.nan), row.get(column, math.nan))
+        for row in evals
+    ]
+    curve = [point for point in curve if math.isfinite(point[2])]
+    if not curve:
+        return None
+    values = [point[2] for point in curve]
+    value = values[-1] if which == "final" else max(values)
+    settings = _flatten(config) | dict(sweep_row or {})
+    return Trial(run, "run", settings, float(value), str(config["env"]), curve)
+
+
+def _estimator_trials(folder: Path, component: str | None) -> list[Trial]:
+    data = json.loads((folder / "comparison.json").read_text())
+    names = data.get("state_names") or []
+    chosen = component or (names[0] if names else None)
+    trials = []
+    settings = {k: v for k, v in data.items() if not isinstance(v, (dict, list))}
+    for name, result in (data.get("estimators") or {}).items():
+        rmse = result.get("rmse") or {}
+        if chosen not in rmse:
+            raise ValueError(
+                f"{folder}/comparison.json has no RMSE of {chosen!r}; its components are "
+                f"{', '.join(rmse)} (choose one with --component)"
+            )
+        value = rmse[chosen]
+        if value is None:
+            continue
+        trials.append(
+            Trial(
+                folder,
+                "estimator",
+                settings | {"estimator": name, "component": chosen},
+                float(value),
+                str(data.get("env", "")),
+            )
+        )
+    return trials
+
+
+def find_trials(
+    paths: Sequence[str | Path],
+    *,
+    score: str = "return",
+    which: str = "final",
+    component: str | None = None,
+) -> list[Trial]:
+    """Every trial under ``paths`` (see the module docstring); a run without an evaluation
+    is left out, and so is a row of ``trials.csv`` that did not finish."""
+    if score not in SCORES:
+        raise ValueError(f"score must be one of {', '.join(SCORES)}, got {score!r}")
+    if which not in ("final", "best"):
+        raise ValueError(f"which must be 'final' or 'best', got {which!r}")
+    trials: list[Trial] = []
+    seen: set[Path] = set()
+    for given in paths:
+        root = Path(given)
+        if not root.is_dir():
+            raise FileNotFoundError(
+                f"{root} is not a directory; give run directories, sweep directories or "
+                "'robolab estimate' output directories"
+            )
+        sweep_rows: dict[Path, dict[str, str]] = {}
+        for folder in [root, *root.parents][:2]:
+            sweep_rows |= _read_trials_csv(folder)
+        for folder in _walk(root):
+            key = folder.resolve()
+            if key in seen:
+                continue
+            seen.add(key)
+            if (folder / "config.yaml").is_file():
+                sweep_rows |= _read_trials_csv(folder.parent)
+                row = sweep_rows.get(key)
+                if row is not None and str(row.get("status", "")).lower() not in _FINISHED:
+                    continue
+                trial = _run_trial(folder, row, score, which)
+                if trial is not None:
+                    trials.append(trial)
+            else:
+                trials.extend(_estimator_trials(folder, component))
+    if not trials:
+        raise ValueError(
+            f"found no evaluated runs or estimator comparisons under {', '.join(map(str, paths))}; "
+            "give directories that 'robolab train' (with eval.csv), 'robolab sweep' or "
+            "'robolab estimate' wrote"
+        )
+    kinds = {t.kind for t in trials}
+    if len(kinds) > 1:
+        raise ValueError(
+            "found both training runs and estimator comparisons; compare one kind at a time"
+        )
+    return trials
+
+
+@contextlib.contextmanager
+def global_seed(seed: int) -> Iterator[None]:
+    """Seed NumPy's global generator (which rliable's bootstrap draws from) for a block, and
+    put its state back after."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def iqm(scores: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """``rliable.metrics.aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``)
+    without scipy's argument-checking wrapper, step for step as scipy computes it.
+
+    Why: the wrapper costs about 0.6 ms a call on this project's machines, 20 times the
+    arithmetic, and a bootstrap calls it thousands of times; the values are the same
+    (``tests/training/test_stats.py`` checks them against rliable's)."""
+    a = np.asarray(scores, dtype=float)
+    if axis is None:
+        a, axis = a.ravel(), 0
+    nobs = a.shape[axis]
+    low = int(0.25 * nobs)
+    high = nobs - low
+    part = np.partition(a, (low, high - 1), axis)
+    return np.mean(np.take(part, np.arange(low, high), axis=axis), axis=axis)
+
+
+def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """``rliable.metrics.probability_of_improvement``: P(X_m > Y_m) averaged over tasks m,
+    the Mann-Whitney U statistic over ``runs_x * runs_y`` (ties count a half), without
+    scipy's per-call overhead (2.6 ms measured here; the test checks the values agree)."""
+    x, y = np.asarray(scores_x, dtype=float), np.asarray(scores_y, dtype=float)
+    greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+    ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+    return float(np.mean(greater + 0.5 * ties))
+
+
+def aggregate_func(gamma: float | None, fast: bool = True):
+    """The four aggregates of a (runs x tasks) matrix as one array, the way rliable's
+    examples pass them to ``get_interval_estimates``: IQM, mean, median and optimality gap
+    (NaN without a ``gamma``). ``fast=False`` calls ``rliable.metrics.aggregate_iqm`` itself
+    (the same values, slower)."""
+    from rliable import metrics
+
+    interquartile = iqm if fast else metrics.aggregate_iqm
+
+    def func(scores: np.ndarray) -> np.ndarray:
+        gap = math.nan if gamma is None else metrics.aggregate_optimality_gap(scores, gamma)
+        return np.array(
+            [
+                interquartile(scores),
+                metrics.aggregate_mean(scores),
+                metrics.aggregate_median(scores),
+                gap,
+            ]
+        )
+
+    return func
+
+
+def _group_label(values: tuple[Any, ...], keys: Sequence[str], default: bool) -> str:
+    if default:
+        return " ".join(str(v).split("/")[-1] for v in values)
+    return ", ".join(f"{k}={v}" for k, v in zip(keys, values, strict=True))
+
+
+def _group(trials: list[Trial], by: Sequence[str]) -> dict[str, list[Trial]]:
+    kind = trials[0].kind
+    default = not by
+    keys = list(by) or (["estimator"] if kind == "estimator" else ["env", "algo"])
+    if kind == "estimator" and "estimator" not in keys:
+        keys = ["estimator", *keys]
+    known = sorted({k for t in trials for k in t.settings})
+    for key in keys:
+        if not any(key in t.settings for t in trials):
+            close = difflib.get_close_matches(key, known, n=3)
+            hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+            raise ValueError(
+                f"--by {key}: no trial has that setting{hint}; settings are dotted keys of "
+                "config.yaml (e.g. algo, alpha, env_kwargs.layout) or columns of trials.csv"
+            )
+    groups: dict[str, list[Trial]] = {}
+    for trial in trials:
+        values = tuple(trial.settings.get(k, "-") for k in keys)
+        groups.setdefault(_group_label(values, keys, default), []).append(trial)
+    return dict(sorted(groups.items()))
+
+
+def _matrix(group: list[Trial]) -> tuple[np.ndarray, list[str]]:
+    """The group's (runs x tasks) matrix; with unequal runs per task, the first ``min``."""
+    tasks: dict[str, list[float]] = {}
+    for trial in sorted(group, key=lambda t: str(t.path)):
+        tasks.setdefault(trial.task, []).append(trial.score)
+    n = min(len(v) for v in tasks.values())
+    names = sorted(tasks)
+    return np.array([tasks[name][:n] for name in names], dtype=float).T, names
+
+
+def _reached(trial: Trial, target: float, lower: bool) -> tuple[float, float] | None:
+    for timesteps, episodes, value in trial.curve:
+        if (value <= target) if lower else (value >= target):
+            return timesteps, episodes
+    return None
+
+
+def _spread(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"median": None, "q25": None, "q75": None, "min": None, "max": None}
+    arr = np.asarray(values, dtype=float)
+    q25, median, q75 = np.percentile(arr, [25, 50, 75])
+    return {
+        "median": float(median),
+        "q25": float(q25),
+        "q75": float(q75),
+        "min": float(arr.min()),
+        "max": float(arr.max()),
+    }
+
+
+def _curve(group: list[Trial], reps: int) -> dict[str, Any] | None:
+    """IQM across the group's runs of their evaluations against timesteps, with its
+    interval. A run that stopped early (it reached its target) keeps its last value."""
+    from rliable import library
+
+    if not group or not all(t.curve for t in group):
+        return None
+    longest = max(group, key=lambda t: len(t.curve))
+    start = max(t.curve[0][0] for t in group)
+    xs = [p[0] for p in longest.curve if p[0] >= start]
+    if not xs or not all(math.isfinite(x) for x in xs):
+        return None
+    rows = []
+    for trial in group:
+        ts = np.array([p[0] for p in trial.curve])
+        vs = np.array([p[2] for p in trial.curve])
+        at = np.searchsorted(ts, xs, side="right") - 1  # last evaluation at or before x
+        rows.append(vs[np.clip(at, 0, len(vs) - 1)])
+    scores = np.array(rows)[:, None, :]  # runs x 1 task x points
+
+    def iqm_per_point(s: np.ndarray) -> np.ndarray:
+        return iqm(s[:, 0, :], axis=0)
+
+    point, interval = library.get_interval_estimates(
+        {"curve": scores}, iqm_per_point, reps=reps, confidence_interval_size=CONFIDENCE
+    )
+    return {
+        "timesteps": [float(x) for x in xs],
+        "iqm": point["curve"].tolist(),
+        "low": interval["curve"][0].tolist(),
+        "high": interval["curve"][1].tolist(),
+    }
+
+
+@dataclass
+class Comparison:
+    """The result of :func:`compare`: per group aggregates with intervals, pairwise
+    probabilities of improvement, steps to the target, learning curves."""
+
+    kind: str
+    score: str
+    lower_is_better: bool
+    target: float | None
+    reps: int
+    seed: int
+    groups: dict[str, dict[str, Any]]
+    improvement: list[dict[str, Any]]
+    curves: dict[str, dict[str, Any] | None]
+    scores: dict[str, list[list[float]]]  # per group its (runs x tasks) matrix
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return _jsonable(
+            {
+                "kind": self.kind,
+                "score": self.score,
+                "lower_is_better": self.lower_is_better,
+                "target": self.target,
+                "confidence": CONFIDENCE,
+                "reps": self.reps,
+                "seed": self.seed,
+                "seconds": self.seconds,
+                "groups": self.groups,
+                "probability_of_improvement": self.improvement,
+                "curves": self.curves,
+                "scores": self.scores,
+            }
+        )
+
+    def csv_rows(self) -> list[dict[str, Any]]:
+        """``compare.csv``: one row a group."""
+        rows = []
+        for name, g in self.groups.items():
+            row: dict[str, Any] = {"group": name, "runs": g["runs"], "tasks": len(g["tasks"])}
+            for agg in AGGREGATES:
+                row[agg] = g[agg]
+                row[f"{agg}_low"], row[f"{agg}_high"] = g[f"{agg}_ci"]
+            reach = g.get("to_target")
+            if reach is not None:
+                row["reached"] = reach["reached"]
+                for what in ("timesteps", "episodes"):
+                    for stat in ("median", "q25", "q75"):
+                        row[f"{what}_to_target_{stat}"] = reach[what][stat]
+            rows.append(row)
+        return rows
+
+    def table(self) -> str:
+        """The terminal table: aggregates with intervals, steps to target, P(X > Y)."""
+        what = f"RMSE {self.groups and next(iter(self.groups.values())).get('component', '')}"
+        what = what.strip() if self.kind == "estimator" else f"final evaluation {self.score}"
+        lines = [
+            f"{what}; {100 * CONFIDENCE:.0f} % stratified bootstrap intervals "
+            f"(rliable, {self.reps} resamples, seed {self.seed})"
+            + ("" if self.target is None else f"; target {self.target:g}")
+        ]
+        heads = ["group", "runs", *[AGGREGATE_TITLES[a] for a in AGGREGATES]]
+        show_reach = self.kind == "run" and self.target is not None
+        if show_reach:
+            heads += ["reached", "timesteps to target (median [q25, q75])"]
+        table = []
+        for name, g in self.groups.items():
+            row = [name, str(g["runs"])]
+            for agg in AGGREGATES:
+                value, (low, high) = g[agg], g[f"{agg}_ci"]
+                row.append("-" if _nan(value) else f"{_fmt(value)} [{_fmt(low)}, {_fmt(high)}]")
+            if show_reach:
+                reach = g["to_target"]
+                row.append(f"{reach['reached']}/{g['runs']}")
+                ts = reach["timesteps"]
+                row.append(
+                    "-"
+                    if ts["median"] is None
+                    else f"{_fmt(ts['median'])} [{_fmt(ts['q25'])}, {_fmt(ts['q75'])}]"
+                )
+            table.append(row)
+        lines += ["", *_columns(heads, table)]
+        if self.improvement:
+            sign = "<" if self.lower_is_better else ">"
+            lines += ["", f"probability of improvement P(X {sign} Y) [95 % interval]"]
+            rows = [
+                [p["x"], p["y"], f"{p['probability']:.2f} [{p['low']:.2f}, {p['high']:.2f}]"]
+                for p in self.improvement
+            ]
+            lines += _columns(["X", "Y", "P"], rows)
+        return "\n".join(lines)
+
+    def write(self, outdir: str | Path) -> dict[str, Path]:
+        """``compare.json``, ``compare.csv`` and the plots into ``outdir``, each atomically."""
+        out = Path(outdir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {"json": out / "compare.json", "csv": out / "compare.csv"}
+        atomic_write_text(paths["json"], json.dumps(self.to_dict(), indent=1) + "\n")
+        atomic_write_text(paths["csv"], _csv_text(self.csv_rows()))
+        for name, figure in self.figures().items():
+            paths[name] = out / f"compare_{name}.png"
+            atomic_write_bytes(paths[name], _png(figure))
+        return paths
+
+    # -- plots (matplotlib's Figure API; rliable's plot_utils draw on the axes given) ---------
+    def figures(self) -> dict[str, Any]:
+        figures = {"aggregates": self._plot_aggregates(), "profiles": self._plot_profiles()}
+        if any(c is not None for c in self.curves.values()):
+            figures["curves"] = self._plot_curves()
+        return figures
+
+    def _colors(self) -> dict[str, Any]:
+        import seaborn as sns
+
+        palette = sns.color_palette("colorblind", n_colors=len(self.groups))
+        return dict(zip(self.groups, palette, strict=True))
+
+    def _plot_aggregates(self):
+        """rliable's ``plot_interval_estimates`` layout, drawn on a Figure (it uses pyplot)."""
+        from matplotlib.figure import Figure
+
+        shown = [a for a in AGGREGATES if not all(_nan(g[a]) for g in self.groups.values())]
+        names = list(self.groups)
+        colors = self._colors()
+        fig = Figure(figsize=(3.2 * len(shown), 0.9 + 0.45 * len(names)), dpi=110)
+        axes = fig.subplots(1, len(shown), squeeze=False)[0]
+        for ax, agg in zip(axes, shown, strict=True):
+            for i, name in enumerate(names):
+                g = self.groups[name]
+                low, high = g[f"{agg}_ci"]
+                if _nan(g[agg]):
+                    continue
+                ax.barh(i, high - low, height=0.6, left=low, color=colors[name], alpha=0.75)
+                ax.vlines(g[agg], i - 0.28, i + 0.22, color="k", alpha=0.6)
+            ax.set_yticks(range(len(names)))
+            ax.set_yticklabels(names if ax is axes[0] else [""] * len(names))
+            ax.set_title(AGGREGATE_TITLES[agg])
+            ax.grid(True, axis="x", alpha=0.25)
+            for side in ("top", "right", "left"):
+                ax.spines[side].set_visible(False)
+        what = "RMSE" if self.kind == "estimator" else self.score
+        fig.supxlabel(f"{what} ({100 * CONFIDENCE:.0f} % bootstrap intervals)", fontsize=9)
+        fig.tight_layout()
+        return fig
+
+    def _plot_profiles(self):
+        from matplotlib.figure import Figure
+        from rliable import library, plot_utils
+
+        score_dict = {k: np.asarray(v, dtype=float) for k, v in self.scores.items()}
+        everything = np.concatenate([s.ravel() for s in score_dict.values()])
+        low, high = float(everything.min()), float(everything.max())
+        if high <= low:
+            low, high = low - 1.0, high + 1.0
+        taus = np.linspace(low, high, 61)
+        # rliable's score distribution (the fraction of runs above tau), vectorised over
+        # tau: np.vectorize over thresholds costs a call per tau per resample.
+        lower = self.lower_is_better
+
+        def profile(scores: np.ndarray, tau_list: np.ndarray) -> np.ndarray:
+            flat = scores.ravel()[:, None]
+            return (flat <= tau_list if lower else flat > tau_list).mean(axis=0)
+
+        with global_seed(self.seed):
+            profiles, cis = library.create_performance_profile(
+                score_dict, taus, custom_profile_func=profile, reps=min(self.reps, 500)
+            )
+        fig = Figure(figsize=(6.5, 4), dpi=110)
+        ax = fig.add_subplot()
+        what = "RMSE" if self.kind == "estimator" else self.score
+        relation = "$\\leq$" if self.lower_is_better else ">"
+        plot_utils.plot_performance_profiles(
+            profiles,
+            taus,
+            performance_profile_cis=cis,
+            colors=self._colors(),
+            ax=ax,
+            xlabel=f"{what} ($\\tau$)",
+            ylabel=f"fraction of runs with {what} {relation} $\\tau$",
+            labelsize="medium",
+            ticklabelsize="small",
+        )
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    def _plot_curves(self):
+        from matplotlib.figure import Figure
+        from rliable import plot_utils
+
+        shown = {k: c for k, c in self.curves.items() if c is not None}
+        colors = self._colors()
+        fig = Figure(figsize=(6.5, 4), dpi=110)
+        ax = fig.add_subplot()
+        for name, c in shown.items():
+            plot_utils.plot_sample_efficiency_curve(
+                np.array(c["timesteps"]),
+                {name: np.array(c["iqm"])},
+                {name: np.array([c["low"], c["high"]])},
+                algorithms=[name],
+                colors=colors,
+                ax=ax,
+                xlabel="timesteps",
+                ylabel=f"IQM of evaluation {self.score}",
+                labelsize="medium",
+                ticklabelsize="small",
+                marker=".",
+                linewidth=1.5,
+            )
+        if self.target is not None:
+            ax.axhline(self.target, color="0.4", ls="--", lw=0.8, label="target")
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title(
+            f"learning curves: IQM across seeds, {100 * CONFIDENCE:.0f} % band", fontsize=9
+        )
+        fig.tight_layout()
+        return fig
+
+
+def _default_target(trials: list[Trial], score: str) -> float | None:
+    """The runs' own ``target_return`` when they agree on one (for returns); 1 for coverage
+    and success; else None (no optimality gap, no steps to target)."""
+    if score in ("coverage", "success"):
+        return 1.0
+    targets = {t.settings.get("target_return") for t in trials}
+    if len(targets) == 1:
+        (only,) = targets
+        if isinstance(only, (int, float)) and math.isfinite(only):
+            return float(only)
+    return None
+
+
+def compare(
+    paths: Sequence[str | Path],
+    *,
+    by: Sequence[str] = (),
+    score: str = "return",
+    which: str = "final",
+    target: float | None = None,
+    component: str | None = None,
+    reps: int = 2000,
+    seed: int = 0,
+) -> Comparison:
+    """Compare the trials under ``paths`` (see the module docstring).
+
+    ``target`` is the optimality gap's ``gamma`` and the level for steps to target (default:
+    the runs' ``target_return``, or 1 for coverage and success); ``reps`` bootstrap
+    resamples per interval; ``seed`` makes the intervals reproducible.
+    """
+    from rliable import library
+
+    started = time.perf_counter()
+    reps = int(check_number("reps", reps, 100, None, integer=True))
+    seed = int(check_number("seed", seed, 0, 2**32 - 1, integer=True))
+    if target is not None:
+        target = check_number("target", target)
+    trials = find_trials(paths, score=score, which=which, component=component)
+    kind = trials[0].kind
+    lower = kind == "estimator"
+    if target is None and kind == "run":
+        target = _default_target(trials, score)
+    gamma = None if lower else target
+    groups = _group(trials, by)
+    matrices = {name: _matrix(group) for name, group in groups.items()}
+    score_dict = {name: m for name, (m, _) in matrices.items()}
+    with global_seed(seed):
+        points, intervals = library.get_interval_estimates(
+            score_dict, aggregate_func(gamma), reps=reps, confidence_interval_size=CONFIDENCE
+        )
+        results: dict[str, dict[str, Any]] = {}
+        for name, group in groups.items():
+            m, tasks = matrices[name]
+            g: dict[str, Any] = {"runs": int(m.shape[0]), "tasks": tasks}
+            for i, agg in enumerate(AGGREGATES):
+                g[agg] = float(points[name][i])
+                g[f"{agg}_ci"] = [float(intervals[name][0, i]), float(intervals[name][1, i])]
+            if lower:
+                g["component"] = group[0].settings.get("component")
+            elif target is not None:
+                reached = [r for r in (_reached(t, target, lower) for t in group) if r is not None]
+                g["to_target"] = {
+                    "target": target,
+                    "reached": len(reached),
+                    "fraction": len(reached) / len(group),
+                    "timesteps": _spread([r[0] for r in reached]),
+                    "episodes": _spread([r[1] for r in reached]),
+                }
+            g["trials"] = [{"path": str(t.path), "task": t.task, "score": t.score} for t in group]
+            results[name] = g
+        names = list(groups)
+        pairs = {
+            (x, y): [score_dict[x], score_dict[y]]
+            for i, x in enumerate(names)
+            for y in names[i + 1 :]
+            if matrices[x][1] == matrices[y][1]  # the same tasks
+        }
+        improvement = []
+        if pairs:
+            sign = -1.0 if lower else 1.0  # lower RMSE is the improvement
+            pair_dict = {f"{x}|{y}": [sign * a, sign * b] for (x, y), (a, b) in pairs.items()}
+            p_points, p_intervals = library.get_interval_estimates(
+                pair_dict,
+                probability_of_improvement,
+                reps=reps,
+                confidence_interval_size=CONFIDENCE,
+            )
+            for (x, y), key in zip(pairs, pair_dict, strict=True):
+                improvement.append(
+                    {
+                        "x": x,
+                        "y": y,
+                        "probability": float(p_points[key]),
+                        "low": float(np.ravel(p_intervals[key])[0]),
+                        "high": float(np.ravel(p_intervals[key])[1]),
+                    }
+                )
+        curves = {
+            name: None if lower else _curve(group, min(reps, 200)) for name, group in groups.items()
+        }
+    result = Comparison(
+        kind=kind,
+        score="rmse" if lower else score,
+        lower_is_better=lower,
+        target=target,
+        reps=reps,
+        seed=seed,
+        groups=results,
+        improvement=improvement,
+        curves=curves,
+        scores={name: m.tolist() for name, m in score_dict.items()},
+    )
+    result.seconds = round(time.perf_counter() - started, 3)
+    return result
+
+
+# -- formatting ------------------------------------------------------------------------------
+def _nan(value: Any) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
+def _fmt(value: float) -> str:
+    if _nan(value):
+        return "-"
+    magnitude = abs(value)
+    if magnitude >= 1000:
+        return f"{value:.0f}"
+    if magnitude >= 10:
+        return f"{value:.1f}"
+    if magnitude >= 0.01 or value == 0:
+        return f"{value:.3f}"
+    return f"{value:.2e}"
+
+
+def _columns(heads: list[str], rows: list[list[str]]) -> list[str]:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(heads)]
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ).rstrip()
+
+    return [line(heads), line(["-" * w for w in widths]), *(line(r) for r in rows)]
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _csv_text(rows: list[dict[str, Any]]) -> str:
+    columns: list[str] = []
+    for row in rows:
+        columns += [c for c in row if c not in columns]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if _nan(v) else v for k, v in row.items()})
+    return buffer.getvalue()
+
+
+def _png(fig: Any) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
