@@ -36,7 +36,14 @@ import yaml
 from robolab.fileio import atomic_write_text
 from training import runs
 
-__all__ = ["EMBED_VIDEO_BYTES", "REPORT", "VIDEO", "record_best_video", "write_report"]
+__all__ = [
+    "EMBED_VIDEO_BYTES",
+    "REPORT",
+    "VIDEO",
+    "record_best_video",
+    "video_facts",
+    "write_report",
+]
 
 REPORT, VIDEO = "report.html", "video.mp4"
 # Videos up to this size go into the page; larger ones sit next to it.
@@ -150,6 +157,14 @@ def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
         env.close()
 
 
+def video_facts(video: Path) -> dict[str, Any]:
+    """The video's file, size, frame count and length in seconds (read by ffmpeg)."""
+    import imageio_ffmpeg
+
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(video))
+    return {"file": video.name, "bytes": video.stat().st_size, "frames": frames, "seconds": seconds}
+
+
 def _video_section(video: Path, page: Path, caption: str) -> str:
     if video.stat().st_size <= EMBED_VIDEO_BYTES:
         src = "data:video/mp4;base64," + base64.b64encode(video.read_bytes()).decode("ascii")
@@ -222,7 +237,9 @@ def _run_sections(run: Path, page: Path, video: bool, log: Callable[[str], None]
             f"<h2>Evaluations ({len(evals)})</h2>" + _table(list(columns), rows, scroll=True)
         )
     path = _ensure_video(run, video, log)
+    facts = None
     if path is not None:
+        facts = video_facts(path)
         sections.append(
             _video_section(path, page, f"{path.name}, {config['algo']} on {config['env']}")
         )
@@ -231,7 +248,13 @@ def _run_sections(run: Path, page: Path, video: bool, log: Callable[[str], None]
         + html.escape(yaml.safe_dump(config, sort_keys=False))
         + "</pre>"
     )
-    data = {"kind": "run", "run": str(run), "config": config, "evaluations": evals}
+    data = {
+        "kind": "run",
+        "run": str(run),
+        "config": config,
+        "evaluations": evals,
+        "video": facts,
+    }
     return sections, _clean(data), f"{config['algo']} on {config['env']}"
 
 
@@ -264,7 +287,9 @@ def _estimate_sections(folder: Path, page: Path):
     for file, title in _ESTIMATE_PLOTS:
         if (folder / file).is_file():
             sections.append(f"<h2>{title}</h2>" + _img((folder / file).read_bytes(), title))
+    facts = None
     for video in sorted(folder.glob("*.mp4"))[:1]:
+        facts = video_facts(video)
         sections.append(_video_section(video, page, video.name))
     if data.get("notes"):
         sections.append(
@@ -275,7 +300,7 @@ def _estimate_sections(folder: Path, page: Path):
     sections.append("<h2>Settings</h2>" + _table(["setting", "value"], settings))
     data.pop("timeseries", None)  # the plots show it; the page stays small
     title = f"Estimators on {data.get('env', '?')}, {data.get('mode', '')}"
-    return sections, _clean({"kind": "estimate", "comparison": data}), title
+    return sections, _clean({"kind": "estimate", "comparison": data, "video": facts}), title
 
 
 def _num(v: Any) -> Any:
@@ -336,15 +361,18 @@ def _sweep_sections(folder: Path, page: Path, video: bool, log: Callable[[str], 
     sections.append(
         f"<h2>Trials ({len(rows)})</h2>" + _table(["trial", "group", "score"], rows, scroll=True)
     )
+    facts = None
     if result.kind == "run" and trials:
         best = max((t for _, t in trials), key=lambda t: t["score"])
         path = _ensure_video(Path(best["path"]), video, log)
+        facts = None if path is None else video_facts(path)
         if path is not None:
             sections.append(
                 _video_section(path, page, f"the best trial: {Path(best['path']).name}")
             )
     title = f"Sweep {folder.name}: {len(rows)} trials in {len(result.groups)} groups"
-    return sections, _clean({"kind": "sweep", "compare": result.to_dict()}), title
+    data = {"kind": "sweep", "compare": result.to_dict(), "video": facts}
+    return sections, _clean(data), title
 
 
 # -- the page -------------------------------------------------------------------------------------------

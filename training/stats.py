@@ -502,10 +502,10 @@ class Comparison:
         return figures
 
     def _colors(self) -> dict[str, Any]:
-        import seaborn as sns
+        from matplotlib import colormaps
 
-        palette = sns.color_palette("colorblind", n_colors=len(self.groups))
-        return dict(zip(self.groups, palette, strict=True))
+        palette = colormaps["tab10"]
+        return {name: palette(i % 10) for i, name in enumerate(self.groups)}
 
     def _plot_aggregates(self):
         """rliable's ``plot_interval_estimates`` layout, drawn on a Figure (it uses pyplot)."""

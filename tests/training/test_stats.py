@@ -1,0 +1,196 @@
+"""robolab compare (training/stats.py): rliable's intervals on hand-written runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from robolab.cli import main
+from training.stats import compare, iqm, probability_of_improvement
+
+rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
+from rliable import library  # noqa: E402
+
+EVAL_HEAD = "episode,timesteps,mean_return,std_return,success_rate,mean_coverage,wall_time"
+
+
+def write_run(root, algo, seed, returns, *, env="robolab/CartPole-v0", every=1000, **config):
+    """A run directory as training.runs writes it, with ``returns`` as its evaluations."""
+    run = root / f"{env.split('/')[-1]}__{algo}__{seed}__x"
+    run.mkdir(parents=True)
+    settings = {"env": env, "algo": algo, "seed": seed, "target_return": 475.0} | config
+    (run / "config.yaml").write_text(yaml.safe_dump(settings))
+    lines = [EVAL_HEAD] + [
+        f"{25 * (k + 1)},{every * (k + 1)},{r},1.0,0.0,,0.1" for k, r in enumerate(returns)
+    ]
+    (run / "eval.csv").write_text("\n".join(lines) + "\n")
+    return run
+
+
+LEVELS = {"q-learning": 400.0, "sarsa": 300.0, "expected-sarsa": 450.0}
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    """3 algorithms x 10 seeds; final returns drawn around each algorithm's level."""
+    rng = np.random.default_rng(0)
+    finals = {}
+    for g, (algo, level) in enumerate(LEVELS.items()):
+        finals[algo] = []
+        for seed in range(10):
+            curve = [min(500.0, level * k / 8 + rng.normal(0, 40)) for k in range(1, 9)]
+            write_run(tmp_path, algo, seed, curve, alpha=0.1 * (g + 1))
+            finals[algo].append(curve[-1])
+    return tmp_path, finals
+
+
+def test_fast_aggregates_equal_rliables():
+    rng = np.random.default_rng(1)
+    for n in range(1, 13):
+        for tasks in (1, 3):
+            a = rng.integers(0, 4, (n, tasks)).astype(float)  # many ties
+            b = rng.normal(size=(n + 3, tasks))
+            assert iqm(a) == rliable_metrics.aggregate_iqm(a)
+            assert iqm(b) == rliable_metrics.aggregate_iqm(b)
+            for x, y in ((a, b), (b, a), (a, a), (a, rng.integers(0, 4, (n + 1, tasks)))):
+                assert probability_of_improvement(x, y) == pytest.approx(
+                    rliable_metrics.probability_of_improvement(x, y), abs=1e-12
+                )
+
+
+def test_intervals_are_rliables_on_the_same_numbers(sweep):
+    root, finals = sweep
+    state = np.random.get_state()
+    result = compare([root], reps=100, seed=7)
+    # compare leaves NumPy's global generator as it was
+    assert np.array_equal(np.random.get_state()[1], state[1])
+
+    score_dict = {f"CartPole-v0 {a}": np.array(v)[:, None] for a, v in sorted(finals.items())}
+
+    def aggregates(x):
+        return np.array(
+            [
+                rliable_metrics.aggregate_iqm(x),
+                rliable_metrics.aggregate_mean(x),
+                rliable_metrics.aggregate_median(x),
+                rliable_metrics.aggregate_optimality_gap(x, 475.0),
+            ]
+        )
+
+    np.random.seed(7)  # rliable's bootstrap draws from the global generator
+    points, intervals = library.get_interval_estimates(score_dict, aggregates, reps=100)
+    names = list(score_dict)
+    pairs = {
+        f"{x}|{y}": [score_dict[x], score_dict[y]]
+        for i, x in enumerate(names)
+        for y in names[i + 1 :]
+    }
+    p_points, p_intervals = library.get_interval_estimates(
+        pairs, rliable_metrics.probability_of_improvement, reps=100
+    )
+    assert list(result.groups) == names
+    for name in names:
+        g = result.groups[name]
+        got = [g[k] for k in ("iqm", "mean", "median", "optimality_gap")]
+        np.testing.assert_allclose(got, points[name], rtol=1e-12)
+        ci = np.array([g[f"{k}_ci"] for k in ("iqm", "mean", "median", "optimality_gap")]).T
+        np.testing.assert_allclose(ci, intervals[name], rtol=1e-12)
+        assert g["runs"] == 10
+    assert len(result.improvement) == 3
+    for p in result.improvement:
+        key = f"{p['x']}|{p['y']}"
+        assert p["probability"] == pytest.approx(p_points[key], abs=1e-12)
+        assert [p["low"], p["high"]] == pytest.approx(np.ravel(p_intervals[key]), abs=1e-12)
+    # the levels 450 > 400 > 300 come out in order, with the intervals around them
+    iqms = {a: result.groups[f"CartPole-v0 {a}"]["iqm"] for a in LEVELS}
+    assert iqms["expected-sarsa"] > iqms["q-learning"] > iqms["sarsa"]
+    low, high = result.groups["CartPole-v0 sarsa"]["iqm_ci"]
+    assert low < iqms["sarsa"] < high and high < 400
+
+
+def test_steps_to_target_and_reached_fraction(tmp_path):
+    # seed s first reaches 475 at evaluation s + 2 (timesteps 1000 * (s + 2)); seed 4 never
+    for seed in range(5):
+        curve = [100.0] * 6
+        if seed < 4:
+            curve[seed + 1] = 480.0
+        write_run(tmp_path, "q-learning", seed, curve)
+    group = compare([tmp_path], reps=100).groups["CartPole-v0 q-learning"]
+    reach = group["to_target"]
+    assert reach["reached"] == 4 and reach["fraction"] == pytest.approx(0.8)
+    assert reach["timesteps"]["median"] == pytest.approx(3500.0)
+    assert (reach["timesteps"]["min"], reach["timesteps"]["max"]) == (2000.0, 5000.0)
+    assert reach["episodes"]["median"] == pytest.approx(87.5)
+    assert group["mean"] == pytest.approx(100.0)  # the final evaluation, not the best
+    best = compare([tmp_path], reps=100, which="best").groups["CartPole-v0 q-learning"]
+    assert best["mean"] == pytest.approx((4 * 480 + 100) / 5)
+
+
+def test_group_by_a_setting_and_did_you_mean(sweep):
+    root, _ = sweep
+    result = compare([root], by=["alpha"], reps=100)
+    assert sorted(result.groups) == ["alpha=0.1", "alpha=0.2", "alpha=0.30000000000000004"]
+    with pytest.raises(ValueError, match="did you mean 'alpha'"):
+        compare([root], by=["alpah"], reps=100)
+
+
+def test_trials_csv_adds_settings_and_drops_unfinished(tmp_path):
+    runs = [write_run(tmp_path, "sarsa", s, [100.0 + 10 * s]) for s in range(4)]
+    rows = ["run,status,layout"] + [
+        f"{r.name},{'failed' if i == 3 else 'done'},{'a' if i < 2 else 'b'}"
+        for i, r in enumerate(runs)
+    ]
+    (tmp_path / "trials.csv").write_text("\n".join(rows) + "\n")
+    result = compare([tmp_path], by=["layout"], reps=100)
+    assert {k: g["runs"] for k, g in result.groups.items()} == {"layout=a": 2, "layout=b": 1}
+    assert result.groups["layout=b"]["mean"] == pytest.approx(120.0)
+
+
+def test_estimator_comparisons_lower_rmse_is_the_improvement(tmp_path):
+    rng = np.random.default_rng(2)
+    for seed in range(6):
+        folder = tmp_path / f"estimate-{seed}"
+        folder.mkdir()
+        estimators = {
+            name: {"rmse": {"x": level + rng.normal(0, 0.01), "theta": 1.0}}
+            for name, level in (("kf", 0.05), ("fd", 0.2))
+        }
+        data = {"env": "robolab/CartPoleContinuous-v0", "seed": seed, "state_names": ["x", "theta"]}
+        (folder / "comparison.json").write_text(json.dumps(data | {"estimators": estimators}))
+    result = compare([tmp_path], reps=100)
+    assert result.kind == "estimator" and result.lower_is_better
+    assert result.groups["fd"]["runs"] == 6
+    assert result.groups["kf"]["iqm"] == pytest.approx(0.05, abs=0.02)
+    (p,) = result.improvement
+    assert (p["x"], p["y"], p["probability"]) == ("fd", "kf", 0.0)
+    with pytest.raises(ValueError, match="components are x, theta"):
+        compare([tmp_path], component="v", reps=100)
+
+
+def test_cli_compare_writes_files_and_one_json_object(sweep, capsys):
+    root, _ = sweep
+    assert main(["compare", str(root), "--reps", "100", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["files"]) == {"json", "csv", "aggregates", "profiles", "curves"}
+    for path in out["files"].values():
+        assert (root / path.split("/")[-1]).stat().st_size > 100
+    csv_lines = (root / "compare.csv").read_text().splitlines()
+    assert len(csv_lines) == 4 and csv_lines[0].startswith("group,runs,tasks,iqm,iqm_low")
+    assert json.loads((root / "compare.json").read_text())["groups"].keys() == out["groups"].keys()
+    curve = out["curves"]["CartPole-v0 sarsa"]
+    assert len(curve["timesteps"]) == 8 and all(
+        lo <= m <= hi for lo, m, hi in zip(curve["low"], curve["iqm"], curve["high"], strict=True)
+    )
+    assert main(["compare", str(root), "--reps", "100", "--out", str(root / "c")]) == 0
+    table = capsys.readouterr().out
+    assert "CartPole-v0 expected-sarsa    10" in table and "P(X > Y)" in table
+
+
+def test_cli_compare_bad_input_is_one_line(tmp_path, capsys):
+    assert main(["compare", str(tmp_path / "missing")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path)]) == 2
+    assert "found no evaluated runs" in capsys.readouterr().err
