@@ -75,7 +75,8 @@ AGGREGATE_TITLES = {
 SCORES = {"return": "mean_return", "coverage": "mean_coverage", "success": "success_rate"}
 # trials.csv statuses of a trial that finished (others are left out of a comparison).
 _FINISHED = {"", "done", "finished", "ok", "success", "succeeded", "complete", "completed"}
-_RUN_COLUMNS = ("run", "run_dir", "dir", "path", "directory")
+# "trial" is the column robolab sweep writes (training/sweep.py); the others for hand-made files.
+_RUN_COLUMNS = ("trial", "run", "run_dir", "dir", "path", "directory")
 CONFIDENCE = 0.95
 
 

@@ -139,14 +139,15 @@ def test_group_by_a_setting_and_did_you_mean(sweep):
 
 def test_trials_csv_adds_settings_and_drops_unfinished(tmp_path):
     runs = [write_run(tmp_path, "sarsa", s, [100.0 + 10 * s]) for s in range(4)]
-    rows = ["run,status,layout"] + [
-        f"{r.name},{'failed' if i == 3 else 'done'},{'a' if i < 2 else 'b'}"
+    rows = ["index,trial,status,env_kwargs.layout"] + [
+        f"{i},{r.name},{'failed' if i == 3 else 'done'},{'a' if i < 2 else 'b'}"
         for i, r in enumerate(runs)
     ]
     (tmp_path / "trials.csv").write_text("\n".join(rows) + "\n")
-    result = compare([tmp_path], by=["layout"], reps=100)
-    assert {k: g["runs"] for k, g in result.groups.items()} == {"layout=a": 2, "layout=b": 1}
-    assert result.groups["layout=b"]["mean"] == pytest.approx(120.0)
+    result = compare([tmp_path], by=["env_kwargs.layout"], reps=100)
+    groups = {k: g["runs"] for k, g in result.groups.items()}
+    assert groups == {"env_kwargs.layout=a": 2, "env_kwargs.layout=b": 1}
+    assert result.groups["env_kwargs.layout=b"]["mean"] == pytest.approx(120.0)
 
 
 def test_estimator_comparisons_lower_rmse_is_the_improvement(tmp_path):
