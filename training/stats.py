@@ -473,6 +473,8 @@ class Comparison:
                 )
             table.append(row)
         lines += ["", *_columns(heads, table)]
+        if self.kind == "run" and self.target is None:
+            lines.append("(no target: give --target for the optimality gap and steps to target)")
         if self.improvement:
             sign = "<" if self.lower_is_better else ">"
             lines += ["", f"probability of improvement P(X {sign} Y) [95 % interval]"]
@@ -528,6 +530,7 @@ class Comparison:
             ax.set_yticks(range(len(names)))
             ax.set_yticklabels(names if ax is axes[0] else [""] * len(names))
             ax.set_title(AGGREGATE_TITLES[agg])
+            ax.invert_yaxis()  # the first group on top, as in the table
             ax.grid(True, axis="x", alpha=0.25)
             for side in ("top", "right", "left"):
                 ax.spines[side].set_visible(False)
