@@ -190,7 +190,11 @@ def _ensure_video(run: Path, make: bool, log: Callable[[str], None]) -> Path | N
     video = _find_video(run)
     if video is None and make:
         log(f"report: recording an episode of {run}'s best policy into {run / VIDEO}")
-        record_best_video(run, run / VIDEO)
+        try:
+            record_best_video(run, run / VIDEO)
+        except RuntimeError as err:  # no GL backend here: the page without its video
+            log(f"report: no video ({err})")
+            return None
         video = run / VIDEO
     return video
 
@@ -370,7 +374,8 @@ def _sweep_sections(folder: Path, page: Path, video: bool, log: Callable[[str], 
             sections.append(
                 _video_section(path, page, f"the best trial: {Path(best['path']).name}")
             )
-    title = f"Sweep {folder.name}: {len(rows)} trials in {len(result.groups)} groups"
+    n = len(result.groups)
+    title = f"Sweep {folder.name}: {len(rows)} trials in {n} group{'s' if n != 1 else ''}"
     data = {"kind": "sweep", "compare": result.to_dict(), "video": facts}
     return sections, _clean(data), title
 
