@@ -2,12 +2,13 @@
 
 Subcommands (each with ``--help``): ``envs`` (the registered environments and their spaces),
 ``train`` (tabular learners and stable-baselines3 algorithms into a run directory, ``--resume``
-for deep runs), ``evaluate`` (a run, a policy file or a built-in policy), ``render`` (episodes
-of a policy to an MP4 or GIF), ``estimate`` (state estimators compared by Monte Carlo on the
-cart-pole or the cleaner), ``plan`` (the exact minimum covering walk of a room, and
-boustrophedon), ``compare`` (statistics across seeds with rliable: :mod:`training.stats`),
-``report`` (one self-contained HTML page: :mod:`training.report`), ``demo`` (what ``make
-demo`` runs).
+for deep runs), ``evaluate`` (a run, a policy file or a built-in policy; ``--layout`` scores a
+cleaner on a room: coverage, time to the goal, collisions per minute, against the followers:
+:mod:`training.cleaning`), ``render`` (episodes of a policy to an MP4 or GIF), ``estimate``
+(state estimators compared by Monte Carlo on the cart-pole or the cleaner), ``plan`` (the exact
+minimum covering walk of a room, and boustrophedon), ``compare`` (statistics across seeds with
+rliable: :mod:`training.stats`), ``report`` (one self-contained HTML page:
+:mod:`training.report`), ``demo`` (what ``make demo`` runs).
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
@@ -111,10 +112,11 @@ def _is_builtin(policy: str) -> bool:
     return policy in BUILTIN_POLICIES
 
 
-def _policy_env_id(policy: str, env_id: str | None) -> str:
-    """The env a policy acts in: --env for a built-in, the run's own env for a run."""
+def _policy_env_id(policy: str, env_id: str | None, layout: str | None = None) -> str:
+    """The env a policy acts in: --env for a built-in (without it, the cleaner when a layout
+    is given, else the cart-pole), the run's own env for a run."""
     if _is_builtin(policy):
-        return env_id or "robolab/CartPole-v0"
+        return env_id or ("robolab/Cleaner-v0" if layout is not None else "robolab/CartPole-v0")
     from training import runs
     from training.policies import run_of
 
@@ -143,7 +145,7 @@ def render_video(
     from robolab.render import record_episodes
     from training.policies import load_policy
 
-    env_id = _policy_env_id(policy_name, env_id)
+    env_id = _policy_env_id(policy_name, env_id, layout)
     kwargs: dict[str, Any] = {"render_mode": "depth_array" if depth else "rgb_array"}
     accepted = _constructor_arguments(env_id)
     for name, value in (("width", width), ("height", height)):
@@ -157,7 +159,9 @@ def render_video(
         if "layout" not in accepted:
             raise CLIError(f"{env_id} takes no layout; drop --layout")
         if not _is_builtin(policy_name):
-            raise CLIError("a trained policy acts in the layout it was trained on; drop --layout")
+            from training.cleaning import check_layout_policy
+
+            check_layout_policy(policy_name, env_id)  # a deep run on a cleaner env
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(layout, seed=seed)
@@ -356,11 +360,29 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     _check_seed(args.seed)
-    env_id = _policy_env_id(args.policy, args.env)
+    env_id = _policy_env_id(args.policy, args.env, args.layout)
     kwargs: dict[str, Any] = {}
     if args.layout is not None:
+        from training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env
+
+        if is_cleaner_env(env_id):
+            result = evaluate_cleaning(
+                args.policy,
+                args.layout,
+                args.episodes,
+                args.seed,
+                env_id=env_id,
+                which=_which(args),
+            )
+            print(json.dumps(result) if args.json else format_cleaning(result))
+            return 0
+        if "layout" not in _constructor_arguments(env_id):
+            raise CLIError(f"{env_id} takes no layout; --layout evaluates cleaners: drop it")
         if not _is_builtin(args.policy):
-            raise CLIError("a trained policy acts in the layout it was trained on; drop --layout")
+            raise CLIError(
+                f"{env_id} is not a cleaner: a policy trained on it acts in the layout it was "
+                "trained on; drop --layout"
+            )
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(args.layout, seed=args.seed)
@@ -715,7 +737,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="mean +- std return and success rate of a policy")
     p.add_argument("policy", help="a run directory, a q_table.npz, or a built-in policy")
     p.add_argument("--env", default=None, help="environment id (for built-in policies)")
-    p.add_argument("--layout", default=None, help="room layout (built-in policies)")
+    p.add_argument(
+        "--layout",
+        default=None,
+        help="evaluate a cleaner (run or built-in) on this room: coverage, time to the goal, "
+        "collisions/min, against the exact and boustrophedon followers",
+    )
     p.add_argument("--episodes", type=int, default=100)
     _add_episode_seed(p)
     _add_final(p)
