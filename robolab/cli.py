@@ -645,6 +645,24 @@ def cmd_demo(args: argparse.Namespace) -> int:
         )
         print(f"wrote {stats['path']} ({stats['frames']} frames, return {stats['returns'][0]:.1f})")
 
+    from robolab.assets import models_dir
+
+    learned = models_dir() / "pretrained" / "cleaner"
+    path = out / "cleaner_learned_office.mp4"
+    _log(f"demo: the learned cleaner ({learned}, trained on generated rooms) on seed-office -> {path}")
+    stats = render_video(
+        None,
+        str(learned),
+        path,
+        episodes=1,
+        seed=args.seed,
+        width=640,
+        height=480,
+        camera=None,
+        layout="seed-office",
+    )
+    print(f"wrote {stats['path']} ({stats['frames']} frames, return {stats['returns'][0]:.1f})")
+
     _log("demo: Q-learning on robolab/CartPole-v0 until a greedy evaluation averages 475")
     config = resolve("robolab/CartPole-v0", "q-learning", seed=args.seed, target_return=475.0)
     result = train_tabular(config, runs_root=out / "runs")
