@@ -51,6 +51,12 @@ MAX_RANGEFINDERS = 360
 MAX_PATCH_SIZE = 101
 
 
+def _clamp(value: float, low: float, high: float) -> float:
+    """``value`` limited to [low, high]: np.clip's result for a float, without its overhead
+    (the tile-move and macro controllers call it every control step)."""
+    return low if value < low else high if value > high else value
+
+
 class CleanerEnv(MujocoEnv):
     """
     ## Description
@@ -399,7 +405,8 @@ class CleanerEnv(MujocoEnv):
 
     def robot_heading(self) -> float:
         """Yaw in radians, 0 facing +x (east), counter-clockwise positive."""
-        w, x, y, z = self._qpos[self._root_qpos + 3 : self._root_qpos + 7]
+        # tolist(): Python floats, several times faster than NumPy scalars in this arithmetic.
+        w, x, y, z = self._qpos[self._root_qpos + 3 : self._root_qpos + 7].tolist()
         return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
     def robot_tile(self) -> Tile:
@@ -516,8 +523,7 @@ class CleanerEnv(MujocoEnv):
             return warning
         x1, y1 = self.robot_position()
         self._sweep(x0, y0, x1, y1, terms)
-        contacts = self.data.contact.geom[: self.data.ncon]
-        touching = bool((contacts == self._bumper).any())
+        touching = bool(self.data.ncon) and self._bumper in self.data.contact.geom
         # A collision is a contact that begins after at least 0.25 s without one, so a
         # bumper rattling against a wall counts once.
         if touching:
@@ -620,7 +626,7 @@ class CleanerEnv(MujocoEnv):
                 err = wrap_angle(target_heading - h)
                 if abs(err) < math.radians(2.0) and abs(self.body_velocity()[2]) < 0.2:
                     break
-                v, w = 0.0, float(np.clip(4.0 * err, -3.0, 3.0))
+                v, w = 0.0, _clamp(4.0 * err, -3.0, 3.0)
             else:
                 ex, ey = tx - x, ty - y
                 along = ex * math.cos(target_heading) + ey * math.sin(target_heading)
@@ -628,8 +634,8 @@ class CleanerEnv(MujocoEnv):
                     break
                 aim = math.atan2(ey, ex) if along > 0.05 else target_heading
                 err = wrap_angle(aim - h)
-                v = float(np.clip(2.0 * along, 0.05, 0.4)) * max(0.0, math.cos(err))
-                w = float(np.clip(5.0 * err, -3.0, 3.0))
+                v = _clamp(2.0 * along, 0.05, 0.4) * max(0.0, math.cos(err))
+                w = _clamp(5.0 * err, -3.0, 3.0)
             warning = self._control_step(*self.wheel_speeds(v, w), terms)
             if warning is not None:
                 return warning
@@ -680,9 +686,9 @@ class CleanerEnv(MujocoEnv):
                 return None
             error = wrap_angle(math.atan2(ty - y, tx - x) - self.robot_heading())
             if abs(error) > 0.6:
-                v, w = 0.0, float(np.clip(4.0 * error, -3.0, 3.0))
+                v, w = 0.0, _clamp(4.0 * error, -3.0, 3.0)
             else:
-                v, w = 0.4 * math.cos(error), float(np.clip(5.0 * error, -3.0, 3.0))
+                v, w = 0.4 * math.cos(error), _clamp(5.0 * error, -3.0, 3.0)
             warning = self._control_step(*self.wheel_speeds(v, w), terms)
             if warning is not None:
                 return warning
@@ -697,7 +703,7 @@ class CleanerEnv(MujocoEnv):
             if abs(error) < 0.05 and abs(self.body_velocity()[2]) < 0.3:
                 break
             warning = self._control_step(
-                *self.wheel_speeds(0.0, float(np.clip(4.0 * error, -3.0, 3.0))), terms
+                *self.wheel_speeds(0.0, _clamp(4.0 * error, -3.0, 3.0)), terms
             )
             if warning is not None:
                 return warning
@@ -773,7 +779,7 @@ class CleanerEnv(MujocoEnv):
             error = wrap_angle(math.atan2(y - ty, x - tx) - h)
             v = -0.25 * max(0.0, math.cos(error))
             warning = self._control_step(
-                *self.wheel_speeds(v, float(np.clip(5.0 * error, -3.0, 3.0))), terms
+                *self.wheel_speeds(v, _clamp(5.0 * error, -3.0, 3.0)), terms
             )
             if warning is not None:
                 return warning

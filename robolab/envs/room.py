@@ -225,7 +225,17 @@ class CoverageGrid:
         self.cleaned = np.zeros_like(self.free)
         self.total = int(self.free.sum())
         self.count = 0
+        # Cell centres along x and y, computed once for sweep's windows.
+        self._centres = (np.arange(max(self.free.shape) + 1) + 0.5) * self.cell
         self._patch_size = 0
+
+    def __getstate__(self) -> dict:
+        # The padded grids of patch() hold ``cleaned`` as a view, which a pickle would split
+        # from them: copy ``cleaned`` alone, and let patch() pad it again.
+        state = {k: v for k, v in self.__dict__.items() if not k.startswith("_pad")}
+        state["cleaned"] = self.cleaned.copy()
+        state["_patch_size"] = 0
+        return state
 
     def reset(self) -> None:
         self.cleaned[:] = False
@@ -245,8 +255,9 @@ class CoverageGrid:
         iy1 = min(int((max(y0, y1) + r) / c) + 1, ny)
         if ix0 >= ix1 or iy0 >= iy1:
             return 0
-        px = (np.arange(ix0, ix1) + 0.5) * c - x0  # broadcast as a row ...
-        py = ((np.arange(iy0, iy1) + 0.5) * c - y0)[:, None]  # ... against a column
+        centres = self._centres
+        px = centres[ix0:ix1] - x0  # broadcast as a row ...
+        py = (centres[iy0:iy1] - y0)[:, None]  # ... against a column
         dx, dy = x1 - x0, y1 - y0
         length2 = dx * dx + dy * dy
         if length2 > 0:
@@ -266,9 +277,7 @@ class CoverageGrid:
     def patch(self, x: float, y: float, heading: float, size: int) -> np.ndarray:
         """A size x size egocentric view (robot at the centre, facing +row): 1 cleaned, 0 dirty, -1 blocked."""
         if self._patch_size != size:
-            offsets = (np.arange(size) - (size - 1) / 2) * self.cell
-            self._fwd, self._left = np.meshgrid(offsets[::-1], offsets, indexing="ij")
-            self._patch_size = size
+            self._pad_for(size)
         fwd, left = self._fwd, self._left
         ch, sh = math.cos(heading), math.sin(heading)
         wx = x + fwd * ch - left * sh
@@ -276,12 +285,37 @@ class CoverageGrid:
         ix = np.floor(wx / self.cell).astype(np.intp)
         iy = np.floor(wy / self.cell).astype(np.intp)
         ny, nx = self.free.shape
+        m = self._pad_margin
+        if 0.0 <= x <= nx * self.cell and 0.0 <= y <= ny * self.cell:
+            # The robot is on the map, so the patch lies within the padding around it, which
+            # reads as blocked: two lookups instead of masking the cells off the map.
+            ix += m
+            iy += m
+            out = self._pad_cleaned[iy, ix].astype(np.float64)
+            out[~self._pad_free[iy, ix]] = -1.0
+            return out
         inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
         ix[~inside] = 0
         iy[~inside] = 0
         out = self.cleaned[iy, ix].astype(np.float64)
         out[~(inside & self.free[iy, ix])] = -1.0
         return out
+
+    def _pad_for(self, size: int) -> None:
+        """The patch offsets for ``size``, and ``free`` and ``cleaned`` inside a margin of
+        blocked cells wide enough for a patch around any point of the map; ``cleaned``
+        becomes a view into its padded grid (sweep and direct writes show in both)."""
+        offsets = (np.arange(size) - (size - 1) / 2) * self.cell
+        self._fwd, self._left = np.meshgrid(offsets[::-1], offsets, indexing="ij")
+        m = int(math.ceil((size - 1) / 2 * math.sqrt(2))) + 2
+        ny, nx = self.free.shape
+        self._pad_free = np.zeros((ny + 2 * m, nx + 2 * m), dtype=bool)
+        self._pad_free[m : m + ny, m : m + nx] = self.free
+        self._pad_cleaned = np.zeros_like(self._pad_free)
+        self._pad_cleaned[m : m + ny, m : m + nx] = self.cleaned
+        self.cleaned = self._pad_cleaned[m : m + ny, m : m + nx]
+        self._pad_margin = m
+        self._patch_size = size
 
     def cleaned_boxes(self) -> list[tuple[float, float, float, float]]:
         """The cleaned area as (x0, x1, y0, y1) boxes, one per run of cells in a grid row."""
