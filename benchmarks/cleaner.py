@@ -5,6 +5,12 @@ Prints one JSON object per measurement, all measured in this one process:
 * ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and ``robolab/Cleaner-v1``
   under random actions, next to the bare physics (``mj_step(nstep=frame_skip)`` with the same
   controls) and the ratio;
+* ``cleaner_side_by_side``: CPU us/step of ``Cleaner-v0`` and ``Cleaner-v1`` (random wheel
+  speeds) and of ``CleanerTiles-v1`` (random tile moves, in MuJoCo) in this checkout and in an
+  older commit's code (``--baseline``, default ``a1c5be7``: main before issue 11's speed work;
+  ``--tiles-baseline``, default ``4c6db17``: the first main with tile moves), both loaded in
+  this one process (the old ``robolab`` package is extracted with ``git archive`` under
+  another name) and timed in interleaved rounds on the same actions, with the ratio;
 * ``gridroom_steps``: steps/s of ``gymnasium.make("robolab/GridRoom-v0")`` under random actions;
 * ``planner``: per built-in layout, the exact minimum covering walk (moves, proof, seconds)
   and the boustrophedon walk's moves and its ratio to the optimum;
@@ -18,8 +24,14 @@ Run: ``python benchmarks/cleaner.py`` (or ``make bench``).
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -90,6 +102,100 @@ def _bench_cleaner_steps(env_id: str, steps: int, seed: int) -> None:
         env_cost_over_bare_physics=round(bare_rate / env_rate, 3),
         simulated_seconds_per_wall_second=round(env_rate * raw.dt, 1),
     )
+
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _import_baseline(ref: str, into: Path):
+    """The ``robolab`` package of commit ``ref`` as a package of another name (its absolute
+    imports rewritten), so that it and this checkout's run side by side in one process."""
+    name = "robolab_" + "".join(ch for ch in ref if ch.isalnum())
+    root = into / name
+    if name not in sys.modules:
+        archive = subprocess.run(
+            ["git", "-C", str(REPO), "archive", ref, "robolab", "models"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        tree = root / "tree"
+        tree.mkdir(parents=True)
+        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+        (tree / "robolab").rename(tree / name)
+        for source in (tree / name).rglob("*.py"):
+            text = source.read_text()
+            text = text.replace("from robolab.", f"from {name}.").replace(
+                "from robolab import", f"from {name} import"
+            )
+            text = text.replace("import robolab\n", f"import {name}\n")
+            source.write_text(text)
+        sys.path.insert(0, str(tree))
+    return importlib.import_module(name)
+
+
+# What each side-by-side env is: the module path under the package, the class, its kwargs.
+_SIDE_BY_SIDE = {
+    "robolab/Cleaner-v0": ("envs.cleaner", "CleanerEnv", {"action_type": "continuous"}),
+    "robolab/Cleaner-v1": ("envs.cleaner_maps", "CleanerMapsEnv", {}),
+    "robolab/CleanerTiles-v1": ("envs.cleaner_maps", "CleanerMapsEnv", {"action_type": "tiles"}),
+}
+
+
+def _cpu_us(env, actions: list, seed: int) -> float:
+    env.reset(seed=seed)
+    start = time.process_time()
+    for a in actions:
+        _, _, terminated, _, _ = env.step(a)
+        if terminated:
+            env.reset()
+    return (time.process_time() - start) / len(actions) * 1e6
+
+
+def bench_side_by_side(
+    steps: int, tile_moves: int, rounds: int, seed: int, baseline: str, tiles_baseline: str
+) -> None:
+    import robolab as current
+
+    with tempfile.TemporaryDirectory(prefix="robolab-baseline-") as tmp:
+        for env_id, (module, cls, kwargs) in _SIDE_BY_SIDE.items():
+            tiles = env_id.endswith("Tiles-v1")
+            ref = tiles_baseline if tiles else baseline
+            n = tile_moves if tiles else steps
+            old_pkg = _import_baseline(ref, Path(tmp))
+            envs = {
+                side: getattr(importlib.import_module(f"{pkg.__name__}.{module}"), cls)(**kwargs)
+                for side, pkg in (("baseline", old_pkg), ("this", current))
+            }
+            space = envs["this"].action_space
+            space.seed(seed)
+            actions = [space.sample() for _ in range(n)]
+            times: dict[str, list[float]] = {side: [] for side in envs}
+            for r in range(rounds):
+                # Interleaved, and the order alternates, so load drifts hit both sides alike.
+                order = ("baseline", "this") if r % 2 == 0 else ("this", "baseline")
+                for side in order:
+                    times[side].append(_cpu_us(envs[side], actions, seed))
+            old, new = (statistics.median(times[s]) for s in ("baseline", "this"))
+            unit = "move" if tiles else "step"
+            _emit(
+                benchmark="cleaner",
+                measurement="cleaner_side_by_side",
+                env=env_id,
+                layout="seed-room-a",
+                baseline=ref,
+                steps=n,
+                rounds=rounds,
+                **{
+                    f"baseline_cpu_us_per_{unit}": round(old, 1),
+                    f"cpu_us_per_{unit}": round(new, 1),
+                    f"baseline_{unit}s_per_cpu_second": round(1e6 / old, 1),
+                    f"{unit}s_per_cpu_second": round(1e6 / new, 1),
+                    "speedup": round(old / new, 3),
+                    "rounds_cpu_us": {s: [round(t, 1) for t in ts] for s, ts in times.items()},
+                },
+            )
+            for env in envs.values():
+                env.close()
 
 
 def bench_gridroom_steps(steps: int, seed: int) -> None:
@@ -175,7 +281,34 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000, help="steps per speed measurement")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--baseline", default="a1c5be7", help="commit whose v0/v1 code is timed side by side"
+    )
+    parser.add_argument(
+        "--tiles-baseline", default="4c6db17", help="commit whose tile moves are timed side by side"
+    )
+    parser.add_argument("--rounds", type=int, default=4, help="interleaved side-by-side rounds")
+    parser.add_argument("--tile-moves", type=int, default=100, help="moves per side-by-side round")
+    parser.add_argument(
+        "--only",
+        choices=("side-by-side", "baselines"),
+        help="run one part only: the side-by-side speed, or the followers' times",
+    )
     args = parser.parse_args()
+    if args.only in (None, "side-by-side"):
+        bench_side_by_side(
+            args.steps // 4,
+            args.tile_moves,
+            args.rounds,
+            args.seed,
+            args.baseline,
+            args.tiles_baseline,
+        )
+    if args.only == "side-by-side":
+        return
+    if args.only == "baselines":
+        bench_baselines(args.seed)
+        return
     bench_cleaner_steps(args.steps, args.seed)
     bench_gridroom_steps(args.steps * 5, args.seed)
     bench_planner()
