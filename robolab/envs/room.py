@@ -255,6 +255,12 @@ class CoverageGrid:
         iy1 = min(int((max(y0, y1) + r) / c) + 1, ny)
         if ix0 >= ix1 or iy0 >= iy1:
             return 0
+        free = self.free[iy0:iy1, ix0:ix1]
+        window = self.cleaned[iy0:iy1, ix0:ix1]
+        # Nothing left to clean in the window (free > cleaned: free and not cleaned): the
+        # common case of driving over cleaned floor costs two operations, not a dozen.
+        if not (free > window).any():
+            return 0
         centres = self._centres
         px = centres[ix0:ix1] - x0  # broadcast as a row ...
         py = (centres[iy0:iy1] - y0)[:, None]  # ... against a column
@@ -265,8 +271,7 @@ class CoverageGrid:
             # (this runs every control step on a window of a few dozen cells).
             t = np.minimum(np.maximum((px * dx + py * dy) / length2, 0.0), 1.0)
             px, py = px - t * dx, py - t * dy
-        hit = (px * px + py * py <= r * r) & self.free[iy0:iy1, ix0:ix1]
-        window = self.cleaned[iy0:iy1, ix0:ix1]
+        hit = (px * px + py * py <= r * r) & free
         new = hit & ~window
         n = np.count_nonzero(new)
         if n:
