@@ -8,7 +8,12 @@
 -->
 <mujoco model="room">
   <compiler angle="radian" autolimits="true"/>
-  <!-- implicitfast, not RK4: mujoco.mjd_transitionFD refuses RK4. -->
+  <!-- implicitfast, not RK4: mujoco.mjd_transitionFD refuses RK4. Timestep 5 ms (issue 11
+       tried 0.05/6 s with frame_skip 6: the followers' times stay within 1 %, but the robot's
+       odometry error per control step along seed-room-a's exact walk grows from 1.30 to
+       1.82 mm rms in position and 3.1 to 4.9 mrad in heading, past the slip terms that
+       estimation.odometry.OdometryNoise was fitted to at 5 ms: a noise-free EKF tracks to
+       2.5 mm instead of 0.5 mm). Refit those terms before changing it. -->
   <option timestep="0.005" integrator="implicitfast" gravity="0 0 -9.81"/>
 
   <include file="cleaner.xml"/>
