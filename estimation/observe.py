@@ -35,6 +35,17 @@ trained and measured on what a robot could know:
     know it cleaned where it believes it was. The floor itself is cleaned by the true
     footprint: the env's reward, ``info["coverage"]`` and the episode end are the truth's.
 
+* :class:`TilePoseEstimate` (``robolab/CleanerTiles-v1``, or any cleaner with
+  ``action_type="tiles"`` in MuJoCo): one env step is a whole tile move of about 25 control
+  steps, so the localiser cannot sit outside the step. The wrapper installs a
+  :class:`LocalizerPose` in the env (:meth:`robolab.envs.cleaner.CleanerEnv.set_pose_estimator`)
+  that runs the localiser every control step on the encoders, gyro and rangefinders
+  (:func:`estimation.odometry.read_sensors`, its own seeded noise); the robot steers its tile
+  moves by the estimate, keeps its coverage grid at the believed poses and sees its maps
+  drawn there. ``pose_source="true"`` installs nothing (the env's own observation). The
+  reward, ``info["coverage"]`` and the episode end stay the truth's. The kinematic twin
+  (``dynamics="kinematic"``) has no sensors: with an estimated pose it is refused.
+
 Both keep the truth in ``info`` (the cart-pole's ``info["state"]``; the cleaner's
 ``info["pose_true"]`` as ``(x, y, heading)``) and add the estimate and its error:
 ``info["estimate"]``, ``info["estimate_error"]`` (estimate minus truth, angles wrapped) and
@@ -80,7 +91,9 @@ __all__ = [
     "DeadReckoningPose",
     "EKFPose",
     "KalmanObservation",
+    "LocalizerPose",
     "RawObservation",
+    "TilePoseEstimate",
 ]
 
 CARTPOLE_SOURCES = ("kf", "sskf", "ekf", "ukf", "fd", "raw")
@@ -363,3 +376,171 @@ class DeadReckoningPose(CleanerPoseEstimate):
     def __init__(self, env: gym.Env, **kwargs: Any) -> None:
         kwargs.setdefault("pose_source", "dead-reckoning")
         super().__init__(env, **kwargs)
+
+
+# -- tile moves: the localiser inside the env's control loop ---------------------------------
+def _localizer_name(pose_source: str) -> str:
+    return "dr" if pose_source in ("dead-reckoning", "dr") else pose_source
+
+
+class LocalizerPose:
+    """A :class:`robolab.envs.cleaner.PoseEstimator`: robolab's localiser run by the robot.
+
+    ``reset(env, start)`` reads the sensors and resets the localiser to ``start`` (the pose
+    the env's reset aims for) with the variance of the reset's uniform noise, ``s^2 / 3`` on
+    all three (as :class:`CleanerPoseEstimate`); ``update(env)`` reads the sensors after a
+    control step and steps the localiser with the odometry input and the ranges. The
+    localiser is built for the env's room and rebuilt when the room changes (random rooms).
+    If a step fails (:class:`estimation.estimator.EstimateError`) the belief stays where it
+    was and ``failed`` says why (the wrapper ends the episode).
+
+    Args:
+        pose_source: ``"ekf"``, ``"ukf"``, ``"dead-reckoning"`` / ``"dr"``.
+        noise_scale: factor on the MJCF noise of the sensors the localiser reads (> 0).
+        seed: seeds the sensor noise (:meth:`seed` reseeds it).
+    """
+
+    def __init__(self, pose_source: str = "ekf", noise_scale: float = 1.0, seed: Any = None):
+        if pose_source not in POSE_SOURCES or pose_source == "true":
+            sources = [s for s in POSE_SOURCES if s != "true"]
+            raise ValueError(
+                f"pose_source must be one of {', '.join(sources)}, got {pose_source!r}"
+            )
+        self.pose_source = pose_source
+        self.noise_scale = check_number("noise_scale", noise_scale, 0.0, low_open=True)
+        self._rng = np.random.default_rng(seed)
+        self.estimator: Any = None
+        self._layout: Any = None  # the room the localiser was built for
+        self._reading: dict[str, Any] | None = None
+        self.failed: str | None = None
+
+    def seed(self, seed: Any) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def _build(self, raw: CleanerEnv) -> None:
+        geometry = CleanerGeometry.from_env(raw)
+        # the noise model as estimation.localization.run_localization sets it
+        self.estimator = make_localizer(
+            _localizer_name(self.pose_source),
+            raw,
+            range_sigma=max(geometry.range_sigma * self.noise_scale, 1e-3),
+            noise=OdometryNoise(
+                encoder_sigma=geometry.encoder_sigma * self.noise_scale,
+                gyro_sigma=geometry.gyro_sigma * self.noise_scale,
+            ),
+        )
+        self._layout = raw.layout
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        x = self.estimator.x
+        return float(x[0]), float(x[1]), float(x[2])
+
+    def reset(
+        self, env: CleanerEnv, start: tuple[float, float, float]
+    ) -> tuple[float, float, float]:
+        if self.estimator is None or (
+            env.layout is not self._layout and env.layout != self._layout
+        ):
+            self._build(env)
+        self._reading = read_sensors(env, self._rng, self.noise_scale)
+        s0 = env.reset_noise_scale
+        self.estimator.reset(
+            np.asarray(start, dtype=float), np.diag([max(s0, 1e-3) ** 2 / 3.0] * 3)
+        )
+        self.failed = None
+        return self.pose
+
+    def update(self, env: CleanerEnv) -> tuple[float, float, float]:
+        new = read_sensors(env, self._rng, self.noise_scale)
+        assert self._reading is not None, "update before reset"
+        odo = odometry_input(self._reading, new)
+        self._reading = new
+        if self.failed is None:
+            try:
+                self.estimator.step(odo, new["ranges"].copy())
+            except EstimateError as err:
+                self.failed = str(err)
+        return self.pose
+
+
+class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """The tile cleaner (``robolab/CleanerTiles-v1``) acting on its localiser's pose.
+
+    Installs a :class:`LocalizerPose` in the unwrapped env (none for ``pose_source="true"``)
+    and passes the env's steps through: the observation is the env's own, computed at the
+    believed pose. ``info`` has ``pose_true``, ``pose_believed``, ``position_error`` and
+    ``heading_error`` under every source (0 error for ``"true"``), and with an estimate also
+    ``coverage_believed`` and ``estimate_std`` (square roots of P's diagonal).
+    ``reset(seed=s)`` reseeds the localiser's sensor noise from ``s`` on a stream apart from
+    the env's own. A failed estimate ends the episode as truncated with
+    ``info["estimate_failed"]``.
+
+    Args:
+        env: a cleaner with ``action_type="tiles"`` and MuJoCo dynamics (wrapped or not).
+        pose_source: ``"true"``, ``"ekf"`` (default), ``"ukf"``, ``"dead-reckoning"`` / ``"dr"``.
+        noise_scale: factor on the MJCF noise of the encoders, gyro and rangefinders the
+            localiser reads (> 0); its noise model is scaled the same way.
+        seed: seeds the sensor noise before the first seeded reset.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        pose_source: str = "ekf",
+        noise_scale: float = 1.0,
+        seed: int | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, pose_source=pose_source, noise_scale=noise_scale, seed=seed
+        )
+        gym.Wrapper.__init__(self, env)
+        raw = env.unwrapped
+        if not isinstance(raw, CleanerEnv) or raw.action_type != "tiles":
+            raise ValueError(
+                "TilePoseEstimate wraps the tile cleaner (robolab/CleanerTiles-v1, "
+                "action_type='tiles'); for the continuous cleaner use CleanerPoseEstimate"
+            )
+        if pose_source not in POSE_SOURCES:
+            raise ValueError(
+                f"pose_source must be one of {', '.join(POSE_SOURCES)}, got {pose_source!r}"
+            )
+        self.pose_source = pose_source
+        self._raw = raw
+        self.localizer = (
+            None if pose_source == "true" else LocalizerPose(pose_source, noise_scale, seed)
+        )
+        raw.set_pose_estimator(self.localizer)  # the kinematic twin refuses an estimator
+
+    @property
+    def estimator(self) -> Any:
+        """The localiser (:mod:`estimation.localization`), or None for the true pose."""
+        return None if self.localizer is None else self.localizer.estimator
+
+    def _add_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        info = dict(info)
+        if self.localizer is None:
+            raw = self._raw
+            pose = (*raw.robot_position(), raw.robot_heading())
+            info.update(pose_true=pose, pose_believed=pose, position_error=0.0, heading_error=0.0)
+        else:
+            P = self.localizer.estimator.P
+            info["estimate_std"] = np.sqrt(np.maximum(np.diag(P), 0.0))
+            if self.localizer.failed is not None:
+                info["estimate_failed"] = self.localizer.failed
+        return info
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        if seed is not None and self.localizer is not None:
+            self.localizer.seed(_seed_sequence(seed))
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._add_info(info)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = self._add_info(info)
+        if "estimate_failed" in info:
+            truncated = True
+        return obs, reward, terminated, truncated, info

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import mujoco
 import numpy as np
@@ -26,6 +26,7 @@ __all__ = [
     "RANGE_MAX",
     "TILE_MOVES",
     "CleanerEnv",
+    "PoseEstimator",
 ]
 
 ACTION_TYPES = ("continuous", "discrete", "tiles")
@@ -62,6 +63,26 @@ _CARDINALS = (0.0, math.pi / 2, math.pi, -math.pi / 2)
 MAX_CELLS_PER_TILE = 64
 MAX_RANGEFINDERS = 360
 MAX_PATCH_SIZE = 101
+
+
+Pose = tuple[float, float, float]  # x (m), y (m), heading (rad) in the map frame
+
+
+@runtime_checkable
+class PoseEstimator(Protocol):
+    """What :meth:`CleanerEnv.set_pose_estimator` takes: a localiser the robot runs itself.
+
+    ``reset(env, start)`` is called at the end of every ``env.reset`` (the robot settled on
+    its wheels) with ``start``, the pose the reset aims for (the entrance centre facing in,
+    without the reset noise: what the robot knows); ``update(env)`` after every control
+    step. Both return the believed pose ``(x, y, heading)``. The estimator reads what it
+    needs from ``env`` (its sensors, ``env.data``) and must not change the simulation. It
+    is copied and pickled with the env, so it keeps no reference to it.
+    """
+
+    def reset(self, env: CleanerEnv, start: Pose) -> Pose: ...
+
+    def update(self, env: CleanerEnv) -> Pose: ...
 
 
 class CleanerEnv(MujocoEnv):
@@ -177,6 +198,23 @@ class CleanerEnv(MujocoEnv):
 
     ``pickle`` and ``copy.deepcopy`` give an independent env in the same state that steps
     exactly as the original (see :mod:`robolab.envs.base`).
+
+    ## Pose estimate (a robot without a true pose)
+    With tile moves in MuJoCo, :meth:`set_pose_estimator` installs a localiser
+    (:class:`PoseEstimator`; :class:`estimation.observe.TilePoseEstimate` plugs robolab's
+    EKF, UKF or dead reckoning in) that runs every control step. The robot then acts on its
+    belief: the tile-move controller steers to where it believes the target centre is (so
+    it really ends off by the estimate's error), the tile it moves from is the one it
+    believes it is on, and a bumper contact (a body-fixed switch) is towards the target if
+    it is so in the believed frame. It keeps its own coverage grid
+    (``coverage_believed``), swept by the footprint at the believed poses, and the
+    observation shows the believed pose, coverage patch and fraction (``CleanerMapsEnv``:
+    its maps, drawn at the believed pose). The floor is cleaned by the true footprint: the
+    reward, ``info["coverage"]`` and the episode end stay the truth's. ``info`` adds
+    ``pose_true``, ``pose_believed`` (``(x, y, heading)``), ``position_error`` (m),
+    ``heading_error`` (rad, believed minus true) and ``coverage_believed``. Yaw rates
+    (the observation's velocities, the refused move's stop test) stay the simulator's: the
+    gyro measures them within its noise.
 
     ## Version History
     * v0: initial version.
@@ -296,6 +334,10 @@ class CleanerEnv(MujocoEnv):
         self._patch = patch_size
         self._rewards = weights
         self._reset_noise_scale = reset_noise_scale
+        # set_pose_estimator: the robot's own localiser, its belief and its coverage grid.
+        self._pose_estimator: PoseEstimator | None = None
+        self._belief: Pose | None = None
+        self.coverage_believed: CoverageGrid | None = None
         self._bind_room()
 
         if action_type == "continuous":
@@ -337,6 +379,9 @@ class CleanerEnv(MujocoEnv):
         # reading += sensor_noise * sigma * N(0, 1): the scale folded in once, not per step.
         self._range_noise = self._sensor_noise * self._range_sigma
         self._xfrc = self.data.xfrc_applied[self._robot]
+        if self._pose_estimator is not None:
+            radius = self.coverage.radius
+            self.coverage_believed = CoverageGrid(self.frame, self._cells_per_tile, radius)
 
     def _new_room(self, layout: Layout) -> None:
         """Build ``layout`` into a new model and make it the env's room."""
@@ -406,6 +451,78 @@ class CleanerEnv(MujocoEnv):
     def range_sigma(self) -> np.ndarray:
         """The rangefinders' noise standard deviations [m] from the MJCF (a copy)."""
         return self._range_sigma.copy()
+
+    @property
+    def move_tile(self) -> Tile:
+        """``action_type="tiles"``: the tile the robot moves from, by the moves it made."""
+        return self._move_tile
+
+    @property
+    def move_heading(self) -> int:
+        """``action_type="tiles"``: the cardinal heading (0 east, 1 north, 2 west, 3 south)
+        the tile moves are relative to: the direction of the last move."""
+        return self._move_heading
+
+    # -- the robot's own pose estimate ------------------------------------------------------
+    @property
+    def pose_estimator(self) -> PoseEstimator | None:
+        """The installed :class:`PoseEstimator`, or None (the robot knows its true pose)."""
+        return self._pose_estimator
+
+    def set_pose_estimator(self, estimator: PoseEstimator | None) -> None:
+        """Make the robot act on ``estimator``'s pose instead of the truth (None: the truth
+        again); see the class docstring (Pose estimate). Takes effect at the next
+        ``reset``, which the next ``step`` requires."""
+        if estimator is not None:
+            if self._action_type != "tiles":
+                raise ValueError(
+                    "set_pose_estimator needs action_type='tiles' (the controller steers by the "
+                    f"estimate), got action_type={self._action_type!r}; for the continuous "
+                    "cleaner use the wrapper estimation.observe.CleanerPoseEstimate"
+                )
+            if self._kinematic:
+                raise ValueError(
+                    "dynamics='kinematic' has no pose estimate: it puts the robot on tile "
+                    "centres without sensors to localise from; use dynamics='mujoco'"
+                )
+            if not isinstance(estimator, PoseEstimator):
+                raise ValueError(
+                    f"a pose estimator has reset(env, start) and update(env) methods; "
+                    f"{type(estimator).__name__} has not"
+                )
+        self._pose_estimator = estimator
+        self._belief = None
+        self.coverage_believed = (
+            None
+            if estimator is None
+            else CoverageGrid(self.frame, self._cells_per_tile, self.coverage.radius)
+        )
+        self._needs_reset = "before reset"
+
+    def believed_pose(self) -> Pose:
+        """The pose the robot acts on: its estimator's (x, y, heading), else the true pose."""
+        if self._belief is not None:
+            return self._belief
+        x, y = self.robot_position()
+        return x, y, self.robot_heading()
+
+    def _set_belief(self, pose: Any) -> None:
+        try:
+            x, y, h = (float(v) for v in pose)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{type(self._pose_estimator).__name__} must return a pose (x, y, heading), "
+                f"got {pose!r}"
+            ) from None
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(h)):
+            raise ValueError(
+                f"{type(self._pose_estimator).__name__} returned a non-finite pose {pose!r}"
+            )
+        self._belief = (x, y, h)
+
+    def _observed_coverage(self) -> CoverageGrid:
+        """The coverage grid the robot knows: its believed one with an estimator."""
+        return self.coverage if self.coverage_believed is None else self.coverage_believed
 
     # -- accessors ----------------------------------------------------------------------
     def robot_position(self) -> tuple[float, float]:
@@ -485,6 +602,13 @@ class CleanerEnv(MujocoEnv):
         self._move_tile = entrance
         self._move_heading = int(round(heading / (math.pi / 2))) % 4
         self._move_blocked = False  # the last tile move did not reach its tile
+        self._belief = None
+        if self._pose_estimator is not None:
+            self._set_belief(self._pose_estimator.reset(self, (x, y, heading)))
+            bx, by, _ = self._belief
+            grid = self._observed_coverage()
+            grid.reset()
+            grid.sweep(bx, by, bx, by)
 
     def _get_obs(self) -> np.ndarray:
         x, y = self.robot_position()
@@ -493,12 +617,17 @@ class CleanerEnv(MujocoEnv):
         ch, sh = math.cos(h), math.sin(h)
         v = self._qvel[self._root_qvel : self._root_qvel + 6]
         vx, vy = float(v[0]), float(v[1])
+        fwd, left = vx * ch + vy * sh, -vx * sh + vy * ch
+        grid = self._observed_coverage()
+        if self._belief is not None:  # the pose and the patch as the robot believes them
+            x, y, h = self._belief
+            ch, sh = math.cos(h), math.sin(h)
         return np.concatenate(
             (
-                (x, y, ch, sh, vx * ch + vy * sh, -vx * sh + vy * ch, float(v[5])),
+                (x, y, ch, sh, fwd, left, float(v[5])),
                 self.rangefinder_readings(),
-                self.coverage.patch(x, y, h, self._patch).ravel(),
-                (self.coverage.fraction,),
+                grid.patch(x, y, h, self._patch).ravel(),
+                (grid.fraction,),
             )
         )
 
@@ -506,7 +635,7 @@ class CleanerEnv(MujocoEnv):
         return self._info({})
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
-        return {
+        info = {
             **terms,
             "coverage": self.coverage.fraction,
             "collisions": self._collisions,
@@ -515,6 +644,18 @@ class CleanerEnv(MujocoEnv):
             "heading": self.heading_index(),
             "layout": self.layout.name,
         }
+        if self._belief is not None and self.coverage_believed is not None:
+            x, y = self.robot_position()
+            h = self.robot_heading()
+            bx, by, bh = self._belief
+            info.update(
+                pose_true=(x, y, h),
+                pose_believed=self._belief,
+                position_error=math.hypot(bx - x, by - y),
+                heading_error=wrap_angle(bh - h),
+                coverage_believed=self.coverage_believed.fraction,
+            )
+        return info
 
     # -- one control step ------------------------------------------------------------------
     def _control_step(self, left: float, right: float, terms: dict[str, float]) -> str | None:
@@ -543,6 +684,12 @@ class CleanerEnv(MujocoEnv):
             self._free_steps += 1
         terms["reward_collision"] += self._rewards["collision"] * touching
         terms["reward_time"] += self._rewards["time"]
+        if self._pose_estimator is not None and self.coverage_believed is not None:
+            assert self._belief is not None, "a pose estimator is reset with the env"
+            bx0, by0, _ = self._belief
+            self._set_belief(self._pose_estimator.update(self))
+            bx1, by1, _ = self._belief
+            self.coverage_believed.sweep(bx0, by0, bx1, by1)
         return None
 
     def _sweep(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> int:
@@ -675,7 +822,8 @@ class CleanerEnv(MujocoEnv):
         no-entry tile) the robot reverses to its tile's centre; after 4 s in any case. A
         target off the map (out through the entrance) is refused: the robot turns to face it
         and waits 0.25 s."""
-        actual = self.robot_tile()
+        bx, by, _ = self.believed_pose()
+        actual = self.frame.tile_at(bx, by)
         if actual != self._move_tile and self.layout.is_free(actual):
             self._move_tile = actual  # pushed off its tile: move on from where it is
         target, heading = self._tile_target(move)
@@ -687,13 +835,13 @@ class CleanerEnv(MujocoEnv):
         # A push tile pushes the robot off its centre: arriving on it anywhere will do.
         push = self.layout.push(target) is not None
         for _ in range(max(1, int(4.0 / self.dt))):
-            x, y = self.robot_position()
+            x, y, h = self.believed_pose()
             distance = math.hypot(tx - x, ty - y)
             if distance < 0.06 or (push and self.frame.tile_at(x, y) == target):
                 self._move_tile = target
                 self._move_blocked = False
                 return None
-            error = wrap_angle(math.atan2(ty - y, tx - x) - self.robot_heading())
+            error = wrap_angle(math.atan2(ty - y, tx - x) - h)
             if abs(error) > 0.6:
                 v, w = 0.0, float(np.clip(4.0 * error, -3.0, 3.0))
             else:
@@ -708,7 +856,7 @@ class CleanerEnv(MujocoEnv):
     def _refuse_move(self, heading: int, terms: dict[str, float]) -> str | None:
         """Turn in place to face ``heading`` (at most 2 s), then stand for 0.25 s."""
         for _ in range(max(1, int(2.0 / self.dt))):
-            error = wrap_angle(_CARDINALS[heading] - self.robot_heading())
+            error = wrap_angle(_CARDINALS[heading] - self.believed_pose()[2])
             if abs(error) < 0.05 and abs(self.body_velocity()[2]) < 0.3:
                 break
             warning = self._control_step(
@@ -726,7 +874,13 @@ class CleanerEnv(MujocoEnv):
         """Whether the bumper touches something on the side of (tx, ty) (within 60 degrees
         of it): the way to the target is blocked, not just grazed while turning or pushed."""
         x, y = self.robot_position()
-        aim = math.atan2(ty - y, tx - x)
+        if self._belief is None:
+            aim = math.atan2(ty - y, tx - x)
+        else:
+            # The bumper is fixed to the body: the robot senses a contact's direction in its
+            # body frame and compares it with the target's direction in its believed frame.
+            bx, by, bh = self._belief
+            aim = math.atan2(ty - by, tx - bx) - bh + self.robot_heading()
         d = self.data
         for i in range(d.ncon):
             contact = d.contact[i]
@@ -800,10 +954,9 @@ class CleanerEnv(MujocoEnv):
         """Reverse to the centre of ``self._move_tile`` after a bumper contact (at most 2 s)."""
         tx, ty = self.frame.center(self._move_tile)
         for _ in range(max(1, int(2.0 / self.dt))):
-            x, y = self.robot_position()
+            x, y, h = self.believed_pose()
             if math.hypot(tx - x, ty - y) < 0.06:
                 break
-            h = self.robot_heading()
             # Reverse along the line to the centre: the robot faces away from it.
             error = wrap_angle(math.atan2(y - ty, x - tx) - h)
             v = -0.25 * max(0.0, math.cos(error))

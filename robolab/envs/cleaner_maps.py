@@ -103,6 +103,12 @@ class CleanerMapsEnv(CleanerEnv):
 
     ``info`` also has ``total_variation`` (tile edges of boundary left).
 
+    With a pose estimator (``CleanerEnv.set_pose_estimator``, tile moves in MuJoCo) the maps'
+    coverage and frontier come from the robot's believed coverage grid (swept at the
+    believed poses), the maps are drawn at the believed pose (with ``obstacles="seen"`` the
+    rays are marked from it too) and the vector's cleaned fraction is the believed one; the
+    total-variation term, like every reward term, is the truth's.
+
     ## Version History
     * v1: maps observation, total-variation reward term.
     """
@@ -202,7 +208,7 @@ class CleanerMapsEnv(CleanerEnv):
         self._tv.add(*np.nonzero(cleaned))
         if self._maps is not None:
             self._maps.reset()
-            self._maps.sync(cleaned)
+            self._maps.sync(self._observed_coverage().cleaned)
 
     def _sweep(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> int:
         new = super()._sweep(x0, y0, x1, y1, terms)
@@ -220,15 +226,17 @@ class CleanerMapsEnv(CleanerEnv):
         ix += ix0
         change = self._tv.add(iy, ix)
         terms["reward_tv"] -= self._tv_weight * change / self._tv_edges_per_tile
-        if self._maps is not None:
+        if self._maps is not None and self.coverage_believed is None:
             self._maps.add_cleaned(iy, ix)
         return new
 
     def _get_obs(self) -> Any:
         if self._maps is None:
             return super()._get_obs()
-        x, y = self.robot_position()
-        h = self.robot_heading()
+        x, y, h = self.believed_pose()
+        grid = self._observed_coverage()
+        if self.coverage_believed is not None:
+            self._maps.sync(grid.cleaned)  # the robot's own grid, swept at believed poses
         ranges = self.rangefinder_readings()
         if self._obstacles == "seen":
             hit = ranges < RANGE_MAX - 1e-6  # a ray that saw nothing marks nothing
@@ -243,7 +251,7 @@ class CleanerMapsEnv(CleanerEnv):
         vector[n : n + 3] = np.clip(
             np.asarray(self.body_velocity()) * self._velocity_scale, -1.0, 1.0
         )
-        vector[n + 3] = self.coverage.fraction
+        vector[n + 3] = grid.fraction
         if self._vector_extra:
             vector[n + 4] = float(self._move_blocked)
         return {"maps": self._maps.observe(x, y, h), "vector": vector}
