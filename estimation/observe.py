@@ -417,7 +417,9 @@ class LocalizerPose:
     def seed(self, seed: Any) -> None:
         self._rng = np.random.default_rng(seed)
 
-    def _build(self, raw: CleanerEnv) -> None:
+    def bind(self, raw: CleanerEnv) -> None:
+        """Build the localiser for ``raw``'s robot and room (``reset`` does it when the
+        room changed)."""
         geometry = CleanerGeometry.from_env(raw)
         # the noise model as estimation.localization.run_localization sets it
         self.estimator = make_localizer(
@@ -442,7 +444,7 @@ class LocalizerPose:
         if self.estimator is None or (
             env.layout is not self._layout and env.layout != self._layout
         ):
-            self._build(env)
+            self.bind(env)
         self._reading = read_sensors(env, self._rng, self.noise_scale)
         s0 = env.reset_noise_scale
         self.estimator.reset(
@@ -511,6 +513,8 @@ class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
             None if pose_source == "true" else LocalizerPose(pose_source, noise_scale, seed)
         )
         raw.set_pose_estimator(self.localizer)  # the kinematic twin refuses an estimator
+        if self.localizer is not None:
+            self.localizer.bind(raw)
 
     @property
     def estimator(self) -> Any:

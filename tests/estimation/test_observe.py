@@ -3,7 +3,9 @@ and a run that names one (train, then evaluate from its directory)."""
 
 from __future__ import annotations
 
+import copy
 import json
+import pickle
 from pathlib import Path
 
 import gymnasium as gym
@@ -20,12 +22,17 @@ from estimation.observe import (
     CartPoleEstimate,
     CleanerPoseEstimate,
     KalmanObservation,
+    LocalizerPose,
     RawObservation,
+    TilePoseEstimate,
 )
+from robolab import planning
 from robolab.cli import main
 from robolab.controllers import LQRController
+from robolab.layouts import get_layout
 from robolab.sensors import SensorModel
 from training.policies import load_policy
+from training.wrappers import resolve_wrapper
 
 
 def _run(env: gym.Env, policy, steps: int, seed: int = 0) -> tuple[list, list]:
@@ -176,3 +183,153 @@ def test_a_bad_wrapper_fails_before_training(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "NoSuchWrapper" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+# -- the tile cleaner on its own pose estimate (TilePoseEstimate) ----------------------------
+def _walk_moves(layout: str, heading: int) -> list[int]:
+    """The exact minimum covering walk of ``layout`` as tile moves from ``heading``."""
+    tiles = planning.exact_coverage(get_layout(layout).without_push_tiles()).tiles
+    cardinal = {(0, 1): 0, (-1, 0): 1, (0, -1): 2, (1, 0): 3}
+    moves = []
+    for a, b in zip(tiles, tiles[1:], strict=False):
+        d = cardinal[(b[0] - a[0], b[1] - a[1])]
+        moves.append({0: 0, 1: 1, 3: 2, 2: 3}[(d - heading) % 4])  # forward, left, right, back
+        heading = d
+    return moves
+
+
+def _tiles(pose_source: str, layout: str = "seed-room-a", **kwargs) -> TilePoseEstimate:
+    return TilePoseEstimate(
+        gym.make("robolab/CleanerTiles-v1", layout=layout), pose_source=pose_source, **kwargs
+    )
+
+
+def _tile_episode(env: gym.Env, moves: list[int], seed: int = 0) -> tuple[list, list]:
+    obs, info = env.reset(seed=seed)
+    observations, infos = [obs], [info]
+    for move in moves:
+        obs, _, terminated, truncated, info = env.step(move)
+        observations.append(obs)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return observations, infos
+
+
+@pytest.fixture(scope="module")
+def tile_episodes() -> dict[str, tuple]:
+    """20 moves of seed-room-a's exact walk under each pose source (seed 0)."""
+    out = {}
+    for source in ("true", "ekf", "dead-reckoning"):
+        env = _tiles(source)
+        moves = _walk_moves("seed-room-a", 1)[:20]  # the entrance faces north
+        out[source] = (env, *_tile_episode(env, moves))
+    return out
+
+
+def test_tiles_with_the_true_pose_are_the_env_itself(tile_episodes) -> None:
+    plain = gym.make("robolab/CleanerTiles-v1", layout="seed-room-a")
+    observations, infos = _tile_episode(plain, _walk_moves("seed-room-a", 1)[:20])
+    assert plain.unwrapped.move_heading == tile_episodes["true"][0].unwrapped.move_heading
+    _, wrapped, winfos = tile_episodes["true"]
+    assert len(wrapped) == len(observations) == 21
+    for a, b in zip(observations, wrapped, strict=True):
+        np.testing.assert_array_equal(a["maps"], b["maps"])
+        np.testing.assert_array_equal(a["vector"], b["vector"])
+    assert winfos[-1]["coverage"] == infos[-1]["coverage"]
+    assert all(i["position_error"] == 0.0 for i in winfos)
+
+
+def test_tiles_on_the_ekf_stay_within_a_few_cm_and_believe_their_own_coverage(
+    tile_episodes,
+) -> None:
+    env, observations, infos = tile_episodes["ekf"]
+    raw = env.unwrapped
+    errors = np.array([i["position_error"] for i in infos])
+    # measured 2.7 mm mean, 10.7 mm max over these 20 moves
+    assert len(infos) == 21 and 5e-4 < errors.mean() and errors.max() < 0.02
+    last, obs = infos[-1], observations[-1]
+    x = env.estimator.x
+    assert last["pose_believed"] == pytest.approx(tuple(x), abs=1e-12)
+    assert last["pose_true"] == pytest.approx((*raw.robot_position(), raw.robot_heading()))
+    # the robot's own grid, swept at its believed poses: a grid apart from the truth's, and
+    # with the EKF's millimetres of error (cells are 0.125 m) within a few cells of it
+    believed, true = raw.coverage_believed, raw.coverage
+    assert believed is not true and believed.cleaned is not true.cleaned
+    assert last["coverage_believed"] == believed.fraction
+    assert np.count_nonzero(believed.cleaned != true.cleaned) <= 0.01 * true.count
+    assert obs["vector"][-2] == pytest.approx(believed.fraction)
+    np.testing.assert_array_equal(raw.maps.cleaned, believed.cleaned)
+    np.testing.assert_array_equal(obs["maps"], raw.maps.observe(*last["pose_believed"]))
+    # it steers by the estimate: the true path leaves the true-pose one
+    _, _, true_infos = tile_episodes["true"]
+    assert last["pose_true"] != true_infos[-1]["pose_true"]
+    assert np.all(last["estimate_std"] > 0) and "estimate_failed" not in last
+
+
+def test_dead_reckoning_drifts_more_than_the_ekf(tile_episodes) -> None:
+    ekf = np.array([i["position_error"] for i in tile_episodes["ekf"][2]])
+    dr = np.array([i["position_error"] for i in tile_episodes["dead-reckoning"][2]])
+    # measured over these 20 moves: EKF 2.7 / 10.7 mm (mean / max), dead reckoning 74 / 143 mm
+    assert dr.mean() > 5 * ekf.mean() and dr.max() > 0.03
+    headings = [abs(i["heading_error"]) for i in tile_episodes["dead-reckoning"][2]]
+    assert max(headings) > 0.01
+    # its believed coverage leaves the truth (measured: 18 cells of 188, 0.415 against 0.379)
+    raw = tile_episodes["dead-reckoning"][0].unwrapped
+    differ = np.count_nonzero(raw.coverage_believed.cleaned != raw.coverage.cleaned)
+    assert differ > 0.05 * raw.coverage.count
+    last = tile_episodes["dead-reckoning"][2][-1]
+    assert last["coverage_believed"] != last["coverage"]
+
+
+def test_tile_estimates_are_seeded_and_copies_step_identically() -> None:
+    moves = [0, 0, 2, 0, 1, 0]
+    a = _tiles("ekf")
+    _, infos_a = _tile_episode(a, moves[:3], seed=5)
+    copy_ = copy.deepcopy(a)
+    unpickled = pickle.loads(pickle.dumps(a))
+    for env in (a, copy_, unpickled):
+        assert env.unwrapped.pose_estimator is env.localizer
+    rest = [[env.step(m)[4]["pose_believed"] for m in moves[3:]] for env in (a, copy_, unpickled)]
+    assert rest[0] == rest[1] == rest[2]
+    _, infos_b = _tile_episode(_tiles("ekf"), moves[:3], seed=5)
+    _, infos_c = _tile_episode(_tiles("ekf"), moves[:3], seed=6)
+    assert [i["pose_believed"] for i in infos_a] == [i["pose_believed"] for i in infos_b]
+    assert infos_a[-1]["pose_believed"] != infos_c[-1]["pose_believed"]
+
+
+def test_tile_pose_estimate_passes_check_env() -> None:
+    with pytest.warns(UserWarning):  # gymnasium's note that a wrapper is checked
+        check_env(_tiles("ekf"), skip_render_check=True)
+
+
+def test_tile_pose_estimate_refusals_and_env_wrapper_spec() -> None:
+    with pytest.raises(ValueError, match="kinematic"):
+        TilePoseEstimate(gym.make("robolab/CleanerTiles-v1", dynamics="kinematic"))
+    TilePoseEstimate(gym.make("robolab/CleanerTiles-v1", dynamics="kinematic"), "true")
+    with pytest.raises(ValueError, match="CleanerPoseEstimate"):
+        TilePoseEstimate(gym.make("robolab/Cleaner-v1"))
+    with pytest.raises(ValueError, match="pose_source must be one of"):
+        _tiles("gps")
+    with pytest.raises(ValueError, match="pose_source must be one of"):
+        LocalizerPose("true")
+    # as a run's env_wrapper names it
+    wrap = resolve_wrapper({"estimation.observe:TilePoseEstimate": {"pose_source": "ukf"}})
+    env = wrap(gym.make("robolab/CleanerTiles-v1"))
+    assert env.pose_source == "ukf" and type(env.estimator).__name__ == "UKFLocalization"
+    _, info = env.reset(seed=0)
+    _, _, _, _, info = env.step(0)
+    assert 0 < info["position_error"] < 0.02
+
+
+def test_random_rooms_rebuild_the_localiser() -> None:
+    env = _tiles("ekf", layout="random-5x5")
+    env.reset(seed=0)
+    first = env.estimator.range_model.boxes.copy()
+    env.step(0)
+    env.reset(seed=1)
+    second = env.estimator.range_model.boxes
+    assert env.unwrapped.layout.name != "random-5x5"
+    assert first.shape != second.shape or not np.array_equal(first, second)
+    _, _, _, _, info = env.step(0)
+    assert info["position_error"] < 0.02

@@ -143,3 +143,91 @@ def test_signature_lists_the_inherited_arguments() -> None:
     env = CleanerMapsEnv(sensor_noise=0.0, rangefinders=6)
     assert env.sensor_noise == 0.0
     assert env.observation_space["vector"].shape == (6 + 4,)
+
+
+# -- the pose estimator hook (CleanerEnv.set_pose_estimator) -------------------------------
+class _TruePose:
+    """A pose estimator that knows the truth (the hook must then change nothing)."""
+
+    def reset(self, env, start):
+        return (*env.robot_position(), env.robot_heading())
+
+    def update(self, env):
+        return (*env.robot_position(), env.robot_heading())
+
+
+class _OffsetPose(_TruePose):
+    """Believes it is ``dx`` metres east of where it is."""
+
+    def __init__(self, dx: float) -> None:
+        self.dx = dx
+
+    def reset(self, env, start):
+        x, y, h = super().reset(env, start)
+        return x + self.dx, y, h
+
+    def update(self, env):
+        return self.reset(env, None)
+
+
+MOVES = [0, 0, 2, 0, 0, 1, 0, 3, 0, 2]
+
+
+def test_a_true_pose_estimator_changes_nothing() -> None:
+    plain = gym.make("robolab/CleanerTiles-v1").unwrapped
+    hooked = gym.make("robolab/CleanerTiles-v1").unwrapped
+    hooked.set_pose_estimator(_TruePose())
+    a, _ = plain.reset(seed=3)
+    b, info = hooked.reset(seed=3)
+    assert info["position_error"] == 0.0 and info["pose_true"] == info["pose_believed"]
+    for move in MOVES:
+        np.testing.assert_array_equal(a["maps"], b["maps"])
+        np.testing.assert_array_equal(a["vector"], b["vector"])
+        a, ra, *_ = plain.step(move)
+        b, rb, _, _, info = hooked.step(move)
+        assert ra == rb
+    np.testing.assert_array_equal(hooked.coverage_believed.cleaned, hooked.coverage.cleaned)
+    assert info["coverage_believed"] == info["coverage"] > 0.1
+
+
+def test_the_robot_steers_by_its_belief_and_sweeps_its_own_grid() -> None:
+    env = CleanerMapsEnv("empty-10x10", action_type="tiles", reset_noise_scale=0.0)
+    env.set_pose_estimator(_OffsetPose(0.1))
+    env.reset(seed=0)
+    cx, _ = env.frame.center(env.layout.entrance)
+    for _ in range(5):  # north, up the entrance's column
+        obs, _, _, _, info = env.step(0)
+        tx, ty = env.frame.center(env.move_tile)
+        bx, by, _ = info["pose_believed"]
+        x, y, _ = info["pose_true"]
+        # it ends where it believes the tile centre is: 0.1 m west of it in truth
+        assert math.hypot(bx - tx, by - ty) < 0.06
+        assert abs(x - (cx - 0.1)) < 0.02 and abs(bx - cx) < 0.02
+        assert info["position_error"] == pytest.approx(0.1)
+    # the believed grid is the true one 0.1 m east; the maps and the vector show it
+    assert not np.array_equal(env.coverage_believed.cleaned, env.coverage.cleaned)
+    np.testing.assert_array_equal(env.maps.cleaned, env.coverage_believed.cleaned)
+    assert obs["vector"][-2] == pytest.approx(env.coverage_believed.fraction)
+    np.testing.assert_array_equal(obs["maps"], env.maps.observe(*info["pose_believed"]))
+    # the true grid is cleaned 0.1 m further west: a column of cells (0.125 m) west of the
+    # believed grid's westmost one
+    west = lambda grid: np.flatnonzero(grid.cleaned.any(axis=0)).min()  # noqa: E731
+    assert west(env.coverage) == west(env.coverage_believed) - 1
+
+
+def test_pose_estimator_refusals() -> None:
+    with pytest.raises(ValueError, match="action_type='tiles'"):
+        CleanerMapsEnv().set_pose_estimator(_TruePose())
+    kinematic = CleanerMapsEnv(action_type="tiles", dynamics="kinematic")
+    with pytest.raises(ValueError, match="kinematic"):
+        kinematic.set_pose_estimator(_TruePose())
+    kinematic.set_pose_estimator(None)  # the truth is always fine
+    env = CleanerMapsEnv(action_type="tiles")
+    with pytest.raises(ValueError, match="reset.*update"):
+        env.set_pose_estimator(object())
+    env.reset(seed=0)
+    env.set_pose_estimator(_TruePose())  # takes effect at the next reset
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+    env.reset(seed=0)
+    env.step(0)
