@@ -19,6 +19,16 @@ measurement, all in this process.
   of 0.05 s end the exact walk of seed-office before it is done): coverage at the end, seconds to 95 %
   coverage (None if never), pose RMSE (position m, heading rad) over the episode, final
   position error, collisions.
+* ``tiles``: the tile cleaner (``robolab/CleanerTiles-v1``, MuJoCo) acting on its own pose
+  estimate (:class:`estimation.observe.TilePoseEstimate`: the localiser runs every control
+  step, the tile moves steer by it, the robot's coverage map and maps are its own) with
+  ``pose_source`` ``true``, ``ekf``, ``dead-reckoning`` on each layout. The policy is
+  ``--tiles-policy``: a run directory (its best policy, its env config with the layout
+  replaced; the episode ends at the run's coverage goal or its time limit), or by default
+  ``exact``, the exact minimum covering walk driven as tile moves (:class:`WalkMoves`,
+  ``coverage_goal=1`` so it runs to the end of the walk). Per layout and source: coverage at
+  the end (true, and believed), simulated seconds to 95 % true coverage (None if never), the
+  position error at the end of each move (mean, max; m), collisions, moves.
 
 Measured (2026-12-16, 2 loaded cores):
 
@@ -47,8 +57,8 @@ Measured (2026-12-16, 2 loaded cores):
   the steadier learner here, the filter the only perfect scores: 3 seeds of 20 greedy
   episodes do not separate the two; more seeds (rliable's intervals) would.
 
-Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only cartpole`` or
-``--only cleaner`` for one part; ``--episodes``, ``--seeds``, ``--eval-episodes``,
+Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only cartpole``,
+``--only cleaner`` or ``--only tiles`` (``--tiles-policy RUN``) for one part; ``--episodes``, ``--seeds``, ``--eval-episodes``,
 ``--layouts`` to size it.
 """
 
@@ -65,9 +75,11 @@ import gymnasium as gym
 import numpy as np
 
 import robolab  # noqa: F401
-from estimation.observe import CleanerPoseEstimate
+from estimation.observe import CleanerPoseEstimate, TilePoseEstimate
+from robolab import planning
 from robolab.cli import run_json
 from robolab.controllers import BUILTIN_POLICIES, builtin_policy
+from robolab.layouts import Tile
 from training.policies import load_policy
 
 CARTPOLE_MODES = {
@@ -183,9 +195,111 @@ def bench_cleaner(layouts: list[str], policy: str, seeds: int, max_steps: int | 
                 _emit(**run_cleaner(layout, source, policy, seed, max_steps))
 
 
+# The cardinal heading (0 east, 1 north, 2 west, 3 south) of a (d_row, d_col) step, and the
+# tile move (robolab.envs.cleaner.TILE_MOVES) that turns by a number of quarter turns left.
+_CARDINAL = {(0, 1): 0, (-1, 0): 1, (0, -1): 2, (1, 0): 3}
+_MOVE_OF_TURN = {0: 0, 1: 1, 2: 3, 3: 2}  # forward, left, back, right
+
+
+class WalkMoves:
+    """The tile cleaner's policy along a walk of tiles (the exact minimum covering walk).
+
+    Closed loop on the robot's own book-keeping (``move_tile``, ``move_heading``: where its
+    moves took it, as it believes): the move towards the walk's next tile, again if a move
+    was blocked (three tries, then that tile is skipped); off the walk (pushed), the first
+    step of a shortest path back to it. ``finished`` once the walk's last tile is reached.
+    """
+
+    def __init__(self, env: gym.Env, tiles: list[Tile]) -> None:
+        self.raw = env.unwrapped
+        self.tiles = [tuple(t) for t in tiles]
+        self.reset()
+
+    def reset(self) -> None:
+        self.i = 0  # the walk's tile the robot is on
+        self.tries = 0
+        self.finished = len(self.tiles) < 2
+
+    def _step_towards(self, here: Tile, goal: Tile) -> Tile:
+        if abs(here[0] - goal[0]) + abs(here[1] - goal[1]) == 1:
+            return goal
+        distances = self.raw.layout.distances_from(goal)
+        return min(self.raw.layout.neighbours(here), key=lambda t: distances.get(t, 10**9))
+
+    def __call__(self, obs: object) -> int:
+        here = self.raw.move_tile
+        while self.i + 1 < len(self.tiles) and here == self.tiles[self.i + 1]:
+            self.i += 1
+            self.tries = 0
+        if self.i + 1 >= len(self.tiles):
+            self.finished = True
+            return 0
+        self.tries += 1
+        if self.tries > 3:  # blocked three times: skip that tile
+            self.i += 1
+            self.tries = 0
+            return self(obs)
+        nxt = self._step_towards(here, self.tiles[self.i + 1])
+        heading = _CARDINAL[(nxt[0] - here[0], nxt[1] - here[1])]
+        return _MOVE_OF_TURN[(heading - self.raw.move_heading) % 4]
+
+
+def run_tiles(layout: str, source: str, policy_spec: str | None = None, seed: int = 0) -> dict:
+    """One episode of the tile cleaner on ``layout`` acting on the pose from ``source``."""
+    if policy_spec is None or policy_spec == "exact":
+        base = gym.make("robolab/CleanerTiles-v1", layout=layout, coverage_goal=1.0)
+        env = TilePoseEstimate(base, pose_source=source)
+        tiles = planning.exact_coverage(env.unwrapped.layout.without_push_tiles()).tiles
+        policy = WalkMoves(env, tiles)
+    else:
+        base, policy = load_policy(policy_spec, layout=layout)
+        env = TilePoseEstimate(base, pose_source=source)
+    raw = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    errors, t95, moves, done = [], None, 0, False
+    t0 = time.perf_counter()
+    while not done:
+        action = policy(obs)
+        if getattr(policy, "finished", False):
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        moves += 1
+        errors.append(info["position_error"])
+        if t95 is None and info["coverage"] >= 0.95:
+            t95 = float(raw.data.time)
+        done = terminated or truncated
+    return {
+        "bench": "tiles_pose_source",
+        "layout": layout,
+        "pose_source": source,
+        "policy": policy_spec or "exact",
+        "seed": seed,
+        "moves": moves,
+        "walk_finished": bool(getattr(policy, "finished", False)),
+        "coverage": round(float(info["coverage"]), 4),
+        "coverage_believed": round(float(info.get("coverage_believed", info["coverage"])), 4),
+        "seconds_to_95": None if t95 is None else round(t95, 2),
+        "simulated_seconds": round(float(raw.data.time), 2),
+        "position_error_mean": float(np.mean(errors)) if errors else 0.0,
+        "position_error_max": float(np.max(errors)) if errors else 0.0,
+        "collisions": int(info["collisions"]),
+        "estimate_failed": info.get("estimate_failed"),
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+    }
+
+
+def bench_tiles(layouts: list[str], policy: str | None, seeds: int) -> None:
+    for layout in layouts:
+        for source in POSE_SOURCES:
+            for seed in range(seeds):
+                _emit(**run_tiles(layout, source, policy, seed))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=("cartpole", "cleaner"), default=None)
+    parser.add_argument("--only", choices=("cartpole", "cleaner", "tiles"), default=None)
     parser.add_argument("--seeds", type=int, default=3, help="cart-pole training seeds 0..n-1")
     parser.add_argument("--episodes", type=int, default=1000, help="cart-pole training episodes")
     parser.add_argument("--eval-episodes", type=int, default=100)
@@ -195,7 +309,17 @@ def main() -> None:
     parser.add_argument("--cleaner-seeds", type=int, default=1)
     parser.add_argument("--max-steps", type=int, default=None, help="cleaner time limit (steps)")
     parser.add_argument("--runs", default=None, help="keep the cart-pole runs here")
+    parser.add_argument(
+        "--tiles-policy",
+        default=None,
+        help="tile cleaner policy: a run directory, or (default) the exact walk as tile moves",
+    )
     args = parser.parse_args()
+    if args.only in (None, "tiles"):
+        import torch
+
+        torch.set_num_threads(1)
+        bench_tiles(args.layouts.split(","), args.tiles_policy, args.cleaner_seeds)
     if args.only in (None, "cleaner"):
         bench_cleaner(args.layouts.split(","), args.policy, args.cleaner_seeds, args.max_steps)
     if args.only in (None, "cartpole"):
