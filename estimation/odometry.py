@@ -155,7 +155,8 @@ _SENSORS: weakref.WeakKeyDictionary[Any, dict[float, SensorModel]] = weakref.Wea
 
 def _sensor_model(raw: Any, noise_scale: float) -> SensorModel:
     models = _SENSORS.setdefault(raw, {})
-    if noise_scale not in models:
+    # A cleaner in random rooms builds a new model at every reset: read with the current one.
+    if noise_scale not in models or models[noise_scale].model is not raw.model:
         names = ("left_encoder", "right_encoder", "gyro", *raw.range_sensor_names)
         models[noise_scale] = SensorModel(raw.model, names, noise_scale=noise_scale)
     return models[noise_scale]

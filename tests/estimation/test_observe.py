@@ -17,6 +17,7 @@ from gymnasium.utils.env_checker import check_env
 import robolab  # noqa: F401  (registers the ids)
 from estimation.filters import make_estimator
 from estimation.models import ENCODERS, CartPoleModels
+from estimation.odometry import _sensor_model
 from estimation.observe import (
     _OBSERVE_STREAM,
     CartPoleEstimate,
@@ -330,6 +331,9 @@ def test_random_rooms_rebuild_the_localiser() -> None:
     env.reset(seed=1)
     second = env.estimator.range_model.boxes
     assert env.unwrapped.layout.name != "random-5x5"
+    # the sensors are read with the new room's model (mj_forward on the old one would read
+    # the new data with another room's sizes)
+    assert _sensor_model(env.unwrapped, 1.0).model is env.unwrapped.model
     assert first.shape != second.shape or not np.array_equal(first, second)
     _, _, _, _, info = env.step(0)
     assert info["position_error"] < 0.02
