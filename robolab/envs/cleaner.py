@@ -406,7 +406,7 @@ class CleanerEnv(MujocoEnv):
     # -- read-only settings (dm_control-style accessors for other packages) ---------------
     @property
     def action_type(self) -> str:
-        """``"continuous"`` (wheel speeds) or ``"discrete"`` (macro-actions)."""
+        """``"continuous"`` (wheel speeds), ``"discrete"`` (macro-actions) or ``"tiles"``."""
         return self._action_type
 
     @property

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import yaml
 from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import robolab  # noqa: F401  (registers the ids)
 from estimation.filters import make_estimator
@@ -302,6 +303,7 @@ def test_tile_estimates_are_seeded_and_copies_step_identically() -> None:
 def test_tile_pose_estimate_passes_check_env() -> None:
     with pytest.warns(UserWarning):  # gymnasium's note that a wrapper is checked
         check_env(_tiles("ekf"), skip_render_check=True)
+    sb3_check_env(_tiles("dead-reckoning"), warn=True)
 
 
 def test_tile_pose_estimate_refusals_and_env_wrapper_spec() -> None:
