@@ -46,6 +46,23 @@ Measured (2026-12-16, 2 loaded cores):
 
   With the registered 3000-step limit the office walk is cut at 0.583 (true), 0.585 (ekf),
   0.510 (dead reckoning).
+* ``--only tiles --cleaner-seeds 3`` (the exact walk as tile moves, ``coverage_goal=1``,
+  seeds 0, 1, 2; MuJoCo tile moves; coverage at the end, true / believed; simulated seconds
+  to 95 %; position error at the ends of the moves, mean / max; collisions):
+
+  ==============  ===============================================  ===============================================
+  pose_source     seed-room-a (35-tile walk, 34 moves)             seed-office (145-tile walk, 144 moves)
+  ==============  ===============================================  ===============================================
+  true            0.964 / 0.964; 49.5 s; -; 0                      0.965 / 0.965; 218.5-220.4 s; -; 0
+  ekf             0.964 / 0.964; 49.4-49.8 s; 1.8-2.3 / 4.4-6.5 mm; 0   0.965 / 0.965; 218.8-219.1 s; 2.1-2.2 / 5.8-8.1 mm; 0
+  dead-reckoning  0.726-0.861 / 0.819-0.962; never; 90-402 / 166-823 mm; 22-43   0.206-0.607 / 0.374-0.751; never; 0.56-1.50 / 1.76-2.91 m; 182-288
+  ==============  ===============================================  ===============================================
+
+  The EKF robot drives the walk as the one that knows its pose (the same coverage, within
+  0.3 s); dead reckoning drifts (most where the bumper meets a wall: the wheels slip), its
+  moves end against walls, and it believes it cleaned 0.1-0.17 more than it did. CPU: the
+  localiser costs about 3 ms per control step (EKF; 25 per move), the tile move itself
+  about 1 ms: the EKF episode takes about 4 x the CPU of the true-pose one.
 * ``--only cartpole --episodes 300 --eval-episodes 20 --seeds 3`` (greedy mean return of
   the run's best policy, seeds 0, 1, 2): true 500, 500, 500; raw 191.6, 410.3, 483.4
   (mean 361.8); kf 217.2, 235.6, 500.0 (mean 317.6). At this budget the learner does not
@@ -244,15 +261,25 @@ class WalkMoves:
         return _MOVE_OF_TURN[(heading - self.raw.move_heading) % 4]
 
 
-def run_tiles(layout: str, source: str, policy_spec: str | None = None, seed: int = 0) -> dict:
-    """One episode of the tile cleaner on ``layout`` acting on the pose from ``source``."""
+def run_tiles(
+    layout: str,
+    source: str,
+    policy_spec: str | None = None,
+    seed: int = 0,
+    max_moves: int | None = None,
+) -> dict:
+    """One episode of the tile cleaner on ``layout`` acting on the pose from ``source``
+    (``max_moves``: the time limit, default the registered 1000 moves)."""
+    make: dict = {"layout": layout}
+    if max_moves:
+        make["max_episode_steps"] = max_moves
     if policy_spec is None or policy_spec == "exact":
-        base = gym.make("robolab/CleanerTiles-v1", layout=layout, coverage_goal=1.0)
+        base = gym.make("robolab/CleanerTiles-v1", coverage_goal=1.0, **make)
         env = TilePoseEstimate(base, pose_source=source)
         tiles = planning.exact_coverage(env.unwrapped.layout.without_push_tiles()).tiles
         policy = WalkMoves(env, tiles)
     else:
-        base, policy = load_policy(policy_spec, layout=layout)
+        base, policy = load_policy(policy_spec, **make)
         env = TilePoseEstimate(base, pose_source=source)
     raw = env.unwrapped
     obs, info = env.reset(seed=seed)
@@ -290,11 +317,13 @@ def run_tiles(layout: str, source: str, policy_spec: str | None = None, seed: in
     }
 
 
-def bench_tiles(layouts: list[str], policy: str | None, seeds: int) -> None:
+def bench_tiles(
+    layouts: list[str], policy: str | None, seeds: int, max_moves: int | None = None
+) -> None:
     for layout in layouts:
         for source in POSE_SOURCES:
             for seed in range(seeds):
-                _emit(**run_tiles(layout, source, policy, seed))
+                _emit(**run_tiles(layout, source, policy, seed, max_moves))
 
 
 def main() -> None:
@@ -314,12 +343,17 @@ def main() -> None:
         default=None,
         help="tile cleaner policy: a run directory, or (default) the exact walk as tile moves",
     )
+    parser.add_argument(
+        "--tiles-max-moves", type=int, default=None, help="tile cleaner time limit (moves)"
+    )
     args = parser.parse_args()
     if args.only in (None, "tiles"):
         import torch
 
         torch.set_num_threads(1)
-        bench_tiles(args.layouts.split(","), args.tiles_policy, args.cleaner_seeds)
+        bench_tiles(
+            args.layouts.split(","), args.tiles_policy, args.cleaner_seeds, args.tiles_max_moves
+        )
     if args.only in (None, "cleaner"):
         bench_cleaner(args.layouts.split(","), args.policy, args.cleaner_seeds, args.max_steps)
     if args.only in (None, "cartpole"):
