@@ -60,9 +60,10 @@ Measured (2026-12-16, 2 loaded cores):
 
   The EKF robot drives the walk as the one that knows its pose (the same coverage, within
   0.3 s); dead reckoning drifts (most where the bumper meets a wall: the wheels slip), its
-  moves end against walls, and it believes it cleaned 0.1-0.17 more than it did. CPU: the
-  localiser costs about 3 ms per control step (EKF; 25 per move), the tile move itself
-  about 1 ms: the EKF episode takes about 4 x the CPU of the true-pose one.
+  moves end against walls, and it believes it cleaned 0.1-0.17 more than it did. CPU
+  (``time.process_time`` over seed-room-a's walk, seed 0, on the loaded 2-core machine):
+  33 ms a move with the true pose, 101 ms with the EKF, 56 ms with dead reckoning (about
+  31 control steps a move: the EKF adds about 2.2 ms a control step, 3.1 x the CPU).
 * ``--only cartpole --episodes 300 --eval-episodes 20 --seeds 3`` (greedy mean return of
   the run's best policy, seeds 0, 1, 2): true 500, 500, 500; raw 191.6, 410.3, 483.4
   (mean 361.8); kf 217.2, 235.6, 500.0 (mean 317.6). At this budget the learner does not
