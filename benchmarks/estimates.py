@@ -64,6 +64,13 @@ Measured (2026-12-16, 2 loaded cores):
   (``time.process_time`` over seed-room-a's walk, seed 0, on the loaded 2-core machine):
   33 ms a move with the true pose, 101 ms with the EKF, 56 ms with dead reckoning (about
   31 control steps a move: the EKF adds about 2.2 ms a control step, 3.1 x the CPU).
+* ``--only tiles --tiles-policy /work/runs/B/CleanerTiles-v1__ppo__0__20261216-154550
+  --tiles-max-moves 300`` (a PPO run of 300k timesteps trained on seed-room-a itself, so
+  not a held-out figure; its best policy, sampled with seed 0; seed 0; same columns):
+  seed-room-a true 0.972 / 0.972, 49.45 s (34 moves), 0 collisions; ekf 0.972 / 0.972,
+  49.6 s (34 moves), 1.8 / 6.3 mm, 0 collisions; dead-reckoning 0.954 / 0.982, 159.1 s (95
+  moves), 318 / 2582 mm, 52 collisions. seed-office (not seen in training) true 0.180
+  after 300 moves, 9 collisions.
 * ``--only cartpole --episodes 300 --eval-episodes 20 --seeds 3`` (greedy mean return of
   the run's best policy, seeds 0, 1, 2): true 500, 500, 500; raw 191.6, 410.3, 483.4
   (mean 361.8); kf 217.2, 235.6, 500.0 (mean 317.6). At this budget the learner does not
