@@ -69,8 +69,10 @@ Measured (2026-12-16, 2 loaded cores):
   not a held-out figure; its best policy, sampled with seed 0; seed 0; same columns):
   seed-room-a true 0.972 / 0.972, 49.45 s (34 moves), 0 collisions; ekf 0.972 / 0.972,
   49.6 s (34 moves), 1.8 / 6.3 mm, 0 collisions; dead-reckoning 0.954 / 0.982, 159.1 s (95
-  moves), 318 / 2582 mm, 52 collisions. seed-office (not seen in training) true 0.180
-  after 300 moves, 9 collisions.
+  moves), 318 / 2582 mm, 52 collisions. seed-office (not seen in training), 300 moves,
+  never 95 %: true 0.180, 9 collisions; ekf 0.217 / 0.217, 2.3 / 38 mm, 15 collisions;
+  dead-reckoning 0.185 / 0.188, 292 / 559 mm, 13 collisions (the sampled policy's paths
+  differ once the poses differ, so 0.18 against 0.22 is the policy's spread, not the EKF's).
 * ``--only cartpole --episodes 300 --eval-episodes 20 --seeds 3`` (greedy mean return of
   the run's best policy, seeds 0, 1, 2): true 500, 500, 500; raw 191.6, 410.3, 483.4
   (mean 361.8); kf 217.2, 235.6, 500.0 (mean 317.6). At this budget the learner does not
