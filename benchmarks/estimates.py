@@ -19,6 +19,16 @@ measurement, all in this process.
   of 0.05 s end the exact walk of seed-office before it is done): coverage at the end, seconds to 95 %
   coverage (None if never), pose RMSE (position m, heading rad) over the episode, final
   position error, collisions.
+* ``tiles``: the tile cleaner (``robolab/CleanerTiles-v1``, MuJoCo) acting on its own pose
+  estimate (:class:`estimation.observe.TilePoseEstimate`: the localiser runs every control
+  step, the tile moves steer by it, the robot's coverage map and maps are its own) with
+  ``pose_source`` ``true``, ``ekf``, ``dead-reckoning`` on each layout. The policy is
+  ``--tiles-policy``: a run directory (its best policy, its env config with the layout
+  replaced; the episode ends at the run's coverage goal or its time limit), or by default
+  ``exact``, the exact minimum covering walk driven as tile moves (:class:`WalkMoves`,
+  ``coverage_goal=1`` so it runs to the end of the walk). Per layout and source: coverage at
+  the end (true, and believed), simulated seconds to 95 % true coverage (None if never), the
+  position error at the end of each move (mean, max; m), collisions, moves.
 
 Measured (2026-12-16, 2 loaded cores):
 
@@ -36,6 +46,33 @@ Measured (2026-12-16, 2 loaded cores):
 
   With the registered 3000-step limit the office walk is cut at 0.583 (true), 0.585 (ekf),
   0.510 (dead reckoning).
+* ``--only tiles --cleaner-seeds 3`` (the exact walk as tile moves, ``coverage_goal=1``,
+  seeds 0, 1, 2; MuJoCo tile moves; coverage at the end, true / believed; simulated seconds
+  to 95 %; position error at the ends of the moves, mean / max; collisions):
+
+  ==============  ===============================================  ===============================================
+  pose_source     seed-room-a (35-tile walk, 34 moves)             seed-office (145-tile walk, 144 moves)
+  ==============  ===============================================  ===============================================
+  true            0.964 / 0.964; 49.5 s; -; 0                      0.965 / 0.965; 218.5-220.4 s; -; 0
+  ekf             0.964 / 0.964; 49.4-49.8 s; 1.8-2.3 / 4.4-6.5 mm; 0   0.965 / 0.965; 218.8-219.1 s; 2.1-2.2 / 5.8-8.1 mm; 0
+  dead-reckoning  0.726-0.861 / 0.819-0.962; never; 90-402 / 166-823 mm; 22-43   0.206-0.607 / 0.374-0.751; never; 0.56-1.50 / 1.76-2.91 m; 182-288
+  ==============  ===============================================  ===============================================
+
+  The EKF robot drives the walk as the one that knows its pose (the same coverage, within
+  0.3 s); dead reckoning drifts (most where the bumper meets a wall: the wheels slip), its
+  moves end against walls, and it believes it cleaned 0.1-0.17 more than it did. CPU
+  (``time.process_time`` over seed-room-a's walk, seed 0, on the loaded 2-core machine):
+  33 ms a move with the true pose, 101 ms with the EKF, 56 ms with dead reckoning (about
+  31 control steps a move: the EKF adds about 2.2 ms a control step, 3.1 x the CPU).
+* ``--only tiles --tiles-policy /work/runs/B/CleanerTiles-v1__ppo__0__20261216-154550
+  --tiles-max-moves 300`` (a PPO run of 300k timesteps trained on seed-room-a itself, so
+  not a held-out figure; its best policy, sampled with seed 0; seed 0; same columns):
+  seed-room-a true 0.972 / 0.972, 49.45 s (34 moves), 0 collisions; ekf 0.972 / 0.972,
+  49.6 s (34 moves), 1.8 / 6.3 mm, 0 collisions; dead-reckoning 0.954 / 0.982, 159.1 s (95
+  moves), 318 / 2582 mm, 52 collisions. seed-office (not seen in training), 300 moves,
+  never 95 %: true 0.180, 9 collisions; ekf 0.217 / 0.217, 2.3 / 38 mm, 15 collisions;
+  dead-reckoning 0.185 / 0.188, 292 / 559 mm, 13 collisions (the sampled policy's paths
+  differ once the poses differ, so 0.18 against 0.22 is the policy's spread, not the EKF's).
 * ``--only cartpole --episodes 300 --eval-episodes 20 --seeds 3`` (greedy mean return of
   the run's best policy, seeds 0, 1, 2): true 500, 500, 500; raw 191.6, 410.3, 483.4
   (mean 361.8); kf 217.2, 235.6, 500.0 (mean 317.6). At this budget the learner does not
@@ -47,8 +84,8 @@ Measured (2026-12-16, 2 loaded cores):
   the steadier learner here, the filter the only perfect scores: 3 seeds of 20 greedy
   episodes do not separate the two; more seeds (rliable's intervals) would.
 
-Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only cartpole`` or
-``--only cleaner`` for one part; ``--episodes``, ``--seeds``, ``--eval-episodes``,
+Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only cartpole``,
+``--only cleaner`` or ``--only tiles`` (``--tiles-policy RUN``) for one part; ``--episodes``, ``--seeds``, ``--eval-episodes``,
 ``--layouts`` to size it.
 """
 
@@ -65,9 +102,11 @@ import gymnasium as gym
 import numpy as np
 
 import robolab  # noqa: F401
-from estimation.observe import CleanerPoseEstimate
+from estimation.observe import CleanerPoseEstimate, TilePoseEstimate
+from robolab import planning
 from robolab.cli import run_json
 from robolab.controllers import BUILTIN_POLICIES, builtin_policy
+from robolab.layouts import Tile
 from training.policies import load_policy
 
 CARTPOLE_MODES = {
@@ -183,9 +222,123 @@ def bench_cleaner(layouts: list[str], policy: str, seeds: int, max_steps: int | 
                 _emit(**run_cleaner(layout, source, policy, seed, max_steps))
 
 
+# The cardinal heading (0 east, 1 north, 2 west, 3 south) of a (d_row, d_col) step, and the
+# tile move (robolab.envs.cleaner.TILE_MOVES) that turns by a number of quarter turns left.
+_CARDINAL = {(0, 1): 0, (-1, 0): 1, (0, -1): 2, (1, 0): 3}
+_MOVE_OF_TURN = {0: 0, 1: 1, 2: 3, 3: 2}  # forward, left, back, right
+
+
+class WalkMoves:
+    """The tile cleaner's policy along a walk of tiles (the exact minimum covering walk).
+
+    Closed loop on the robot's own book-keeping (``move_tile``, ``move_heading``: where its
+    moves took it, as it believes): the move towards the walk's next tile, again if a move
+    was blocked (three tries, then that tile is skipped); off the walk (pushed), the first
+    step of a shortest path back to it. ``finished`` once the walk's last tile is reached.
+    """
+
+    def __init__(self, env: gym.Env, tiles: list[Tile]) -> None:
+        self.raw = env.unwrapped
+        self.tiles = [tuple(t) for t in tiles]
+        self.reset()
+
+    def reset(self) -> None:
+        self.i = 0  # the walk's tile the robot is on
+        self.tries = 0
+        self.finished = len(self.tiles) < 2
+
+    def _step_towards(self, here: Tile, goal: Tile) -> Tile:
+        if abs(here[0] - goal[0]) + abs(here[1] - goal[1]) == 1:
+            return goal
+        distances = self.raw.layout.distances_from(goal)
+        return min(self.raw.layout.neighbours(here), key=lambda t: distances.get(t, 10**9))
+
+    def __call__(self, obs: object) -> int:
+        here = self.raw.move_tile
+        while self.i + 1 < len(self.tiles) and here == self.tiles[self.i + 1]:
+            self.i += 1
+            self.tries = 0
+        if self.i + 1 >= len(self.tiles):
+            self.finished = True
+            return 0
+        self.tries += 1
+        if self.tries > 3:  # blocked three times: skip that tile
+            self.i += 1
+            self.tries = 0
+            return self(obs)
+        nxt = self._step_towards(here, self.tiles[self.i + 1])
+        heading = _CARDINAL[(nxt[0] - here[0], nxt[1] - here[1])]
+        return _MOVE_OF_TURN[(heading - self.raw.move_heading) % 4]
+
+
+def run_tiles(
+    layout: str,
+    source: str,
+    policy_spec: str | None = None,
+    seed: int = 0,
+    max_moves: int | None = None,
+) -> dict:
+    """One episode of the tile cleaner on ``layout`` acting on the pose from ``source``
+    (``max_moves``: the time limit, default the registered 1000 moves)."""
+    make: dict = {"layout": layout}
+    if max_moves:
+        make["max_episode_steps"] = max_moves
+    if policy_spec is None or policy_spec == "exact":
+        base = gym.make("robolab/CleanerTiles-v1", coverage_goal=1.0, **make)
+        env = TilePoseEstimate(base, pose_source=source)
+        tiles = planning.exact_coverage(env.unwrapped.layout.without_push_tiles()).tiles
+        policy = WalkMoves(env, tiles)
+    else:
+        base, policy = load_policy(policy_spec, **make)
+        env = TilePoseEstimate(base, pose_source=source)
+    raw = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    errors, t95, moves, done = [], None, 0, False
+    t0 = time.perf_counter()
+    while not done:
+        action = policy(obs)
+        if getattr(policy, "finished", False):
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        moves += 1
+        errors.append(info["position_error"])
+        if t95 is None and info["coverage"] >= 0.95:
+            t95 = float(raw.data.time)
+        done = terminated or truncated
+    return {
+        "bench": "tiles_pose_source",
+        "layout": layout,
+        "pose_source": source,
+        "policy": policy_spec or "exact",
+        "seed": seed,
+        "moves": moves,
+        "walk_finished": bool(getattr(policy, "finished", False)),
+        "coverage": round(float(info["coverage"]), 4),
+        "coverage_believed": round(float(info.get("coverage_believed", info["coverage"])), 4),
+        "seconds_to_95": None if t95 is None else round(t95, 2),
+        "simulated_seconds": round(float(raw.data.time), 2),
+        "position_error_mean": float(np.mean(errors)) if errors else 0.0,
+        "position_error_max": float(np.max(errors)) if errors else 0.0,
+        "collisions": int(info["collisions"]),
+        "estimate_failed": info.get("estimate_failed"),
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+    }
+
+
+def bench_tiles(
+    layouts: list[str], policy: str | None, seeds: int, max_moves: int | None = None
+) -> None:
+    for layout in layouts:
+        for source in POSE_SOURCES:
+            for seed in range(seeds):
+                _emit(**run_tiles(layout, source, policy, seed, max_moves))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=("cartpole", "cleaner"), default=None)
+    parser.add_argument("--only", choices=("cartpole", "cleaner", "tiles"), default=None)
     parser.add_argument("--seeds", type=int, default=3, help="cart-pole training seeds 0..n-1")
     parser.add_argument("--episodes", type=int, default=1000, help="cart-pole training episodes")
     parser.add_argument("--eval-episodes", type=int, default=100)
@@ -195,7 +348,22 @@ def main() -> None:
     parser.add_argument("--cleaner-seeds", type=int, default=1)
     parser.add_argument("--max-steps", type=int, default=None, help="cleaner time limit (steps)")
     parser.add_argument("--runs", default=None, help="keep the cart-pole runs here")
+    parser.add_argument(
+        "--tiles-policy",
+        default=None,
+        help="tile cleaner policy: a run directory, or (default) the exact walk as tile moves",
+    )
+    parser.add_argument(
+        "--tiles-max-moves", type=int, default=None, help="tile cleaner time limit (moves)"
+    )
     args = parser.parse_args()
+    if args.only in (None, "tiles"):
+        import torch
+
+        torch.set_num_threads(1)
+        bench_tiles(
+            args.layouts.split(","), args.tiles_policy, args.cleaner_seeds, args.tiles_max_moves
+        )
     if args.only in (None, "cleaner"):
         bench_cleaner(args.layouts.split(","), args.policy, args.cleaner_seeds, args.max_steps)
     if args.only in (None, "cartpole"):
