@@ -256,21 +256,10 @@ class CleanerPoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.pose_source = pose_source
         self._raw = raw
         self._rng = np.random.default_rng(seed)
-        geometry = CleanerGeometry.from_env(raw)
-        self._geometry = geometry
-        self.estimator = None
-        if pose_source != "true":
-            # the estimator's noise model as estimation.localization.run_localization sets it
-            name = "dr" if pose_source == "dead-reckoning" else pose_source
-            self.estimator = make_localizer(
-                name,
-                raw,
-                range_sigma=max(geometry.range_sigma * self.noise_scale, 1e-3),
-                noise=OdometryNoise(
-                    encoder_sigma=geometry.encoder_sigma * self.noise_scale,
-                    gyro_sigma=geometry.gyro_sigma * self.noise_scale,
-                ),
-            )
+        self._geometry = CleanerGeometry.from_env(raw)
+        self.estimator = (
+            None if pose_source == "true" else _scaled_localizer(pose_source, raw, self.noise_scale)
+        )
         n = len(raw.range_sensor_names)
         self._range_slice = slice(7, 7 + n)
         space = env.observation_space
@@ -379,8 +368,19 @@ class DeadReckoningPose(CleanerPoseEstimate):
 
 
 # -- tile moves: the localiser inside the env's control loop ---------------------------------
-def _localizer_name(pose_source: str) -> str:
-    return "dr" if pose_source in ("dead-reckoning", "dr") else pose_source
+def _scaled_localizer(pose_source: str, raw: CleanerEnv, noise_scale: float) -> Any:
+    """The localiser of ``pose_source`` for ``raw``'s robot and room, its noise model scaled
+    as the sensors it reads (as :func:`estimation.localization.run_localization` sets it)."""
+    geometry = CleanerGeometry.from_env(raw)
+    return make_localizer(
+        "dr" if pose_source in ("dead-reckoning", "dr") else pose_source,
+        raw,
+        range_sigma=max(geometry.range_sigma * noise_scale, 1e-3),
+        noise=OdometryNoise(
+            encoder_sigma=geometry.encoder_sigma * noise_scale,
+            gyro_sigma=geometry.gyro_sigma * noise_scale,
+        ),
+    )
 
 
 class LocalizerPose:
@@ -420,17 +420,7 @@ class LocalizerPose:
     def bind(self, raw: CleanerEnv) -> None:
         """Build the localiser for ``raw``'s robot and room (``reset`` does it when the
         room changed)."""
-        geometry = CleanerGeometry.from_env(raw)
-        # the noise model as estimation.localization.run_localization sets it
-        self.estimator = make_localizer(
-            _localizer_name(self.pose_source),
-            raw,
-            range_sigma=max(geometry.range_sigma * self.noise_scale, 1e-3),
-            noise=OdometryNoise(
-                encoder_sigma=geometry.encoder_sigma * self.noise_scale,
-                gyro_sigma=geometry.gyro_sigma * self.noise_scale,
-            ),
-        )
+        self.estimator = _scaled_localizer(self.pose_source, raw, self.noise_scale)
         self._layout = raw.layout
 
     @property

@@ -473,8 +473,12 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         result = compare(
             args.env, **chosen, mode=args.mode, lmmse_controls=not args.lmmse_no_controls
         )
-    files = result.write(args.out)
-    if args.json:
+    return _print_written(result, result.write(args.out), args.json)
+
+
+def _print_written(result: Any, files: dict[str, Path], as_json: bool) -> int:
+    """A comparison's table (or one JSON object with its files) and the files it wrote."""
+    if as_json:
         print(json.dumps(result.to_dict() | {"files": {k: str(v) for k, v in files.items()}}))
         return 0
     print(result.table())
@@ -587,13 +591,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
-    files = result.write(out)
-    if args.json:
-        print(json.dumps(result.to_dict() | {"files": {k: str(v) for k, v in files.items()}}))
-        return 0
-    print(result.table())
-    print(f"wrote {', '.join(str(p) for p in files.values())}")
-    return 0
+    return _print_written(result, result.write(out), args.json)
 
 
 def cmd_report(args: argparse.Namespace) -> int:

@@ -582,11 +582,15 @@ class CleanerEnv(MujocoEnv):
 
     def set_pose(self, x: float, y: float, heading: float) -> None:
         """Place the robot at rest at (x, y) facing ``heading``; coverage is not changed."""
+        self._place(x, y, heading)
+        mujoco.mj_forward(self.model, self.data)
+
+    def _place(self, x: float, y: float, heading: float) -> None:
+        """Write the pose at rest into qpos and qvel, nothing derived (no mj_forward)."""
         q = self._root_qpos
         self._qpos[q : q + 3] = (x, y, 0.0)
         self._qpos[q + 3 : q + 7] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
         self._qvel[:] = 0.0
-        mujoco.mj_forward(self.model, self.data)
 
     # -- MujocoEnv ----------------------------------------------------------------------
     def _reset_model(self) -> None:
@@ -951,7 +955,8 @@ class CleanerEnv(MujocoEnv):
             self._collisions += 1
             terms["reward_collision"] += self._rewards["collision"]  # MuJoCo: about 1 step touching
             speed = 0.0
-        self.set_pose(x1, y1, yaw)
+        # qpos and qvel only: the observation's rangefinder read-out runs the kinematics.
+        self._place(x1, y1, yaw)
         self._qvel[self._root_qvel : self._root_qvel + 2] = (
             speed * math.cos(yaw),
             speed * math.sin(yaw),
