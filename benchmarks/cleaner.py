@@ -16,9 +16,15 @@ Prints one JSON object per measurement, all measured in this one process:
   and the boustrophedon walk's moves and its ratio to the optimum;
 * ``baseline``: on ``seed-room-a`` and ``seed-office``, the boustrophedon follower, the
   exact-walk follower and random bounce driving the MuJoCo cleaner: coverage reached and
-  simulated time to the coverage goal (0.95), and the ratio of each to the exact follower.
+  simulated time to the coverage goal (0.95), and the ratio of each to the exact follower;
+  the exact follower's also against its time before issue 11 changed the physics
+  (``EXACT_BEFORE_ISSUE_11``: 53.1 s and 239.2 s at 5 ms with cylinder wheels);
+* ``odometry_fit`` (``--only odometry-fit``): the slip terms of
+  ``estimation.odometry.OdometryNoise`` fitted along seed-room-a's exact walk
+  (:func:`estimation.odometry_fit.fit_odometry_noise`), the numbers its docstring quotes.
 
-Run: ``python benchmarks/cleaner.py`` (or ``make bench``).
+Run: ``python benchmarks/cleaner.py`` (or ``make bench``); ``--only side-by-side`` for the
+speed against ``a1c5be7``, ``--only followers`` for the exact follower's times alone.
 """
 
 from __future__ import annotations
@@ -42,6 +48,9 @@ from robolab.controllers import builtin_policy
 from robolab.layouts import BUILTIN, get_layout
 
 EPISODE_LIMITS = {"seed-room-a": 3000, "seed-office": 12000}  # control steps of 0.05 s
+# The exact follower's simulated seconds to 95 % on main a1c5be7 (timestep 5 ms x 10,
+# cylinder wheels): the physics of issue 11 must keep them within 2 %.
+EXACT_BEFORE_ISSUE_11 = {"seed-room-a": 53.1, "seed-office": 239.2}
 
 
 def _emit(**record: object) -> None:
@@ -256,13 +265,20 @@ def _drive(layout: str, policy_name: str, seed: int) -> dict:
     }
 
 
-def bench_baselines(seed: int) -> None:
+def bench_baselines(
+    seed: int, policies: tuple[str, ...] = ("exact", "boustrophedon", "bounce")
+) -> None:
     for layout in EPISODE_LIMITS:
-        results = {
-            name: _drive(layout, name, seed) for name in ("exact", "boustrophedon", "bounce")
-        }
+        results = {name: _drive(layout, name, seed) for name in policies}
         reference = results["exact"]["simulated_seconds"]
         for name, result in results.items():
+            extra = {}
+            if name == "exact":
+                before = EXACT_BEFORE_ISSUE_11[layout]
+                extra = {
+                    "seconds_before_issue_11": before,
+                    "time_over_before_issue_11": round(result["simulated_seconds"] / before, 4),
+                }
             _emit(
                 benchmark="cleaner",
                 measurement="baseline",
@@ -274,7 +290,15 @@ def bench_baselines(seed: int) -> None:
                 if result["reached_goal"]
                 else None,
                 **result,
+                **extra,
             )
+
+
+def bench_odometry_fit(seed: int) -> None:
+    from estimation.odometry_fit import fit_odometry_noise
+
+    fit = fit_odometry_noise("seed-room-a", steps=1000, runs=3, seed=seed)
+    _emit(benchmark="cleaner", measurement="odometry_fit", layout="seed-room-a", **fit.as_dict())
 
 
 def main() -> None:
@@ -291,8 +315,9 @@ def main() -> None:
     parser.add_argument("--tile-moves", type=int, default=100, help="moves per side-by-side round")
     parser.add_argument(
         "--only",
-        choices=("side-by-side", "baselines"),
-        help="run one part only: the side-by-side speed, or the followers' times",
+        choices=("side-by-side", "baselines", "followers", "odometry-fit"),
+        help="run one part only: the side-by-side speed, the followers' times (all three, "
+        "or the exact one), or the odometry noise fit",
     )
     args = parser.parse_args()
     if args.only in (None, "side-by-side"):
@@ -308,6 +333,12 @@ def main() -> None:
         return
     if args.only == "baselines":
         bench_baselines(args.seed)
+        return
+    if args.only == "followers":
+        bench_baselines(args.seed, ("exact",))
+        return
+    if args.only == "odometry-fit":
+        bench_odometry_fit(args.seed)
         return
     bench_cleaner_steps(args.steps, args.seed)
     bench_gridroom_steps(args.steps * 5, args.seed)
