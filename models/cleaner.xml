@@ -24,7 +24,11 @@
       </default>
       <default class="wheel">
         <joint type="hinge" axis="0 1 0" damping="0.002" armature="0.0005"/>
-        <geom type="cylinder" size="0.035 0.01" zaxis="0 1 0" contype="1" conaffinity="1"
+        <!-- A sphere of the wheel's radius, not the 2 cm wide cylinder of the tyre it stands for:
+             one contact under the axle instead of up to two on the rim, so a fifth fewer
+             physics operations a step (issue 11) and no scrub in turns (the effective track is
+             the axle's 0.23 m). It touches only the floor (contype 1), where the two agree. -->
+        <geom type="sphere" size="0.035" contype="1" conaffinity="1"
           condim="3" friction="0.7 0.005 0.0001" mass="0.1" group="3"/>
         <!-- Velocity servo: torque = kv (target - speed), saturating at 1.5 N m. -->
         <velocity kv="0.6" ctrlrange="-11.4 11.4" forcerange="-1.5 1.5"/>

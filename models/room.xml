@@ -14,7 +14,7 @@
        1.82 mm rms in position and 3.1 to 4.9 mrad in heading, past the slip terms that
        estimation.odometry.OdometryNoise was fitted to at 5 ms: a noise-free EKF tracks to
        2.5 mm instead of 0.5 mm). Refit those terms before changing it. -->
-  <option timestep="0.005" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <option timestep="0.01" integrator="implicitfast" gravity="0 0 -9.81"/>
 
   <include file="cleaner.xml"/>
 

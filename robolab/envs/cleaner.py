@@ -186,7 +186,7 @@ class CleanerEnv(MujocoEnv):
     | `rangefinders`       | int           | 8               | rangefinders in the ring (1 to 360)       |
     | `patch_size`         | int           | 7               | coverage patch edge (cells, odd, 1 to 101) |
     | `rewards`            | dict          | see Rewards     | reward weights to override (finite numbers) |
-    | `frame_skip`         | int           | 10              | physics steps (0.005 s) per control step  |
+    | `frame_skip`         | int           | 5               | physics steps (0.01 s) per control step   |
     | `reset_noise_scale`  | float         | 0.02            | start pose noise (see Starting State)     |
     | `dynamics`           | str           | `"mujoco"`      | `"kinematic"`: tile moves without physics  |
     | `render_mode`, `width`, `height`, `camera` |   | None, 640, 480, `"top"` | as the cart-pole; cameras `top`, `chase` |
@@ -230,7 +230,7 @@ class CleanerEnv(MujocoEnv):
     # The rangefinder rays are about a third of the physics time, and sensordata is read
     # only after a control step: compute the sensors in its last physics step only.
     _sensors_last_step_only = True
-    _DATA_VIEWS = (*MujocoEnv._DATA_VIEWS, "_xfrc")
+    _DATA_VIEWS = (*MujocoEnv._DATA_VIEWS, "_xfrc", "_sensordata")
     # The reward terms in ``info``; they add up to the reward.
     _REWARD_TERMS: tuple[str, ...] = (
         "reward_clean",
@@ -252,7 +252,7 @@ class CleanerEnv(MujocoEnv):
         rangefinders: int = 8,
         patch_size: int = 7,
         rewards: dict[str, float] | None = None,
-        frame_skip: int = 10,
+        frame_skip: int = 5,
         reset_noise_scale: float = 0.02,
         dynamics: str = "mujoco",
         render_mode: str | None = None,
@@ -385,6 +385,15 @@ class CleanerEnv(MujocoEnv):
         # reading += sensor_noise * sigma * N(0, 1): the scale folded in once, not per step.
         self._range_noise = self._sensor_noise * self._range_sigma
         self._xfrc = self.data.xfrc_applied[self._robot]
+        self._xfrc[:3] = 0.0
+        self._pushed = False  # whether _xfrc holds a push tile's force
+        self._has_push_tiles = self.layout.has_push_tiles
+        self._sensordata = self.data.sensordata
+        adr = self._range_adr
+        # The ring's readings are consecutive in sensordata: a slice copies them, cheaper
+        # than indexing by an address array.
+        contiguous = len(adr) > 0 and bool(np.all(np.diff(adr) == 1))
+        self._range_slice = slice(int(adr[0]), int(adr[-1]) + 1) if contiguous else None
         if self._pose_estimator is not None:
             radius = self.coverage.radius
             self.coverage_believed = CoverageGrid(self.frame, self._cells_per_tile, radius)
@@ -567,18 +576,22 @@ class CleanerEnv(MujocoEnv):
         """Noisy rangefinder distances (m) at the current pose.
 
         ``mj_step`` computes sensors before it integrates, so after a step ``sensordata``
-        describes the pose one physics step (5 ms) earlier; the position-stage computations
+        describes the pose one physics step (10 ms) earlier; the position-stage computations
         are redone here so the readings match the pose the observation reports.
         """
         # Kinematics is all the rays need (site and geom poses): mj_fwdPosition's collision
         # detection and constraint set would be thrown away by the next mj_step.
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_sensorPos(self.model, self.data)
-        reading = self.data.sensordata[self._range_adr]
+        at = self._range_slice
+        reading = (
+            self._sensordata[at].copy() if at is not None else self._sensordata[self._range_adr]
+        )
         reading[reading < 0] = RANGE_MAX  # MuJoCo's -1: no surface within range
         if self._sensor_noise > 0:
             reading += self._range_noise * self.np_random.standard_normal(len(reading))
-        return np.minimum(np.maximum(reading, 0.0), RANGE_MAX)
+        np.maximum(reading, 0.0, out=reading)
+        return np.minimum(reading, RANGE_MAX, out=reading)
 
     def set_pose(self, x: float, y: float, heading: float) -> None:
         """Place the robot at rest at (x, y) facing ``heading``; coverage is not changed."""
@@ -676,19 +689,28 @@ class CleanerEnv(MujocoEnv):
     # -- one control step ------------------------------------------------------------------
     def _control_step(self, left: float, right: float, terms: dict[str, float]) -> str | None:
         """Run one control step with wheel speed commands in [-1, 1]; add to the reward terms."""
-        x0, y0 = self.robot_position()
+        q = self._root_qpos
+        x0, y0 = self._qpos[q : q + 2].tolist()
         self._ctrl[0], self._ctrl[1] = left * self._max_speed, right * self._max_speed
-        push = push_direction(self.layout, self.frame.tile_at(x0, y0)) if self._push_force else None
-        if push is None:
-            self._xfrc[:3] = 0.0
-        else:
+        # Only a room with push tiles looks the tile up (the force is cleared on leaving one).
+        push = (
+            push_direction(self.layout, self.frame.tile_at(x0, y0))
+            if self._push_force and self._has_push_tiles
+            else None
+        )
+        if push is not None:
             self._xfrc[:3] = (push[0] * self._push_force, push[1] * self._push_force, 0.0)
+            self._pushed = True
+        elif self._pushed:
+            self._xfrc[:3] = 0.0
+            self._pushed = False
         warning = self._step_physics()
         if warning is not None:
             return warning
-        x1, y1 = self.robot_position()
+        x1, y1 = self._qpos[q : q + 2].tolist()
         self._sweep(x0, y0, x1, y1, terms)
-        touching = bool(self.data.ncon) and self._bumper in self.data.contact.geom
+        # The few contacts' geoms as a list: ``in`` on MuJoCo's array costs a NumPy compare.
+        touching = self._bumper in self.data.contact.geom.ravel().tolist()
         # A collision is a contact that begins after at least 0.25 s without one, so a
         # bumper rattling against a wall counts once.
         if touching:
@@ -725,6 +747,17 @@ class CleanerEnv(MujocoEnv):
             return False
         return not self._return or self.robot_tile() == self.layout.entrance
 
+    def _wheel_action(self, action: Any) -> tuple[float, float]:
+        """A continuous action as two wheel commands in [-1, 1] (``_check_box``'s checks)."""
+        # The common case, a float array of shape (2,), without _check_box's NumPy calls
+        # (a fifth of the step's Python time): the same numbers, clipped the same way.
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            left, right = action.tolist()
+            if math.isfinite(left) and math.isfinite(right):
+                return _clamp(left, -1.0, 1.0), _clamp(right, -1.0, 1.0)
+        a = self._check_box(action, (2,))
+        return float(a[0]), float(a[1])
+
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise (
@@ -734,8 +767,7 @@ class CleanerEnv(MujocoEnv):
             )
         terms = dict.fromkeys(self._REWARD_TERMS, 0.0)
         if self._action_type == "continuous":
-            a = self._check_box(action, (2,))
-            warning = self._control_step(float(a[0]), float(a[1]), terms)
+            warning = self._control_step(*self._wheel_action(action), terms)
         elif self._action_type == "tiles":
             move = self._check_discrete(action, len(TILE_MOVES))
             if self._kinematic:
