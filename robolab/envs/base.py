@@ -130,6 +130,7 @@ class MujocoEnv(gym.Env):
         self._ctrl = self.data.ctrl
         self._warnings = self.data.warning.number
         self._no_warnings = bytes(self._warnings.nbytes)
+        self._opt = self.model.opt  # a view: model.opt builds a new wrapper at every access
 
     def _swap_model(self, model: mujoco.MjModel) -> None:
         """Replace the model (an env that builds a new room per episode): new data, views
@@ -144,7 +145,7 @@ class MujocoEnv(gym.Env):
 
     # What __init__ rebuilds from the model and data and a copy must not take from the
     # original: views into MjData (a subclass adds its own) and the GL objects.
-    _DATA_VIEWS: tuple[str, ...] = ("_qpos", "_qvel", "_ctrl", "_warnings")
+    _DATA_VIEWS: tuple[str, ...] = ("_qpos", "_qvel", "_ctrl", "_warnings", "_opt")
     _NOT_COPIED = ("model", "data", "_no_warnings", "_renderer", "_viewer")
     _MJ_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -209,7 +210,7 @@ class MujocoEnv(gym.Env):
         so the counters, not the state, tell that a step went wrong.
         """
         if self._sensors_last_step_only and self._frame_skip > 1:
-            opt = self.model.opt
+            opt = self._opt
             flags = opt.disableflags
             opt.disableflags = flags | _NO_SENSORS
             try:

@@ -30,6 +30,8 @@ __all__ = [
 WALL_HEIGHT = 0.25
 OBSTACLE_HEIGHT = 0.12
 PUSH_MATERIAL = {"Y": "push_yellow", "B": "push_blue", "R": "push_red", "G": "push_green"}
+# CoverageGrid.sweep: up to this many candidate cells are tested in Python, more in NumPy.
+_FEW_CELLS = 12
 
 
 @dataclass(frozen=True)
@@ -227,6 +229,7 @@ class CoverageGrid:
         self.count = 0
         # Cell centres along x and y, computed once for sweep's windows.
         self._centres = (np.arange(max(self.free.shape) + 1) + 0.5) * self.cell
+        self._centre_list = self._centres.tolist()
         self._patch_size = 0
 
     def __getstate__(self) -> dict:
@@ -257,10 +260,14 @@ class CoverageGrid:
             return 0
         free = self.free[iy0:iy1, ix0:ix1]
         window = self.cleaned[iy0:iy1, ix0:ix1]
-        # Nothing left to clean in the window (free > cleaned: free and not cleaned): the
-        # common case of driving over cleaned floor costs two operations, not a dozen.
-        if not (free > window).any():
+        # The free cells not yet cleaned (free > cleaned); none is the common case of driving
+        # over cleaned floor, and a few (the edge of the cleaned area) are tested one by one
+        # in Python floats: the same arithmetic as the NumPy path, without its dozen calls.
+        dirty_y, dirty_x = np.nonzero(free > window)
+        if len(dirty_y) == 0:
             return 0
+        if len(dirty_y) <= _FEW_CELLS:
+            return self._sweep_cells(x0, y0, x1, y1, window, ix0, iy0, dirty_x, dirty_y)
         centres = self._centres
         px = centres[ix0:ix1] - x0  # broadcast as a row ...
         py = (centres[iy0:iy1] - y0)[:, None]  # ... against a column
@@ -277,6 +284,25 @@ class CoverageGrid:
         if n:
             window |= new
             self.count += n
+        return n
+
+    def _sweep_cells(self, x0, y0, x1, y1, window, ix0, iy0, dirty_x, dirty_y) -> int:
+        """:meth:`sweep` for a few candidate cells (window-relative indices)."""
+        centres = self._centre_list
+        dx, dy = x1 - x0, y1 - y0
+        length2 = dx * dx + dy * dy
+        r2 = self.radius * self.radius
+        n = 0
+        for iy, ix in zip(dirty_y.tolist(), dirty_x.tolist(), strict=True):
+            px = centres[ix0 + ix] - x0
+            py = centres[iy0 + iy] - y0
+            if length2 > 0:
+                t = min(max((px * dx + py * dy) / length2, 0.0), 1.0)
+                px, py = px - t * dx, py - t * dy
+            if px * px + py * py <= r2:
+                window[iy, ix] = True
+                n += 1
+        self.count += n
         return n
 
     def patch(self, x: float, y: float, heading: float, size: int) -> np.ndarray:
