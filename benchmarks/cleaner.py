@@ -294,6 +294,55 @@ def bench_baselines(
             )
 
 
+def bench_tile_clock(moves: int, seed: int) -> None:
+    """What tile moves take in MuJoCo, by move (0 forward, 1 left, 2 right, 3 back) and
+    outcome: the numbers behind ``_KINEMATIC_MOVE_S`` / ``_BUMP_S`` (empty-10x10, random
+    moves) and ``_REFUSE_S`` (seed-room-a's entrance, every move out of it)."""
+    import numpy as np
+
+    from robolab.envs.cleaner import CleanerEnv
+
+    def timed(env, move: int) -> tuple[str, float]:
+        t0, tile, bumps = env.data.time, env.move_tile, env._collisions
+        _, _, terminated, truncated, _ = env.step(move)
+        seconds = env.data.time - t0
+        if terminated or truncated:
+            env.reset()
+        if env.move_tile != tile:
+            return "move", seconds
+        return ("bump" if env._collisions > bumps else "refuse"), seconds
+
+    samples: dict[tuple[str, int], list[float]] = {}
+    env = CleanerEnv(layout="empty-10x10", action_type="tiles", sensor_noise=0.0, coverage_goal=1.0)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(moves):
+        move = int(rng.integers(4))
+        outcome, seconds = timed(env, move)
+        samples.setdefault((outcome, move), []).append(seconds)
+    env.close()
+    # Refused: from seed-room-a's entrance facing in, the move back (out) after a move in
+    # that points the robot at the entrance from each side.
+    env = CleanerEnv(layout="seed-room-a", action_type="tiles", sensor_noise=0.0)
+    for move in range(4):
+        for j in range(5):
+            env.reset(seed=seed + j)
+            outcome, seconds = timed(env, move)
+            if outcome == "refuse":
+                samples.setdefault(("refuse", move), []).append(seconds)
+    env.close()
+    for (outcome, move), values in sorted(samples.items()):
+        _emit(
+            benchmark="cleaner",
+            measurement="tile_clock",
+            outcome=outcome,
+            move=move,
+            count=len(values),
+            mean_seconds=round(statistics.mean(values), 3),
+            sd_seconds=round(statistics.stdev(values), 3) if len(values) > 1 else 0.0,
+        )
+
+
 def bench_odometry_fit(seed: int) -> None:
     from estimation.odometry_fit import fit_odometry_noise
 
@@ -314,8 +363,11 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=4, help="interleaved side-by-side rounds")
     parser.add_argument("--tile-moves", type=int, default=100, help="moves per side-by-side round")
     parser.add_argument(
+        "--tile-clock-moves", type=int, default=900, help="random moves timed by --only tile-clock"
+    )
+    parser.add_argument(
         "--only",
-        choices=("side-by-side", "baselines", "followers", "odometry-fit"),
+        choices=("side-by-side", "baselines", "followers", "odometry-fit", "tile-clock"),
         help="run one part only: the side-by-side speed, the followers' times (all three, "
         "or the exact one), or the odometry noise fit",
     )
@@ -339,6 +391,9 @@ def main() -> None:
         return
     if args.only == "odometry-fit":
         bench_odometry_fit(args.seed)
+        return
+    if args.only == "tile-clock":
+        bench_tile_clock(args.tile_clock_moves, args.seed)
         return
     bench_cleaner_steps(args.steps, args.seed)
     bench_gridroom_steps(args.steps * 5, args.seed)

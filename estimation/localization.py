@@ -233,7 +233,7 @@ class _Localizer(Estimator):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``f(x, u)``, ``F P F^T + Q`` and ``Q``."""
         F, L = odometry_jacobians(x, *odo, self.dt, self.wheel_radius, self.track, self.use_gyro)
-        M = self.noise.covariance(*odo, self.dt, self.wheel_radius)
+        M = self.noise.covariance(*odo, self.dt, self.wheel_radius, self.track)
         Q = L @ M @ L.T
         P = F @ P @ F.T + Q
         return self._odometry(x, odo), 0.5 * (P + P.T), 0.5 * (Q + Q.T)

@@ -18,7 +18,7 @@ heading 0 facing +x, counter-clockwise positive, wrapped to ``[-pi, pi)``).
 
 Timing note: MuJoCo computes ``data.sensordata`` in ``mj_forward`` at the *start* of
 ``mj_step``, so after an env step the sensors lag the state (``qpos``) by one physics step
-(5 ms: 2 mm at full speed, 0.015 rad in a spin). :func:`read_sensors` therefore runs
+(10 ms: 4 mm at full speed, 0.03 rad in a spin). :func:`read_sensors` therefore runs
 ``mujoco.mj_forward`` first (``refresh=True``), which recomputes derived quantities only and
 leaves the simulated trajectory unchanged.
 """
@@ -327,34 +327,41 @@ class OdometryNoise:
     * ``gyro_sigma`` (rad/s): read-out noise of one gyro reading.
     * ``wheel_slip`` (rad^2 per rad of wheel rotation): slip of each wheel against the floor,
       variance ``wheel_slip * |d_wheel|``. Measured on the simulated cleaner along the exact
-      covering walk of seed-room-a (3 x 1000 steps, noise-free sensors): the centre's travel
-      per step from the encoders differs from the true travel by 1.3e-3 m rms (about 0.8e-3 m
-      driving, 2.5e-3 m spinning; 1.8e-3 m / sqrt(step) over 5-step windows) and the
-      encoder heading by 1.4e-2 rad rms (3.6e-2 rad in spins: the cylinder wheels scrub, the
-      effective track is 0.24 m, not 0.23 m), which this term covers.
+      covering walk of seed-room-a (3 x 1000 steps, noise-free sensors, timestep 10 ms): the
+      centre's travel per step from the encoders differs from the true travel by 2.8e-3 m
+      rms (1.3e-3 m at the 5 ms of before issue 11: at 10 ms a wheel leaves the floor for a
+      physics step more often, and spins there), which this term covers.
     * ``gyro_step`` (rad^2 per rad of turn) and ``gyro_floor`` (rad^2): the error of the
       trapezoidal mean of two 20 Hz gyro samples as the step's mean yaw rate. The yaw rate
       jumps and decays within a step when the command changes, so the two samples miss its
-      shape: 3.4e-3 rad rms per step (6e-4 rad driving straight, 6e-3 rad in spins, 7e-3
-      rad / sqrt(step) over 20-step windows), far above the 2.5e-4 rad of the read-out noise.
-      The variance of the heading change is ``gyro_floor + gyro_step * |dtheta|``.
+      shape: 5.7e-3 rad rms per step (3.3e-3 rad at 5 ms), far above the 2.5e-4 rad of the
+      read-out noise. The variance of the heading change is
+      ``gyro_floor + gyro_step * |dtheta|``.
     * ``lateral_slip`` (m^2 per m): sideways slip of the centre, variance
-      ``lateral_slip * |ds|`` (measured 1.6e-4 m rms per step).
+      ``lateral_slip * |ds|`` (measured 3.6e-4 m rms per step; 1.6e-4 m at 5 ms).
 
-    The slip terms were fitted by maximum likelihood to those errors summed over windows of
-    1 to 50 steps (the errors are correlated over a few steps): ``wheel_slip`` 7e-3 (1
-    step), 1.1e-2 to 1.3e-2 (5 to 10 steps), 4e-3 to 5e-3 (20 to 50 steps);
-    ``gyro_step`` 7e-4 (1 step) to 1.8e-3 (20 to 50 steps); ``gyro_floor`` about 0. The
-    defaults sit in the middle. With them dead reckoning is slightly conservative: ANEES 2.2
-    over 20 runs x 400 steps of seed-room-a (3 for a consistent estimator).
+    The slip terms are fitted by maximum likelihood to those errors summed over windows of
+    1, 2, 5, 10, 20 and 50 steps (the errors are correlated over a few steps):
+    ``wheel_slip`` 3.0e-2, 4.5e-2, 6.4e-2, 7.1e-2, 4.5e-2, 1.4e-2; ``gyro_step`` 1.3e-3,
+    1.3e-3, 1.4e-3, 1.8e-3, 2.5e-3, 2.6e-3; ``lateral_slip`` 4.4e-5, 4.3e-5, 5.9e-5, 3.1e-5,
+    1.8e-5, 1.3e-5; ``gyro_floor`` about 0. The defaults are the geometric means over the
+    windows, rounded (``gyro_floor`` a token 1e-7 rad^2). The fit is
+    :func:`estimation.odometry_fit.fit_odometry_noise`
+    (``python benchmarks/cleaner.py --only odometry-fit``); at 5 ms, cylinder wheels, it
+    gives ``wheel_slip`` 6.5e-3 for 1 step and 1.1e-2 for 5, the terms used before.
+    At 5 ms, with the terms fitted there, dead reckoning was slightly conservative: ANEES
+    2.2 over 20 runs x 400 steps of seed-room-a (3 for a consistent estimator); not
+    re-measured at 10 ms (``tests/estimation/test_localization.py`` checks 3 x 300).
     """
 
     encoder_sigma: float = field(default_factory=lambda: nominal_geometry().encoder_sigma)
     gyro_sigma: float = field(default_factory=lambda: nominal_geometry().gyro_sigma)
-    wheel_slip: float = 8.0e-3
-    gyro_step: float = 1.2e-3
+    wheel_slip: float = 1.0e-2
+    gyro_step: float = 1.5e-3
     gyro_floor: float = 1.0e-7
-    lateral_slip: float = 3.0e-6
+    lateral_slip: float = 3.0e-5
+    wheel_skid: float = 50.0
+    gyro_skid: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -364,21 +371,40 @@ class OdometryNoise:
             "gyro_step",
             "gyro_floor",
             "lateral_slip",
+            "wheel_skid",
+            "gyro_skid",
         ):
             check_number(f"OdometryNoise.{name}", getattr(self, name), 0)
 
     def covariance(
-        self, d_left: float, d_right: float, gyro_z: float, dt: float, radius: float
+        self,
+        d_left: float,
+        d_right: float,
+        gyro_z: float,
+        dt: float,
+        radius: float,
+        track: float | None = None,
     ) -> np.ndarray:
-        """``M = cov(w)`` (4 x 4, diagonal) for ``w = [d_left, d_right, gyro_z, lateral]``."""
+        """``M = cov(w)`` (4 x 4, diagonal) for ``w = [d_left, d_right, gyro_z, lateral]``.
+
+        With ``track`` (m) the skid terms are added: the squared disagreement ``k^2`` of the
+        encoders' heading change ``radius (d_right - d_left) / track`` with the gyro's
+        ``gyro_z dt`` (rad^2), ``wheel_skid k^2`` on each wheel and ``gyro_skid k^2`` on the
+        heading change."""
         enc = 2.0 * self.encoder_sigma**2
         dtheta = abs(gyro_z) * dt
         ds = radius * 0.5 * abs(d_left + d_right)
-        gyro_rate_var = self.gyro_sigma**2 + (self.gyro_floor + self.gyro_step * dtheta) / dt**2
+        k2 = 0.0
+        if track is not None:
+            k2 = (radius * (d_right - d_left) / track - gyro_z * dt) ** 2
+        gyro_rate_var = (
+            self.gyro_sigma**2
+            + (self.gyro_floor + self.gyro_step * dtheta + self.gyro_skid * k2) / dt**2
+        )
         return np.diag(
             (
-                enc + self.wheel_slip * abs(d_left),
-                enc + self.wheel_slip * abs(d_right),
+                enc + self.wheel_slip * abs(d_left) + self.wheel_skid * k2,
+                enc + self.wheel_slip * abs(d_right) + self.wheel_skid * k2,
                 gyro_rate_var,
                 self.lateral_slip * ds,
             )
@@ -399,6 +425,6 @@ def process_noise(
     """The state process noise ``Q = L M L^T`` of one odometry step (3 x 3)."""
     noise = OdometryNoise() if noise is None else noise
     _, L = odometry_jacobians(x, d_left, d_right, gyro_z, dt, radius, track, use_gyro)
-    M = noise.covariance(d_left, d_right, gyro_z, dt, radius)
+    M = noise.covariance(d_left, d_right, gyro_z, dt, radius, track)
     Q = L @ M @ L.T
     return 0.5 * (Q + Q.T)

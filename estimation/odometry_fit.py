@@ -61,7 +61,8 @@ def odometry_errors(
     raw = env.unwrapped
     g = CleanerGeometry.from_env(raw)
     out = {
-        k: np.zeros((runs, steps)) for k in ("travel", "heading", "lateral", "wheel", "turn", "ds")
+        k: np.zeros((runs, steps))
+        for k in ("travel", "heading", "lateral", "wheel", "turn", "ds", "skid")
     }
     rng = np.random.default_rng(seed)
     try:
@@ -93,6 +94,9 @@ def odometry_errors(
                 out["wheel"][j, t] = abs(u["d_left"]) + abs(u["d_right"])
                 out["turn"][j, t] = abs(dtheta)
                 out["ds"][j, t] = abs(ds)
+                # The encoders' heading change against the gyro's: a skid's signature.
+                encoder_turn = g.wheel_radius * (u["d_right"] - u["d_left"]) / g.track
+                out["skid"][j, t] = (encoder_turn - dtheta) ** 2
                 x0, y0, h0 = x1, y1, h1
                 if terminated or truncated:
                     raise RuntimeError(f"run {j} ended after {t + 1} of {steps} steps")
@@ -114,19 +118,20 @@ def _scale_ml(errors: np.ndarray, exposure: np.ndarray) -> float:
     return float(np.mean(errors[keep] ** 2 / exposure[keep]))
 
 
-def _affine_ml(errors: np.ndarray, count: np.ndarray, exposure: np.ndarray) -> tuple[float, float]:
-    """ML of ``(floor, step) >= 0`` for ``e ~ N(0, floor n + step a)``."""
+def _sum_ml(errors: np.ndarray, exposures: list[np.ndarray]) -> list[float]:
+    """ML of ``theta >= 0`` for ``e ~ N(0, sum_i theta_i a_i)`` (log-parametrised)."""
     e2 = errors**2
+    a = np.array(exposures)
 
     def nll(p: np.ndarray) -> float:
-        var = np.exp(p[0]) * count + np.exp(p[1]) * exposure + 1e-30
+        var = np.exp(p) @ a + 1e-30
         return float(np.sum(np.log(var) + e2 / var))
 
-    start = np.log([max(np.mean(e2 / count) * 0.1, 1e-14), max(_scale_ml(errors, exposure), 1e-14)])
+    start = np.log([max(_scale_ml(errors, x) / len(a), 1e-14) for x in a])
     res = scipy.optimize.minimize(
-        nll, start, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6}
+        nll, start, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 4000}
     )
-    return float(np.exp(res.x[0])), float(np.exp(res.x[1]))
+    return [float(v) for v in np.exp(res.x)]
 
 
 @dataclass(frozen=True)
@@ -165,18 +170,27 @@ def fit_odometry_noise(
     seed: int = 0,
     windows: tuple[int, ...] = WINDOWS,
 ) -> OdometryFit:
-    """Fit ``wheel_slip``, ``gyro_step``, ``gyro_floor`` and ``lateral_slip`` (see the module)."""
+    """Fit ``wheel_slip``, ``wheel_skid``, ``gyro_step``, ``gyro_floor``, ``gyro_skid`` and
+    ``lateral_slip`` (see the module)."""
     e = odometry_errors(layout, steps, runs, seed)
     r2 = float(e["radius"]) ** 2 / 4
-    per: dict[str, list[float]] = {
-        k: [] for k in ("wheel_slip", "gyro_step", "gyro_floor", "lateral_slip")
-    }
+    names = ("wheel_slip", "wheel_skid", "gyro_step", "gyro_floor", "gyro_skid", "lateral_slip")
+    per: dict[str, list[float]] = {k: [] for k in names}
     for n in windows:
-        per["wheel_slip"].append(_scale_ml(_windows(e["travel"], n), r2 * _windows(e["wheel"], n)))
-        count = np.full(_windows(e["turn"], n).shape, float(n))
-        floor, step = _affine_ml(_windows(e["heading"], n), count, _windows(e["turn"], n))
-        per["gyro_floor"].append(floor)
+        skid = _windows(e["skid"], n)
+        # travel: (r/2)^2 (wheel_slip (|d_left| + |d_right|) + 2 wheel_skid k^2)
+        slip, wheel_skid = _sum_ml(
+            _windows(e["travel"], n), [r2 * _windows(e["wheel"], n), 2 * r2 * skid]
+        )
+        per["wheel_slip"].append(slip)
+        per["wheel_skid"].append(wheel_skid)
+        count = np.full(skid.shape, float(n))
+        step, floor, gyro_skid = _sum_ml(
+            _windows(e["heading"], n), [_windows(e["turn"], n), count, skid]
+        )
         per["gyro_step"].append(step)
+        per["gyro_floor"].append(floor)
+        per["gyro_skid"].append(gyro_skid)
         per["lateral_slip"].append(_scale_ml(_windows(e["lateral"], n), _windows(e["ds"], n)))
     recommended = {k: float(np.exp(np.mean(np.log(np.maximum(v, 1e-30))))) for k, v in per.items()}
     rms = {k: float(np.sqrt(np.mean(e[k] ** 2))) for k in ("travel", "heading", "lateral")}

@@ -6,7 +6,8 @@
   frictionless casters keep it level. Units: SI (m, kg, s, N, rad).
 
   Collision groups: wheels and casters (contype 1) touch the floor; the body (contype 2)
-  touches the room's walls and obstacles (contype 2), never the floor.
+  touches the room's walls and obstacles (contype 2), never the floor. A wheel collides as a
+  sphere of its radius (one contact under the axle; the tyre is drawn as a cylinder).
 
   This file holds the robot only; models/room.xml is the scene that includes it, and
   robolab.envs.cleaner builds the walls of a layout into that scene with mujoco.MjSpec.

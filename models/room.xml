@@ -8,12 +8,17 @@
 -->
 <mujoco model="room">
   <compiler angle="radian" autolimits="true"/>
-  <!-- implicitfast, not RK4: mujoco.mjd_transitionFD refuses RK4. Timestep 5 ms (issue 11
-       tried 0.05/6 s with frame_skip 6: the followers' times stay within 1 %, but the robot's
-       odometry error per control step along seed-room-a's exact walk grows from 1.30 to
-       1.82 mm rms in position and 3.1 to 4.9 mrad in heading, past the slip terms that
-       estimation.odometry.OdometryNoise was fitted to at 5 ms: a noise-free EKF tracks to
-       2.5 mm instead of 0.5 mm). Refit those terms before changing it. -->
+  <!-- implicitfast, not RK4: mujoco.mjd_transitionFD refuses RK4. Timestep 10 ms, 5 physics
+       steps a control step (issue 11; it was 5 ms x 10): with the wheels' sphere collision
+       geoms (cleaner.xml) the bare physics of a control step costs 2.4x less CPU. The
+       exact-walk follower reaches 95 % in 53.95 s on seed-room-a and 243.7 s on seed-office
+       (53.1 and 239.2 s at 5 ms: +1.6 % and +1.9 %), no collisions. The odometry error per
+       control step along seed-room-a's exact walk grows (1.3 to 2.8 mm rms in travel, 3.3 to
+       5.7 mrad in heading: a wheel skids and leaves the floor for a physics step at a sharp
+       change of command), so estimation.odometry.OdometryNoise was refitted at 10 ms
+       (estimation/odometry_fit.py, run by benchmarks/cleaner.py), with skid terms for when
+       the encoders and the gyro disagree. 0.01 s is also 2x MuJoCo's default contact time constant (0.02 s),
+       the coarsest step at which contacts keep their stiffness. -->
   <option timestep="0.01" integrator="implicitfast" gravity="0 0 -9.81"/>
 
   <include file="cleaner.xml"/>

@@ -128,6 +128,38 @@ def test_process_noise_is_a_covariance_that_grows_with_motion() -> None:
         OdometryNoise(wheel_slip=-1.0)
 
 
+def test_a_skid_widens_the_process_noise() -> None:
+    # Encoders and gyro that disagree on the turn (the wheels skid, issue 11's 10 ms
+    # physics) widen Q by the skid terms; without the track (or agreeing) they add nothing.
+    noise = OdometryNoise(wheel_skid=50.0, gyro_skid=0.5)
+    r, track, dt = 0.035, 0.23, 0.05
+    agree = noise.covariance(-0.5, 0.5, r * 1.0 / track / dt, dt, r, track)
+    assert np.allclose(agree, noise.covariance(-0.5, 0.5, r * 1.0 / track / dt, dt, r))
+    skid = noise.covariance(-0.5, 0.5, 0.0, dt, r, track)  # the wheels turn, the gyro does not
+    k2 = (r * 1.0 / track) ** 2
+    base = noise.covariance(-0.5, 0.5, 0.0, dt, r)
+    assert skid[0, 0] - base[0, 0] == pytest.approx(50.0 * k2)
+    assert skid[2, 2] - base[2, 2] == pytest.approx(0.5 * k2 / dt**2)
+    x = np.array([1.0, 1.0, 0.4])
+    Q_skid = process_noise(x, -0.5, 0.5, 0.0, dt, r, track, noise)
+    Q_agree = process_noise(x, -0.5, 0.5, r * 1.0 / track / dt, dt, r, track, noise)
+    assert Q_skid[2, 2] > 10 * Q_agree[2, 2]
+
+
+def test_the_odometry_fit_recovers_finite_slip_terms() -> None:
+    # The fit behind OdometryNoise's defaults, on a short walk: every term finite and >= 0,
+    # the per-step errors of the order the docstring quotes (2.8 mm, 5.7 mrad over 3 x 1000).
+    from estimation.odometry_fit import fit_odometry_noise
+
+    fit = fit_odometry_noise(steps=150, runs=1, windows=(1, 5))
+    for name, values in fit.per_window.items():
+        assert len(values) == 2 and all(np.isfinite(v) and v >= 0 for v in values), name
+    assert fit.dt == pytest.approx(0.05)
+    assert 5e-4 < fit.rms["travel"] < 1e-2
+    assert 1e-3 < fit.rms["heading"] < 3e-2
+    assert fit.recommended["wheel_skid"] > 0
+
+
 def _dead_reckon(action, steps, pose, seed, use_gyro=True):
     env, raw = _env("empty-10x10", seed)
     raw.set_pose(*pose)
@@ -463,14 +495,15 @@ def test_ukf_handles_the_heading_across_pi() -> None:
 
 def test_runner_uses_synchronised_sensors() -> None:
     # The runner's true pose and the readings it feeds belong to the same instant: with
-    # the noise off the EKF tracks to a fraction of the 2 mm a 5 ms lag would cost at speed
-    # (measured 0.3 mm).
+    # the noise off the EKF tracks to a fraction of the 4 mm a one-physics-step (10 ms) lag
+    # would cost at speed (measured 0.51 mm; without OdometryNoise's skid terms 4.2 mm, the
+    # filter gating the ranges after a skid at a turn's start).
     res = run_localization("seed-room-a", steps=60, seed=2, estimators=("ekf",), noise_scale=0.0)
     assert res["estimators"]["ekf"]["rmse_position"] < 1e-3
     env, raw = _env("seed-room-a", 2)
     for _ in range(8):  # to full speed, past the pitch of the start (1.5 degrees)
         env.step(np.array([1.0, 1.0], dtype=np.float32))
-    # The env refreshes its rangefinders after a step (they would lag 5 ms, 2.8 mm at
+    # The env refreshes its rangefinders after a step (they would lag 10 ms, 4 mm at
     # speed): what it leaves in sensordata already matches a full mj_forward.
     after_step = raw.data.sensordata[raw.range_addresses].copy()
     mujoco.mj_forward(raw.model, raw.data)

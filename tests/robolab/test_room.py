@@ -87,3 +87,31 @@ def test_sweep_marks_the_cells_within_the_radius_of_the_segment() -> None:
             expected[iy, ix] = grid.free[iy, ix] and d2 <= grid.radius**2
     np.testing.assert_array_equal(grid.cleaned, expected)
     assert new == grid.count == expected.sum() > 0
+
+
+def test_sweep_of_a_few_cells_is_the_numpy_sweep(monkeypatch: pytest.MonkeyPatch) -> None:
+    # sweep tests up to _FEW_CELLS candidate cells in Python floats (speed, issue 11); the
+    # cells it cleans must be exactly those of the NumPy path, on random short and long
+    # segments, on and off the map.
+    import robolab.envs.room as room
+
+    frame = RoomFrame(get_layout("seed-office"), 0.5)
+    fast, numpy_only = CoverageGrid(frame, 4, 0.25), CoverageGrid(frame, 4, 0.25)
+    rng = np.random.default_rng(0)
+    width, height = frame.layout.width * 0.5, frame.layout.height * 0.5
+    few = fast_paths = 0
+    for k in range(3000):
+        x0, y0 = rng.uniform(-0.3, width + 0.3), rng.uniform(-0.3, height + 0.3)
+        step = 0.02 if k % 2 else 0.3
+        x1, y1 = (x0, y0) if k % 5 == 0 else (x0 + rng.normal(0, step), y0 + rng.normal(0, step))
+        dirty = fast.free & ~fast.cleaned
+        n_fast = fast.sweep(x0, y0, x1, y1)
+        monkeypatch.setattr(room, "_FEW_CELLS", -1)
+        n_numpy = numpy_only.sweep(x0, y0, x1, y1)
+        monkeypatch.undo()
+        assert n_fast == n_numpy
+        few += int(0 < dirty.sum())
+        fast_paths += int(0 < n_fast <= room._FEW_CELLS)
+    np.testing.assert_array_equal(fast.cleaned, numpy_only.cleaned)
+    assert fast.count == numpy_only.count == int(fast.cleaned.sum()) > 0
+    assert fast_paths > 50  # the Python path was exercised
