@@ -330,7 +330,7 @@ class OdometryNoise:
       covering walk of seed-room-a (3 x 1000 steps, noise-free sensors, timestep 10 ms): the
       centre's travel per step from the encoders differs from the true travel by 2.8e-3 m
       rms (1.3e-3 m at the 5 ms of before issue 11: at 10 ms a wheel leaves the floor for a
-      physics step more often, and spins there), which this term covers.
+      physics step more often, and spins there), which this term and the skid terms cover.
     * ``gyro_step`` (rad^2 per rad of turn) and ``gyro_floor`` (rad^2): the error of the
       trapezoidal mean of two 20 Hz gyro samples as the step's mean yaw rate. The yaw rate
       jumps and decays within a step when the command changes, so the two samples miss its
@@ -339,16 +339,29 @@ class OdometryNoise:
       ``gyro_floor + gyro_step * |dtheta|``.
     * ``lateral_slip`` (m^2 per m): sideways slip of the centre, variance
       ``lateral_slip * |ds|`` (measured 3.6e-4 m rms per step; 1.6e-4 m at 5 ms).
+    * ``wheel_skid`` (rad^2 per rad^2) and ``gyro_skid`` (rad^2 per rad^2): a skid. At a
+      sharp change of command (driving on into a spin) the wheels slip and one leaves the
+      floor for a physics step, the encoders count travel the robot does not make (up to
+      2 cm in a step) and the gyro's two samples miss half the turn. The encoders' heading
+      change ``radius (d_right - d_left) / track`` then disagrees with the gyro's by ``k``;
+      ``wheel_skid k^2`` is added to each wheel's variance and ``gyro_skid k^2`` to the
+      heading change's (:meth:`covariance` with ``track``). Without them a noise-free EKF
+      gates the ranges after such a step and tracks to 4.2 mm instead of 0.5 mm.
 
-    The slip terms are fitted by maximum likelihood to those errors summed over windows of
-    1, 2, 5, 10, 20 and 50 steps (the errors are correlated over a few steps):
-    ``wheel_slip`` 3.0e-2, 4.5e-2, 6.4e-2, 7.1e-2, 4.5e-2, 1.4e-2; ``gyro_step`` 1.3e-3,
-    1.3e-3, 1.4e-3, 1.8e-3, 2.5e-3, 2.6e-3; ``lateral_slip`` 4.4e-5, 4.3e-5, 5.9e-5, 3.1e-5,
-    1.8e-5, 1.3e-5; ``gyro_floor`` about 0. The defaults are the geometric means over the
-    windows, rounded (``gyro_floor`` a token 1e-7 rad^2). The fit is
-    :func:`estimation.odometry_fit.fit_odometry_noise`
-    (``python benchmarks/cleaner.py --only odometry-fit``); at 5 ms, cylinder wheels, it
-    gives ``wheel_slip`` 6.5e-3 for 1 step and 1.1e-2 for 5, the terms used before.
+    The terms are fitted by maximum likelihood to those errors summed over windows of 1, 2,
+    5, 10, 20 and 50 steps (the errors are correlated over a few steps), each window's
+    variance the sum of the terms' exposures: ``wheel_slip`` 3.4e-3, 7.6e-3, 1.4e-2, 2.3e-2,
+    2.2e-2, 1e-3; ``wheel_skid`` 477, 62, 41, 43, 23, 19; ``gyro_skid`` 5.5, 3.2, 4.2, 0.15,
+    0.07, 0.03; ``gyro_step`` about 0 up to 5 steps (the skid term takes it), 7.7e-4,
+    1.5e-3, 2.2e-3 at 10, 20, 50; ``lateral_slip`` 4.4e-5, 4.3e-5, 5.9e-5, 3.1e-5, 1.8e-5,
+    1.3e-5; ``gyro_floor`` about 0. The defaults are the geometric means over the windows,
+    rounded (``wheel_slip`` 7.5e-3 -> 1e-2, ``wheel_skid`` 53 -> 50, ``gyro_skid`` 0.54 ->
+    0.5, ``lateral_slip`` 3.0e-5), except ``gyro_step``, the long windows' 1.5e-3, and
+    ``gyro_floor``, a token 1e-7 rad^2. The fit is
+    :func:`estimation.odometry_fit.fit_odometry_noise` (``python benchmarks/cleaner.py
+    --only odometry-fit``). At 5 ms with cylinder wheels the same fit without the skid
+    terms gave the errors and terms used before issue 11 (1.3e-3 m and 3.3e-3 rad rms;
+    ``wheel_slip`` 6.5e-3 for 1 step, 1.1e-2 for 5).
     At 5 ms, with the terms fitted there, dead reckoning was slightly conservative: ANEES
     2.2 over 20 runs x 400 steps of seed-room-a (3 for a consistent estimator); not
     re-measured at 10 ms (``tests/estimation/test_localization.py`` checks 3 x 300).
