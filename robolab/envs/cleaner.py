@@ -37,11 +37,15 @@ DYNAMICS = ("mujoco", "kinematic")
 # dynamics="kinematic": what a tile move takes in MuJoCo, measured with the tile-move controller
 # on empty-10x10 (900 random moves; sd 0.02-0.09 s): straight on 1.26-1.30 s, a quarter turn
 # and on 1.77 s, a half turn and on 2.27 s; into a wall 0.39 s ahead, 0.94 s after a turn.
+# Re-measured at issue 11's 10 ms physics (`python benchmarks/cleaner.py --only tile-clock
+# --tile-clock-moves 600`, sd 0.02-0.1 s): 1.281, 1.768, 1.769, 2.263 s; into a wall 0.42 s
+# ahead, 0.99-1.01 s after a quarter turn (no half turn into a wall drawn; kept at 1.45 s).
 _KINEMATIC_MOVE_S = {0: 1.28, 1: 1.77, 2: 1.77, 3: 2.27}
-_KINEMATIC_BUMP_S = {0: 0.4, 1: 0.95, 2: 0.95, 3: 1.45}
+_KINEMATIC_BUMP_S = {0: 0.4, 1: 1.0, 2: 1.0, 3: 1.45}
 # Refused (off the map, out through the entrance): the turn to face it and 0.25 s standing,
-# measured on seed-room-a's entrance: 0.30-0.35 s ahead, 1.2 s a quarter turn, 1.85 s a half.
-_KINEMATIC_REFUSE_S = {0: 0.3, 1: 1.2, 2: 1.2, 3: 1.85}
+# measured on seed-room-a's entrance: 0.30-0.35 s ahead, 1.2 s a quarter turn, 1.85 s a half
+# (1.95 s at 10 ms; the other refusals not re-measured).
+_KINEMATIC_REFUSE_S = {0: 0.3, 1: 1.2, 2: 1.2, 3: 1.95}
 # Push tiles (30 N), measured on seed-room-wind's four from every side: onto one 0.7 s
 # (reached anywhere on it); off it with the push 0.35-0.5 s straight on, 0.6 s after a turn;
 # across it 3.35-3.65 s straight on, 2.3 s after a turn; against it never (the 4 s time-out);
