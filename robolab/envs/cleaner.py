@@ -137,7 +137,8 @@ class CleanerEnv(MujocoEnv):
     between the centres and the clock advances by the MuJoCo durations above; a push tile
     cannot be left against its push (in MuJoCo the move times out), and moves on and off push
     tiles take their measured times. On the exact walks of seed-room-a and seed-office the twin's clock and return are
-    MuJoCo's within 1 % (49.8 against 49.5 s, 219.4 against 218.5 s to 95 %).
+    MuJoCo's within 1 % (49.8 against 49.75 s, 219.4 against 221.2 s to 95 %, at issue 11's
+    10 ms physics; 49.5 and 218.5 s in MuJoCo at 5 ms).
 
     ## Observation Space
     ``Box(-inf, inf, (8 + n + p*p,), float64)`` for ``n = rangefinders`` (default 8) and
