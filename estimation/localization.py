@@ -103,6 +103,11 @@ class _Localizer(Estimator):
     name = "base"
     state_names = STATE_NAMES
 
+    @staticmethod
+    def default_noise(**kwargs: float) -> OdometryNoise:
+        """The odometry noise model when none is given (``kwargs`` override its terms)."""
+        return OdometryNoise(**kwargs)
+
     def __init__(
         self,
         range_model: RangeModel | None = None,
@@ -129,7 +134,7 @@ class _Localizer(Estimator):
         self.track = check_number("track", track, 0, low_open=True)
         self.range_sigma = check_number("range_sigma", range_sigma, 0, low_open=True)
         self.range_model = range_model
-        self.noise = OdometryNoise() if noise is None else noise
+        self.noise = self.default_noise() if noise is None else noise
         if gate is None:
             gate = RangeGate(1.0)
         elif not isinstance(gate, RangeGate):
@@ -305,6 +310,11 @@ class DeadReckoning(_Localizer):
     """
 
     name = "dr"
+
+    @staticmethod
+    def default_noise(**kwargs: float) -> OdometryNoise:
+        """Dead reckoning's terms: :meth:`~estimation.odometry.OdometryNoise.dead_reckoning`."""
+        return OdometryNoise.dead_reckoning(**kwargs)
 
     def _predict(self, odo: tuple[float, float, float]) -> None:
         self._checked_predict(odo)
@@ -483,11 +493,29 @@ _CLASSES: dict[str, type[_Localizer]] = {
 }
 
 
-def make_localizer(name: str, env: Any, **kwargs: Any) -> _Localizer:
-    """``"dr"``, ``"ekf"`` or ``"ukf"`` for a cleaner env (its geometry and rangefinders)."""
+def _localizer_class(name: str) -> type[_Localizer]:
     if name not in _CLASSES:
         raise ValueError(f"unknown estimator {name!r}; the estimators are {', '.join(LOCALIZERS)}")
-    return _CLASSES[name].for_env(env, **kwargs)
+    return _CLASSES[name]
+
+
+def make_localizer(name: str, env: Any, **kwargs: Any) -> _Localizer:
+    """``"dr"``, ``"ekf"`` or ``"ukf"`` for a cleaner env (its geometry and rangefinders)."""
+    return _localizer_class(name).for_env(env, **kwargs)
+
+
+def scaled_noise(name: str, geometry: CleanerGeometry, noise_scale: float) -> dict[str, Any]:
+    """The keyword arguments ``range_sigma`` and ``noise`` of localiser ``name`` reading
+    sensors whose noise is ``noise_scale`` times ``geometry``'s: the sensor sigmas scaled
+    (the range sigma at least 1 mm, the model's own accuracy on a tilted robot), the
+    estimator's own slip and skid terms as they are."""
+    return {
+        "range_sigma": max(geometry.range_sigma * noise_scale, 1e-3),
+        "noise": _localizer_class(name).default_noise(
+            encoder_sigma=geometry.encoder_sigma * noise_scale,
+            gyro_sigma=geometry.gyro_sigma * noise_scale,
+        ),
+    }
 
 
 # -- runner ---------------------------------------------------------------------------------
@@ -573,17 +601,12 @@ def run_localization(
     s0 = raw.reset_noise_scale
     P_start = np.diag([max(s0, 1e-3) ** 2 / 3.0] * 3) if P0 is None else np.asarray(P0, float)
     x_start = start_pose(raw)
-    # The estimators' noise: the sensor sigmas times noise_scale (the range sigma at least
-    # 1 mm, the model's own accuracy on a tilted robot), the measured slip terms as they are.
-    defaults = {
-        "range_sigma": max(geometry.range_sigma * noise_scale, 1e-3),
-        "noise": OdometryNoise(
-            encoder_sigma=geometry.encoder_sigma * noise_scale,
-            gyro_sigma=geometry.gyro_sigma * noise_scale,
-        ),
-    }
     ests = {
-        name: make_localizer(name, raw, **{**defaults, **estimator_kwargs.get(name, {})})
+        name: make_localizer(
+            name,
+            raw,
+            **{**scaled_noise(name, geometry, noise_scale), **estimator_kwargs.get(name, {})},
+        )
         for name in estimators
     }
     walk = None

@@ -73,9 +73,9 @@ import numpy as np
 
 from estimation.estimator import EstimateError
 from estimation.filters import make_estimator
-from estimation.localization import make_localizer, start_pose
+from estimation.localization import make_localizer, scaled_noise, start_pose
 from estimation.models import DEFAULT_SIGMA_FORCE, ENCODERS, CartPoleModels
-from estimation.odometry import CleanerGeometry, OdometryNoise, odometry_input, read_sensors
+from estimation.odometry import CleanerGeometry, odometry_input, read_sensors
 from robolab.checks import check_number
 from robolab.envs.cartpole import CartPoleEnv
 from robolab.envs.cleaner import CleanerEnv
@@ -371,15 +371,9 @@ class DeadReckoningPose(CleanerPoseEstimate):
 def _scaled_localizer(pose_source: str, raw: CleanerEnv, noise_scale: float) -> Any:
     """The localiser of ``pose_source`` for ``raw``'s robot and room, its noise model scaled
     as the sensors it reads (as :func:`estimation.localization.run_localization` sets it)."""
-    geometry = CleanerGeometry.from_env(raw)
+    name = "dr" if pose_source in ("dead-reckoning", "dr") else pose_source
     return make_localizer(
-        "dr" if pose_source in ("dead-reckoning", "dr") else pose_source,
-        raw,
-        range_sigma=max(geometry.range_sigma * noise_scale, 1e-3),
-        noise=OdometryNoise(
-            encoder_sigma=geometry.encoder_sigma * noise_scale,
-            gyro_sigma=geometry.gyro_sigma * noise_scale,
-        ),
+        name, raw, **scaled_noise(name, CleanerGeometry.from_env(raw), noise_scale)
     )
 
 

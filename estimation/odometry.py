@@ -362,9 +362,11 @@ class OdometryNoise:
     --only odometry-fit``). At 5 ms with cylinder wheels the same fit without the skid
     terms gave the errors and terms used before issue 11 (1.3e-3 m and 3.3e-3 rad rms;
     ``wheel_slip`` 6.5e-3 for 1 step, 1.1e-2 for 5).
-    At 5 ms, with the terms fitted there, dead reckoning was slightly conservative: ANEES
-    2.2 over 20 runs x 400 steps of seed-room-a (3 for a consistent estimator); not
-    re-measured at 10 ms (``tests/estimation/test_localization.py`` checks 3 x 300).
+    These defaults serve the filters, which a range update corrects every step: the short
+    windows matter there. Dead reckoning integrates them for hundreds of steps, over which
+    the errors partly cancel (the fitted terms fall with the window), and with these
+    defaults it is over-cautious at 10 ms: ANEES 0.95 over 3 runs x 300 steps of
+    seed-room-a (3 for a consistent estimator). :meth:`dead_reckoning` gives its terms.
     """
 
     encoder_sigma: float = field(default_factory=lambda: nominal_geometry().encoder_sigma)
@@ -388,6 +390,30 @@ class OdometryNoise:
             "gyro_skid",
         ):
             check_number(f"OdometryNoise.{name}", getattr(self, name), 0)
+
+    @classmethod
+    def dead_reckoning(cls, **kwargs: float) -> OdometryNoise:
+        """The terms for dead reckoning (any of them overridden by ``kwargs``).
+
+        The skid and turn terms are the 50-step window's fit (``wheel_skid`` 19,
+        ``gyro_skid`` 0.03, ``gyro_step`` 2.2e-3, ``lateral_slip`` 1.3e-5) scaled by 0.6, the
+        scale that makes dead reckoning's ANEES 3 over 8 runs x 300 steps of seed-room-a
+        with the seed 100 (measured 3.22 at 0.6, 3.99 at 0.4, 2.41 at 1.0). ``wheel_slip``
+        stays at half the filters' 1e-2: on a straight drive the encoders overstate travel
+        by 1.3 %, a bias that adds up instead of cancelling (60 steps from rest: NEES 4.9 at
+        5e-3, 39.6 at the window's 6e-4). Measured with these terms: ANEES 2.83 over 8 x 300
+        steps (seed 100), 2.16 over the test's 3 x 300 (seed 0), and over 4 runs x 1000
+        steps 1.60 on seed-room-a and 1.78 on seed-office (over-cautious over the longer
+        horizon, where more of the errors cancel).
+        """
+        terms = {
+            "wheel_slip": 5e-3,
+            "wheel_skid": 11.0,
+            "gyro_skid": 0.02,
+            "gyro_step": 1.3e-3,
+            "lateral_slip": 8e-6,
+        }
+        return cls(**{**terms, **kwargs})
 
     def covariance(
         self,

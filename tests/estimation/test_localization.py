@@ -33,9 +33,11 @@ from estimation.localization import (
     UKFLocalization,
     make_localizer,
     run_localization,
+    scaled_noise,
 )
 from estimation.metrics import chi2_band
 from estimation.odometry import (
+    CleanerGeometry,
     OdometryNoise,
     odometry_input,
     odometry_jacobians,
@@ -344,7 +346,7 @@ def test_anees_is_of_the_right_order(driven: dict) -> None:
     assert (lo, hi) == pytest.approx(chi2_band(3, 3))
     assert (lo, hi) == pytest.approx((0.90, 6.34), abs=0.01)
     for name, e in driven["estimators"].items():
-        # Measured: DR 2.75, EKF 2.80, UKF 2.81 (3 for a consistent estimator); the time average
+        # Measured: DR 2.16, EKF 2.32, UKF 2.30 (3 for a consistent estimator); the time average
         # of a consistent filter sits well inside the per-step band.
         assert lo < e["anees"] < hi, name
         assert e["anees_in_band"] > 0.7, name
@@ -530,3 +532,23 @@ def test_absurd_inputs_never_give_a_nan_estimate(estimator) -> None:
     with pytest.raises(ValueError, match="non-finite prediction"):
         estimator.step({"d_left": 1e308, "d_right": 1e308, "gyro_z": 0.0}, None)
     assert np.array_equal(estimator.x, before) and np.all(np.isfinite(estimator.P))
+
+
+def test_dead_reckoning_has_its_own_noise_terms() -> None:
+    # Dead reckoning integrates the odometry for hundreds of steps: its terms are the long
+    # windows' (smaller skid and turn terms), the filters keep the short windows'.
+    _, raw = _env()
+    dr, ekf = make_localizer("dr", raw), make_localizer("ekf", raw)
+    assert dr.noise == OdometryNoise.dead_reckoning()
+    assert ekf.noise == OdometryNoise()
+    assert dr.noise.wheel_skid < ekf.noise.wheel_skid
+    assert dr.noise.gyro_skid < ekf.noise.gyro_skid
+    assert OdometryNoise.dead_reckoning(wheel_skid=1.0).wheel_skid == 1.0
+    # run_localization scales only the sensor sigmas, each estimator's own terms kept.
+    kw = scaled_noise("dr", CleanerGeometry.from_env(raw), 2.0)
+    assert kw["noise"].wheel_skid == OdometryNoise.dead_reckoning().wheel_skid
+    assert kw["noise"].encoder_sigma == pytest.approx(
+        2 * CleanerGeometry.from_env(raw).encoder_sigma
+    )
+    with pytest.raises(ValueError, match="unknown estimator"):
+        scaled_noise("pf", CleanerGeometry.from_env(raw), 1.0)

@@ -132,7 +132,9 @@ def _drive(obs: np.ndarray) -> np.ndarray:
 
 def test_the_cleaner_with_the_true_pose_is_the_env_itself() -> None:
     plain, _ = _run(gym.make("robolab/Cleaner-v0"), _drive, 30, seed=2)
-    wrapped, infos = _run(CleanerPoseEstimate(gym.make("robolab/Cleaner-v0"), "true"), _drive, 30, 2)
+    wrapped, infos = _run(
+        CleanerPoseEstimate(gym.make("robolab/Cleaner-v0"), "true"), _drive, 30, 2
+    )
     np.testing.assert_array_equal(np.array(plain), np.array(wrapped))
     for obs, info in zip(wrapped, infos, strict=True):
         x, y, h = info["pose_true"]
