@@ -27,6 +27,11 @@ __all__ = [
     "TASKS",
     "DecodedState",
     "GridRoomEnv",
+    "TileCodec",
+    "check_rewards",
+    "draw_disc",
+    "draw_room",
+    "grid_layout",
 ]
 
 TASKS = ("coverage", "goal")
@@ -48,6 +53,140 @@ class DecodedState(NamedTuple):
     tile: Tile
     cleaned: np.ndarray | None  # "visited": the bool mask over free tiles, else None
     neighbours: tuple[int, int, int, int] | None  # codes up, down, left, right; not "position"
+
+
+def check_rewards(**rewards: float) -> dict[str, float]:
+    """Each reward weight as a float, or a ValueError naming the one that is not a number."""
+    return {name: float(check_number(name, value)) for name, value in rewards.items()}
+
+
+def grid_layout(
+    layout: str | Path | Layout, render_mode: str | None, tile_pixels: int, what: str
+) -> tuple[Layout, int]:
+    """The fixed room of a tile env and the pixels per tile its frames use.
+
+    ``what`` names the env in messages. Refuses rooms drawn anew per episode (the observation
+    size depends on the room), rooms with fewer than two free tiles, and, when rendering,
+    rooms too large for frames of at most :data:`MAX_FRAME_SIDE` px.
+    """
+    tile_pixels = check_number(
+        "tile_pixels", tile_pixels, MIN_TILE_PIXELS, MAX_FRAME_SIDE, integer=True
+    )
+    source = LayoutSource.from_spec(layout)  # LayoutError (a ValueError) names the fault
+    if source.is_random:
+        raise ValueError(
+            f"{what} cannot draw a new room per episode (layout={layout!r}): its "
+            "observation size depends on the room. Fix the room with a seed, e.g. "
+            f"layout='{source.name}@3', or use robolab/Cleaner-v0 or -v1 for a new room "
+            "at every reset"
+        )
+    lay = source.default
+    # Frames are at most MAX_FRAME_SIDE a side: a large map gets smaller tiles, and one
+    # too large for even MIN_TILE_PIXELS is refused here, before any frame is allocated.
+    fit = MAX_FRAME_SIDE // max(lay.width, lay.height)
+    if render_mode is not None and fit < MIN_TILE_PIXELS:
+        raise ValueError(
+            f"layout {lay.name!r} is {lay.width} x {lay.height} tiles: too large to draw in "
+            f"frames of at most {MAX_FRAME_SIDE} px at {MIN_TILE_PIXELS} px a tile (at most "
+            f"{MAX_FRAME_SIDE // MIN_TILE_PIXELS} tiles a side); use render_mode=None"
+        )
+    n = len(lay.free_tiles)
+    if n < 2:
+        raise ValueError(f"layout {lay.name!r} has {n} free tile; give the room some floor")
+    return lay, min(tile_pixels, fit)
+
+
+class TileCodec:
+    """A robot's tile and the cleaned mask as one integer, in one of :data:`OBSERVATIONS`.
+
+    Free tiles are indices into ``layout.free_tiles``; a mask is an int with bit i set when
+    free tile i is cleaned. ``next[p][a]`` is the tile action ``a`` leads to from ``p`` (-1:
+    blocked); ``goal`` is where the frontier points once every tile is cleaned (None: nowhere).
+    GridRoomEnv's and TeamGridEnv's observations are this code.
+    """
+
+    def __init__(self, layout: Layout, observation: str, goal: Tile | None) -> None:
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        n = len(layout.free_tiles)
+        if observation == "visited" and n > MAX_VISITED_TILES:
+            raise ValueError(
+                f"observation='visited' has n * 2**n states and takes rooms of at most "
+                f"{MAX_VISITED_TILES} free tiles; layout {layout.name!r} has {n}: use "
+                "observation='position' or 'neighbours', or a smaller layout"
+            )
+        index = layout.index
+        self.layout, self.observation, self.n = layout, observation, n
+        self.k = {"position": 1, "neighbours": 81, "visited": 1 << n, "frontier": 405}[observation]
+        self.size = n * self.k  # observations 0 .. size - 1
+        self.next = [[index.get((r + dr, c + dc), -1) for dr, dc in MOVES] for r, c in layout.free_tiles]
+        self.goal = None if goal is None else index[goal]
+
+    def bits(self, mask: int) -> np.ndarray:
+        return np.array([(mask >> i) & 1 for i in range(self.n)], dtype=bool)
+
+    def codes(self, p: int, mask: int) -> tuple[int, int, int, int]:
+        return tuple(  # type: ignore[return-value]
+            BLOCKED_CODE if j < 0 else CLEANED_CODE if (mask >> j) & 1 else FREE_CODE
+            for j in self.next[p]
+        )
+
+    def encode(self, p: int, mask: int) -> int:
+        if self.observation == "position":
+            return p
+        if self.observation == "visited":
+            return p * self.k + mask
+        u, d, left, right = self.codes(p, mask)
+        code = 27 * u + 9 * d + 3 * left + right
+        if self.observation == "neighbours":
+            return p * 81 + code
+        return p * 405 + code * 5 + self.frontier_move(p, mask)
+
+    def frontier_move(self, p: int, mask: int) -> int:
+        """1 + the first move of a shortest path to the nearest uncleaned tile (0 if none left
+        and already at the goal). The search runs over cleaned tiles, which the robot has seen."""
+        first: dict[int, int] = {p: -1}
+        queue = [p]
+        for q in queue:  # breadth-first: queue grows while we walk it
+            for move, j in enumerate(self.next[q]):
+                if j < 0 or j in first:
+                    continue
+                first[j] = move if q == p else first[q]
+                if not (mask >> j) & 1:
+                    return first[j] + 1
+                queue.append(j)
+        if self.goal is None or self.goal == p or self.goal not in first:
+            return 0
+        return first[self.goal] + 1
+
+
+def draw_room(layout: Layout, cleaned: np.ndarray, t: int) -> np.ndarray:
+    """An RGB frame of the map at ``t`` px a tile, cleaned tiles (bool over free tiles) shaded."""
+    frame = np.empty((layout.height * t, layout.width * t, 3), dtype=np.uint8)
+    for r, row in enumerate(layout.rows):
+        for c, ch in enumerate(row):
+            cell = frame[r * t : (r + 1) * t, c * t : (c + 1) * t]
+            i = layout.index.get((r, c))
+            done = i is not None and cleaned[i]
+            cell[:] = _CLEANED if done and ch not in PUSH else _COLOURS.get(ch, _COLOURS["."])
+            if ch in PUSH and done:
+                cell[t // 4 : t - t // 4, t // 4 : t - t // 4] = _CLEANED
+            if ch == EXIT:
+                cell[:] = (cell * 0.5 + np.array(_EXIT) * 0.5).astype(np.uint8)
+            if ch == ENTRANCE:
+                b = max(1, t // 10)
+                cell[:b], cell[-b:], cell[:, :b], cell[:, -b:] = (_ENTRANCE,) * 4
+    return frame
+
+
+def draw_disc(
+    frame: np.ndarray, tile: Tile, t: int, colour: tuple[int, int, int] = _ROBOT, radius: float = 0.35
+) -> None:
+    """Paint a disc of ``radius`` tiles on ``tile``'s centre, in place."""
+    r, c = tile
+    yy, xx = np.mgrid[0:t, 0:t] + 0.5
+    disc = (yy - t / 2) ** 2 + (xx - t / 2) ** 2 <= (radius * t) ** 2
+    frame[r * t : (r + 1) * t, c * t : (c + 1) * t][disc] = colour
 
 
 class GridRoomEnv(gym.Env):
@@ -142,63 +281,34 @@ class GridRoomEnv(gym.Env):
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         push_prob = check_number("push_prob", push_prob, 0.0, 1.0)
         sensing_error = check_number("sensing_error", sensing_error, 0.0, 1.0)
-        reward_move = check_number("reward_move", reward_move)
-        reward_revisit = check_number("reward_revisit", reward_revisit)
-        reward_bump = check_number("reward_bump", reward_bump)
-        reward_complete = check_number("reward_complete", reward_complete)
+        rewards = check_rewards(
+            reward_move=reward_move,
+            reward_revisit=reward_revisit,
+            reward_bump=reward_bump,
+            reward_complete=reward_complete,
+        )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
-        tile_pixels = check_number(
-            "tile_pixels", tile_pixels, MIN_TILE_PIXELS, MAX_FRAME_SIDE, integer=True
-        )
-        source = LayoutSource.from_spec(layout)  # LayoutError (a ValueError) names the fault
-        if source.is_random:
-            raise ValueError(
-                f"GridRoom cannot draw a new room per episode (layout={layout!r}): its "
-                "observation size depends on the room. Fix the room with a seed, e.g. "
-                f"layout='{source.name}@3', or use robolab/Cleaner-v0 or -v1 for a new room "
-                "at every reset"
-            )
-        lay = source.default
-        # Frames are at most MAX_FRAME_SIDE a side: a large map gets smaller tiles, and one
-        # too large for even MIN_TILE_PIXELS is refused here, before any frame is allocated.
-        fit = MAX_FRAME_SIDE // max(lay.width, lay.height)
-        if render_mode is not None and fit < MIN_TILE_PIXELS:
-            raise ValueError(
-                f"layout {lay.name!r} is {lay.width} x {lay.height} tiles: too large to draw in "
-                f"frames of at most {MAX_FRAME_SIDE} px at {MIN_TILE_PIXELS} px a tile (at most "
-                f"{MAX_FRAME_SIDE // MIN_TILE_PIXELS} tiles a side); use render_mode=None"
-            )
-        tile_pixels = min(tile_pixels, fit)
-        n = len(lay.free_tiles)
-        if n < 2:
-            raise ValueError(f"layout {lay.name!r} has {n} free tile; give the room some floor")
+        lay, tile_pixels = grid_layout(layout, render_mode, tile_pixels, "GridRoom")
         if task == "goal" and lay.exit is None:
             raise ValueError(
                 f"task='goal' needs an exit tile 'O' and layout {lay.name!r} has none; "
                 "add one 'O' to the map (e.g. layout='seed-maze') or use task='coverage'"
             )
-        if observation == "visited" and n > MAX_VISITED_TILES:
-            raise ValueError(
-                f"observation='visited' has n * 2**n states and takes rooms of at most "
-                f"{MAX_VISITED_TILES} free tiles; layout {lay.name!r} has {n}: use "
-                "observation='position' or 'neighbours', or a smaller layout"
-            )
+        self._codec = TileCodec(lay, observation, lay.entrance if task == "coverage" else lay.exit)
         self._layout, self._task, self._observation = lay, task, observation
         self._push_prob, self._sensing_error = float(push_prob), float(sensing_error)
-        self._reward_move, self._reward_revisit = float(reward_move), float(reward_revisit)
-        self._reward_bump, self._reward_complete = float(reward_bump), float(reward_complete)
+        self._reward_move, self._reward_revisit = rewards["reward_move"], rewards["reward_revisit"]
+        self._reward_bump, self._reward_complete = rewards["reward_bump"], rewards["reward_complete"]
         self.render_mode, self._tile_pixels = render_mode, tile_pixels
-        self._n = n
-        self._k = {"position": 1, "neighbours": 81, "visited": 1 << n, "frontier": 405}[observation]
+        n = self._n = self._codec.n
+        self._k = self._codec.k
         self.action_space = spaces.Discrete(4)
-        self.observation_space = spaces.Discrete(n * self._k)
+        self.observation_space = spaces.Discrete(self._codec.size)
         # Per free tile: the tile index each action leads to (-1: blocked), where a push sends
         # the robot (-1: none), and whether any neighbour is blocked (sensing errors).
         index, tiles = lay.index, lay.free_tiles
-        self._next = [[index.get((r + dr, c + dc), -1) for dr, dc in MOVES] for r, c in tiles]
-        self._home = index[lay.entrance]
-        self._exit = index[lay.exit] if lay.exit is not None else None
+        self._next = self._codec.next
         self._push_to = []
         for r, c in tiles:
             d = PUSH.get(lay.char((r, c)))
@@ -274,42 +384,13 @@ class GridRoomEnv(gym.Env):
         return DecodedState(tile, None, codes)  # type: ignore[arg-type]
 
     def _bits(self, mask: int) -> np.ndarray:
-        return np.array([(mask >> i) & 1 for i in range(self._n)], dtype=bool)
+        return self._codec.bits(mask)
 
     def _codes(self, p: int, mask: int) -> tuple[int, int, int, int]:
-        return tuple(  # type: ignore[return-value]
-            BLOCKED_CODE if j < 0 else CLEANED_CODE if (mask >> j) & 1 else FREE_CODE
-            for j in self._next[p]
-        )
+        return self._codec.codes(p, mask)
 
     def _encode(self, p: int, mask: int) -> int:
-        if self._observation == "position":
-            return p
-        if self._observation == "visited":
-            return p * self._k + mask
-        u, d, left, right = self._codes(p, mask)
-        code = 27 * u + 9 * d + 3 * left + right
-        if self._observation == "neighbours":
-            return p * 81 + code
-        return p * 405 + code * 5 + self._frontier_move(p, mask)
-
-    def _frontier_move(self, p: int, mask: int) -> int:
-        """1 + the first move of a shortest path to the nearest uncleaned tile (0 if none left
-        and already home). The search runs over cleaned tiles, which the robot has seen."""
-        goal_when_clean = self._home if self._task == "coverage" else self._exit
-        first: dict[int, int] = {p: -1}
-        queue = [p]
-        for q in queue:  # breadth-first: queue grows while we walk it
-            for move, j in enumerate(self._next[q]):
-                if j < 0 or j in first:
-                    continue
-                first[j] = move if q == p else first[q]
-                if not (mask >> j) & 1:
-                    return first[j] + 1
-                queue.append(j)
-        if goal_when_clean is None or goal_when_clean == p or goal_when_clean not in first:
-            return 0
-        return first[goal_when_clean] + 1
+        return self._codec.encode(p, mask)
 
     def _info(self, terms: tuple[float, float, float, float], pushed: bool, wasted: bool) -> dict:
         cleaned = self._mask.bit_count()
@@ -442,24 +523,7 @@ class GridRoomEnv(gym.Env):
                 "to get frames."
             )
             return None
-        lay, t = self._layout, self._tile_pixels
-        frame = np.empty((lay.height * t, lay.width * t, 3), dtype=np.uint8)
-        cleaned = self.cleaned_mask()
-        for r, row in enumerate(lay.rows):
-            for c, ch in enumerate(row):
-                cell = frame[r * t : (r + 1) * t, c * t : (c + 1) * t]
-                i = lay.index.get((r, c))
-                done = i is not None and cleaned[i]
-                cell[:] = _CLEANED if done and ch not in PUSH else _COLOURS.get(ch, _COLOURS["."])
-                if ch in PUSH and done:
-                    cell[t // 4 : t - t // 4, t // 4 : t - t // 4] = _CLEANED
-                if ch == EXIT:
-                    cell[:] = (cell * 0.5 + np.array(_EXIT) * 0.5).astype(np.uint8)
-                if ch == ENTRANCE:
-                    b = max(1, t // 10)
-                    cell[:b], cell[-b:], cell[:, :b], cell[:, -b:] = (_ENTRANCE,) * 4
-        r, c = self.position()
-        yy, xx = np.mgrid[0:t, 0:t] + 0.5
-        disc = (yy - t / 2) ** 2 + (xx - t / 2) ** 2 <= (0.35 * t) ** 2
-        frame[r * t : (r + 1) * t, c * t : (c + 1) * t][disc] = _ROBOT
+        t = self._tile_pixels
+        frame = draw_room(self._layout, self.cleaned_mask(), t)
+        draw_disc(frame, self.position(), t)
         return frame
