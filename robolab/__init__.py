@@ -58,4 +58,17 @@ for _id, (_entry, _steps, _kwargs) in ENV_IDS.items():
     if _id not in registry:
         register(id=_id, entry_point=_entry, max_episode_steps=_steps, kwargs=_kwargs)
 
-__all__ = ["ENV_IDS", "__version__"]
+
+
+def make_team(env_id: str, **kwargs):
+    """A team env (a ``pettingzoo.ParallelEnv``): ``robolab.make_team("TeamGrid-v0", robots=2)``.
+
+    See :mod:`robolab.team`; imported here on first use, so ``import robolab`` stays free of
+    PettingZoo.
+    """
+    from robolab.team import make_team as _make_team
+
+    return _make_team(env_id, **kwargs)
+
+
+__all__ = ["ENV_IDS", "__version__", "make_team"]

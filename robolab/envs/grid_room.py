@@ -119,7 +119,9 @@ class TileCodec:
         self.layout, self.observation, self.n = layout, observation, n
         self.k = {"position": 1, "neighbours": 81, "visited": 1 << n, "frontier": 405}[observation]
         self.size = n * self.k  # observations 0 .. size - 1
-        self.next = [[index.get((r + dr, c + dc), -1) for dr, dc in MOVES] for r, c in layout.free_tiles]
+        self.next = [
+            [index.get((r + dr, c + dc), -1) for dr, dc in MOVES] for r, c in layout.free_tiles
+        ]
         self.goal = None if goal is None else index[goal]
 
     def bits(self, mask: int) -> np.ndarray:
@@ -180,7 +182,11 @@ def draw_room(layout: Layout, cleaned: np.ndarray, t: int) -> np.ndarray:
 
 
 def draw_disc(
-    frame: np.ndarray, tile: Tile, t: int, colour: tuple[int, int, int] = _ROBOT, radius: float = 0.35
+    frame: np.ndarray,
+    tile: Tile,
+    t: int,
+    colour: tuple[int, int, int] = _ROBOT,
+    radius: float = 0.35,
 ) -> None:
     """Paint a disc of ``radius`` tiles on ``tile``'s centre, in place."""
     r, c = tile
@@ -299,7 +305,10 @@ class GridRoomEnv(gym.Env):
         self._layout, self._task, self._observation = lay, task, observation
         self._push_prob, self._sensing_error = float(push_prob), float(sensing_error)
         self._reward_move, self._reward_revisit = rewards["reward_move"], rewards["reward_revisit"]
-        self._reward_bump, self._reward_complete = rewards["reward_bump"], rewards["reward_complete"]
+        self._reward_bump, self._reward_complete = (
+            rewards["reward_bump"],
+            rewards["reward_complete"],
+        )
         self.render_mode, self._tile_pixels = render_mode, tile_pixels
         n = self._n = self._codec.n
         self._k = self._codec.k
