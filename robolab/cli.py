@@ -515,6 +515,35 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 130 if result.interrupted else 0
 
 
+def _plan_team(args: argparse.Namespace, layout: Any, result: dict[str, Any]) -> int:
+    """``plan --robots k``: the least-makespan team of k covering walks (issue 13)."""
+    from robolab import planning
+
+    if not 1 <= args.robots <= planning.MAX_TEAM:
+        raise CLIError(f"--robots must be 1 to {planning.MAX_TEAM}, got {args.robots}")
+    plan = planning.team_coverage(layout, args.robots, time_limit=args.time_limit)
+    single = plan.certificate["single_robot_moves"]
+    result |= {
+        "robots": plan.robots,
+        "team": plan.to_dict(),
+        "single_robot_moves": single,
+        "speedup": single / plan.makespan if plan.makespan else 1.0,
+    }
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    proof = "proven optimal" if plan.optimal else f"gap {100 * plan.gap:.1f}%"
+    print(
+        f"{plan.layout}: {plan.robots} robots, makespan {plan.makespan} moves (lower bound "
+        f"{plan.lower_bound}, {proof}; {plan.method}, {plan.seconds:.1f} s); one robot: {single} "
+        f"moves, speedup {result['speedup']:.2f}x (ideal {plan.robots}x)"
+    )
+    for r, walk in enumerate(plan.walks):
+        tiles = " ".join(f"{t[0]},{t[1]}" for t in walk)
+        print(f"robot_{r}: {len(walk) - 1} moves: {tiles}")
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from robolab import planning
     from robolab.generate import load_layout
@@ -528,6 +557,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         result["planned_without_push_tiles"] = True
     if not args.time_limit > 0:
         raise CLIError(f"--time-limit must be a positive number of seconds, got {args.time_limit}")
+    if args.robots is not None:
+        return _plan_team(args, calm, result)
     # One budget for both walks; the exact solver makes the boustrophedon walk first and, when
     # the limit runs out, returns the best walk it has with its proven gap.
     exact = planning.exact_coverage(calm, time_limit=args.time_limit, best_effort=True)
@@ -860,6 +891,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of a generated room")
     p.add_argument("--time-limit", type=float, default=60.0, help="seconds for the exact solver")
+    p.add_argument(
+        "--robots",
+        type=int,
+        default=None,
+        help="plan for a team of 1 to 4 robots: the k walks of least makespan",
+    )
     _add_json(p)
     p.set_defaults(func=cmd_plan)
 

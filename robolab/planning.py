@@ -44,7 +44,9 @@ from robolab.checks import check_number
 from robolab.layouts import BLOCKED, BUILTIN, MOVES, Layout, Tile, get_layout
 
 __all__ = [
+    "MAX_TEAM",
     "PlanningError",
+    "TeamPlan",
     "Walk",
     "boustrophedon",
     "check_walk",
@@ -53,6 +55,7 @@ __all__ = [
     "maze_walks",
     "shortest_path",
     "summary",
+    "team_coverage",
     "trivial_lower_bound",
 ]
 
@@ -712,3 +715,282 @@ def summary(walk: Walk, layout: LayoutSpec | None = None) -> str:
         cells = [str(first[(r, c)]) if (r, c) in first else ch for c, ch in enumerate(row)]
         lines.append(" ".join(cell.rjust(width) for cell in cells))
     return text + "\n" + "\n".join(lines)
+
+
+# -- team coverage ---------------------------------------------------------------------------
+MAX_TEAM = 4  # robots a team plan takes
+_TEAM_DISP = False
+
+
+@dataclass(frozen=True)
+class TeamPlan:
+    """k closed walks from the entrance that together stand on every free tile.
+
+    ``walks[r]`` lists robot r's tiles, one move apart, from the entrance back to it (a robot
+    with nothing to do has the walk ``(entrance,)``). ``makespan`` is the longest walk's moves;
+    ``lower_bound`` a proven lower bound on the least makespan of any such team, equal to
+    ``makespan`` when ``optimal``; ``gap`` is ``(makespan - lower_bound) / makespan``.
+    """
+
+    layout: str
+    walks: tuple[tuple[Tile, ...], ...]
+    makespan: int
+    lower_bound: int
+    optimal: bool
+    gap: float
+    seconds: float
+    method: str = "exact-milp"  # or "split-tour" (the time limit ran out before a MILP walk)
+    certificate: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def robots(self) -> int:
+        return len(self.walks)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict (tiles as ``[row, col]`` lists)."""
+        out = asdict(self)
+        out["walks"] = [[list(t) for t in walk] for walk in self.walks]
+        out["moves"] = [len(w) - 1 for w in self.walks]
+        return out
+
+
+def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[list[Tile]]:
+    """k closed walks from a covering closed walk: robot r walks the shortest way to the start
+    of its piece of the tour, walks the piece and the shortest way back (tour splitting,
+    Frederickson, Hecht and Kim 1978). The cut points are chosen greedily for the least
+    longest walk, trying every length target."""
+    index = lay.index
+    entrance = index[lay.entrance]
+    dist = lay.distances_from(lay.entrance)
+    m = len(tour) - 1
+    if k == 1 or m == 0:
+        return [list(tour)] + [[lay.entrance] for _ in range(k - 1)]
+
+    def pieces(limit: int) -> list[tuple[int, int]] | None:
+        out, a = [], 0
+        while a < m:
+            b = a + 1
+            # extend the piece while the walk there, along it and back fits in ``limit``
+            while b < m and dist[tour[a]] + (b + 1 - a) + dist[tour[b + 1]] <= limit:
+                b += 1
+            out.append((a, b))
+            a = b
+            if len(out) > k:
+                return None
+        return out
+
+    best = None
+    for limit in range(max(1, 2 * max(dist.values())), m + 1):
+        found = pieces(limit)
+        if found is not None:
+            best = found
+            break
+    assert best is not None  # limit = m always fits in one piece
+    walks = []
+    for a, b in best:
+        there = [
+            lay.free_tiles[i]
+            for i in _path(graph, entrance, index[tour[a]], lay, lay.entrance, tour[a])
+        ]
+        back = [
+            lay.free_tiles[i]
+            for i in _path(graph, index[tour[b]], entrance, lay, tour[b], lay.entrance)
+        ]
+        walks.append(there + list(tour[a + 1 : b]) + back)
+    walks += [[lay.entrance] for _ in range(k - len(walks))]
+    return walks
+
+
+def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) -> TeamPlan:
+    """The least-makespan team of ``robots`` closed walks from the entrance covering every tile.
+
+    A MILP solved by HiGHS, as :func:`exact_coverage` with ``robots`` copies: for robot r,
+    ``x[r, e]`` in {0, 1, 2} (crossings of edge e), ``y[r, v] >= 0`` integer with
+    ``sum(x[r, e], e at v) = 2 y[r, v]`` (even degrees), ``z[r, v]`` in {0, 1} (r covers v)
+    with ``z[r, v] <= y[r, v]`` and ``sum_r z[r, v] >= 1``; ``sum_e x[r, e] <= 2 t`` and the
+    objective ``2 t`` (walks on the bipartite grid are even) plus a tie-breaking
+    ``sum x / (1 + total edge capacity)`` that cannot change ``t``. Connectivity:
+    ``x[r](cut(S)) >= 2 z[r, v]`` for tile sets S without the entrance and v in S, added for
+    every robot around each component of a robot's support that has no entrance (and, up
+    front, around every pair of adjacent tiles). Walk lengths are ordered (robot 0 longest)
+    to break the robots' symmetry. Every team of covering walks satisfies every constraint,
+    so each round's bound is valid; a round whose robots' supports are all connected to the
+    entrance is an Eulerian team, its circuits from the entrance the walks.
+
+    The lower bound is the largest of the MILP's dual bound, twice the farthest tile's
+    distance, and the single-robot minimum (or its proven bound) over ``robots`` (the k walks
+    joined at the entrance are one covering walk), each rounded up to even. ``time_limit``
+    (seconds) bounds the whole call; when it runs out the best walks found are returned with
+    ``optimal=False`` and their gap (the split single-robot tour if no MILP round gave
+    connected walks). Raises :class:`PlanningError` for push tiles, unreachable tiles and a
+    bad ``robots``.
+    """
+    try:
+        k = check_number("robots", robots, 1, MAX_TEAM, integer=True)
+    except ValueError as err:
+        raise PlanningError(str(err)) from None
+    deadline = _Deadline(_seconds(time_limit), "team coverage")
+    lay = _layout(layout)
+    _refuse_push_tiles(lay, "team coverage")
+    _check_reachable(lay)
+    graph = _graph(lay)
+    n = graph.n
+    dist = lay.distances_from(lay.entrance)
+    far = 2 * max(dist.values())
+    # The single-robot plan: a bound (its optimum / k) and, split, the walks to fall back on.
+    single = exact_coverage(lay, time_limit=max(deadline.remaining() / 3, 1e-3), best_effort=True)
+    bound = max(far, _even_ceil(single.lower_bound / k), 0)
+    best = _split_tour(lay, graph, list(single.tiles), k)
+    method = "split-tour"
+    cert: dict[str, Any] = {
+        "free_tiles": n,
+        "robots": k,
+        "single_robot_moves": single.moves,
+        "single_robot_optimal": single.optimal,
+        "single_robot_lower_bound": single.lower_bound,
+        "farthest_tile_bound": far,
+        "initial_lower_bound": bound,
+        "solver": "scipy.optimize.milp (HiGHS)",
+        "split_tour_makespan": max(len(w) - 1 for w in best),
+        "status": "not started",
+    }
+    upper = max(len(w) - 1 for w in best)
+    if n > 1 and upper > bound:
+        try:
+            found, bound = _team_milp(lay, graph, k, deadline, bound, upper, cert)
+            if found is not None and max(map(len, found)) <= max(map(len, best)):
+                best, method = found, "exact-milp"
+        except _OutOfTime as stage:
+            cert["status"], cert["stage"] = "time limit", str(stage)
+    makespan = max(len(w) - 1 for w in best)
+    for w in best:
+        check_walk(lay, w)
+        if w[0] != lay.entrance or w[-1] != lay.entrance:
+            raise PlanningError(f"layout {lay.name!r}: a team walk is not closed; please report it")
+    if not covers(lay, [t for w in best for t in w]) or bound > makespan:
+        raise PlanningError(f"layout {lay.name!r}: inconsistent team plan; please report it")
+    # Longest first, as the MILP orders them; ties by the walks themselves (deterministic).
+    walks = tuple(tuple(w) for w in sorted(best, key=lambda w: (-len(w), w)))
+    gap = (makespan - bound) / makespan if makespan else 0.0
+    seconds = time.perf_counter() - deadline.start
+    return TeamPlan(lay.name, walks, makespan, bound, makespan == bound, gap, seconds, method, cert)
+
+
+def _team_milp(
+    lay: Layout,
+    graph: _Graph,
+    k: int,
+    deadline: _Deadline,
+    bound: int,
+    upper_bound: int,
+    cert: dict[str, Any],
+) -> tuple[list[list[Tile]] | None, int]:
+    """The MILP of :func:`team_coverage`: ``(walks or None, proven lower bound)``."""
+    n, edges, entrance = graph.n, graph.edges, lay.index[lay.entrance]
+    m = len(edges)
+    per = 3 * m + 2 * n  # robot r's variables: x (m), y (n), z (n), f (2m: i->j, then j->i)
+    nv = k * per + 1  # and t, the half makespan
+    tvar = k * per
+    # A walk of L moves stands on at most L tiles besides the entrance: flow on an arc is at
+    # most what one robot can cover, below the best makespan known.
+    cap = float(min(n - 1, upper_bound))
+    rows: list[int] = []
+    cols: list[int] = []
+    vals: list[float] = []
+    lo: list[float] = []
+    hi: list[float] = []
+
+    def add(entries: list[tuple[int, float]], low: float, high: float) -> None:
+        row = len(lo)
+        for col, v in entries:
+            rows.append(row)
+            cols.append(col)
+            vals.append(v)
+        lo.append(low)
+        hi.append(high)
+
+    for r in range(k):
+        x0, y0, z0, f0 = r * per, r * per + m, r * per + m + n, r * per + m + 2 * n
+        for v in range(n):
+            add([(x0 + e, 1.0) for e in graph.inc[v]] + [(y0 + v, -2.0)], 0, 0)  # even degree
+            add([(z0 + v, 1.0), (y0 + v, -1.0)], -np.inf, 0)  # covering v means standing on it
+            if v != entrance:  # one unit of flow from the entrance to every tile r covers
+                flow = [(z0 + v, -1.0)]
+                for e in graph.inc[v]:
+                    into = f0 + e + (m if edges[e][0] == v else 0)  # arc towards v
+                    out = f0 + e + (0 if edges[e][0] == v else m)
+                    flow += [(into, 1.0), (out, -1.0)]
+                add(flow, 0, 0)
+        for e in range(m):  # flow only over edges the walk crosses
+            add([(f0 + e, 1.0), (x0 + e, -cap)], -np.inf, 0)
+            add([(f0 + m + e, 1.0), (x0 + e, -cap)], -np.inf, 0)
+        add([(x0 + e, 1.0) for e in range(m)] + [(tvar, -2.0)], -np.inf, 0)  # length <= 2t
+        if r:  # robot r - 1's walk is at least as long as robot r's (symmetry)
+            prev = (r - 1) * per
+            add([(prev + e, 1.0) for e in range(m)] + [(x0 + e, -1.0) for e in range(m)], 0, np.inf)
+    for v in range(n):
+        add([(r * per + m + n + v, 1.0) for r in range(k)], 1, np.inf)  # someone covers v
+    # Cuts around adjacent pairs (as exact_coverage's first round): not needed for validity
+    # (the flow connects), but they tighten the relaxation.
+    for i, j in edges:
+        if entrance in (i, j) or n <= 2:
+            continue
+        cut = _cut(graph, {i, j})
+        for r in range(k):
+            for v in (i, j):
+                add([(r * per + e, 1.0) for e in cut] + [(r * per + m + n + v, -2.0)], 0, np.inf)
+    weight = 1.0 / (1 + 2 * m * k)  # fewer crossings among equal makespans; never worth a move
+    c = np.zeros(nv)
+    c[tvar] = 2.0
+    lower, upper = np.zeros(nv), np.empty(nv)
+    degree = [len(nb) for nb in graph.nbrs]
+    for r in range(k):
+        c[r * per : r * per + m] = weight
+        upper[r * per : r * per + m] = 2.0
+        upper[r * per + m : r * per + m + n] = degree
+        upper[r * per + m + n : r * per + m + 2 * n] = 1.0
+        upper[r * per + m + 2 * n : (r + 1) * per] = cap
+    integrality = np.ones(nv)
+    for r in range(k):
+        integrality[r * per + m + 2 * n : (r + 1) * per] = 0  # flows may be fractional
+    # Only a team better than the walks in hand is sought: infeasible means they are optimal.
+    lower[tvar], upper[tvar] = bound / 2, upper_bound / 2 - 1
+    deadline.check("building the team MILP")
+    a = coo_array((vals, (rows, cols)), shape=(len(lo), nv)).tocsr()
+    remaining = deadline.remaining()
+    cert.update(variables=nv, constraints=len(lo), nonzeros=int(a.nnz), flow_capacity=cap)
+    if remaining <= MILP_SECONDS_PER_NONZERO * a.nnz:
+        raise _OutOfTime("starting the team MILP")
+    res = milp(
+        c,
+        integrality=integrality,
+        bounds=Bounds(lower, upper),
+        constraints=[LinearConstraint(a, lo, hi)],
+        # HiGHS overruns its limit while separating cuts at the root (seen: 4 s in 30 s on a
+        # loaded machine): it gets nine tenths of what is left.
+        options={"time_limit": 0.9 * remaining, "mip_rel_gap": 0.0, "disp": _TEAM_DISP},
+    )
+    cert["milp_nodes"] = int(getattr(res, "mip_node_count", 0) or 0)
+    cert["status"], cert["message"] = int(res.status), str(res.message)
+    dual = getattr(res, "mip_dual_bound", None)
+    if res.status == 0 and dual is None:
+        dual = res.fun
+    if res.status in (0, 1) and dual is not None and np.isfinite(dual):
+        # The objective is 2t plus less than 1, and 2t is even: floor(bound) bounds 2t.
+        bound = max(bound, _even_ceil(math.floor(dual + 1e-6)))
+        cert["dual_bound"] = float(dual)
+    if res.status == 2:  # infeasible below the makespan we have: that one is optimal
+        return None, upper_bound
+    if res.x is None:
+        if res.status == 1:
+            return None, bound
+        raise PlanningError(
+            f"layout {lay.name!r}: the team MILP failed ({res.message}); please report it"
+        )
+    x = np.round(res.x).astype(int)
+    walks = [_eulerian_circuit(lay, edges, x[r * per : r * per + m]) for r in range(k)]
+    if not covers(lay, [t for w in walks for t in w]):
+        raise PlanningError(
+            f"layout {lay.name!r}: the team MILP left tiles uncovered; please report it"
+        )
+    return walks, bound
