@@ -308,6 +308,11 @@ def _train(args: argparse.Namespace):
         from training import runs
 
         config = runs.load_config(args.resume)
+        if config["algo"] in TABULAR_ALGOS and _is_team(config["env"]):
+            raise CLIError(
+                f"{args.resume} is a team run: team runs are not checkpointed, so they cannot "
+                "be resumed; train again"
+            )
         try:
             if config["algo"] in TABULAR_ALGOS:
                 result = resume_tabular(args.resume, progress=not args.json)
@@ -327,6 +332,8 @@ def _train(args: argparse.Namespace):
             f"unknown algorithm {args.algo!r}; robolab trains "
             f"{', '.join(TABULAR_ALGOS + DEEP_ALGOS)}"
         )
+    if args.algo in TABULAR_ALGOS and _is_team(args.env):
+        return _train_team(args)
     make_env(args.env).close()  # an unknown id fails here, before anything trains
     if args.algo in DEEP_ALGOS:
         if args.episodes is not None:
@@ -351,6 +358,27 @@ def _train(args: argparse.Namespace):
     return result
 
 
+def _is_team(env_id: str) -> bool:
+    from robolab.team import team_env_id
+
+    return team_env_id(env_id) is not None
+
+
+def _train_team(args: argparse.Namespace):
+    """Independent tabular learners, one per robot, on a team env (issue 13)."""
+    from training.config import ConfigError, resolve
+    from training.team_tabular import make_team_env, train_team_tabular
+
+    try:
+        config = resolve(args.env, args.algo, episodes=args.episodes, **_config_sources(args))
+        make_team_env(config.to_dict()).close()  # bad env arguments fail before the run
+        result = train_team_tabular(config, runs_root=args.runs, progress=not args.json)
+    except ConfigError as err:
+        raise CLIError(str(err)) from err
+    _report_tabular(result, config, args.json)
+    return result
+
+
 def _which(args: argparse.Namespace) -> str:
     return "final" if args.final else "best"
 
@@ -362,6 +390,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     _check_seed(args.seed)
     env_id = _policy_env_id(args.policy, args.env, args.layout)
+    if _is_team(env_id) and not _is_builtin(args.policy):
+        from training.team_tabular import evaluate_team_run, format_team
+
+        if args.layout is not None:
+            raise CLIError("a team run acts in the room it was trained on; drop --layout")
+        _log("evaluate: solving the exact team plan to compare with (up to 60 s)")
+        result = evaluate_team_run(args.policy, _which(args), seed=args.seed)
+        print(json.dumps(result) if args.json else format_team(result))
+        return 0
     kwargs: dict[str, Any] = {}
     if args.layout is not None:
         from training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env

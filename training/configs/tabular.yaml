@@ -80,3 +80,22 @@ robolab/CleanerDiscrete-v0:
   max_episode_steps: 200
   eval_every: 50
   eval_episodes: 1
+
+robolab/TeamGrid-v0:
+  # Independent Q-learning (training/team_tabular.py): one table per robot, the teammates
+  # part of its world. Each robot observes GridRoom's frontier code of its own tile on the
+  # team's shared cleaned mask (which way the nearest uncleaned tile is, and its four
+  # neighbours' status) times its teammates' tiles: the frontier generalises over the 2**n
+  # masks that the visited mask would make separate states, and the teammates' tiles let a
+  # robot learn to make way and to head elsewhere than its teammate.
+  episodes: 3000
+  gamma: 1.0
+  alpha: 0.5
+  epsilon: 1.0
+  epsilon_end: 0.01
+  epsilon_schedule: exponential
+  epsilon_decay: 0.998
+  env_kwargs: {robots: 2, layout: seed-room-a, observation: frontier, teammates: true}
+  max_episode_steps: 300
+  eval_every: 50
+  eval_episodes: 1

@@ -1,0 +1,86 @@
+"""planning.team_coverage: k closed walks of least makespan, on rooms counted by hand."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from robolab.cli import main
+from robolab.layouts import get_layout, parse
+from robolab.planning import PlanningError, TeamPlan, check_walk, covers, team_coverage
+
+# A plus: the centre (3, 3) above the entrance (4, 3), three arms of two tiles each.
+PLUS = """
+#######
+###.###
+###.###
+#.....#
+###E###
+"""
+
+
+def _check(plan: TeamPlan, layout, k: int) -> None:
+    lay = parse(layout, "plus") if isinstance(layout, str) else layout
+    assert len(plan.walks) == plan.robots == k
+    for walk in plan.walks:
+        check_walk(lay, walk)  # free tiles, one move apart
+        assert walk[0] == walk[-1] == lay.entrance
+    assert covers(lay, [t for w in plan.walks for t in w])
+    assert plan.makespan == max(len(w) - 1 for w in plan.walks)
+
+
+@pytest.mark.parametrize(
+    ("k", "makespan"),
+    # One robot walks every arm out and back from the centre: 2 * (1 + 2 + 2 + 2) = 14.
+    # Two: one of them must reach the ends of two arms: 2 * (1 + 2 + 2) = 10. Three: an arm
+    # each, 2 * (1 + 2) = 6, which the farthest tile (3 moves away) bounds from below too.
+    [(1, 14), (2, 10), (3, 6)],
+)
+def test_team_plan_on_a_plus_counted_by_hand(k, makespan):
+    plan = team_coverage(parse(PLUS, "plus"), k, time_limit=60)
+    _check(plan, PLUS, k)
+    assert plan.makespan == plan.lower_bound == makespan
+    assert plan.optimal and plan.gap == 0.0
+    assert plan.certificate["single_robot_moves"] == 14
+
+
+def test_a_fourth_robot_may_stay_home():
+    plan = team_coverage(parse(PLUS, "plus"), 4, time_limit=60)
+    _check(plan, PLUS, 4)
+    assert plan.makespan == 6 and sorted(len(w) - 1 for w in plan.walks) == [0, 6, 6, 6]
+
+
+def test_team_plan_keeps_its_time_limit_and_reports_the_gap():
+    start = time.perf_counter()
+    plan = team_coverage("seed-office", 3, time_limit=1.0)
+    assert time.perf_counter() - start < 10.0
+    lay = get_layout("seed-office")
+    _check(plan, lay, 3)
+    assert not plan.optimal and 0.0 < plan.gap < 1.0
+    assert plan.lower_bound >= 2 * max(lay.distances_from(lay.entrance).values())
+    assert plan.gap == pytest.approx((plan.makespan - plan.lower_bound) / plan.makespan)
+    out = plan.to_dict()
+    assert json.loads(json.dumps(out))["moves"] == [len(w) - 1 for w in plan.walks]
+
+
+@pytest.mark.parametrize("robots", [0, 5, 1.5])
+def test_bad_team_size_is_refused(robots):
+    with pytest.raises(PlanningError, match="robots must be"):
+        team_coverage(parse(PLUS, "plus"), robots)
+
+
+def test_cli_plan_robots_json(tmp_path, capsys):
+    room = tmp_path / "plus.txt"
+    room.write_text(PLUS)
+    assert main(["plan", "--layout", str(room), "--robots", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robots"] == 2 and out["team"]["makespan"] == 10 and out["team"]["optimal"]
+    assert out["single_robot_moves"] == 14 and out["speedup"] == pytest.approx(1.4)
+    assert [w[0] for w in out["team"]["walks"]] == [[4, 3], [4, 3]]
+    assert main(["plan", "--layout", str(room), "--robots", "3"]) == 0
+    text = capsys.readouterr().out
+    assert "makespan 6 moves" in text and "proven optimal" in text and "robot_2: 6 moves" in text
+    assert main(["plan", "--layout", str(room), "--robots", "7"]) == 2
+    assert "--robots must be 1 to 4" in capsys.readouterr().err

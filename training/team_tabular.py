@@ -1,0 +1,314 @@
+"""Independent Q-learning (or any tabular learner) on a team env: one table per robot.
+
+Each robot learns alone with :mod:`training.tabular`'s learners; its teammates are part of
+its world (Tan 1993, "independent learners"). The run directory is an ordinary one:
+``config.yaml``, ``metrics.csv`` (one row per episode: the team's return, summed over the
+robots, and the steps, i.e. the makespan of a finished episode), ``eval.csv`` (the greedy
+team every ``eval_every`` episodes), ``q_table_robot_<i>.npz`` (the final tables) and
+``q_table_best_robot_<i>.npz`` (the tables of the best greedy evaluation).
+
+The best evaluation is the greedy team that finishes (every tile cleaned and every robot
+home), then the highest coverage, then the fewest steps: what the team plan is measured by.
+Team runs are not checkpointed (resume is refused with a message); they are short.
+
+What each robot observes is the env's ``observation`` (config ``env_kwargs``): by default
+here GridRoom's ``frontier`` code of its own tile on the shared cleaned mask, times its
+teammates' tiles (see ``training/configs/tabular.yaml``).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from robolab.team import make_team, team_env_id
+from training import runs
+from training.config import ConfigError, TabularConfig
+from training.tabular import TabularAgent
+from training.train import TrainResult, make_explorer, make_tabular_agent
+
+__all__ = [
+    "BEST_PREFIX",
+    "FINAL_PREFIX",
+    "evaluate_team_run",
+    "format_team",
+    "greedy_team_episode",
+    "is_team_env",
+    "load_team_agents",
+    "make_team_env",
+    "team_episode",
+    "train_team_tabular",
+]
+
+FINAL_PREFIX, BEST_PREFIX = "q_table_robot_", "q_table_best_robot_"
+
+
+def is_team_env(env_id: str) -> bool:
+    """Whether ``env_id`` names a PettingZoo team env (robolab.team.TEAM_ENVS)."""
+    return team_env_id(env_id) is not None
+
+
+def make_team_env(config: dict[str, Any]):
+    """The team env of a run's config (``max_episode_steps`` becomes its ``max_steps``)."""
+    kwargs = dict(config.get("env_kwargs") or {})
+    if config.get("max_episode_steps"):
+        kwargs.setdefault("max_steps", config["max_episode_steps"])
+    try:
+        return make_team(config["env"], **kwargs)
+    except TypeError as err:
+        raise ConfigError(f"{config['env']}: {err}") from None
+
+
+def _table(run: Path, prefix: str, i: int) -> Path:
+    return run / f"{prefix}{i}.npz"
+
+
+def team_episode(env, agents: list[TabularAgent], seed: int | None = None) -> dict[str, Any]:
+    """One training episode of every robot's learner; returns the team's figures."""
+    obs, _ = env.reset(seed=seed)
+    names = env.possible_agents
+    actions = {a: agents[i].start_episode(int(obs[a])) for i, a in enumerate(names)}
+    total, steps, info = 0.0, 0, {}
+    while env.agents:
+        obs, rewards, terminated, truncated, info = env.step(actions)
+        steps += 1
+        actions = {}
+        for a, r in rewards.items():
+            total += float(r)
+            i = names.index(a)
+            nxt = agents[i].observe(float(r), int(obs[a]), terminated[a], truncated[a])
+            if nxt is not None:
+                actions[a] = nxt
+    return {"return": total, "length": steps, "info": info}
+
+
+def greedy_team_episode(env, agents: list[TabularAgent], seed: int = 0) -> dict[str, Any]:
+    """The greedy team's episode: return, steps, coverage, whether it finished, the walks."""
+    obs, _ = env.reset(seed=seed)
+    names = env.possible_agents
+    total, steps, finished, coverage = 0.0, 0, False, 0.0
+    while env.agents:
+        actions = {a: agents[names.index(a)].greedy(int(obs[a])) for a in env.agents}
+        obs, rewards, terminated, truncated, info = env.step(actions)
+        steps += 1
+        total += float(sum(rewards.values()))
+        coverage = max(coverage, *(i["coverage"] for i in info.values()))
+        finished = all(terminated.values()) and not env.agents
+    walks = env.trails()
+    return {
+        "return": total,
+        "steps": steps,
+        "coverage": coverage,
+        "finished": finished,
+        "walks": {a: [list(t) for t in w] for a, w in walks.items()},
+    }
+
+
+def _better(result: dict[str, Any], best: dict[str, Any] | None) -> bool:
+    if best is None:
+        return True
+    key = (result["finished"], result["coverage"], -result["steps"])
+    return key > (best["finished"], best["coverage"], -best["steps"])
+
+
+def train_team_tabular(
+    config: TabularConfig,
+    runs_root: str | Path = "runs",
+    progress: bool = True,
+    *,
+    run_dir: str | Path | None = None,
+) -> TrainResult:
+    """Train one ``config.algo`` learner per robot of the team env ``config.env``."""
+    config.validate()
+    if config.planning != "none":
+        raise ConfigError(
+            f"planning={config.planning!r} plans on a single robot's map; team runs take "
+            "planning=none"
+        )
+    env, eval_env = make_team_env(config.to_dict()), make_team_env(config.to_dict())
+    names = env.possible_agents
+    spaces = [env.observation_space(a) for a in names]
+    agents = []
+    for i, space in enumerate(spaces):
+        # Each robot its own random stream: seed, seed + 1, ... (reproducible per robot).
+        robot = TabularConfig(**(config.to_dict() | {"seed": config.seed + i}))
+        agents.append(make_tabular_agent(robot, space.n, env.action_space(names[i]).n))
+    resolved = config.to_dict() | {"n_states": int(spaces[0].n), "n_actions": 4}
+    if run_dir is None:
+        run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
+    else:
+        run = runs.claim_run_dir(run_dir)
+    lock = runs.lock(run).acquire()
+    try:
+        try:
+            runs.save_config(run, resolved)
+        except BaseException:
+            lock.release()
+            shutil.rmtree(run, ignore_errors=True)
+            raise
+        return _train(config, run, env, eval_env, agents, progress)
+    finally:
+        lock.release()
+
+
+def _train(config: TabularConfig, run: Path, env, eval_env, agents, progress: bool) -> TrainResult:
+    from tqdm import tqdm
+
+    metrics = runs.CsvLog(run / runs.METRICS, runs.METRIC_COLUMNS)
+    evals = runs.CsvLog(run / runs.EVAL, runs.EVAL_COLUMNS)
+    start = time.perf_counter()
+    episode = timesteps = eval_steps = 0
+    best: dict[str, Any] | None = None
+    last: dict[str, Any] | None = None
+    interrupted = False
+    bar = tqdm(
+        total=config.episodes,
+        desc=f"{config.algo} {config.env} x{len(agents)}",
+        unit="ep",
+        disable=not progress,
+        file=sys.stderr,
+        mininterval=0.5,
+    )
+    try:
+        with runs.StopSignals() as stop:
+            env.reset(seed=config.seed)
+            while episode < config.episodes:
+                epsilon = getattr(agents[0].explorer, "epsilon", float("nan"))
+                out = team_episode(env, agents)
+                episode, timesteps = episode + 1, timesteps + out["length"]
+                wall = round(time.perf_counter() - start, 4)
+                metrics.write(
+                    {
+                        "episode": episode,
+                        "return": out["return"],
+                        "length": out["length"],
+                        "epsilon": epsilon,
+                        "wall_time": wall,
+                        "timesteps": timesteps,
+                    }
+                )
+                bar.update(1)
+                if config.eval_every and episode % config.eval_every == 0:
+                    last = greedy_team_episode(eval_env, agents)
+                    eval_steps += last["steps"]
+                    last = {k: v for k, v in last.items() if k != "walks"} | {"episode": episode}
+                    evals.write(
+                        {
+                            "episode": episode,
+                            "timesteps": timesteps,
+                            "mean_return": last["return"],
+                            "std_return": 0.0,  # the team and env are deterministic
+                            "success_rate": float(last["finished"]),
+                            "mean_coverage": last["coverage"],
+                            "wall_time": round(time.perf_counter() - start, 4),
+                        }
+                    )
+                    if _better(last, best):
+                        best = last
+                        for i, agent in enumerate(agents):
+                            agent.save(_table(run, BEST_PREFIX, i), extra={"eval": best})
+                    bar.set_postfix(steps=last["steps"], coverage=f"{last['coverage']:.2f}")
+                if stop.requested is not None:
+                    interrupted = episode < config.episodes
+                    break
+        for i, agent in enumerate(agents):
+            agent.save(_table(run, FINAL_PREFIX, i), extra={"episode": episode})
+    finally:
+        bar.close()
+        metrics.close()
+        evals.close()
+    runs.plot_learning_curve(
+        run, f"independent {config.algo} on {config.env}, {len(agents)} robots (seed {config.seed})"
+    )
+    return TrainResult(
+        run,
+        episode,
+        timesteps,
+        time.perf_counter() - start,
+        interrupted,
+        last,
+        None,
+        best,
+        None,
+        eval_steps,
+    )
+
+
+def load_team_agents(run: str | Path, which: str = "best") -> tuple[dict[str, Any], list]:
+    """``(config, agents)`` of a team run; ``which`` is "best" or "final" (the other if absent)."""
+    run = Path(run)
+    config = runs.load_config(run)
+    env = make_team_env(config)
+    k = len(env.possible_agents)
+    order = (BEST_PREFIX, FINAL_PREFIX) if which == "best" else (FINAL_PREFIX, BEST_PREFIX)
+    for prefix in order:
+        paths = [_table(run, prefix, i) for i in range(k)]
+        if all(p.is_file() for p in paths):
+            return config, [
+                TabularAgent.load(p, explorer=make_explorer(_cfg(config))) for p in paths
+            ]
+    raise ValueError(
+        f"{run} has no {BEST_PREFIX}<i>.npz or {FINAL_PREFIX}<i>.npz for its {k} robots: the run "
+        "did not finish an episode; train again"
+    )
+
+
+def _cfg(config: dict[str, Any]) -> TabularConfig:
+    from training.config import from_run_config
+
+    return from_run_config(config, "config.yaml")
+
+
+def evaluate_team_run(
+    run: str | Path, which: str = "best", seed: int = 0, time_limit: float = 60.0
+) -> dict[str, Any]:
+    """The greedy team's walk against the exact team plan (:func:`robolab.planning.team_coverage`).
+
+    Returns the team's ``makespan`` (steps of a finished episode, else None), ``coverage``,
+    ``finished``, ``walks`` and ``return``, and the plan's ``plan_makespan``,
+    ``plan_lower_bound``, ``plan_optimal`` with ``makespan_ratio`` = makespan / plan makespan.
+    """
+    from robolab.planning import team_coverage
+
+    config, agents = load_team_agents(run, which)
+    env = make_team_env(config)
+    out = greedy_team_episode(env, agents, seed=seed)
+    plan = team_coverage(env.layout, env.robots, time_limit=time_limit)
+    makespan = out["steps"] if out["finished"] else None
+    return {
+        "policy": str(run),
+        "env": config["env"],
+        "which": which,
+        "layout": env.layout.name,
+        "robots": env.robots,
+        "return": out["return"],
+        "finished": out["finished"],
+        "coverage": out["coverage"],
+        "makespan": makespan,
+        "steps": out["steps"],
+        "plan_makespan": plan.makespan,
+        "plan_lower_bound": plan.lower_bound,
+        "plan_optimal": plan.optimal,
+        "plan_seconds": round(plan.seconds, 3),
+        "makespan_ratio": None if makespan is None else makespan / plan.makespan,
+        "walks": out["walks"],
+    }
+
+
+def format_team(result: dict[str, Any]) -> str:
+    """One line for ``robolab evaluate`` of a team run."""
+    proof = "optimal" if result["plan_optimal"] else f"lower bound {result['plan_lower_bound']}"
+    plan = f"exact team plan {result['plan_makespan']} ({proof})"
+    if result["makespan"] is None:
+        return (
+            f"{result['policy']}: {result['robots']} robots on {result['layout']}: did not finish "
+            f"in {result['steps']} steps, coverage {result['coverage']:.3f}; {plan}"
+        )
+    return (
+        f"{result['policy']}: {result['robots']} robots on {result['layout']}: makespan "
+        f"{result['makespan']} steps, coverage {result['coverage']:.3f}; {plan}: "
+        f"{result['makespan_ratio']:.2f}x"
+    )
