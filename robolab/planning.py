@@ -755,49 +755,60 @@ class TeamPlan:
 
 
 def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[list[Tile]]:
-    """k closed walks from a covering closed walk: robot r walks the shortest way to the start
-    of its piece of the tour, walks the piece and the shortest way back (tour splitting,
-    Frederickson, Hecht and Kim 1978). The cut points are chosen greedily for the least
-    longest walk, trying every length target."""
-    index = lay.index
-    entrance = index[lay.entrance]
-    dist = lay.distances_from(lay.entrance)
+    """k closed walks from a covering closed walk (tour splitting, Frederickson, Hecht and Kim
+    1978): the tour's cycle is cut into k arcs, and robot r walks the shortest way to the start
+    of arc r, along it and the shortest way back. Every rotation of the cycle is tried; for
+    each, the least longest walk by binary search over the limit, arcs cut greedily (the cost
+    of an arc, distance in + length + distance out, never falls as it grows)."""
+    index, entrance = lay.index, lay.entrance
+    dist = lay.distances_from(entrance)
     m = len(tour) - 1
     if k == 1 or m == 0:
-        return [list(tour)] + [[lay.entrance] for _ in range(k - 1)]
+        return [list(tour)] + [[entrance] for _ in range(k - 1)]
+    d = [dist[t] for t in tour[:m]]
 
-    def pieces(limit: int) -> list[tuple[int, int]] | None:
-        out, a = [], 0
-        while a < m:
+    def cuts(o: int, limit: int) -> list[tuple[int, int]] | None:
+        """Arcs (a, b) of positions o .. o + m on the cycle, each within ``limit``."""
+        out, a, end = [], o, o + m
+        while a < end:
             b = a + 1
-            # extend the piece while the walk there, along it and back fits in ``limit``
-            while b < m and dist[tour[a]] + (b + 1 - a) + dist[tour[b + 1]] <= limit:
+            while b < end and d[a % m] + (b + 1 - a) + d[(b + 1) % m] <= limit:
                 b += 1
             out.append((a, b))
-            a = b
             if len(out) > k:
                 return None
+            a = b
         return out
 
-    best = None
-    for limit in range(max(1, 2 * max(dist.values())), m + 1):
-        found = pieces(limit)
-        if found is not None:
-            best = found
+    best, best_cost = None, math.inf
+    for o in range(m):
+        low, high = 2 * max(d), m  # one arc of the whole tour always fits in m
+        if low >= best_cost:
             break
-    assert best is not None  # limit = m always fits in one piece
+        high = min(high, int(best_cost) - 1) if best_cost < math.inf else high
+        found = None
+        while low <= high:
+            mid = (low + high) // 2
+            arcs = cuts(o, mid)
+            if arcs is None:
+                low = mid + 1
+            else:
+                found, high = arcs, mid - 1
+        if found is not None:
+            cost = max(d[a % m] + (b - a) + d[b % m] for a, b in found)
+            if cost < best_cost:
+                best, best_cost = found, cost
+    assert best is not None  # the first rotation always has an answer
     walks = []
     for a, b in best:
-        there = [
-            lay.free_tiles[i]
-            for i in _path(graph, entrance, index[tour[a]], lay, lay.entrance, tour[a])
-        ]
-        back = [
-            lay.free_tiles[i]
-            for i in _path(graph, index[tour[b]], entrance, lay, tour[b], lay.entrance)
-        ]
-        walks.append(there + list(tour[a + 1 : b]) + back)
-    walks += [[lay.entrance] for _ in range(k - len(walks))]
+        start, stop = tour[a % m], tour[b % m]
+        there = _path(graph, index[entrance], index[start], lay, entrance, start)
+        back = _path(graph, index[stop], index[entrance], lay, stop, entrance)
+        middle = [tour[i % m] for i in range(a + 1, b)]
+        walks.append(
+            [lay.free_tiles[i] for i in there] + middle + [lay.free_tiles[i] for i in back]
+        )
+    walks += [[entrance] for _ in range(k - len(walks))]
     return walks
 
 
