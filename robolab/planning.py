@@ -849,7 +849,11 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     dist = lay.distances_from(lay.entrance)
     far = 2 * max(dist.values())
     # The single-robot plan: a bound (its optimum / k) and, split, the walks to fall back on.
-    single = exact_coverage(lay, time_limit=max(deadline.remaining() / 3, 1e-3), best_effort=True)
+    # One robot: the single-robot plan is the team plan, and it gets the whole time limit.
+    share = 1.0 if k == 1 else 1 / 3
+    single = exact_coverage(
+        lay, time_limit=max(deadline.remaining() * share, 1e-3), best_effort=True
+    )
     bound = max(far, _even_ceil(single.lower_bound / k), 0)
     best = _split_tour(lay, graph, list(single.tiles), k)
     method = "split-tour"

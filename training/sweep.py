@@ -217,7 +217,7 @@ def parse_spec(
             raise SpecError(f"{where}: {key} is missing; name one or a list")
     envs = _axis("env", raw["env"])
     for env in envs:
-        if not isinstance(env, str) or env not in gym.registry:
+        if not isinstance(env, str) or (env not in gym.registry and not _is_team(env)):
             raise SpecError(
                 f"{where}: unknown env {env!r}{_nearest(str(env), robolab.ENV_IDS)}; robolab's "
                 f"envs are {', '.join(robolab.ENV_IDS)}"
@@ -413,6 +413,11 @@ def _probe(config: Any) -> None:
 
         check_env_fits(config)
         return
+    if _is_team(config.env):
+        from training.team_tabular import make_team_env
+
+        make_team_env(config.to_dict()).close()
+        return
     from training.policies import make_run_env
 
     env = make_run_env(config.to_dict())
@@ -462,6 +467,12 @@ def summarize_run(run: str | Path) -> dict[str, Any]:
     return summary
 
 
+def _is_team(env_id: str) -> bool:
+    from robolab.team import team_env_id
+
+    return team_env_id(env_id) is not None
+
+
 def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
@@ -482,6 +493,10 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
             from training.deep import train_deep
 
             result = train_deep(config, progress=False, run_dir=run)
+        elif _is_team(config.env):  # one table per robot (training/team_tabular.py)
+            from training.team_tabular import train_team_tabular
+
+            result = train_team_tabular(config, progress=False, run_dir=run)
         else:
             from training.train import train_tabular
 

@@ -91,3 +91,18 @@ def test_team_runs_refuse_dyna_planning(tmp_path):
     with pytest.raises(ValueError, match="planning=none"):
         train_team_tabular(config, runs_root=tmp_path / "runs", progress=False)
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_sweep_trains_team_runs(tmp_path, room):
+    from training.sweep import parse_spec, read_trials, run_sweep
+
+    overrides = {"env_kwargs": {"layout": str(room)}, "episodes": 10, "eval_every": 5}
+    overrides["max_episode_steps"] = 20
+    spec = parse_spec(
+        {"env": "robolab/TeamGrid-v0", "algo": "q-learning", "seeds": 1, "overrides": overrides}
+    )
+    result = run_sweep(spec, tmp_path / "sweep", workers=1, log=lambda m: None)
+    rows = read_trials(tmp_path / "sweep")
+    assert result.done == 1 and rows[0]["status"] == "done" and int(rows[0]["train_episodes"]) == 10
+    trial = tmp_path / "sweep" / rows[0]["trial"]
+    assert (trial / "q_table_best_robot_1.npz").is_file()
