@@ -39,7 +39,13 @@ def make_team(env_id: str, **kwargs: Any):
         hint = f"did you mean {near[0]!r}? " if near else ""
         raise ValueError(f"unknown team env {env_id!r}; {hint}team envs: {', '.join(TEAM_ENVS)}")
     module, cls = TEAM_ENVS[name].split(":")
-    return getattr(importlib.import_module(module), cls)(**kwargs)
+    try:
+        found = importlib.import_module(module)
+    except ModuleNotFoundError as err:
+        if err.name != module:
+            raise  # a dependency is missing: its own message says which
+        raise RuntimeError(f"{name} is registered but {module} is not in this install") from None
+    return getattr(found, cls)(**kwargs)
 
 
 def aec(env):
