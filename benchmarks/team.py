@@ -35,16 +35,15 @@ def _emit(**record: object) -> None:
     print(json.dumps(record), flush=True)
 
 
-def bench_plans() -> dict[tuple[str, int], int]:
+def bench_plans(rooms: list[str], team_sizes: list[int]) -> dict[tuple[str, int], int]:
     makespans = {}
-    for room in ROOMS:
-        single = None
-        for k in (1, 2, 3):
+    for room in rooms:
+        for k in team_sizes:
             start, cpu = time.perf_counter(), time.process_time()
             plan = planning.team_coverage(room, k, time_limit=TIME_LIMIT)
             seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
-            if k == 1:
-                single = plan.makespan
+            # Speedup over one robot: against the single-robot optimum each plan computes.
+            single = plan.certificate["single_robot_moves"]
             makespans[room, k] = plan.makespan
             _emit(
                 bench="team_plan",
@@ -101,9 +100,11 @@ def main() -> None:
     parser.add_argument("--plan-only", action="store_true")
     parser.add_argument("--learn-only", action="store_true")
     parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--rooms", nargs="+", default=list(ROOMS))
+    parser.add_argument("--robots", nargs="+", type=int, default=[1, 2, 3])
     args = parser.parse_args()
     if not args.learn_only:
-        bench_plans()
+        bench_plans(args.rooms, args.robots)
     if not args.plan_only:
         bench_learning(args.seeds)
 
