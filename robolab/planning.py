@@ -719,7 +719,6 @@ def summary(walk: Walk, layout: LayoutSpec | None = None) -> str:
 
 # -- team coverage ---------------------------------------------------------------------------
 MAX_TEAM = 4  # robots a team plan takes
-_TEAM_DISP = False
 
 
 @dataclass(frozen=True)
@@ -983,7 +982,7 @@ def _team_milp(
         constraints=[LinearConstraint(a, lo, hi)],
         # HiGHS overruns its limit while separating cuts at the root (seen: 4 s in 30 s on a
         # loaded machine): it gets nine tenths of what is left.
-        options={"time_limit": 0.9 * remaining, "mip_rel_gap": 0.0, "disp": _TEAM_DISP},
+        options={"time_limit": 0.9 * remaining, "mip_rel_gap": 0.0},
     )
     cert["milp_nodes"] = int(getattr(res, "mip_node_count", 0) or 0)
     cert["status"], cert["message"] = int(res.status), str(res.message)
