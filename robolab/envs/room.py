@@ -22,7 +22,9 @@ __all__ = [
     "WALL_HEIGHT",
     "CoverageGrid",
     "RoomFrame",
+    "add_layout",
     "build_room",
+    "build_team_room",
     "push_direction",
     "set_rangefinders",
 ]
@@ -108,15 +110,68 @@ def set_rangefinders(spec: mujoco.MjSpec, count: int) -> None:
         sensor.intprm = intprm
 
 
-def build_room(layout: Layout, tile_size: float, rangefinders: int = 8) -> mujoco.MjModel:
-    """models/room.xml with the layout's walls, obstacles and floor markings added."""
-    path = assets.model_path("room")
+def _load_spec(name: str) -> mujoco.MjSpec:
+    path = assets.model_path(name)
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
+        return mujoco.MjSpec.from_file(str(path))
     except ValueError as err:
         raise assets.ModelError(f"MuJoCo could not load {path}: {err}") from err
+
+
+def _compile(spec: mujoco.MjSpec, layout: Layout) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as err:
+        raise assets.ModelError(
+            f"MuJoCo could not compile the room for {layout.name!r}: {err}"
+        ) from err
+
+
+def build_room(layout: Layout, tile_size: float, rangefinders: int = 8) -> mujoco.MjModel:
+    """models/room.xml with the layout's walls, obstacles and floor markings added."""
+    spec = _load_spec("room")
     if rangefinders != 8:
         set_rangefinders(spec, rangefinders)
+    add_layout(spec, layout, tile_size)
+    return _compile(spec, layout)
+
+
+def build_team_room(
+    layout: Layout,
+    tile_size: float,
+    robots: int,
+    rangefinders: int = 8,
+    parking: list[tuple[float, float]] | None = None,
+    colors: list[tuple[float, float, float]] | None = None,
+) -> mujoco.MjModel:
+    """The room of :func:`build_room` with ``robots`` copies of models/cleaner.xml, robot i's
+    names prefixed ``robot{i}/`` (``robot0/robot``, ``robot1/left_motor``, ...).
+
+    Robot i's body starts at ``parking[i]`` (x, y) (default: in a row outside the map), and
+    with ``colors`` its lid takes ``colors[i]`` so the robots tell apart in frames.
+    """
+    spec = _load_spec("room")
+    # room.xml includes one robot: take it out (its actuators, sensors and the keyframe
+    # that sizes qpos for it) and attach the team's copies instead.
+    spec.delete(spec.body("robot"))
+    for item in [*spec.actuators, *spec.sensors, *spec.keys]:
+        spec.delete(item)
+    add_layout(spec, layout, tile_size)
+    for i in range(robots):
+        robot = _load_spec("cleaner")
+        if rangefinders != 8:
+            set_rangefinders(robot, rangefinders)
+        if colors is not None:
+            robot.material("top").rgba = [*colors[i], 1.0]
+        x, y = parking[i] if parking is not None else (-2.0 - i, -2.0)
+        frame = spec.worldbody.add_frame(pos=[x, y, 0.0])
+        frame.attach_body(robot.body("robot"), f"robot{i}/", "")
+    return _compile(spec, layout)
+
+
+def add_layout(spec: mujoco.MjSpec, layout: Layout, tile_size: float) -> None:
+    """Add the layout's walls, obstacles, floor markings and boundary to a room spec, and
+    place its top camera over the map."""
     world = spec.worldbody
     wall_class = spec.find_default("wall")
     marking_class = spec.find_default("marking")
@@ -196,12 +251,6 @@ def build_room(layout: Layout, tile_size: float, rangefinders: int = 8) -> mujoc
         for r in range(rows + 1):
             y0, y1 = r * s - half, r * s + half
             _box(world, f"grid_row_{r}", 0, width, y0, y1, 0, 0.001, marking_class, "grid")
-    try:
-        return spec.compile()
-    except ValueError as err:
-        raise assets.ModelError(
-            f"MuJoCo could not compile the room for {layout.name!r}: {err}"
-        ) from err
 
 
 class CoverageGrid:

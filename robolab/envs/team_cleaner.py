@@ -1,0 +1,649 @@
+"""A team of k MuJoCo cleaners in one room: a PettingZoo ``ParallelEnv`` (issue 13)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from robolab import render as _render
+from robolab.checks import check_number
+from robolab.envs.base import WARNING_NAMES, MujocoEnv, ResetNeeded, init_kwargs
+from robolab.envs.cleaner import (
+    DEFAULT_REWARDS,
+    MAX_CELLS_PER_TILE,
+    MAX_PATCH_SIZE,
+    MAX_RANGEFINDERS,
+    RANGE_MAX,
+    ROBOT_RADIUS,
+)
+from robolab.envs.room import CoverageGrid, RoomFrame, build_team_room, push_direction
+from robolab.generate import load_layout
+from robolab.layouts import Layout, Tile
+
+__all__ = ["MAX_ROBOTS", "ROBOT_COLORS", "TeamCleanerEnv"]
+
+MAX_ROBOTS = 4
+# Each robot's trail and lid colour (orange, green, magenta, cyan): apart on the floor's beige.
+ROBOT_COLORS = ((1.0, 0.45, 0.1), (0.15, 0.75, 0.25), (0.85, 0.2, 0.75), (0.1, 0.7, 0.9))
+# A robot enters when no teammate's centre is this close to the entrance centre: two robot
+# radii (0.34 m) and a margin, so the entering robot touches nobody.
+ENTRY_CLEARANCE = 0.45
+_NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+_TEAMMATE = 3  # forward offset, left offset, in the room (per teammate in the observation)
+
+
+class _Robot:
+    """One robot of the team model, by its prefix ``robot{i}/``: ids and addresses resolved once."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, i: int, rangefinders: int):
+        p = f"robot{i}/"
+        self.body = model.body(p + "robot").id
+        self.bumper = model.geom(p + "body").id
+        root = model.joint(p + "root").id
+        self.qpos = int(model.jnt_qposadr[root])
+        self.qvel = int(model.jnt_dofadr[root])
+        self.ctrl = (model.actuator(p + "left_motor").id, model.actuator(p + "right_motor").id)
+        sensors = [model.sensor(f"{p}range_{k}").id for k in range(rangefinders)]
+        self.range_adr = np.array([model.sensor_adr[s] for s in sensors])
+        self.range_sigma = np.array([model.sensor_noise[s] for s in sensors])
+        self.xfrc = data.xfrc_applied[self.body]
+        self.parking = (float(model.body_pos[self.body][0]), float(model.body_pos[self.body][1]))
+
+
+class TeamCleanerEnv(ParallelEnv):
+    """
+    ## Description
+    ``robots`` (1 to 4) of ``robolab/Cleaner-v0``'s robots (``models/cleaner.xml``, attached to
+    the room's MjSpec with the prefixes ``robot0/`` .. ``robot3/``) clean one room built from
+    a layout together. The robots are solid to each other: a bumper-to-bumper contact is a
+    collision for both (``infos[agent]["robot_collisions"]``). There is one coverage grid
+    for the team, swept by every robot's footprint in agent order each control step, so a
+    cell is counted (and rewarded) once, to the first robot that passes over it.
+
+    Robots enter one after another from the entrance: at ``reset`` robot 0 stands on the
+    entrance tile facing into the room and the others wait outside the map (parked beside
+    it, out of every ray's reach); at each step the next waiting robot (in agent order) is
+    placed on the entrance, facing in, as soon as no teammate's centre is within 0.45 m of
+    the entrance centre. A waiting robot's actions are ignored and it shows as absent in
+    its teammates' observations. With ``starts=`` every robot starts on its own tile at once.
+    :meth:`leave` takes a robot standing on the entrance out of the room (a team follower
+    whose walk ended there frees the entrance): its agent terminates at the next step.
+
+    ## Agents
+    ``robot_0`` .. ``robot_{k-1}``; every agent has the same spaces (parameter sharing
+    through SuperSuit needs that).
+
+    ## Action Space
+    Per agent as ``robolab/Cleaner-v0``: ``Box(-1, 1, (2,), float32)``, left and right wheel
+    speed (MJCF ``robot{i}/left_motor``, ``robot{i}/right_motor``, x 11.4 rad/s), clipped to
+    [-1, 1]. An agent missing from the actions dict stands still.
+
+    ## Observation Space
+    ``Box(-inf, inf, (8 + n + p*p + 3 (k - 1),), float64)``: Cleaner-v0's observation from
+    the robot's own pose (its rangefinders also see the teammates' bodies; the coverage
+    patch and fraction are the team's shared grid), then for each teammate in agent order:
+
+    | Num            | Observation                                    | Unit |
+    |----------------|------------------------------------------------|------|
+    | 0 .. 7+n+p*p   | as Cleaner-v0 (x, y, cos, sin, velocities, rangefinders, patch, coverage) | |
+    | +0, +1         | teammate's position ahead of and left of the robot | m    |
+    | +2             | 1 if the teammate is in the room, else 0 (then its offsets read 0) | - |
+
+    ## Rewards
+    Per agent and step, as Cleaner's (each term in ``infos[agent]``): ``reward_clean`` (its
+    newly cleaned area in tiles), ``reward_collision`` (while its bumper touches a wall, an
+    obstacle or a teammate), ``reward_time``, ``reward_complete`` (to every agent on the
+    step the team reaches ``coverage_goal``). With ``team_reward`` every agent receives the
+    sum over the team.
+
+    ## Starting State
+    See Description; the reset noise as Cleaner's (+-``reset_noise_scale`` m and rad), on
+    entering too.
+
+    ## Episode End
+    Termination: the team's coverage >= ``coverage_goal`` (every agent), or the agent left
+    by :meth:`leave`. Truncation: ``max_steps`` control steps (every agent) or a MuJoCo
+    physics warning (every agent, ``infos[agent]["physics_warning"]``).
+
+    ## Arguments
+    | Name           | Type | Default | Meaning |
+    |----------------|------|---------|---------|
+    | `robots`       | int  | 2       | robots in the team, 1 to 4 |
+    | `layout`       | str, Path, Layout | `"seed-room-a"` | as Cleaner's (a fixed room; `random-WxH@SEED` for a generated one) |
+    | `starts`       | list of tiles | None | a (row, col) free tile per robot to start on instead of entering |
+    | `team_reward`  | bool | False   | every agent receives the team's total reward |
+    | `max_steps`    | int  | 3000    | control steps (0.05 s) before truncation |
+    | `tile_size`, `cells_per_tile`, `coverage_goal`, `push_force`, `sensor_noise`, `rangefinders`, `patch_size`, `rewards`, `frame_skip`, `reset_noise_scale` | | as Cleaner | as ``robolab/Cleaner-v0`` |
+    | `render_mode`, `width`, `height`, `camera` | | None, 640, 480, `"top"` | `"rgb_array"` only: the top view with the shared cleaned floor and each robot's trail in its colour |
+
+    ``infos[agent]`` also has ``coverage`` (the team's), ``collisions`` (its contacts begun,
+    walls and teammates), ``robot_collisions`` (its contacts begun with teammates),
+    ``touching`` (the teammates its bumper touches now), ``distance``, ``tile``,
+    ``in_room`` and ``layout``. ``pickle`` copies the constructor's arguments only (a copy
+    is a fresh env that must be reset), which is what SuperSuit's vector envs take.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "name": "team_cleaner_v0",
+        "render_fps": 20,
+        "is_parallelizable": True,
+    }
+    _REWARD_TERMS = ("reward_clean", "reward_collision", "reward_time", "reward_complete")
+
+    def __init__(
+        self,
+        robots: int = 2,
+        layout: str | Path | Layout = "seed-room-a",
+        starts: list[Tile] | None = None,
+        team_reward: bool = False,
+        max_steps: int = 3000,
+        tile_size: float = 0.5,
+        cells_per_tile: int = 4,
+        coverage_goal: float = 0.95,
+        push_force: float = 30.0,
+        sensor_noise: float = 1.0,
+        rangefinders: int = 8,
+        patch_size: int = 7,
+        rewards: dict[str, float] | None = None,
+        frame_skip: int = 10,
+        reset_noise_scale: float = 0.02,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera: str | int = "top",
+    ) -> None:
+        self._init_kwargs = init_kwargs(locals())
+        k = check_number("robots", robots, 1, MAX_ROBOTS, integer=True)
+        self.layout = load_layout(layout)
+        self._init_kwargs["layout"] = self.layout
+        tile_size = check_number("tile_size", tile_size, 0.4, 5.0)
+        self._cells = check_number("cells_per_tile", cells_per_tile, 1, MAX_CELLS_PER_TILE, integer=True)
+        self._rangefinders = check_number(
+            "rangefinders", rangefinders, 1, MAX_RANGEFINDERS, integer=True
+        )
+        self._patch = check_number("patch_size", patch_size, 1, MAX_PATCH_SIZE, integer=True)
+        if self._patch % 2 == 0:
+            raise ValueError(f"patch_size must be odd so the robot sits in its centre cell, got {patch_size}")
+        self._goal = check_number("coverage_goal", coverage_goal, 0.0, 1.0, low_open=True)
+        self._push_force = check_number("push_force", push_force, 0.0)
+        self._sensor_noise = check_number("sensor_noise", sensor_noise, 0.0)
+        self._max_steps = check_number("max_steps", max_steps, 1, integer=True)
+        self._noise = check_number(
+            "reset_noise_scale", reset_noise_scale, 0.0, round(tile_size / 2 - ROBOT_RADIUS, 9)
+        )
+        if isinstance(frame_skip, bool) or not isinstance(frame_skip, int) or frame_skip < 1:
+            raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        if not isinstance(team_reward, (bool, np.bool_)):
+            raise ValueError(f"team_reward must be True or False, got {team_reward!r}")
+        if rewards is not None and not isinstance(rewards, dict):
+            raise ValueError(f"rewards must be a dict of reward weights, got {rewards!r}")
+        unknown = set(rewards or {}) - set(DEFAULT_REWARDS)
+        if unknown:
+            raise ValueError(
+                f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(DEFAULT_REWARDS)}"
+            )
+        self._rewards = {**DEFAULT_REWARDS}
+        for name, value in (rewards or {}).items():
+            self._rewards[name] = check_number(f"rewards[{name!r}]", value)
+        self._starts = None if starts is None else self._check_starts(starts, k)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self._width, self._height = _render.check_frame_size(width, height)
+
+        self.k = k
+        self._team_reward = bool(team_reward)
+        self._frame_skip = frame_skip
+        self.render_mode = render_mode
+        self.frame = RoomFrame(self.layout, float(tile_size))
+        # Parked robots wait in a row south-west of the map, beyond the boundary wall.
+        parking = [(-1.5 - 1.0 * i, -1.5) for i in range(k)]
+        self.model = build_team_room(
+            self.layout, float(tile_size), k, self._rangefinders, parking, list(ROBOT_COLORS[:k])
+        )
+        self.data = mujoco.MjData(self.model)
+        self._camera_id = _render.camera_id(self.model, camera)
+        self._robots = [_Robot(self.model, self.data, i, self._rangefinders) for i in range(k)]
+        m = self.model
+        self._max_speed = float(m.actuator_ctrlrange[self._robots[0].ctrl[0], 1])
+        self._wheel_radius = float(m.geom_size[m.geom("robot0/left_wheel").id, 0])
+        self._track = float(2 * abs(m.body("robot0/left_wheel").pos[1]))
+        radius = float(m.site_size[m.site("robot0/footprint").id, 0])
+        self.coverage = CoverageGrid(self.frame, self._cells, radius)
+        # geom -> robot index, for telling robot-robot contacts from wall contacts.
+        self._geom_robot = np.full(m.ngeom, -1, dtype=np.intp)
+        for i, robot in enumerate(self._robots):
+            for g in range(m.ngeom):
+                if m.body_rootid[m.geom_bodyid[g]] == robot.body:
+                    self._geom_robot[g] = i
+        self._bumper_robot = {robot.bumper: i for i, robot in enumerate(self._robots)}
+
+        self.possible_agents = [f"robot_{i}" for i in range(k)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        obs_dim = 8 + self._rangefinders + self._patch**2 + _TEAMMATE * (k - 1)
+        self._observation_spaces = {
+            a: spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
+            for a in self.possible_agents
+        }
+        self._action_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
+        }
+        self.trails = [deque(maxlen=600) for _ in range(k)]
+        self._renderer: _render.FrameRenderer | None = None
+        self._np_random, _ = seeding.np_random(None)
+        self._ready = False
+
+    def _check_starts(self, starts: Any, k: int) -> tuple[Tile, ...]:
+        try:
+            tiles = tuple((int(r), int(c)) for r, c in starts)
+        except (TypeError, ValueError):
+            raise ValueError(f"starts must be a list of (row, col) tiles, got {starts!r}") from None
+        if len(tiles) != k:
+            raise ValueError(f"starts must name one tile per robot ({k}), got {len(tiles)}")
+        for tile in tiles:
+            if not self.layout.is_free(tile):
+                raise ValueError(f"start tile {tile} is not a free tile of {self.layout.name!r}")
+        if len(set(tiles)) != k:
+            raise ValueError(f"starts must be {k} different tiles, got {list(tiles)}")
+        return tiles
+
+    # -- copies: the constructor's arguments (SuperSuit's vector envs pickle the env) -------
+    def __getstate__(self) -> dict[str, Any]:
+        return {"_init_kwargs": self._init_kwargs}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        type(self).__init__(self, **state["_init_kwargs"])
+
+    # -- PettingZoo ---------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_spaces[agent]  # the same object every call (PettingZoo)
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._action_spaces[agent]
+
+    @property
+    def dt(self) -> float:
+        """Seconds of simulated time per control step."""
+        return float(self.model.opt.timestep) * self._frame_skip
+
+    @property
+    def robots(self) -> int:
+        return self.k
+
+    @property
+    def coverage_goal(self) -> float:
+        return self._goal
+
+    @property
+    def starts(self) -> tuple[Tile, ...] | None:
+        return self._starts
+
+    def wheel_speeds(self, v: float, w: float) -> tuple[float, float]:
+        """Wheel commands in [-1, 1] for forward speed v (m/s) and yaw rate w (rad/s)."""
+        scale = self._wheel_radius * self._max_speed
+        left = (v - w * self._track / 2) / scale
+        right = (v + w * self._track / 2) / scale
+        peak = max(1.0, abs(left), abs(right))
+        return left / peak, right / peak
+
+    def in_room(self, agent: str) -> bool:
+        """Whether the agent's robot has entered (and not left) the room."""
+        return self._in_room[self._index[agent]]
+
+    def robot_position(self, i: int) -> tuple[float, float]:
+        q = self._robots[i].qpos
+        return float(self.data.qpos[q]), float(self.data.qpos[q + 1])
+
+    def robot_heading(self, i: int) -> float:
+        q = self._robots[i].qpos
+        w, x, y, z = self.data.qpos[q + 3 : q + 7].tolist()
+        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+    def robot_tile(self, i: int) -> Tile:
+        return self.frame.tile_at(*self.robot_position(i))
+
+    def leave(self, agent: str) -> None:
+        """Take the agent's robot, standing on the entrance tile, out of the room: it is
+        parked outside and its agent terminates at the next step."""
+        i = self._index[agent]
+        if agent not in self.agents or not self._in_room[i]:
+            raise ValueError(f"{agent} is not in the room")
+        if self.robot_tile(i) != self.layout.entrance:
+            raise ValueError(
+                f"{agent} is on tile {self.robot_tile(i)}: a robot leaves from the entrance "
+                f"{self.layout.entrance}"
+            )
+        self._leaving.add(i)
+
+    # -- episode ------------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None:
+            self._np_random, _ = seeding.np_random(seed)
+            for i, agent in enumerate(self.possible_agents):
+                self._action_spaces[agent].seed(seed + i)
+        mujoco.mj_resetData(self.model, self.data)
+        self._in_room = [False] * self.k
+        self._left = [False] * self.k
+        self._leaving: set[int] = set()
+        if self._starts is None:
+            self._enter(0)
+        else:
+            for i, tile in enumerate(self._starts):
+                self._place_on(i, tile)
+        # Let the robots settle on their wheels (as Cleaner's reset).
+        self.data.ctrl[:] = 0.0
+        mujoco.mj_step(self.model, self.data, nstep=20)
+        self.data.time = 0.0
+        self.coverage.reset()
+        self._collisions = [0] * self.k
+        self._robot_collisions = [0] * self.k
+        self._free_steps = [10**9] * self.k
+        self._pair_free: dict[tuple[int, int], int] = {}
+        self._distance = [0.0] * self.k
+        self._touching: list[list[str]] = [[] for _ in range(self.k)]
+        for trail in self.trails:
+            trail.clear()
+        for i in range(self.k):
+            if self._in_room[i]:
+                x, y = self.robot_position(i)
+                self.coverage.sweep(x, y, x, y)
+                self.trails[i].append((x, y))
+        self._steps = 0
+        self.agents = self.possible_agents[:]
+        self._ready = True
+        terms = [dict.fromkeys(self._REWARD_TERMS, 0.0) for _ in range(self.k)]
+        return self._observations(), self._infos(terms)
+
+    def _facing_in(self, tile: Tile) -> float:
+        inside = self.layout.neighbours(tile)
+        dr, dc = (inside[0][0] - tile[0], inside[0][1] - tile[1]) if inside else (-1, 0)
+        return math.atan2(-dr, dc)
+
+    def _place_on(self, i: int, tile: Tile) -> None:
+        x, y = self.frame.center(tile)
+        s = self._noise
+        nx, ny, nh = self._np_random.uniform(-s, s, size=3)
+        self._place(i, x + nx, y + ny, self._facing_in(tile) + nh)
+        self._in_room[i] = True
+
+    def _enter(self, i: int) -> None:
+        self._place_on(i, self.layout.entrance)
+
+    def _place(self, i: int, x: float, y: float, heading: float) -> None:
+        r = self._robots[i]
+        self.data.qpos[r.qpos : r.qpos + 3] = (x, y, 0.0)
+        self.data.qpos[r.qpos + 3 : r.qpos + 7] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+        self.data.qvel[r.qvel : r.qvel + 6] = 0.0
+
+    def _next_to_enter(self) -> int | None:
+        if self._starts is not None:
+            return None
+        for i in range(self.k):
+            if not self._in_room[i] and not self._left[i]:
+                ex, ey = self.frame.center(self.layout.entrance)
+                for j in range(self.k):
+                    if self._in_room[j]:
+                        x, y = self.robot_position(j)
+                        if math.hypot(x - ex, y - ey) < ENTRY_CLEARANCE:
+                            return None
+                return i
+        return None
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self._ready or not self.agents:
+            raise ResetNeeded(
+                "step() was called before reset() or after every agent finished: call "
+                "env.reset() first"
+            )
+        live = set(self.agents)
+        unknown = set(actions) - set(self.possible_agents)
+        if unknown:
+            raise ValueError(f"actions for unknown agents {sorted(unknown)}; the agents are {self.agents}")
+        terms = [dict.fromkeys(self._REWARD_TERMS, 0.0) for _ in range(self.k)]
+        left_now = set()
+        for i in sorted(self._leaving):
+            r = self._robots[i]
+            self._place(i, *r.parking, 0.0)
+            self._in_room[i], self._left[i] = False, True
+            left_now.add(self.possible_agents[i])
+        self._leaving.clear()
+        entering = self._next_to_enter()
+        if entering is not None:
+            self._enter(entering)
+            x, y = self.robot_position(entering)
+            self.trails[entering].append((x, y))
+        starts = []
+        for i, agent in enumerate(self.possible_agents):
+            r = self._robots[i]
+            left = right = 0.0
+            if self._in_room[i] and agent in live and agent in actions:
+                a = MujocoEnv._check_box(actions[agent], (2,))
+                left, right = float(a[0]), float(a[1])
+            self.data.ctrl[r.ctrl[0]] = left * self._max_speed
+            self.data.ctrl[r.ctrl[1]] = right * self._max_speed
+            x0, y0 = self.robot_position(i)
+            starts.append((x0, y0))
+            push = None
+            if self._in_room[i] and self._push_force:
+                push = push_direction(self.layout, self.frame.tile_at(x0, y0))
+            r.xfrc[:3] = 0.0 if push is None else (push[0] * self._push_force, push[1] * self._push_force, 0.0)
+        warning = self._step_physics()
+        self._steps += 1
+        if warning is None:
+            self._sweep_and_touch(starts, terms)
+        done = warning is None and self.coverage.fraction >= self._goal
+        for i, agent in enumerate(self.possible_agents):
+            if agent in live:
+                terms[i]["reward_time"] += self._rewards["time"]
+                if done:
+                    terms[i]["reward_complete"] = self._rewards["complete"]
+        if warning is not None:
+            for t in terms:
+                for name in t:
+                    t[name] = 0.0
+        own = [sum(t.values()) for t in terms]
+        total = sum(own[i] for i, a in enumerate(self.possible_agents) if a in live)
+        obs = self._observations()
+        infos = self._infos(terms)
+        rewards, terminations, truncations = {}, {}, {}
+        truncated = warning is not None or self._steps >= self._max_steps
+        all_left = all(self._left[i] or self.possible_agents[i] in left_now for i in range(self.k))
+        for i, agent in enumerate(self.agents):
+            j = self._index[agent]
+            rewards[agent] = total if self._team_reward else own[j]
+            terminations[agent] = done or agent in left_now or all_left
+            truncations[agent] = truncated and not terminations[agent]
+            if warning is not None:
+                infos[agent]["physics_warning"] = warning
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        obs = {a: obs[a] for a in live}
+        infos = {a: infos[a] for a in live}
+        return obs, rewards, terminations, truncations, infos
+
+    def _step_physics(self) -> str | None:
+        # Sensors are read only by the observation (mj_sensorPos there): skip them here.
+        opt = self.model.opt
+        flags = opt.disableflags
+        opt.disableflags = flags | _NO_SENSORS
+        try:
+            mujoco.mj_step(self.model, self.data, nstep=self._frame_skip)
+        finally:
+            opt.disableflags = flags
+        counts = self.data.warning.number
+        if counts.any():
+            return "MuJoCo warning(s): " + ", ".join(
+                f"{name} x{int(counts[i])}" for i, name in WARNING_NAMES.items() if counts[i]
+            )
+        return None
+
+    def _sweep_and_touch(self, starts: list[tuple[float, float]], terms: list[dict]) -> None:
+        area = self._cells**2
+        for i in range(self.k):
+            if not self._in_room[i]:
+                continue
+            x0, y0 = starts[i]
+            x1, y1 = self.robot_position(i)
+            self._distance[i] += math.hypot(x1 - x0, y1 - y0)
+            new = self.coverage.sweep(x0, y0, x1, y1)
+            terms[i]["reward_clean"] += self._rewards["clean"] * new / area
+            trail = self.trails[i]
+            if not trail or math.hypot(x1 - trail[-1][0], y1 - trail[-1][1]) > 0.03:
+                trail.append((x1, y1))
+        touching = [False] * self.k
+        pairs = set()
+        d = self.data
+        for c in range(d.ncon):
+            g1, g2 = int(d.contact[c].geom1), int(d.contact[c].geom2)
+            for g, other in ((g1, g2), (g2, g1)):
+                i = self._bumper_robot.get(g)
+                if i is None:
+                    continue
+                touching[i] = True
+                j = int(self._geom_robot[other])
+                if j >= 0 and j != i:
+                    pairs.add((min(i, j), max(i, j)))
+        # A contact counts when it begins after 0.25 s without one (Cleaner's rule), so a
+        # bumper rattling against a wall or a teammate counts once.
+        quiet = max(1, math.ceil(0.25 / self.dt - 1e-9))
+        for i in range(self.k):
+            if touching[i]:
+                if self._free_steps[i] >= quiet:
+                    self._collisions[i] += 1
+                self._free_steps[i] = 0
+            else:
+                self._free_steps[i] += 1
+            terms[i]["reward_collision"] += self._rewards["collision"] * touching[i]
+        for i, j in [(a, b) for a in range(self.k) for b in range(a + 1, self.k)]:
+            free = self._pair_free.get((i, j), 10**9)
+            if (i, j) in pairs:
+                if free >= quiet:
+                    self._robot_collisions[i] += 1
+                    self._robot_collisions[j] += 1
+                self._pair_free[(i, j)] = 0
+            else:
+                self._pair_free[(i, j)] = free + 1
+        self._touching = [
+            [self.possible_agents[j] for j in range(self.k) if (min(i, j), max(i, j)) in pairs]
+            for i in range(self.k)
+        ]
+
+    # -- observations and infos ---------------------------------------------------------------
+    def _observations(self) -> dict[str, np.ndarray]:
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_sensorPos(m, d)
+        poses = [(*self.robot_position(i), self.robot_heading(i)) for i in range(self.k)]
+        out = {}
+        for i, agent in enumerate(self.possible_agents):
+            r = self._robots[i]
+            x, y, h = poses[i]
+            ch, sh = math.cos(h), math.sin(h)
+            v = d.qvel[r.qvel : r.qvel + 6]
+            vx, vy = float(v[0]), float(v[1])
+            reading = d.sensordata[r.range_adr].copy()
+            reading[reading < 0] = RANGE_MAX
+            if self._sensor_noise > 0:
+                noise = self._np_random.standard_normal(len(reading))
+                reading += self._sensor_noise * r.range_sigma * noise
+            reading = np.minimum(np.maximum(reading, 0.0), RANGE_MAX)
+            mates = []
+            for j in range(self.k):
+                if j == i:
+                    continue
+                if self._in_room[j]:
+                    dx, dy = poses[j][0] - x, poses[j][1] - y
+                    mates.extend((dx * ch + dy * sh, -dx * sh + dy * ch, 1.0))
+                else:
+                    mates.extend((0.0, 0.0, 0.0))
+            out[agent] = np.concatenate(
+                (
+                    (x, y, ch, sh, vx * ch + vy * sh, -vx * sh + vy * ch, float(v[5])),
+                    reading,
+                    self.coverage.patch(x, y, h, self._patch).ravel(),
+                    (self.coverage.fraction,),
+                    mates,
+                )
+            )
+        return out
+
+    def _infos(self, terms: list[dict[str, float]]) -> dict[str, dict[str, Any]]:
+        return {
+            agent: {
+                **terms[i],
+                "coverage": self.coverage.fraction,
+                "collisions": self._collisions[i],
+                "robot_collisions": self._robot_collisions[i],
+                "touching": list(self._touching[i]),
+                "distance": self._distance[i],
+                "tile": self.robot_tile(i),
+                "in_room": self._in_room[i],
+                "layout": self.layout.name,
+            }
+            for i, agent in enumerate(self.possible_agents)
+        }
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            import gymnasium as gym
+
+            gym.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            self._renderer = _render.FrameRenderer(self.model, self._width, self._height)
+        return self._renderer.render(self.data, self._camera_id, decorate=self._decorate_scene)
+
+    def _decorate_scene(self, scene: mujoco.MjvScene) -> None:
+        paint = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
+        eye = np.eye(3).ravel()
+        for x0, x1, y0, y1 in self.coverage.cleaned_boxes():
+            if scene.ngeom >= scene.maxgeom:
+                return
+            mujoco.mjv_initGeom(
+                scene.geoms[scene.ngeom],
+                mujoco.mjtGeom.mjGEOM_BOX,
+                np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
+                np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
+                eye,
+                paint,
+            )
+            scene.ngeom += 1
+        for i, trail in enumerate(self.trails):
+            color = np.array([*ROBOT_COLORS[i], 0.9], dtype=np.float32)
+            points = list(trail)
+            for (xa, ya), (xb, yb) in zip(points, points[1:], strict=False):
+                if scene.ngeom >= scene.maxgeom:
+                    return
+                if math.hypot(xb - xa, yb - ya) > 1.0:
+                    continue  # the jump of entering: no line from outside the map
+                geom = scene.geoms[scene.ngeom]
+                mujoco.mjv_initGeom(
+                    geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye, color
+                )
+                mujoco.mjv_connector(
+                    geom,
+                    mujoco.mjtGeom.mjGEOM_LINE,
+                    3.0,
+                    np.array([xa, ya, 0.006]),
+                    np.array([xb, yb, 0.006]),
+                )
+                scene.ngeom += 1
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
