@@ -169,13 +169,17 @@ class TeamCleanerEnv(ParallelEnv):
         self.layout = load_layout(layout)
         self._init_kwargs["layout"] = self.layout
         tile_size = check_number("tile_size", tile_size, 0.4, 5.0)
-        self._cells = check_number("cells_per_tile", cells_per_tile, 1, MAX_CELLS_PER_TILE, integer=True)
+        self._cells = check_number(
+            "cells_per_tile", cells_per_tile, 1, MAX_CELLS_PER_TILE, integer=True
+        )
         self._rangefinders = check_number(
             "rangefinders", rangefinders, 1, MAX_RANGEFINDERS, integer=True
         )
         self._patch = check_number("patch_size", patch_size, 1, MAX_PATCH_SIZE, integer=True)
         if self._patch % 2 == 0:
-            raise ValueError(f"patch_size must be odd so the robot sits in its centre cell, got {patch_size}")
+            raise ValueError(
+                f"patch_size must be odd so the robot sits in its centre cell, got {patch_size}"
+            )
         self._goal = check_number("coverage_goal", coverage_goal, 0.0, 1.0, low_open=True)
         self._push_force = check_number("push_force", push_force, 0.0)
         self._sensor_noise = check_number("sensor_noise", sensor_noise, 0.0)
@@ -386,7 +390,12 @@ class TeamCleanerEnv(ParallelEnv):
     def _place(self, i: int, x: float, y: float, heading: float) -> None:
         r = self._robots[i]
         self.data.qpos[r.qpos : r.qpos + 3] = (x, y, 0.0)
-        self.data.qpos[r.qpos + 3 : r.qpos + 7] = (math.cos(heading / 2), 0.0, 0.0, math.sin(heading / 2))
+        self.data.qpos[r.qpos + 3 : r.qpos + 7] = (
+            math.cos(heading / 2),
+            0.0,
+            0.0,
+            math.sin(heading / 2),
+        )
         self.data.qvel[r.qvel : r.qvel + 6] = 0.0
 
     def _next_to_enter(self) -> int | None:
@@ -412,7 +421,9 @@ class TeamCleanerEnv(ParallelEnv):
         live = set(self.agents)
         unknown = set(actions) - set(self.possible_agents)
         if unknown:
-            raise ValueError(f"actions for unknown agents {sorted(unknown)}; the agents are {self.agents}")
+            raise ValueError(
+                f"actions for unknown agents {sorted(unknown)}; the agents are {self.agents}"
+            )
         terms = [dict.fromkeys(self._REWARD_TERMS, 0.0) for _ in range(self.k)]
         left_now = set()
         for i in sorted(self._leaving):
@@ -440,7 +451,11 @@ class TeamCleanerEnv(ParallelEnv):
             push = None
             if self._in_room[i] and self._push_force:
                 push = push_direction(self.layout, self.frame.tile_at(x0, y0))
-            r.xfrc[:3] = 0.0 if push is None else (push[0] * self._push_force, push[1] * self._push_force, 0.0)
+            r.xfrc[:3] = (
+                0.0
+                if push is None
+                else (push[0] * self._push_force, push[1] * self._push_force, 0.0)
+            )
         warning = self._step_physics()
         self._steps += 1
         if warning is None:
@@ -462,7 +477,7 @@ class TeamCleanerEnv(ParallelEnv):
         rewards, terminations, truncations = {}, {}, {}
         truncated = warning is not None or self._steps >= self._max_steps
         all_left = all(self._left[i] or self.possible_agents[i] in left_now for i in range(self.k))
-        for i, agent in enumerate(self.agents):
+        for agent in self.agents:
             j = self._index[agent]
             rewards[agent] = total if self._team_reward else own[j]
             terminations[agent] = done or agent in left_now or all_left
@@ -601,7 +616,9 @@ class TeamCleanerEnv(ParallelEnv):
         if self.render_mode is None:
             import gymnasium as gym
 
-            gym.logger.warn("render() was called without a render_mode; pass render_mode='rgb_array'")
+            gym.logger.warn(
+                "render() was called without a render_mode; pass render_mode='rgb_array'"
+            )
             return None
         if self._renderer is None:
             self._renderer = _render.FrameRenderer(self.model, self._width, self._height)
