@@ -19,8 +19,11 @@ __all__ = [
     "LQRController",
     "RandomBounce",
     "RandomPolicy",
+    "TeamBounce",
+    "TeamWalkFollower",
     "TileWalkFollower",
     "builtin_policy",
+    "team_walks",
 ]
 
 BUILTIN_POLICIES = ("random", "lqr", "boustrophedon", "exact", "bounce")
@@ -177,9 +180,13 @@ class TileWalkFollower:
 
     def __init__(self, env: gym.Env, tiles: Any, *, turn_in_place: float = 0.6) -> None:
         from robolab.envs.cleaner import CleanerEnv
+        from robolab.envs.team_cleaner import TeamCleanerEnv
 
         raw = env.unwrapped
-        if not isinstance(raw, CleanerEnv) or raw.action_type != "continuous":
+        # A team robot's observation starts as Cleaner-v0's: one follower drives one robot.
+        if not (isinstance(raw, CleanerEnv) and raw.action_type == "continuous") and not isinstance(
+            raw, TeamCleanerEnv
+        ):
             raise ValueError("TileWalkFollower drives the continuous cleaner (robolab/Cleaner-v0)")
         tiles = [tuple(t) for t in tiles]
         if not tiles:
@@ -200,14 +207,18 @@ class TileWalkFollower:
     def finished(self) -> bool:
         return self.index >= len(self.points)
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        x, y = float(obs[0]), float(obs[1])
-        heading = math.atan2(obs[3], obs[2])
+    def advance(self, x: float, y: float) -> None:
+        """Move on past every walk point within 6 cm of (x, y)."""
         while not self.finished:
             tx, ty = self.points[self.index]
             if math.hypot(tx - x, ty - y) > 0.06:
                 break
             self.index += 1
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x, y = float(obs[0]), float(obs[1])
+        heading = math.atan2(obs[3], obs[2])
+        self.advance(x, y)
         if self.finished:
             return np.zeros(2, dtype=np.float32)
         tx, ty = self.points[self.index]
@@ -239,9 +250,13 @@ class RandomBounce:
 
     def __init__(self, env: gym.Env, seed: int | None = None, clearance: float = 0.08) -> None:
         from robolab.envs.cleaner import CleanerEnv
+        from robolab.envs.team_cleaner import TeamCleanerEnv
 
         raw = env.unwrapped
-        if not isinstance(raw, CleanerEnv) or raw.action_type != "continuous":
+        # A team robot's observation starts as Cleaner-v0's: one bouncer drives one robot.
+        if not (isinstance(raw, CleanerEnv) and raw.action_type == "continuous") and not isinstance(
+            raw, TeamCleanerEnv
+        ):
             raise ValueError("RandomBounce drives the continuous cleaner (robolab/Cleaner-v0)")
         self.rng = np.random.default_rng(seed)
         self.clearance = clearance
@@ -264,3 +279,211 @@ class RandomBounce:
             self._spin_steps = int(angle / (2.1 * 0.05))
             return self(obs)
         return np.ones(2, dtype=np.float32)
+
+
+# -- teams (robolab.envs.team_cleaner) ---------------------------------------------------------
+def team_walks(layout: Any, robots: int) -> tuple[tuple[Tile, ...], ...]:
+    """``robots`` walks from the entrance back to it that together pass over every free tile.
+
+    The exact team plan (``robolab.planning.team_coverage``) where it exists; otherwise the
+    single-robot exact walk cut into ``robots`` pieces of about equal length, each joined to
+    the entrance at both ends by a shortest path.
+    """
+    from robolab import planning
+
+    layout = layout.without_push_tiles()
+    team_coverage = getattr(planning, "team_coverage", None)
+    if team_coverage is not None:
+        return tuple(tuple(map(tuple, w)) for w in team_coverage(layout, robots).walks)
+    tiles = list(planning.exact_coverage(layout).tiles)
+    entrance = layout.entrance
+    cuts = [round(len(tiles) * i / robots) for i in range(robots + 1)]
+    walks = []
+    for a, b in zip(cuts, cuts[1:], strict=False):
+        piece = tiles[a : max(b, a + 1)]
+        there = planning.shortest_path(layout, entrance, piece[0])
+        back = planning.shortest_path(layout, piece[-1], entrance)
+        walks.append(tuple(there[:-1] + piece + back[1:]))
+    return tuple(walks)
+
+
+Tile = tuple[int, int]
+
+
+class TeamWalkFollower:
+    """Drive the k robots of a :class:`robolab.envs.team_cleaner.TeamCleanerEnv` along k
+    tile walks, one :class:`TileWalkFollower` a robot, without robot-robot collisions.
+
+    The rule: a robot holds the tile it last reached and, once granted, the next tile of its
+    walk; it drives only between tiles it holds. It asks for its next tile when it reaches
+    the current one, and gets it if no teammate holds it (and, for the entrance, while no
+    robot still waits to enter); otherwise it stops and asks again every step. Asking goes
+    in agent order (robot 0 first), so the priority is deterministic. Two robots held in a
+    cycle (head-on in a corridor: each wants the tile the other holds) would wait forever:
+    the robot of lower priority (higher index) in the cycle steps aside to a free
+    neighbour tile that no one holds and that is not among the next tiles of the robot it
+    yields to, and comes back after. A robot whose walk ends on the entrance leaves the
+    room there (:meth:`TeamCleanerEnv.leave`), so the entrance never stays blocked.
+
+    Robot centres are then always on the segment between the centres of two tiles they
+    hold, and segments of disjoint tile pairs are at least one tile (0.5 m) apart, more than
+    the two bodies' 0.34 m.
+
+    Call with the env's observations dict; returns the actions dict.
+    """
+
+    def __init__(self, env: Any, walks: Any) -> None:
+        from robolab.envs.team_cleaner import TeamCleanerEnv
+
+        raw = getattr(env, "unwrapped", env)
+        if not isinstance(raw, TeamCleanerEnv):
+            raise ValueError("TeamWalkFollower drives robolab/TeamCleaner-v0's robots")
+        walks = [list(map(tuple, w)) for w in walks]
+        if len(walks) != raw.robots:
+            raise ValueError(f"need one walk per robot ({raw.robots}), got {len(walks)}")
+        self.env = raw
+        self.walks = walks
+        self.reset()
+
+    def reset(self) -> None:
+        self.followers = [TileWalkFollower(self.env, w) for w in self.walks]
+        self.held: list[set[Tile]] = [set() for _ in self.walks]
+        self.started = [False] * len(self.walks)
+        self.detours = 0
+
+    def _reached(self, i: int) -> Tile:
+        f = self.followers[i]
+        return f.tiles[max(f.index - 1, 0)]
+
+    def _wanted(self, i: int) -> Tile | None:
+        f = self.followers[i]
+        return None if f.finished else f.tiles[f.index]
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        env = self.env
+        agents = env.possible_agents
+        stop = np.zeros(2, dtype=np.float32)
+        actions: dict[str, np.ndarray] = {}
+        waiting_to_enter = any(
+            not env.in_room(a) and a in env.agents and not self.started[i]
+            for i, a in enumerate(agents)
+        )
+        for i, agent in enumerate(agents):
+            if agent not in observations or not env.in_room(agent):
+                self.held[i] = set()
+                continue
+            f = self.followers[i]
+            obs = observations[agent]
+            if not self.started[i]:
+                self.started[i] = True
+                f.reset()
+                if env.starts is not None:
+                    f.index = 0  # starting on its first tile: nothing to reach first
+            before = f.index
+            f.advance(float(obs[0]), float(obs[1]))
+            if f.index != before or not self.held[i]:
+                self.held[i] = {self._reached(i)}
+        entrance = env.layout.entrance
+        moving = set()
+        for i, agent in enumerate(agents):
+            if agent not in observations or not env.in_room(agent):
+                continue
+            f = self.followers[i]
+            if f.finished:
+                if self._reached(i) == entrance and env.robot_tile(i) == entrance:
+                    env.leave(agent)
+                    self.held[i] = set()
+                continue
+            want = self._wanted(i)
+            if want in self.held[i]:
+                moving.add(i)
+                continue
+            taken = any(want in self.held[j] for j in range(len(agents)) if j != i)
+            if not taken and not (want == entrance and waiting_to_enter):
+                self.held[i].add(want)
+                moving.add(i)
+        self._break_cycles(moving)
+        for i, agent in enumerate(agents):
+            if agent not in observations:
+                continue
+            if i in moving:
+                actions[agent] = self.followers[i](observations[agent])
+            else:
+                actions[agent] = stop.copy()
+        return actions
+
+    def _holder(self, tile: Tile, but: int) -> int | None:
+        for j, held in enumerate(self.held):
+            if j != but and tile in held:
+                return j
+        return None
+
+    def _break_cycles(self, moving: set[int]) -> None:
+        """Find robots waiting on each other in a cycle; the lowest-priority one steps aside."""
+        waits = {}
+        for i in range(len(self.walks)):
+            want = self._wanted(i)
+            if i in moving or want is None or not self.held[i]:
+                continue
+            j = self._holder(want, i)
+            if j is not None:
+                waits[i] = j
+        for start in sorted(waits):
+            seen, i = [], start
+            while i in waits and i not in seen:
+                seen.append(i)
+                i = waits[i]
+            if i != start:
+                continue
+            for loser in sorted(seen, reverse=True):
+                if self._step_aside(loser, waits[loser]):
+                    moving.add(loser)
+                    return
+
+    def _step_aside(self, i: int, winner: int) -> bool:
+        """Robot ``i`` backs out of ``winner``'s way: along a shortest path over tiles no
+        teammate holds to the nearest free tile off the winner's next tiles, then back."""
+        from collections import deque
+
+        f = self.followers[i]
+        here = self._reached(i)
+        g = self.followers[winner]
+        ahead = set(g.tiles[max(g.index - 1, 0) : g.index + 6])
+        layout = self.env.layout
+        parent: dict[Tile, Tile | None] = {here: None}
+        queue = deque([here])
+        while queue:
+            tile = queue.popleft()
+            if tile != here and tile not in ahead and tile != layout.entrance:
+                path = [tile]
+                while parent[path[-1]] is not None:
+                    path.append(parent[path[-1]])  # type: ignore[arg-type]
+                path.reverse()  # here ... tile
+                # here -> ... -> tile -> ... -> here, then on along the walk.
+                detour = path[1:] + path[-2::-1]
+                f.tiles[f.index : f.index] = detour
+                f.points[f.index : f.index] = [self.env.frame.center(t) for t in detour]
+                self.held[i].add(path[1])
+                self.detours += 1
+                return True
+            for nxt in layout.neighbours(tile):
+                if nxt not in parent and self._holder(nxt, i) is None:
+                    parent[nxt] = tile
+                    queue.append(nxt)
+        return False
+
+
+class TeamBounce:
+    """One :class:`RandomBounce` a robot of a team env (the naive baseline), seeded per robot."""
+
+    def __init__(self, env: Any, seed: int | None = None) -> None:
+        raw = getattr(env, "unwrapped", env)
+        base = 0 if seed is None else seed
+        self.bouncers = {a: RandomBounce(raw, base + i) for i, a in enumerate(raw.possible_agents)}
+
+    def reset(self) -> None:
+        for b in self.bouncers.values():
+            b.reset()
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {a: self.bouncers[a](o) for a, o in observations.items()}

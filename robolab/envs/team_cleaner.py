@@ -287,6 +287,11 @@ class TeamCleanerEnv(ParallelEnv):
         return self.k
 
     @property
+    def range_sensor_names(self) -> tuple[str, ...]:
+        """One robot's rangefinder names (without its prefix), in observation order."""
+        return tuple(f"range_{i}" for i in range(self._rangefinders))
+
+    @property
     def coverage_goal(self) -> float:
         return self._goal
 
