@@ -39,9 +39,17 @@ def _log(message: str) -> None:
 
 
 def make_env(env_id: str, **kwargs: Any):
-    """``gymnasium.make`` with an error that lists robolab's ids when the id is unknown."""
+    """``gymnasium.make`` with an error that lists robolab's ids when the id is unknown; a
+    team id (``robolab/TeamCleaner-v0``) gives its PettingZoo ParallelEnv."""
     import gymnasium as gym
 
+    from training.deep import is_team_env, make_team_env
+
+    if is_team_env(env_id):
+        try:
+            return make_team_env(env_id, **kwargs)
+        except TypeError as err:
+            raise CLIError(f"{env_id}: {err}") from err
     if env_id not in gym.registry:
         known = ", ".join(robolab.ENV_IDS)
         raise CLIError(f"unknown env {env_id!r}; robolab's envs are: {known}")
@@ -362,6 +370,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     _check_seed(args.seed)
     env_id = _policy_env_id(args.policy, args.env, args.layout)
+    if _is_team(env_id) or args.overrides:
+        result = evaluate_team(
+            env_id, args.policy, args.overrides, args.layout, args.episodes, args.seed, _which(args)
+        )
+        if args.json:
+            print(json.dumps(result))
+        else:
+            t95 = result["mean_time_to_95"]
+            print(
+                f"{args.policy} on {env_id} ({result['robots']} robots, {result['layout']}): "
+                f"coverage {result['mean_coverage']:.3f}, time to 95% "
+                + ("never" if t95 is None else f"{t95:.1f} s")
+                + f" ({result['reached_95']}/{args.episodes} episodes), robot-robot "
+                f"collisions {result['robot_collisions']}, all collisions {result['collisions']}"
+            )
+        return 0
     kwargs: dict[str, Any] = {}
     if args.layout is not None:
         from training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env
@@ -420,6 +444,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.max_steps is not None and args.max_steps < 1:
         raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
     _check_seed(args.seed)
+    env_id = _policy_env_id(args.policy, args.env, args.layout)
+    if _is_team(env_id) or args.overrides:
+        stats = render_team_video(env_id, args, Path(args.out))
+        if args.json:
+            print(json.dumps(stats))
+        else:
+            print(
+                f"wrote {stats['path']} ({stats['frames']} frames; coverage {stats['coverage']:.3f})"
+            )
+        return 0
     stats = render_video(
         args.env,
         args.policy,
@@ -441,6 +475,162 @@ def cmd_render(args: argparse.Namespace) -> int:
         returns = ", ".join(f"{r:.1f}" for r in stats["returns"])
         print(f"wrote {stats['path']} ({stats['frames']} frames; returns: {returns})")
     return 0
+
+
+# -- teams (robolab/TeamCleaner-v0: a PettingZoo ParallelEnv, not a Gymnasium env) -----------
+def _is_team(env_id: str) -> bool:
+    from training.deep import is_team_env
+
+    return is_team_env(env_id)
+
+
+def _team_setup(
+    env_id: str,
+    policy_name: str,
+    overrides: list[str],
+    layout: str | None,
+    seed: int,
+    which: str,
+    **env_kwargs: Any,
+):
+    """The team env and its policy: a built-in (``exact``: the team follower on the team
+    walks, ``bounce``: random-bounce robots, ``random``) or a deep run's shared policy."""
+    from training.config import ConfigError, parse_overrides
+
+    if not _is_team(env_id):
+        raise CLIError(f"key=value settings ({' '.join(overrides)}) are for team envs; drop them")
+    try:
+        settings = parse_overrides(overrides)
+    except ConfigError as err:
+        raise CLIError(str(err)) from err
+    if set(settings) - {"env_kwargs"}:
+        raise CLIError(f"only env_kwargs.NAME=VALUE settings go here, got {overrides}")
+    kwargs = dict(settings.get("env_kwargs") or {})
+    if not _is_builtin(policy_name):
+        from training import runs
+        from training.policies import run_of
+
+        config = runs.load_config(run_of(policy_name))
+        kwargs = {**(config.get("env_kwargs") or {}), **kwargs}
+    if layout is not None:
+        from robolab.generate import load_layout
+
+        kwargs["layout"] = load_layout(layout, seed=seed)
+    env = make_env(env_id, **{**kwargs, **env_kwargs})
+    from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
+    from training.deep import TeamPolicy
+
+    if policy_name == "exact":
+        policy = TeamWalkFollower(env, team_walks(env.layout, env.robots))
+    elif policy_name == "bounce":
+        policy = TeamBounce(env, seed)
+    elif policy_name == "random":
+        spaces = {a: env.action_space(a) for a in env.possible_agents}
+        for i, space in enumerate(spaces.values()):
+            space.seed(seed + i)
+
+        def policy(obs: dict[str, Any]) -> dict[str, Any]:
+            return {a: spaces[a].sample() for a in obs}
+
+    elif _is_builtin(policy_name):
+        raise CLIError(f"{env_id} takes the built-in policies exact, bounce and random")
+    else:
+        from training.policies import DeepPolicy
+
+        policy = TeamPolicy(DeepPolicy(run_of(policy_name), which=which, seed=seed))
+    return env, policy
+
+
+def evaluate_team(
+    env_id: str,
+    policy_name: str,
+    overrides: list[str],
+    layout: str | None,
+    episodes: int,
+    seed: int,
+    which: str = "best",
+) -> dict[str, Any]:
+    """A team policy over ``episodes`` (seeds seed, seed + 1, ...): coverage, time to 95 %,
+    robot-robot collisions."""
+    import numpy as np
+
+    from robolab.envs.team_cleaner import team_episode
+
+    env, policy = _team_setup(env_id, policy_name, overrides, layout, seed, which)
+    try:
+        rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
+    finally:
+        env.close()
+    times = [r["time_to_95"] for r in rows if r["time_to_95"] is not None]
+    return {
+        "policy": policy_name,
+        "env": env_id,
+        "robots": env.robots,
+        "layout": env.layout.name,
+        "episodes": episodes,
+        "mean_coverage": float(np.mean([r["coverage"] for r in rows])),
+        "mean_time_to_95": float(np.mean(times)) if len(times) == episodes else None,
+        "reached_95": len(times),
+        "robot_collisions": int(sum(r["robot_collisions"] for r in rows)),
+        "collisions": int(sum(r["collisions"] for r in rows)),
+        "mean_team_return": float(np.mean([r["team_return"] for r in rows])),
+        "mean_seconds": float(np.mean([r["seconds"] for r in rows])),
+    }
+
+
+def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The team's episodes to a video: the top view, each robot's trail in its colour."""
+    import numpy as np
+
+    from robolab.envs.team_cleaner import team_episode
+    from robolab.render import VideoWriter, overlay_text
+
+    env, policy = _team_setup(
+        env_id,
+        args.policy,
+        args.overrides,
+        args.layout,
+        args.seed,
+        _which(args),
+        render_mode="rgb_array",
+        width=args.width,
+        height=args.height,
+    )
+    frames = 0
+    rows = []
+    try:
+        with VideoWriter(out, fps=env.metadata["render_fps"]) as writer:
+
+            def emit(frame: np.ndarray, step: int, team_return: float) -> None:
+                nonlocal frames
+                if not args.no_overlay:
+                    frame = overlay_text(
+                        frame,
+                        [
+                            f"{args.policy}  {env.robots} robots  step {step}",
+                            f"coverage {env.coverage.fraction:.2f}  return {team_return:.1f}",
+                        ],
+                    )
+                writer.write(frame)
+                frames += 1
+
+            for e in range(args.episodes):
+                rows.append(
+                    team_episode(
+                        env, policy, args.seed + e, on_frame=emit, max_steps=args.max_steps
+                    )
+                )
+    finally:
+        env.close()
+    return {
+        "env": env_id,
+        "policy": args.policy,
+        "seed": args.seed,
+        "path": str(out),
+        "frames": frames,
+        "coverage": rows[-1]["coverage"],
+        "episodes": rows,
+    }
 
 
 # estimation.compare.MODES, spelt out so that building the parser imports no estimation code
@@ -647,7 +837,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     learned = models_dir() / "pretrained" / "cleaner"
     path = out / "cleaner_learned_office.mp4"
-    _log(f"demo: the learned cleaner ({learned}, trained on generated rooms) on seed-office -> {path}")
+    _log(
+        f"demo: the learned cleaner ({learned}, trained on generated rooms) on seed-office -> {path}"
+    )
     stats = render_video(
         None,
         str(learned),
@@ -723,6 +915,15 @@ def _add_json(p: argparse.ArgumentParser, help: str = "print one JSON object") -
     p.add_argument("--json", action="store_true", help=help)
 
 
+def _add_team_overrides(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="env_kwargs.NAME=VALUE",
+        help="team env settings, e.g. env_kwargs.robots=2 (robolab/TeamCleaner-v0)",
+    )
+
+
 def _add_episode_seed(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
 
@@ -790,6 +991,7 @@ def build_parser() -> argparse.ArgumentParser:
         "collisions/min, against the exact and boustrophedon followers",
     )
     p.add_argument("--episodes", type=int, default=100)
+    _add_team_overrides(p)
     _add_episode_seed(p)
     _add_final(p)
     _add_json(p)
@@ -814,6 +1016,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="end each episode after N steps")
     p.add_argument("--depth", action="store_true", help="record the depth image instead")
     p.add_argument("--no-overlay", action="store_true", help="no step/return text on frames")
+    _add_team_overrides(p)
     _add_final(p)
     _add_json(p)
     p.set_defaults(func=cmd_render)
@@ -868,7 +1071,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("spec", help="a YAML spec: env, algo, seeds, overrides (lists are axes)")
     p.add_argument(
-        "--out", default=None, help="sweep directory (default runs/sweeps/<spec name>); rerun resumes"
+        "--out",
+        default=None,
+        help="sweep directory (default runs/sweeps/<spec name>); rerun resumes",
     )
     p.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: the cores)"

@@ -42,6 +42,7 @@ from training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
     "DEEP_ALGOS",
+    "TEAM_ENVS",
     "DeepResult",
     "ModelFileError",
     "algo_class",
@@ -56,6 +57,8 @@ __all__ = [
     "resume_deep",
     "save_checkpoint",
     "train_deep",
+    "is_team_env",
+    "make_team_env",
 ]
 
 DISCRETE_ONLY, CONTINUOUS_ONLY = {"dqn"}, {"sac", "td3"}
@@ -116,6 +119,76 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
     return value
 
 
+# -- teams (PettingZoo ParallelEnvs, parameter-shared through SuperSuit) ---------------------------
+# The team ids robolab trains on, and their ParallelEnv classes (robolab.make_team where it exists).
+TEAM_ENVS = {"robolab/TeamCleaner-v0": "robolab.envs.team_cleaner:TeamCleanerEnv"}
+
+
+def is_team_env(env_id: str) -> bool:
+    return env_id in TEAM_ENVS
+
+
+def make_team_env(env_id: str, **kwargs: Any):
+    """The PettingZoo ParallelEnv of a team id (``robolab.make_team`` when it is there)."""
+    try:
+        from robolab.team import make_team  # type: ignore[import-not-found]
+    except ImportError:  # before robolab/team.py: the class itself
+        cls = import_named(TEAM_ENVS[env_id], "env")
+        return cls(**kwargs)
+    return make_team(env_id.removeprefix("robolab/"), **kwargs)
+
+
+def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, Any]):
+    """``n_envs`` copies of the team, each agent one slot of an SB3 VecEnv (SuperSuit's
+    ``pettingzoo_env_to_vec_env_v1`` and ``concat_vec_envs_v1``): one policy for every
+    robot, trained on all their experience. ``max_episode_steps`` is the team's ``max_steps``."""
+    import supersuit as ss
+    from stable_baselines3.common.vec_env import VecMonitor
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    class SeededTeamVec(SB3VecEnvWrapper):
+        """SuperSuit's SB3 adapter with the ``seed`` SB3 calls (the next reset takes it)."""
+
+        def __init__(self, venv) -> None:
+            super().__init__(venv)
+            self._seed: int | None = None
+
+        def seed(self, seed: int | None = None) -> list[None]:
+            self._seed = seed
+            return [None] * self.num_envs
+
+        def reset(self, seed: int | None = None, options: Any = None):
+            seed, self._seed = (self._seed if seed is None else seed), None
+            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
+            return observations
+
+    kwargs = dict(env_kwargs)
+    if "max_episode_steps" in kwargs:
+        kwargs["max_steps"] = kwargs.pop("max_episode_steps")
+    team = ss.pettingzoo_env_to_vec_env_v1(make_team_env(config.env, **kwargs))
+    venv = SeededTeamVec(ss.concat_vec_envs_v1(team, n_envs, num_cpus=0, base_class="gymnasium"))
+    venv.seed(seed)
+    return VecMonitor(venv)
+
+
+class TeamPolicy:
+    """A policy for one robot (``obs -> action``, e.g. a deep run's) acting for every robot
+    of a team: observations dict -> actions dict, the robots' observations in one batch."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, observations: dict[str, Any]) -> dict[str, Any]:
+        agents = list(observations)
+        if not agents:
+            return {}
+        actions = self.policy(np.stack([observations[a] for a in agents]))
+        return {a: np.asarray(actions[i]) for i, a in enumerate(agents)}
+
+
 def make_vec(
     config: DeepConfig, n_envs: int | None = None, seed_offset: int = 0, training: bool = False
 ):
@@ -129,6 +202,8 @@ def make_vec(
         env_kwargs.update(config.train_env_kwargs or {})
     if config.max_episode_steps:
         env_kwargs["max_episode_steps"] = config.max_episode_steps
+    if is_team_env(config.env):
+        return _team_vec(config, n_envs or config.n_envs, config.seed + seed_offset, env_kwargs)
     return make_vec_env(
         config.env,
         n_envs=n_envs or config.n_envs,

@@ -669,3 +669,41 @@ class TeamCleanerEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def team_episode(
+    env: TeamCleanerEnv,
+    policy: Any,
+    seed: int,
+    *,
+    on_frame: Any = None,
+    max_steps: int | None = None,
+    milestone: float = 0.95,
+) -> dict[str, Any]:
+    """One episode of a team policy (observations dict -> actions dict, with an optional
+    ``reset()``): what the team reached. ``on_frame(frame, step, team_return)`` gets every
+    rendered frame (``render_mode="rgb_array"``)."""
+    if hasattr(policy, "reset"):
+        policy.reset()
+    obs, _ = env.reset(seed=seed)
+    team_return, steps, reached = 0.0, 0, None
+    if on_frame is not None:
+        on_frame(env.render(), steps, team_return)
+    while env.agents and (max_steps is None or steps < max_steps):
+        obs, rewards, _, _, _ = env.step(policy(obs))
+        steps += 1
+        team_return += float(sum(rewards.values()))
+        if reached is None and env.coverage.fraction >= milestone:
+            reached = round(steps * env.dt, 3)
+        if on_frame is not None:
+            on_frame(env.render(), steps, team_return)
+    return {
+        "steps": steps,
+        "seconds": round(steps * env.dt, 3),
+        "coverage": env.coverage.fraction,
+        f"time_to_{round(100 * milestone)}": reached,
+        # Each robot-robot contact is counted by both robots.
+        "robot_collisions": sum(env._robot_collisions) // 2,
+        "collisions": sum(env._collisions),
+        "team_return": team_return,
+    }

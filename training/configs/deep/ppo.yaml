@@ -120,3 +120,27 @@ robolab/CleanerTiles-v1:
   ent_coef: 0.01
   learning_rate: 0.0003
   policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
+
+# The team of cleaners (issue 13): one policy shared by every robot (SuperSuit turns the
+# PettingZoo ParallelEnv into an SB3 VecEnv of n_envs x robots slots). Short episodes
+# (max_steps 600: 30 s) so that a brief run sees many; no periodic evaluation (SB3's
+# EvalCallback reads Monitor files the team's vector env does not have): the run keeps
+# model.zip, which 'robolab evaluate RUN' measures (coverage, time to 95 %, collisions).
+robolab/TeamCleaner-v0:
+  n_envs: 2
+  n_timesteps: 50000
+  policy: MlpPolicy
+  normalize: true
+  eval_freq: 0
+  env_kwargs:
+    robots: 2
+    layout: seed-room-a
+    max_steps: 600
+  n_steps: 256
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.99
+  n_epochs: 10
+  ent_coef: 0.001
+  learning_rate: 0.0003
+  policy_kwargs: "dict(net_arch=[128, 128])"
