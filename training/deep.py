@@ -20,6 +20,7 @@ import copy
 import pickle
 import sys
 import time
+import warnings
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -168,7 +169,10 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
     team = ss.pettingzoo_env_to_vec_env_v1(make_team_env(config.env, **kwargs))
     venv = SeededTeamVec(ss.concat_vec_envs_v1(team, n_envs, num_cpus=0, base_class="gymnasium"))
     venv.seed(seed)
-    return VecMonitor(venv)
+    with warnings.catch_warnings():
+        # SB3 asks every VecEnv for a render_mode; SuperSuit's has none to give (training).
+        warnings.filterwarnings("ignore", message="The `render_mode` attribute")
+        return VecMonitor(venv)
 
 
 class TeamPolicy:
@@ -572,6 +576,18 @@ def _learn(
 def check_env_fits(config: DeepConfig) -> None:
     """The checks that need the env: the algorithm fits its action space, normalize its
     observations (a ConfigError saying what to change). A sweep runs it before any trial."""
+    if is_team_env(config.env):
+        team = make_team_env(config.env, **(config.env_kwargs or {}))
+        try:
+            check_pair(config.algo, team.action_space(team.possible_agents[0]), config.env)
+        finally:
+            team.close()
+        if config.eval_freq:
+            raise ConfigError(
+                f"{config.env} runs keep model.zip without periodic evaluations; set "
+                "eval_freq=0 and evaluate the run with 'robolab evaluate RUN'"
+            )
+        return
     probe = gym.make(config.env, **(config.env_kwargs or {}))
     wrap = resolve_wrapper(config.env_wrapper)
     probe = probe if wrap is None else wrap(probe)
