@@ -20,7 +20,6 @@ import copy
 import pickle
 import sys
 import time
-import warnings
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -158,6 +157,11 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
             self._seed = seed
             return [None] * self.num_envs
 
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            if attr_name == "render_mode":  # training renders nothing; SB3 asks every VecEnv
+                return [None] * self.num_envs
+            return super().get_attr(attr_name, indices)
+
         def reset(self, seed: int | None = None, options: Any = None):
             seed, self._seed = (self._seed if seed is None else seed), None
             observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
@@ -169,10 +173,7 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
     team = ss.pettingzoo_env_to_vec_env_v1(make_team_env(config.env, **kwargs))
     venv = SeededTeamVec(ss.concat_vec_envs_v1(team, n_envs, num_cpus=0, base_class="gymnasium"))
     venv.seed(seed)
-    with warnings.catch_warnings():
-        # SB3 asks every VecEnv for a render_mode; SuperSuit's has none to give (training).
-        warnings.filterwarnings("ignore", message="The `render_mode` attribute")
-        return VecMonitor(venv)
+    return VecMonitor(venv)
 
 
 class TeamPolicy:
