@@ -248,6 +248,9 @@ class TeamCleanerEnv(ParallelEnv):
         self._renderer: _render.FrameRenderer | None = None
         self._np_random, _ = seeding.np_random(None)
         self._ready = False
+        self._in_room = [False] * k
+        self._left = [False] * k
+        self._leaving: set[int] = set()
 
     def _check_starts(self, starts: Any, k: int) -> tuple[Tile, ...]:
         try:
@@ -347,7 +350,7 @@ class TeamCleanerEnv(ParallelEnv):
         mujoco.mj_resetData(self.model, self.data)
         self._in_room = [False] * self.k
         self._left = [False] * self.k
-        self._leaving: set[int] = set()
+        self._leaving = set()
         if self._starts is None:
             self._enter(0)
         else:
