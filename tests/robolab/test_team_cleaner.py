@@ -177,3 +177,15 @@ def test_render_and_pickle():
 def test_bad_arguments(kwargs, words):
     with pytest.raises(ValueError, match=words):
         TeamCleanerEnv(layout=SMALL, **kwargs)
+
+
+def test_leave_from_the_entrance_only():
+    env = TeamCleanerEnv(robots=2, layout=SMALL, starts=[(2, 2), (4, 2)], sensor_noise=0.0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="leaves from the entrance"):
+        env.leave("robot_0")
+    env.leave("robot_1")  # it starts on the entrance (4, 2)
+    _, _, terminations, truncations, info = env.step({"robot_0": STOP, "robot_1": STOP})
+    assert terminations == {"robot_0": False, "robot_1": True}
+    assert not info["robot_1"]["in_room"] and env.agents == ["robot_0"]
+    assert info["robot_0"]["coverage"] > 0
