@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -289,13 +290,19 @@ def team_walks(layout: Any, robots: int) -> tuple[tuple[Tile, ...], ...]:
     single-robot exact walk cut into ``robots`` pieces of about equal length, each joined to
     the entrance at both ends by a shortest path.
     """
+    return _team_walks(layout.without_push_tiles(), robots)
+
+
+@functools.lru_cache(maxsize=32)  # a layout's plan is solved once per process
+def _team_walks(layout: Any, robots: int) -> tuple[tuple[Tile, ...], ...]:
     from robolab import planning
 
-    layout = layout.without_push_tiles()
     team_coverage = getattr(planning, "team_coverage", None)
     if team_coverage is not None:
         return tuple(tuple(map(tuple, w)) for w in team_coverage(layout, robots).walks)
-    tiles = list(planning.exact_coverage(layout).tiles)
+    # A generous limit: on a loaded machine seed-office's proof took over 60 s; past the
+    # limit, the best covering walk found (best_effort) still covers every tile.
+    tiles = list(planning.exact_coverage(layout, 300.0, best_effort=True).tiles)
     entrance = layout.entrance
     cuts = [round(len(tiles) * i / robots) for i in range(robots + 1)]
     walks = []
