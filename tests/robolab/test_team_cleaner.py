@@ -189,3 +189,10 @@ def test_leave_from_the_entrance_only():
     assert terminations == {"robot_0": False, "robot_1": True}
     assert not info["robot_1"]["in_room"] and env.agents == ["robot_0"]
     assert info["robot_0"]["coverage"] > 0
+
+
+def test_aec_form_from_pettingzoo_conversion():
+    from pettingzoo.test import api_test
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    api_test(parallel_to_aec(TeamCleanerEnv(robots=2, layout=SMALL, max_steps=20)), num_cycles=30)
