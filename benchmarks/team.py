@@ -98,7 +98,9 @@ def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--layout", default="seed-office")
-    parser.add_argument("--robots", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument(
+        "--robots", type=int, nargs="*", default=[1, 2, 3], help="team sizes (none: skip)"
+    )
     parser.add_argument("--run", default=None, help="a team run directory to measure too")
     parser.add_argument("--episodes", type=int, default=3)
     args = parser.parse_args()
