@@ -1,4 +1,4 @@
-"""The team of cleaners, grid part (issue 13): one JSON object per measurement.
+"""The team of cleaners (issue 13): one JSON object per measurement, in groups (``--only``).
 
 ``team_plan``: :func:`robolab.planning.team_coverage` (what ``robolab plan --layout L
 --robots k --json`` runs) for k = 1, 2, 3 on seed-room-a and seed-office with a 120 s limit:
@@ -13,7 +13,17 @@ makespan and coverage against the exact team makespan.
 
 Wall seconds on a shared machine mislead: each line also has ``cpu_seconds`` (process time).
 
-Run: ``python benchmarks/team.py [--plan-only | --learn-only] [--seeds 1]``.
+* ``team_follower``: the team walk follower (:class:`robolab.controllers.TeamWalkFollower`)
+  driving k = 1, 2, 3 MuJoCo robots of ``TeamCleanerEnv`` along the team walks
+  (:func:`robolab.controllers.team_walks`) on seed-office: simulated time to 95 % coverage,
+  robot-robot collisions (target 0), all collisions, waits resolved by stepping aside, the
+  walks' moves, and the speedup over one robot against the ideal k;
+* ``team_learned`` (``--run RUN``): a team run's shared policy against the team follower and
+  2 random-bounce robots on the run's own env settings: coverage, time to 95 %, collisions.
+
+Run: ``python benchmarks/team.py [--only plan,learn,follower] [--rooms ...] [--robots 1 2 3]
+[--seeds 1] [--layout seed-office] [--run RUN --episodes 3]`` (``--run``: a TeamCleaner run
+to measure against the follower and random bounce).
 """
 
 from __future__ import annotations
@@ -22,8 +32,11 @@ import argparse
 import json
 import tempfile
 import time
+from typing import Any
 
 from robolab import planning
+from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
+from robolab.envs.team_cleaner import TeamCleanerEnv, team_episode
 from training.config import resolve
 from training.team_tabular import evaluate_team_run, train_team_tabular
 
@@ -95,18 +108,97 @@ def bench_learning(seeds: int) -> None:
         )
 
 
+def physics_follower(layout: str, robots: int, seed: int = 0) -> dict[str, Any]:
+    """One team follower episode to 95 % coverage (or 8000 steps, 400 s)."""
+    env = TeamCleanerEnv(robots=robots, layout=layout, max_steps=8000)
+    walks = team_walks(env.layout, robots)
+    follower = TeamWalkFollower(env, walks)
+    start = time.process_time()
+    result = team_episode(env, follower, seed)
+    return {
+        "benchmark": "team_follower",
+        "layout": env.layout.name,
+        "robots": robots,
+        "walk_moves": [len(w) - 1 for w in walks],
+        "time_to_95_s": result["time_to_95"],
+        "coverage": round(result["coverage"], 4),
+        "robot_collisions": result["robot_collisions"],
+        "collisions": result["collisions"],
+        "step_asides": follower.detours,
+        "cpu_s": round(time.process_time() - start, 2),
+    }
+
+
+def physics_followers(layout: str = "seed-office", ks: tuple[int, ...] = (1, 2, 3)) -> None:
+    one = None
+    for k in ks:
+        record = physics_follower(layout, k)
+        if k == 1:
+            one = record["time_to_95_s"]
+        if one and record["time_to_95_s"]:
+            record["speedup"] = round(one / record["time_to_95_s"], 3)
+            record["ideal_speedup"] = k
+        _emit(**record)
+
+
+def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
+    """A team run against the team follower and random-bounce robots, on the run's env."""
+    from training import runs
+    from training.deep import TeamPolicy, make_team_env
+    from training.policies import DeepPolicy
+
+    config = runs.load_config(run)
+    env = make_team_env(config["env"], **(config.get("env_kwargs") or {}))
+    policies = {
+        "learned": TeamPolicy(DeepPolicy(run, which="final", seed=seed)),
+        "follower": TeamWalkFollower(env, team_walks(env.layout, env.robots)),
+        "bounce": TeamBounce(env, seed),
+    }
+    for name, policy in policies.items():
+        rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
+        times = [r["time_to_95"] for r in rows]
+        _emit(
+            **{
+                "benchmark": "team_learned",
+                "policy": name,
+                "run": str(run),
+                "layout": env.layout.name,
+                "robots": env.robots,
+                "episodes": episodes,
+                "mean_seconds": round(sum(r["seconds"] for r in rows) / episodes, 2),
+                "mean_coverage": round(sum(r["coverage"] for r in rows) / episodes, 4),
+                "time_to_95_s": times,
+                "robot_collisions": sum(r["robot_collisions"] for r in rows),
+                "collisions": sum(r["collisions"] for r in rows),
+                "mean_team_return": round(sum(r["team_return"] for r in rows) / episodes, 2),
+            }
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--plan-only", action="store_true")
-    parser.add_argument("--learn-only", action="store_true")
-    parser.add_argument("--seeds", type=int, default=1)
-    parser.add_argument("--rooms", nargs="+", default=list(ROOMS))
-    parser.add_argument("--robots", nargs="+", type=int, default=[1, 2, 3])
+    parser.add_argument(
+        "--only", default="plan,learn,follower", help="groups: plan, learn, follower"
+    )
+    parser.add_argument("--seeds", type=int, default=1, help="learn: training seeds")
+    parser.add_argument("--rooms", nargs="+", default=list(ROOMS), help="plan: layouts")
+    parser.add_argument("--robots", nargs="+", type=int, default=[1, 2, 3], help="team sizes")
+    parser.add_argument("--layout", default="seed-office", help="follower: the layout")
+    parser.add_argument("--run", default=None, help="a TeamCleaner run directory to measure too")
+    parser.add_argument("--episodes", type=int, default=3, help="--run: evaluation episodes")
     args = parser.parse_args()
-    if not args.learn_only:
+    groups = set(args.only.split(","))
+    unknown = groups - {"plan", "learn", "follower"}
+    if unknown:
+        parser.error(f"unknown --only groups {sorted(unknown)}; choose from plan, learn, follower")
+    if "plan" in groups:
         bench_plans(args.rooms, args.robots)
-    if not args.plan_only:
+    if "learn" in groups:
         bench_learning(args.seeds)
+    if "follower" in groups:
+        physics_followers(args.layout, tuple(args.robots))
+    if args.run:
+        physics_learned(args.run, args.episodes)
 
 
 if __name__ == "__main__":
