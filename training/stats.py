@@ -154,12 +154,15 @@ def _run_trial(run: Path, sweep_row: dict[str, str] | None, score: str, which: s
     return Trial(run, "run", settings, float(value), str(config["env"]), curve)
 
 
-def _estimator_trials(folder: Path, component: str | None) -> list[Trial]:
+def _estimator_trials(
+    folder: Path, component: str | None, sweep_row: dict[str, str] | None = None
+) -> list[Trial]:
     data = json.loads((folder / "comparison.json").read_text())
     names = data.get("state_names") or []
     chosen = component or (names[0] if names else None)
     trials = []
     settings = {k: v for k, v in data.items() if not isinstance(v, (dict, list))}
+    settings |= dict(sweep_row or {})
     for name, result in (data.get("estimators") or {}).items():
         rmse = result.get("rmse") or {}
         if chosen not in rmse:
@@ -205,23 +208,26 @@ def find_trials(
                 "'robolab estimate' output directories"
             )
         sweep_rows: dict[Path, dict[str, str]] = {}
-        for folder in [root, *root.parents][:2]:
+        read = {root, root.parent}
+        for folder in read:
             sweep_rows |= _read_trials_csv(folder)
         for folder in _walk(root):
             key = folder.resolve()
             if key in seen:
                 continue
             seen.add(key)
-            if (folder / "config.yaml").is_file():
+            if folder.parent not in read:  # once per sweep directory, not once per trial
+                read.add(folder.parent)
                 sweep_rows |= _read_trials_csv(folder.parent)
-                row = sweep_rows.get(key)
-                if row is not None and str(row.get("status", "")).lower() not in _FINISHED:
-                    continue
+            row = sweep_rows.get(key)
+            if row is not None and str(row.get("status", "")).lower() not in _FINISHED:
+                continue
+            if (folder / "config.yaml").is_file():
                 trial = _run_trial(folder, row, score, which)
                 if trial is not None:
                     trials.append(trial)
             else:
-                trials.extend(_estimator_trials(folder, component))
+                trials.extend(_estimator_trials(folder, component, row))
     if not trials:
         raise ValueError(
             f"found no evaluated runs or estimator comparisons under {', '.join(map(str, paths))}; "

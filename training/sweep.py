@@ -120,7 +120,7 @@ __all__ = [
     "trial_config",
 ]
 
-SPEC_KEYS = ("env", "algo", "seeds", "config", "overrides")
+SPEC_KEYS = ("env", "algo", "seeds", "config", "overrides", "estimate")
 STATUSES = ("pending", "done", "failed", "interrupted")
 TRIAL_FILE, TRIALS_CSV, SWEEP_YAML = "trial.json", "trials.csv", "sweep.yaml"
 _TOKEN = ".sweep-token"  # tells a Ray task that it sees the driver's sweep directory
@@ -157,8 +157,17 @@ class Spec:
     overrides: dict[str, list[Any]] = field(default_factory=dict)
     config: str | None = None  # absolute path of a settings file, as `train --config`
     name: str = "sweep"  # the spec file's stem (the default --out)
+    # An estimator sweep (training.estimate_sweep): algos is ["estimate"] and overrides
+    # holds the robolab estimate settings.
+    estimate: bool = False
 
     def to_dict(self) -> dict[str, Any]:
+        if self.estimate:
+            return {
+                "estimate": {"env": list(self.envs)}
+                | {k: list(v) for k, v in self.overrides.items()},
+                "seeds": list(self.seeds),
+            }
         return {
             "env": list(self.envs),
             "algo": list(self.algos),
@@ -195,6 +204,33 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
+def _seeds(raw: Any, where: str) -> list[int]:
+    if isinstance(raw, int) and not isinstance(raw, bool):
+        if raw < 1:
+            raise SpecError(f"{where}: seeds must be a count >= 1 or a list, got {raw}")
+        return list(range(raw))
+    seeds = _axis("seeds", raw)
+    for seed in seeds:
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise SpecError(f"{where}: seeds must be integers >= 0, got {seed!r}")
+    return seeds
+
+
+def _parse_estimate_spec(raw: dict[str, Any], where: str, name: str) -> Spec:
+    from training import estimate_sweep
+
+    others = [k for k in raw if k not in ("estimate", "seeds")]
+    if others:
+        hint = " (put env under estimate)" if "env" in others else ""
+        raise SpecError(
+            f"{where}: an estimator sweep has estimate and seeds only, not "
+            f"{', '.join(others)}{hint}; train sweeps go in a spec of their own"
+        )
+    envs, settings = estimate_sweep.parse_estimate(raw["estimate"], where)
+    seeds = _seeds(raw.get("seeds", 1), where)
+    return Spec(envs, [estimate_sweep.ALGO], seeds, settings, None, name, estimate=True)
+
+
 def parse_spec(
     raw: Any, *, where: str = "spec", base: Path | None = None, name: str = "sweep"
 ) -> Spec:
@@ -212,6 +248,8 @@ def parse_spec(
                 f"{where}: there is no spec key {key!r}{_nearest(str(key), SPEC_KEYS)}; "
                 f"a spec has {', '.join(SPEC_KEYS)}"
             )
+    if "estimate" in raw:
+        return _parse_estimate_spec(raw, where, name)
     for key in ("env", "algo"):
         if key not in raw:
             raise SpecError(f"{where}: {key} is missing; name one or a list")
@@ -230,16 +268,7 @@ def parse_spec(
                 f"{where}: unknown algorithm {algo!r}{_nearest(str(algo), known)}; robolab "
                 f"trains {', '.join(known)}"
             )
-    seeds_raw = raw.get("seeds", 1)
-    if isinstance(seeds_raw, int) and not isinstance(seeds_raw, bool):
-        if seeds_raw < 1:
-            raise SpecError(f"{where}: seeds must be a count >= 1 or a list, got {seeds_raw}")
-        seeds = list(range(seeds_raw))
-    else:
-        seeds = _axis("seeds", seeds_raw)
-        for seed in seeds:
-            if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-                raise SpecError(f"{where}: seeds must be integers >= 0, got {seed!r}")
+    seeds = _seeds(raw.get("seeds", 1), where)
     raw_overrides = raw.get("overrides") or {}
     if not isinstance(raw_overrides, dict):
         raise SpecError(
@@ -305,8 +334,18 @@ class Trial:
     def deep(self) -> bool:
         return self.algo in DEEP_ALGOS
 
+    @property
+    def estimate(self) -> bool:
+        """An estimator trial (training.estimate_sweep), not a training run."""
+        return self.algo == "estimate"
+
     def overrides(self) -> list[str]:
-        """``key=value`` words for ``robolab train`` (values as JSON, which is YAML)."""
+        """``key=value`` words for ``robolab train`` (values as JSON, which is YAML); for an
+        estimator trial, its ``robolab estimate`` options."""
+        if self.estimate:
+            from training.estimate_sweep import command_words
+
+            return command_words(dict(self.settings))
         return [f"{k}={json.dumps(v)}" for k, v in self.settings]
 
     def to_dict(self) -> dict[str, Any]:
@@ -381,7 +420,13 @@ def trial_config(trial: Trial):
 def check_trials(spec: Spec, trials: list[Trial]) -> None:
     """Refuse, before anything runs, what any trial's ``robolab train`` would refuse: a
     setting (with the nearest name), a length that fits none of the algorithms, an env's
-    arguments, an algorithm that cannot act in its env."""
+    arguments, an algorithm that cannot act in its env; for an estimator sweep, what
+    ``robolab estimate`` would refuse."""
+    if spec.estimate:
+        from training.estimate_sweep import check
+
+        check(spec.envs, spec.overrides, f"sweep {spec.name}")
+        return
     kinds = {"deep" if a in DEEP_ALGOS else "tabular" for a in spec.algos}
     for key, kind in _LENGTH_KEYS.items():
         if key in spec.overrides and kind not in kinds:
@@ -467,8 +512,8 @@ def _one_line(err: BaseException) -> str:
 
 
 def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
-    """Train one trial (``Trial.to_dict()``) into ``run_dir`` with ``robolab train``'s code;
-    write ``trial.json`` last and return its row (status, wall time, figures). Never raises
+    """Train one trial (``Trial.to_dict()``) into ``run_dir`` with ``robolab train``'s code
+    (an estimator trial: ``robolab estimate``'s, :mod:`training.estimate_sweep`); write ``trial.json`` last and return its row (status, wall time, figures). Never raises
     for a failing trial: the error is the row's."""
     import robolab  # noqa: F401  (registers the envs in this process)
 
@@ -477,16 +522,22 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     start = time.perf_counter()
     row: dict[str, Any] = {"status": "failed", "error": None}
     try:
-        config = trial_config(t)
-        if t.deep:
-            from training.deep import train_deep
+        if t.estimate:
+            from training import estimate_sweep
 
-            result = train_deep(config, progress=False, run_dir=run)
+            estimate_sweep.run(t.env, t.seed, dict(t.settings), run)
+            row["status"] = "done"
         else:
-            from training.train import train_tabular
+            config = trial_config(t)
+            if t.deep:
+                from training.deep import train_deep
 
-            result = train_tabular(config, progress=False, run_dir=run)
-        row["status"] = "interrupted" if result.interrupted else "done"
+                result = train_deep(config, progress=False, run_dir=run)
+            else:
+                from training.train import train_tabular
+
+                result = train_tabular(config, progress=False, run_dir=run)
+            row["status"] = "interrupted" if result.interrupted else "done"
     except KeyboardInterrupt:
         row["status"] = "interrupted"
     except Exception as err:  # a trial's failure is its row, not the sweep's end
@@ -494,7 +545,12 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     row["wall_time"] = round(time.perf_counter() - start, 4)
     if run.is_dir():
         with contextlib.suppress(OSError, ValueError):
-            row |= summarize_run(run)
+            if t.estimate:
+                from training.estimate_sweep import summarize
+
+                row |= summarize(run)
+            else:
+                row |= summarize_run(run)
         atomic_write_text(run / TRIAL_FILE, json.dumps({"trial": trial} | row, indent=1))
     return row
 
@@ -522,6 +578,11 @@ def _cell(value: Any) -> str:
 
 
 def _columns(spec: Spec) -> list[str]:
+    extra: list[str] = []
+    if spec.estimate:
+        from training.estimate_sweep import result_columns
+
+        extra = result_columns(spec.envs, spec.overrides)
     return [
         "index",
         "trial",
@@ -531,6 +592,7 @@ def _columns(spec: Spec) -> list[str]:
         *spec.overrides,
         "overrides",
         *_SUMMARY_COLUMNS,
+        *extra,
     ]
 
 
@@ -549,8 +611,8 @@ def _write_trials_csv(out: Path, spec: Spec, trials: list[Trial], rows: dict[int
             "seed": t.seed,
             "overrides": " ".join(t.overrides()),
             **{k: v for k, v in t.settings},
-            **{k: row.get(k) for k in _SUMMARY_COLUMNS},
         }
+        cells |= {k: row.get(k) for k in columns if k not in cells}
         writer.writerow({k: _cell(cells.get(k)) for k in columns})
     atomic_write_text(out / TRIALS_CSV, buffer.getvalue())
 
@@ -710,6 +772,14 @@ def _worker(conn, parent: int) -> None:
         conn.send(run_trial(trial, run_dir))
 
 
+def _expected_cost(t: Trial) -> tuple[int, float]:
+    """A trial's rank in the pool's queue: deep trials, then longer tabular ones first, so
+    that the pool does not end with one worker on a long trial and the others idle."""
+    settings = dict(t.settings)
+    length = settings.get("timesteps" if t.deep else "episodes")
+    return (int(t.deep), float(length) if isinstance(length, (int, float)) else 0.0)
+
+
 def _run_local(
     out: Path, todo: list[Trial], n: int, finished: Callable[[Trial, dict[str, Any]], None]
 ) -> bool:
@@ -717,11 +787,15 @@ def _run_local(
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    if ctx.get_start_method() == "fork" and any(not t.deep for t in todo):
+    if ctx.get_start_method() == "fork" and any(not t.deep and not t.estimate for t in todo):
         # Imported once here, the forked workers start warm (seconds each on a busy machine).
         import training.policies  # noqa: F401
         import training.train  # noqa: F401
-    queue = list(todo)
+    if ctx.get_start_method() == "fork" and any(t.estimate for t in todo):
+        from training.estimate_sweep import preload
+
+        preload()
+    queue = sorted(todo, key=_expected_cost, reverse=True)  # stable: product order among equals
     procs: list[Any] = []
     busy: dict[int, Trial] = {}  # worker slot -> its trial
     conns = []
@@ -769,19 +843,21 @@ def _run_local(
                                 "wall_time": None,
                             }
                             alive.discard(slot)
-                        finished(t, row)
-                        if slot in alive:
-                            assign(slot)
-                        elif queue and not stopping:  # replace the dead worker
-                            parent_end, child_end = ctx.Pipe()
-                            p = ctx.Process(
-                                target=_worker, args=(child_end, os.getpid()), daemon=True
-                            )
-                            p.start()
-                            child_end.close()
-                            procs[slot], conns[slot] = p, parent_end
-                            alive.add(slot)
-                            assign(slot)
+                        try:  # the next trial first: the worker trains while trials.csv is written
+                            if slot in alive:
+                                assign(slot)
+                            elif queue and not stopping:  # replace the dead worker
+                                parent_end, child_end = ctx.Pipe()
+                                p = ctx.Process(
+                                    target=_worker, args=(child_end, os.getpid()), daemon=True
+                                )
+                                p.start()
+                                child_end.close()
+                                procs[slot], conns[slot] = p, parent_end
+                                alive.add(slot)
+                                assign(slot)
+                        finally:
+                            finished(t, row)
             return stopping
     except KeyboardInterrupt:  # a second Ctrl-C: stop the workers now
         for t in busy.values():
