@@ -573,9 +573,29 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plots(text: str) -> tuple[str, ...]:
+    """``--plots``: comma-separated names of training.stats.PLOTS, or none."""
+    from training.stats import PLOTS
+
+    chosen = tuple(p.strip() for p in text.split(",") if p.strip())
+    if chosen in ((), ("none",)):
+        return ()
+    for plot in chosen:
+        if plot not in PLOTS:
+            import difflib
+
+            close = difflib.get_close_matches(plot, PLOTS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CLIError(
+                f"--plots: unknown plot {plot!r}{hint}; give some of {', '.join(PLOTS)}, or none"
+            )
+    return chosen
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from training.stats import compare
 
+    plots = _plots(args.plots)
     result = compare(
         args.dirs,
         by=args.by or (),
@@ -585,13 +605,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         component=args.component,
         reps=args.reps,
         seed=args.seed,
+        curves="curves" in plots,
     )
     out = (
         Path(args.out)
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
-    return _print_written(result, result.write(out), args.json)
+    return _print_written(result, result.write(out, plots), args.json)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -909,6 +930,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per interval")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument(
+        "--plots",
+        default="aggregates,profiles,curves",
+        help="comma-separated plots to write: aggregates, profiles, curves (the learning "
+        "curves' bootstrap is skipped without it), or none",
+    )
     p.add_argument(
         "--out", default=None, help="where compare.json, .csv and plots go (default DIR)"
     )

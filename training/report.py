@@ -14,7 +14,9 @@ What :func:`write_report` makes of a path:
 * an estimator comparison (``comparison.json``, as ``robolab estimate`` writes it): its
   settings, its table and its plots;
 * any other directory holding runs (a sweep): the ``robolab compare`` table and plots
-  (:mod:`training.stats`), one row a run, and the video of the best run's policy.
+  (:mod:`training.stats`), one row a run, and the video of the best run's policy; an
+  estimator sweep (:mod:`training.estimate_sweep`): the comparison grouped by estimator and
+  by each setting the sweep varies, with RMSE as the score, and its ``trials.csv``.
 
 ``robolab train ... --report`` calls :func:`write_report` on the new run; ``robolab sweep``
 can call it on the sweep directory.
@@ -312,10 +314,48 @@ def _num(v: Any) -> Any:
 
 
 # -- a sweep ------------------------------------------------------------------------------------------
-def _sweep_sections(folder: Path, page: Path, video: bool, log: Callable[[str], None]):
+def _swept_estimate_axes(folder: Path) -> list[str]:
+    """The settings of an estimator sweep (``sweep.yaml``) with more than one value: what its
+    report groups by, beside the estimator."""
+    try:
+        saved = yaml.safe_load((folder / "sweep.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return []
+    estimate = (saved.get("spec") or {}).get("estimate") if isinstance(saved, dict) else None
+    if not isinstance(estimate, dict):
+        return []
+    return [k for k, v in estimate.items() if k != "env" and isinstance(v, list) and len(v) > 1]
+
+
+def _estimate_trials_table(folder: Path) -> str:
+    """An estimator sweep's ``trials.csv``: settings, status, RMSE and ANEES per estimator."""
+    import csv
+
+    with (folder / "trials.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return ""
+    skip = {"index", "algo", "overrides", "error", "train_episodes", "train_timesteps"}
+    skip |= {"evaluations", "final_return", "final_success_rate", "final_coverage"}
+    skip |= {"best_return", "best_episode", "best_timesteps"}
+    heads = [c for c in rows[0] if c not in skip]
+    body = [[_num_text(r.get(c, "")) for c in heads] for r in rows]
+    return f"<h2>Trials ({len(rows)})</h2>" + _table(heads, body, scroll=True)
+
+
+def _num_text(text: str) -> Any:
+    try:
+        return float(text) if "." in text or "e" in text else text
+    except ValueError:
+        return text
+
+
+def _sweep_sections(
+    folder: Path, page: Path, video: bool, log: Callable[[str], None], reps: int = 2000
+):
     from training.stats import AGGREGATE_TITLES, AGGREGATES, compare
 
-    result = compare([folder])
+    result = compare([folder], by=_swept_estimate_axes(folder), reps=reps)
     sections = []
     heads = ["group", "runs", *[AGGREGATE_TITLES[a] for a in AGGREGATES]]
     reach = result.kind == "run" and result.target is not None
@@ -337,7 +377,12 @@ def _sweep_sections(folder: Path, page: Path, video: bool, log: Callable[[str], 
                 else f"{ts['median']:.0f} [{ts['q25']:.0f}, {ts['q75']:.0f}]"
             )
         rows.append(row)
-    what = "RMSE" if result.kind == "estimator" else f"final evaluation {result.score}"
+    first = next(iter(result.groups.values()), {})
+    what = (
+        f"RMSE {first.get('component', '')}"
+        if result.kind == "estimator"
+        else f"final evaluation {result.score}"
+    )
     target = "" if result.target is None else f"; target {result.target:g}"
     sections.append(
         f"<h2>Comparison</h2><p>{html.escape(what)}, 95 % stratified bootstrap intervals "
@@ -362,9 +407,13 @@ def _sweep_sections(folder: Path, page: Path, video: bool, log: Callable[[str], 
         sections.append(f"<h2>{titles[name]}</h2>" + _img(_figure_png(fig), titles[name]))
     trials = [(name, t) for name, g in result.groups.items() for t in g["trials"]]
     rows = [[Path(t["path"]).name, name, t["score"]] for name, t in trials]
-    sections.append(
-        f"<h2>Trials ({len(rows)})</h2>" + _table(["trial", "group", "score"], rows, scroll=True)
-    )
+    if result.kind == "estimator" and (folder / "trials.csv").is_file():
+        sections.append(_estimate_trials_table(folder))
+    else:
+        sections.append(
+            f"<h2>Trials ({len(rows)})</h2>"
+            + _table(["trial", "group", "score"], rows, scroll=True)
+        )
     facts = None
     if result.kind == "run" and trials:
         best = max((t for _, t in trials), key=lambda t: t["score"])
@@ -375,7 +424,8 @@ def _sweep_sections(folder: Path, page: Path, video: bool, log: Callable[[str], 
                 _video_section(path, page, f"the best trial: {Path(best['path']).name}")
             )
     n = len(result.groups)
-    title = f"Sweep {folder.name}: {len(rows)} trials in {n} group{'s' if n != 1 else ''}"
+    kind = "Estimator sweep" if result.kind == "estimator" else "Sweep"
+    title = f"{kind} {folder.name}: {len(rows)} trials in {n} group{'s' if n != 1 else ''}"
     data = {"kind": "sweep", "compare": result.to_dict(), "video": facts}
     return sections, _clean(data), title
 
@@ -387,9 +437,11 @@ def write_report(
     *,
     video: bool = True,
     progress: Callable[[str], None] | None = None,
+    reps: int = 2000,
 ) -> Path:
     """Write the report of ``path`` (a run, a sweep or an estimator comparison: see the
-    module docstring) to ``out`` (default ``path/report.html``), atomically; returns it."""
+    module docstring) to ``out`` (default ``path/report.html``), atomically; returns it.
+    ``reps``: bootstrap resamples of a sweep's comparison (``robolab compare --reps``)."""
     folder = Path(path)
     if not folder.is_dir():
         raise FileNotFoundError(
@@ -408,7 +460,7 @@ def write_report(
         sections, data, title = _estimate_sections(folder, page)
         subtitle = f"robolab estimate: {folder.name}"
     else:
-        sections, data, title = _sweep_sections(folder, page, video, log)
+        sections, data, title = _sweep_sections(folder, page, video, log, reps)
         subtitle = str(folder)
     atomic_write_text(page, _page(title, subtitle, sections, data))
     return page

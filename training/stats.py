@@ -55,9 +55,10 @@ __all__ = [
     "SCORES",
     "Comparison",
     "Trial",
+    "CURVE_POINTS",
+    "PLOTS",
+    "CURVE_REPS",
     "aggregate_func",
-    "iqm",
-    "probability_of_improvement",
     "compare",
     "find_trials",
     "global_seed",
@@ -78,6 +79,11 @@ _FINISHED = {"", "done", "finished", "ok", "success", "succeeded", "complete", "
 # "trial" is the column robolab sweep writes (training/sweep.py); the others for hand-made files.
 _RUN_COLUMNS = ("trial", "run", "run_dir", "dir", "path", "directory")
 CONFIDENCE = 0.95
+# The plots compare writes (compare_<name>.png).
+PLOTS = ("aggregates", "profiles", "curves")
+# Learning curves are drawn, not printed: their band takes fewer resamples, at no more than
+# this many evaluation points (each point one call of rliable's IQM per resample).
+CURVE_REPS, CURVE_POINTS = 100, 20
 
 
 @dataclass
@@ -254,47 +260,17 @@ def global_seed(seed: int) -> Iterator[None]:
         np.random.set_state(state)
 
 
-def iqm(scores: np.ndarray, axis: int | None = None) -> np.ndarray:
-    """``rliable.metrics.aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``)
-    without scipy's argument-checking wrapper, step for step as scipy computes it.
-
-    Why: the wrapper costs about 0.6 ms a call on this project's machines, 20 times the
-    arithmetic, and a bootstrap calls it thousands of times; the values are the same
-    (``tests/training/test_stats.py`` checks them against rliable's)."""
-    a = np.asarray(scores, dtype=float)
-    if axis is None:
-        a, axis = a.ravel(), 0
-    nobs = a.shape[axis]
-    low = int(0.25 * nobs)
-    high = nobs - low
-    part = np.partition(a, (low, high - 1), axis)
-    return np.mean(np.take(part, np.arange(low, high), axis=axis), axis=axis)
-
-
-def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
-    """``rliable.metrics.probability_of_improvement``: P(X_m > Y_m) averaged over tasks m,
-    the Mann-Whitney U statistic over ``runs_x * runs_y`` (ties count a half), without
-    scipy's per-call overhead (2.6 ms measured here; the test checks the values agree)."""
-    x, y = np.asarray(scores_x, dtype=float), np.asarray(scores_y, dtype=float)
-    greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
-    ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
-    return float(np.mean(greater + 0.5 * ties))
-
-
-def aggregate_func(gamma: float | None, fast: bool = True):
+def aggregate_func(gamma: float | None):
     """The four aggregates of a (runs x tasks) matrix as one array, the way rliable's
-    examples pass them to ``get_interval_estimates``: IQM, mean, median and optimality gap
-    (NaN without a ``gamma``). ``fast=False`` calls ``rliable.metrics.aggregate_iqm`` itself
-    (the same values, slower)."""
+    examples pass them to ``get_interval_estimates``: ``rliable.metrics``' IQM, mean, median
+    and optimality gap (NaN without a ``gamma``)."""
     from rliable import metrics
-
-    interquartile = iqm if fast else metrics.aggregate_iqm
 
     def func(scores: np.ndarray) -> np.ndarray:
         gap = math.nan if gamma is None else metrics.aggregate_optimality_gap(scores, gamma)
         return np.array(
             [
-                interquartile(scores),
+                metrics.aggregate_iqm(scores),
                 metrics.aggregate_mean(scores),
                 metrics.aggregate_median(scores),
                 gap,
@@ -302,6 +278,11 @@ def aggregate_func(gamma: float | None, fast: bool = True):
         )
 
     return func
+
+
+def _did_you_mean(key: str, known: Sequence[str]) -> str:
+    close = difflib.get_close_matches(key, list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def _group_label(values: tuple[Any, ...], keys: Sequence[str], default: bool) -> str:
@@ -366,13 +347,15 @@ def _spread(values: list[float]) -> dict[str, float | None]:
 def _curve(group: list[Trial], reps: int) -> dict[str, Any] | None:
     """IQM across the group's runs of their evaluations against timesteps, with its
     interval. A run that stopped early (it reached its target) keeps its last value."""
-    from rliable import library
+    from rliable import library, metrics
 
     if not group or not all(t.curve for t in group):
         return None
     longest = max(group, key=lambda t: len(t.curve))
     start = max(t.curve[0][0] for t in group)
     xs = [p[0] for p in longest.curve if p[0] >= start]
+    if len(xs) > CURVE_POINTS:  # evenly spaced evaluations, the last one kept
+        xs = [xs[round(k)] for k in np.linspace(0, len(xs) - 1, CURVE_POINTS)]
     if not xs or not all(math.isfinite(x) for x in xs):
         return None
     rows = []
@@ -383,8 +366,8 @@ def _curve(group: list[Trial], reps: int) -> dict[str, Any] | None:
         rows.append(vs[np.clip(at, 0, len(vs) - 1)])
     scores = np.array(rows)[:, None, :]  # runs x 1 task x points
 
-    def iqm_per_point(s: np.ndarray) -> np.ndarray:
-        return iqm(s[:, 0, :], axis=0)
+    def iqm_per_point(s: np.ndarray) -> np.ndarray:  # rliable's sample-efficiency recipe
+        return np.array([metrics.aggregate_iqm(s[..., k]) for k in range(s.shape[-1])])
 
     point, interval = library.get_interval_estimates(
         {"curve": scores}, iqm_per_point, reps=reps, confidence_interval_size=CONFIDENCE
@@ -491,24 +474,35 @@ class Comparison:
             lines += _columns(["X", "Y", "P"], rows)
         return "\n".join(lines)
 
-    def write(self, outdir: str | Path) -> dict[str, Path]:
-        """``compare.json``, ``compare.csv`` and the plots into ``outdir``, each atomically."""
+    def write(self, outdir: str | Path, plots: Sequence[str] = PLOTS) -> dict[str, Path]:
+        """``compare.json``, ``compare.csv`` and the plots named in ``plots`` into
+        ``outdir``, each atomically."""
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {"json": out / "compare.json", "csv": out / "compare.csv"}
         atomic_write_text(paths["json"], json.dumps(self.to_dict(), indent=1) + "\n")
         atomic_write_text(paths["csv"], _csv_text(self.csv_rows()))
-        for name, figure in self.figures().items():
+        for name, figure in self.figures(plots).items():
             paths[name] = out / f"compare_{name}.png"
             atomic_write_bytes(paths[name], _png(figure))
         return paths
 
     # -- plots (matplotlib's Figure API; rliable's plot_utils draw on the axes given) ---------
-    def figures(self) -> dict[str, Any]:
-        figures = {"aggregates": self._plot_aggregates(), "profiles": self._plot_profiles()}
-        if any(c is not None for c in self.curves.values()):
-            figures["curves"] = self._plot_curves()
-        return figures
+    def figures(self, plots: Sequence[str] = PLOTS) -> dict[str, Any]:
+        """The figures named in ``plots`` (of :data:`PLOTS`) that this comparison has."""
+        unknown = [p for p in plots if p not in PLOTS]
+        if unknown:
+            raise ValueError(
+                f"unknown plot {unknown[0]!r}{_did_you_mean(unknown[0], PLOTS)}; the plots are "
+                f"{', '.join(PLOTS)}"
+            )
+        makers = {
+            "aggregates": self._plot_aggregates,
+            "profiles": self._plot_profiles,
+            "curves": self._plot_curves,
+        }
+        have_curves = any(c is not None for c in self.curves.values())
+        return {p: makers[p]() for p in PLOTS if p in plots and (p != "curves" or have_curves)}
 
     def _colors(self) -> dict[str, Any]:
         from matplotlib import colormaps
@@ -642,14 +636,17 @@ def compare(
     component: str | None = None,
     reps: int = 2000,
     seed: int = 0,
+    curves: bool = True,
 ) -> Comparison:
     """Compare the trials under ``paths`` (see the module docstring).
 
     ``target`` is the optimality gap's ``gamma`` and the level for steps to target (default:
     the runs' ``target_return``, or 1 for coverage and success); ``reps`` bootstrap
-    resamples per interval; ``seed`` makes the intervals reproducible.
+    resamples per interval (the learning curves' band: at most :data:`CURVE_REPS`);
+    ``seed`` makes the intervals reproducible; ``curves=False`` leaves the learning curves
+    out (their bootstrap is a third of the time).
     """
-    from rliable import library
+    from rliable import library, metrics
 
     started = time.perf_counter()
     reps = int(check_number("reps", reps, 100, None, integer=True))
@@ -702,7 +699,7 @@ def compare(
             pair_dict = {f"{x}|{y}": [sign * a, sign * b] for (x, y), (a, b) in pairs.items()}
             p_points, p_intervals = library.get_interval_estimates(
                 pair_dict,
-                probability_of_improvement,
+                metrics.probability_of_improvement,
                 reps=reps,
                 confidence_interval_size=CONFIDENCE,
             )
@@ -717,7 +714,8 @@ def compare(
                     }
                 )
         curves = {
-            name: None if lower else _curve(group, min(reps, 200)) for name, group in groups.items()
+            name: None if lower or not curves else _curve(group, min(reps, CURVE_REPS))
+            for name, group in groups.items()
         }
     result = Comparison(
         kind=kind,
@@ -741,16 +739,13 @@ def _nan(value: Any) -> bool:
 
 
 def _fmt(value: float) -> str:
+    """Three significant digits: what a 2000-resample bootstrap holds of an interval's ends
+    (benchmarks/sweep.py measures their spread between bootstrap seeds)."""
     if _nan(value):
         return "-"
-    magnitude = abs(value)
-    if magnitude >= 1000:
+    if abs(value) >= 1000:
         return f"{value:.0f}"
-    if magnitude >= 10:
-        return f"{value:.1f}"
-    if magnitude >= 0.01 or value == 0:
-        return f"{value:.3f}"
-    return f"{value:.2e}"
+    return f"{value:.3g}"
 
 
 def _columns(heads: list[str], rows: list[list[str]]) -> list[str]:

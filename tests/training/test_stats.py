@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from robolab.cli import main
-from training.stats import compare, iqm, probability_of_improvement
+from training.stats import compare
 
 rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
 from rliable import library  # noqa: E402
@@ -47,18 +47,29 @@ def sweep(tmp_path):
     return tmp_path, finals
 
 
-def test_fast_aggregates_equal_rliables():
-    rng = np.random.default_rng(1)
-    for n in range(1, 13):
-        for tasks in (1, 3):
-            a = rng.integers(0, 4, (n, tasks)).astype(float)  # many ties
-            b = rng.normal(size=(n + 3, tasks))
-            assert iqm(a) == rliable_metrics.aggregate_iqm(a)
-            assert iqm(b) == rliable_metrics.aggregate_iqm(b)
-            for x, y in ((a, b), (b, a), (a, a), (a, rng.integers(0, 4, (n + 1, tasks)))):
-                assert probability_of_improvement(x, y) == pytest.approx(
-                    rliable_metrics.probability_of_improvement(x, y), abs=1e-12
-                )
+def test_every_resample_is_scored_by_rliables_own_functions(sweep, monkeypatch):
+    root, _ = sweep
+    calls = {"iqm": 0, "poi": 0}
+    real_iqm, real_poi = rliable_metrics.aggregate_iqm, rliable_metrics.probability_of_improvement
+
+    def counted_iqm(scores):
+        calls["iqm"] += 1
+        return real_iqm(scores)
+
+    def counted_poi(x, y):
+        calls["poi"] += 1
+        return real_poi(x, y)
+
+    monkeypatch.setattr(rliable_metrics, "aggregate_iqm", counted_iqm)
+    monkeypatch.setattr(rliable_metrics, "probability_of_improvement", counted_poi)
+    compare([root], reps=100, curves=False)
+    # 3 groups x (100 resamples + the point estimate + arch's first call); 3 pairs likewise
+    assert calls == {"iqm": 3 * 102, "poi": 3 * 102}
+    calls.update(iqm=0, poi=0)
+    result = compare([root], reps=100)
+    # the learning curves: rliable's IQM at each of 8 evaluations, per resample, per group
+    assert calls["iqm"] == 3 * 102 + 3 * 8 * 102
+    assert all(len(c["timesteps"]) == 8 for c in result.curves.values())
 
 
 def test_intervals_are_rliables_on_the_same_numbers(sweep):
@@ -188,6 +199,26 @@ def test_cli_compare_writes_files_and_one_json_object(sweep, capsys):
     assert main(["compare", str(root), "--reps", "100", "--out", str(root / "c")]) == 0
     table = capsys.readouterr().out
     assert "CartPole-v0 expected-sarsa    10" in table and "P(X > Y)" in table
+
+
+def test_cli_compare_writes_only_the_plots_asked_for(sweep, tmp_path, capsys):
+    root, _ = sweep
+    out = tmp_path / "c"
+    argv = ["compare", str(root), "--reps", "100", "--out", str(out), "--json"]
+    assert main([*argv, "--plots", "aggregates"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["files"]) == {"json", "csv", "aggregates"}
+    assert all(c is None for c in result["curves"].values())  # their bootstrap was skipped
+    assert sorted(p.name for p in out.iterdir()) == [
+        "compare.csv",
+        "compare.json",
+        "compare_aggregates.png",
+    ]
+    assert main([*argv, "--plots", "none"]) == 0
+    assert set(json.loads(capsys.readouterr().out)["files"]) == {"json", "csv"}
+    assert main([*argv, "--plots", "aggregates,curvs"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown plot 'curvs'" in err and "did you mean 'curves'" in err
 
 
 def test_cli_compare_bad_input_is_one_line(tmp_path, capsys):
