@@ -16,7 +16,19 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   remaining trial run once (``trials.csv`` and every run's ``metrics.csv`` has exactly the
   configured episodes).
 
-Run: ``python benchmarks/sweep.py`` (or ``make bench``); ``--only local,ray,resume``.
+* ``compare``: ``robolab compare DIR --json`` as a user runs it (a new process), on 10 seeds x
+  3 groups (30 run directories in ``robolab train``'s layout, ``config.yaml`` and
+  ``eval.csv`` with 8 evaluations each, final returns drawn around 300, 400 and 450): the
+  command's wall time, its CPU time, the statistics' own time (``seconds`` of its JSON), and
+  whether every interval and probability of improvement is what rliable's own
+  ``get_interval_estimates`` with ``metrics.aggregate_*`` and
+  ``metrics.probability_of_improvement`` give on the same numbers with the same seed.
+  Target: under 5 s.
+* ``stability``: how much the printed interval ends move between bootstrap seeds: the
+  standard deviation, over 4 seeds, of the IQM interval's ends at 500 and 2000 resamples
+  (rliable's own functions), beside the printed resolution.
+
+Run: ``python benchmarks/sweep.py`` (or ``make bench``); ``--only local,ray,resume,compare``.
 The machine's load average is reported with each figure: on a shared machine it moves them.
 """
 
@@ -156,9 +168,134 @@ def bench_resume(spec: Path, tmp: Path, trials: int, episodes: int) -> None:
     )
 
 
+LEVELS = {"q-learning": 400.0, "sarsa": 300.0, "expected-sarsa": 450.0}
+EVAL_HEAD = "episode,timesteps,mean_return,std_return,success_rate,mean_coverage,wall_time"
+
+
+def _compare_runs(root: Path, seeds: int = 10) -> Path:
+    """3 groups x ``seeds`` run directories as ``robolab train`` writes them (the files
+    ``robolab compare`` reads), with 8 evaluations each."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    for algo, level in LEVELS.items():
+        for seed in range(seeds):
+            run = root / f"CartPole-v0__{algo}__{seed}__bench"
+            run.mkdir(parents=True)
+            config = {"env": "robolab/CartPole-v0", "algo": algo, "seed": seed}
+            (run / "config.yaml").write_text(yaml.safe_dump(config | {"target_return": 475.0}))
+            lines = [EVAL_HEAD] + [
+                f"{25 * k},{1000 * k},{min(500.0, level * k / 8 + rng.normal(0, 40))},1,0,,0.1"
+                for k in range(1, 9)
+            ]
+            (run / "eval.csv").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def _rliables_own(result: dict, seed: int, reps: int) -> bool:
+    """compare's intervals against rliable's functions called here on the same numbers."""
+    import numpy as np
+    from rliable import library, metrics
+
+    scores = {name: np.asarray(m, dtype=float) for name, m in result["scores"].items()}
+    gamma = result["target"]
+
+    def aggregates(x):
+        return np.array(
+            [
+                metrics.aggregate_iqm(x),
+                metrics.aggregate_mean(x),
+                metrics.aggregate_median(x),
+                metrics.aggregate_optimality_gap(x, gamma),
+            ]
+        )
+
+    state = np.random.get_state()
+    np.random.seed(seed)  # rliable's bootstrap draws from NumPy's global generator
+    try:
+        points, intervals = library.get_interval_estimates(scores, aggregates, reps=reps)
+        names = list(scores)
+        pairs = {
+            f"{x}|{y}": [scores[x], scores[y]] for i, x in enumerate(names) for y in names[i + 1 :]
+        }
+        p_points, p_intervals = library.get_interval_estimates(
+            pairs, metrics.probability_of_improvement, reps=reps
+        )
+    finally:
+        np.random.set_state(state)
+    ok = True
+    for name, g in result["groups"].items():
+        for i, agg in enumerate(("iqm", "mean", "median", "optimality_gap")):
+            ok &= bool(np.isclose(g[agg], points[name][i], rtol=1e-12))
+            ok &= bool(np.allclose(g[f"{agg}_ci"], intervals[name][:, i], rtol=1e-12))
+    for p in result["probability_of_improvement"]:
+        key = f"{p['x']}|{p['y']}"
+        ok &= bool(np.isclose(p["probability"], p_points[key], atol=1e-12))
+        ok &= bool(np.allclose([p["low"], p["high"]], np.ravel(p_intervals[key]), atol=1e-12))
+    return ok
+
+
+def bench_compare(tmp: Path) -> None:
+    import resource
+
+    root = _compare_runs(tmp / "compare")
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    )
+    command = [sys.executable, "-m", "robolab.cli", "compare", str(root), "--json"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    result = json.loads(done.stdout)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    _emit(
+        measurement="compare",
+        groups=len(result["groups"]),
+        runs_per_group=[g["runs"] for g in result["groups"].values()],
+        reps=result["reps"],
+        command_seconds=round(wall, 2),
+        command_cpu_seconds=round(cpu, 2),
+        statistics_seconds=result["seconds"],
+        target_seconds=5.0,
+        met=wall < 5.0,
+        files=sorted(result["files"]),
+        intervals_are_rliables=_rliables_own(result, result["seed"], result["reps"]),
+        load_average=os.getloadavg(),
+    )
+
+
+def bench_stability(tmp: Path) -> None:
+    import numpy as np
+
+    from training.stats import _fmt, compare
+
+    root = tmp / "compare"
+    if not root.is_dir():
+        _compare_runs(root)
+    spread = {}
+    for reps in (500, 2000):
+        ends = []
+        for seed in range(4):
+            result = compare([root], reps=reps, seed=seed, curves=False)
+            ends.append([g["iqm_ci"] for g in result.groups.values()])
+        spread[reps] = np.round(np.std(np.array(ends), axis=0), 2).tolist()
+    example = next(iter(result.groups.values()))
+    _emit(
+        measurement="stability",
+        what="std over 4 bootstrap seeds of each group's IQM interval [low, high]",
+        groups=list(result.groups),
+        std_of_ends={str(k): v for k, v in spread.items()},
+        printed_example=f"{_fmt(example['iqm'])} [{_fmt(example['iqm_ci'][0])}, "
+        f"{_fmt(example['iqm_ci'][1])}]",
+        load_average=os.getloadavg(),
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", default="local,ray,resume")
+    parser.add_argument("--only", default="local,ray,resume,compare,stability")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seeds", type=int, default=10)
     args = parser.parse_args()
@@ -172,6 +309,10 @@ def main() -> None:
             bench_ray(spec, Path(tmp), trials)
         if "resume" in parts:
             bench_resume(spec, Path(tmp), trials, args.episodes)
+        if "compare" in parts:
+            bench_compare(Path(tmp))
+        if "stability" in parts:
+            bench_stability(Path(tmp))
 
 
 if __name__ == "__main__":

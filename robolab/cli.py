@@ -492,6 +492,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_out(args.spec)
     result = run_sweep(spec, out, workers=args.workers, address=args.address)
+    page = None
+    if args.report and not result.interrupted and result.done:
+        from training.report import write_report
+
+        page = write_report(result.out, progress=None if args.json else _log)
     summary = {
         "out": str(result.out),
         "trials": result.trials,
@@ -501,6 +506,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "failed": result.failed,
         "interrupted": result.interrupted,
         "seconds": round(result.seconds, 3),
+        "report": None if page is None else str(page),
     }
     if args.json:
         print(json.dumps(summary))
@@ -512,6 +518,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         if result.done < result.trials:
             print(f"run the same command again to run the {result.trials - result.done} left")
+        if page is not None:
+            print(f"wrote {page}")
     return 130 if result.interrupted else 0
 
 
@@ -887,7 +895,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "sweep", help="train the product of envs, algos, seeds and settings (local or Ray)"
     )
-    p.add_argument("spec", help="a YAML spec: env, algo, seeds, overrides (lists are axes)")
+    p.add_argument(
+        "spec",
+        help="a YAML spec: env, algo, seeds, overrides (lists are axes), or estimate "
+        "(robolab estimate settings) and seeds",
+    )
     p.add_argument(
         "--out", default=None, help="sweep directory (default runs/sweeps/<spec name>); rerun resumes"
     )
@@ -896,6 +908,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--address", default=None, metavar="HOST:PORT", help="run the trials on this Ray cluster"
+    )
+    p.add_argument(
+        "--report", action="store_true", help="write DIR/report.html (robolab report) at the end"
     )
     _add_json(p)
     p.set_defaults(func=cmd_sweep)

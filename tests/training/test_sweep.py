@@ -362,3 +362,16 @@ def test_train_tabular_writes_the_run_directory_it_is_given(tmp_path):
     with pytest.raises(FileExistsError, match="already holds files"):
         train_tabular(config, progress=False, run_dir=busy)
     assert sorted(p.name for p in busy.iterdir()) == ["x.txt"]
+
+
+@pytest.mark.slow
+def test_sweep_report_writes_the_page_at_the_end(tmp_path, capsys):
+    spec = write_spec(
+        tmp_path / "r.yaml", env=CARTPOLE, algo="q-learning", seeds=2, overrides=SMALL
+    )
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--out", str(out), "--report", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["done"] == 2 and summary["report"] == str(out / "report.html")
+    text = (out / "report.html").read_text()
+    assert "<h2>Comparison</h2>" in text and "<td>CartPole-v0 q-learning</td><td>2</td>" in text
