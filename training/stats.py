@@ -2,16 +2,20 @@
 
 Agarwal et al., "Deep RL at the Edge of the Statistical Precipice" (NeurIPS 2021): with few
 seeds a mean hides how unsure it is, so every aggregate here comes with a stratified
-bootstrap confidence interval, computed by rliable itself (``rliable.library``,
-``rliable.metrics``), not by hand.
+bootstrap confidence interval, computed by rliable itself: every resample is scored by
+``rliable.metrics`` (``aggregate_iqm``, ``aggregate_mean``, ``aggregate_median``,
+``aggregate_optimality_gap``, ``probability_of_improvement``) inside
+``rliable.library.get_interval_estimates``, not by hand. Intervals are printed to three
+significant digits, what 2000 resamples hold (``benchmarks/sweep.py --only stability``).
 
 What is compared. :func:`find_trials` walks the given directories for
 
 * run directories (``config.yaml`` with ``env`` and ``algo``, as :mod:`training.runs`
   writes them): one trial each, scored by its final evaluation (the last row of
   ``eval.csv``: ``mean_return``, ``mean_coverage`` or ``success_rate``), or its best;
-* estimator comparisons (``comparison.json``, as ``robolab estimate`` writes it): one trial
-  per estimator, scored by its RMSE of one state component (lower is better).
+* estimator comparisons (``comparison.json``, as ``robolab estimate`` writes it, or each
+  trial of an estimator sweep): one trial per estimator, scored by its RMSE of one state
+  component (lower is better; the probability of improvement is then P(X < Y)).
 
 A ``trials.csv`` (written by ``robolab sweep``) beside run directories adds its columns as
 settings that ``--by`` can group on; rows whose ``status`` is not a finished one are left out.

@@ -12,6 +12,10 @@
       env_kwargs.reset_noise_scale: [0.01, 0.05]   # or nested: {env_kwargs: {reset_noise_scale: [...]}}
       bins.bins: [[3, 6, 3, 12]]        # a setting whose value is a list: wrap it in a list
 
+A spec with ``estimate:`` (``robolab estimate``'s settings, lists as axes) and ``seeds``
+instead is an estimator sweep: :mod:`training.estimate_sweep` has its format, its trials and
+its columns; the sweep directory, resume, signals and backends are the same.
+
 The sweep is the product of every list; each combination is a trial. Everything is checked
 before any trial runs (unknown keys with the nearest name, empty lists, settings each trial's
 ``robolab train`` would refuse, an algorithm that cannot act in the env). A trial trains with
@@ -57,7 +61,9 @@ ones are run again from scratch (their directories are emptied first), each once
 interrupted), writes ``trials.csv`` and exits 130; a second Ctrl-C stops at once.
 
 Backends. Local (default): ``--workers`` processes on this machine (default: the number of
-cores), each trial one process at a time, torch held to one thread. Ray (``--address
+cores), forked once and fed one trial after another (imports paid once), torch held to one
+thread; the queue runs deep and longer trials first, and a worker gets its next trial before
+the driver rewrites ``trials.csv``. Ray (``--address
 HOST:PORT``, ``pip install robolab[ray]``): every trial one Ray task (one CPU) on an
 existing cluster whose nodes have robolab installed. A task writes the run directory in the
 sweep directory when it sees that directory (a shared disk); otherwise it trains in a

@@ -156,7 +156,8 @@ def test_estimator_sweep_resumes(swept):
 @pytest.mark.slow
 def test_compare_groups_an_estimator_sweep_lower_rmse_first(swept, capsys):
     _, out = swept
-    result = compare([out], by=["noise_scale"], reps=200)
+    # velocities: what the encoders do not measure, where the filter leads clearly
+    result = compare([out], by=["noise_scale"], component="x_dot", reps=200)
     assert result.kind == "estimator" and result.lower_is_better and result.score == "rmse"
     assert sorted(result.groups) == [
         "estimator=fd, noise_scale=0.5",
@@ -167,7 +168,7 @@ def test_compare_groups_an_estimator_sweep_lower_rmse_first(swept, capsys):
     rows = read_trials(out)
     for name, g in result.groups.items():
         estimator, noise = name.replace("estimator=", "").split(", noise_scale=")
-        mine = [float(r[f"rmse.{estimator}.x"]) for r in rows if r["noise_scale"] == noise]
+        mine = [float(r[f"rmse.{estimator}.x_dot"]) for r in rows if r["noise_scale"] == noise]
         assert g["runs"] == 2 and g["mean"] == pytest.approx(sum(mine) / 2)
         low, high = g["mean_ci"]
         assert min(mine) <= low <= g["mean"] <= high <= max(mine)
