@@ -349,6 +349,18 @@ def test_ray_backend_gives_the_local_backends_trials(tmp_path, small_spec, ray_h
     cli = main(["sweep", str(small_spec), "--out", str(tmp_path / "cli"), "--address", ray_head])
     assert cli == 0
     assert strip(read_trials(tmp_path / "cli")) == strip(local_rows)
+    # an estimator sweep takes the same path: the same rows as on the local pool
+    estimate = parse_spec({"estimate": {"estimators": "kf,fd", "runs": 2, "steps": 30}, "seeds": 2})
+    local = run_sweep(estimate, tmp_path / "est-local", workers=2, log=lambda m: None)
+    shipped = run_sweep(
+        estimate, tmp_path / "est-ray", address=ray_head, ship_files=True, log=lambda m: None
+    )
+    assert (local.done, shipped.done) == (2, 2)
+    est_rows = read_trials(tmp_path / "est-local")
+    assert strip(read_trials(tmp_path / "est-ray")) == strip(est_rows)
+    assert float(est_rows[0]["rmse.kf.x"]) > 0
+    for row in est_rows:
+        assert (tmp_path / "est-ray" / row["trial"] / "comparison.json").is_file()
 
 
 def test_train_tabular_writes_the_run_directory_it_is_given(tmp_path):
