@@ -431,7 +431,7 @@ def check_trials(spec: Spec, trials: list[Trial]) -> None:
     if spec.estimate:
         from training.estimate_sweep import check
 
-        check(spec.envs, spec.overrides, f"sweep {spec.name}")
+        check(spec.envs, spec.overrides, f"spec {spec.name}")
         return
     kinds = {"deep" if a in DEEP_ALGOS else "tabular" for a in spec.algos}
     for key, kind in _LENGTH_KEYS.items():
