@@ -387,3 +387,19 @@ def test_sweep_report_writes_the_page_at_the_end(tmp_path, capsys):
     assert summary["done"] == 2 and summary["report"] == str(out / "report.html")
     text = (out / "report.html").read_text()
     assert "<h2>Comparison</h2>" in text and "<td>CartPole-v0 q-learning</td><td>2</td>" in text
+
+
+def test_the_pool_runs_longer_trials_first(tmp_path):
+    spec = parse_spec(
+        {
+            "env": CARTPOLE,
+            "algo": "q-learning",
+            "seeds": 1,
+            "overrides": {"episodes": [5, 15], "eval_every": 5, "eval_episodes": 1},
+        }
+    )
+    messages: list[str] = []
+    run_sweep(spec, tmp_path / "sweep", workers=1, log=messages.append)
+    ended = [m.split()[2] for m in messages if m.startswith("sweep: [")]
+    names = [r["trial"] for r in read_trials(tmp_path / "sweep")]  # product order: 5, then 15
+    assert ended == [names[1], names[0]]
