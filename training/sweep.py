@@ -718,7 +718,7 @@ def run_sweep(
             done = sum(1 for r in rows.values() if r.get("status") == "done")
             extra = f": {row['error']}" if row.get("error") else ""
             log(
-                f"sweep: [{done}/{len(trials)}] {t.name} {row['status']} ({row.get('wall_time', 0):.1f} s){extra}"
+                f"sweep: [{done}/{len(trials)}] {t.name} {row['status']} ({row.get('wall_time') or 0:.1f} s){extra}"
             )
 
         interrupted = False

@@ -403,3 +403,23 @@ def test_the_pool_runs_longer_trials_first(tmp_path):
     ended = [m.split()[2] for m in messages if m.startswith("sweep: [")]
     names = [r["trial"] for r in read_trials(tmp_path / "sweep")]  # product order: 5, then 15
     assert ended == [names[1], names[0]]
+
+
+def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import training.sweep
+
+    real = training.sweep.run_trial
+
+    def dies(trial, run_dir):
+        if trial["seed"] == 0:
+            os._exit(3)  # the worker process ends without a row (killed, out of memory)
+        return real(trial, run_dir)
+
+    monkeypatch.setattr(training.sweep, "run_trial", dies)  # the pool forks: workers see it
+    spec = parse_spec({"env": CARTPOLE, "algo": "q-learning", "seeds": 2, "overrides": SMALL})
+    messages: list[str] = []
+    result = run_sweep(spec, tmp_path / "sweep", workers=1, log=messages.append)
+    rows = read_trials(tmp_path / "sweep")
+    assert [r["status"] for r in rows] == ["failed", "done"]
+    assert rows[0]["error"] == "its worker process died (exit code 3)"
+    assert (result.done, result.failed) == (1, 1) and "(0.0 s)" in messages[1]
