@@ -487,8 +487,9 @@ def _float(value: Any) -> float | None:
     return None if number != number else number  # NaN is "not there"
 
 
-def summarize_run(run: str | Path) -> dict[str, Any]:
-    """The trial row's figures from a run directory's ``metrics.csv`` and ``eval.csv``."""
+def summarize_run(run: str | Path, deep: bool | None = None) -> dict[str, Any]:
+    """The trial row's figures from a run directory's ``metrics.csv`` and ``eval.csv``
+    (``deep``: whether it is a deep run, read from its ``config.yaml`` when not given)."""
     run = Path(run)
     metrics = runs.read_csv(run / runs.METRICS)
     evals = runs.read_csv(run / runs.EVAL)
@@ -499,9 +500,10 @@ def summarize_run(run: str | Path) -> dict[str, Any]:
     }
     last = evals[-1] if evals else {}
     best = max(evals, key=lambda r: r["mean_return"]) if evals else {}  # first among ties
-    deep = False
-    with contextlib.suppress(OSError, ValueError):
-        deep = runs.load_config(run)["algo"] in DEEP_ALGOS
+    if deep is None:  # a YAML parse: the sweep's workers say instead
+        deep = False
+        with contextlib.suppress(OSError, ValueError):
+            deep = runs.load_config(run)["algo"] in DEEP_ALGOS
     summary |= {
         "final_return": _float(last.get("mean_return")),
         "final_success_rate": _float(last.get("success_rate")),
@@ -556,7 +558,7 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
 
                 row |= summarize(run)
             else:
-                row |= summarize_run(run)
+                row |= summarize_run(run, deep=t.deep)
         atomic_write_text(run / TRIAL_FILE, json.dumps({"trial": trial} | row, indent=1))
     return row
 
