@@ -720,6 +720,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_out(args.spec)
     result = run_sweep(spec, out, workers=args.workers, address=args.address)
+    page = None
+    if args.report and not result.interrupted and result.done:
+        from training.report import write_report
+
+        page = write_report(result.out, progress=None if args.json else _log)
     summary = {
         "out": str(result.out),
         "trials": result.trials,
@@ -729,6 +734,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "failed": result.failed,
         "interrupted": result.interrupted,
         "seconds": round(result.seconds, 3),
+        "report": None if page is None else str(page),
     }
     if args.json:
         print(json.dumps(summary))
@@ -740,6 +746,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         if result.done < result.trials:
             print(f"run the same command again to run the {result.trials - result.done} left")
+        if page is not None:
+            print(f"wrote {page}")
     return 130 if result.interrupted else 0
 
 
@@ -832,9 +840,29 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plots(text: str) -> tuple[str, ...]:
+    """``--plots``: comma-separated names of training.stats.PLOTS, or none."""
+    from training.stats import PLOTS
+
+    chosen = tuple(p.strip() for p in text.split(",") if p.strip())
+    if chosen in ((), ("none",)):
+        return ()
+    for plot in chosen:
+        if plot not in PLOTS:
+            import difflib
+
+            close = difflib.get_close_matches(plot, PLOTS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CLIError(
+                f"--plots: unknown plot {plot!r}{hint}; give some of {', '.join(PLOTS)}, or none"
+            )
+    return chosen
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from training.stats import compare
 
+    plots = _plots(args.plots)
     result = compare(
         args.dirs,
         by=args.by or (),
@@ -844,13 +872,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         component=args.component,
         reps=args.reps,
         seed=args.seed,
+        curves="curves" in plots,
     )
     out = (
         Path(args.out)
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
-    return _print_written(result, result.write(out), args.json)
+    return _print_written(result, result.write(out, plots), args.json)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -1144,7 +1173,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "sweep", help="train the product of envs, algos, seeds and settings (local or Ray)"
     )
-    p.add_argument("spec", help="a YAML spec: env, algo, seeds, overrides (lists are axes)")
+    p.add_argument(
+        "spec",
+        help="a YAML spec: env, algo, seeds, overrides (lists are axes), or estimate "
+        "(robolab estimate settings) and seeds",
+    )
     p.add_argument(
         "--out",
         default=None,
@@ -1155,6 +1188,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--address", default=None, metavar="HOST:PORT", help="run the trials on this Ray cluster"
+    )
+    p.add_argument(
+        "--report", action="store_true", help="write DIR/report.html (robolab report) at the end"
     )
     _add_json(p)
     p.set_defaults(func=cmd_sweep)
@@ -1189,6 +1225,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per interval")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument(
+        "--plots",
+        default="aggregates,profiles,curves",
+        help="comma-separated plots to write: aggregates, profiles, curves (the learning "
+        "curves' bootstrap is skipped without it), or none",
+    )
     p.add_argument(
         "--out", default=None, help="where compare.json, .csv and plots go (default DIR)"
     )

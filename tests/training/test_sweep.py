@@ -349,6 +349,18 @@ def test_ray_backend_gives_the_local_backends_trials(tmp_path, small_spec, ray_h
     cli = main(["sweep", str(small_spec), "--out", str(tmp_path / "cli"), "--address", ray_head])
     assert cli == 0
     assert strip(read_trials(tmp_path / "cli")) == strip(local_rows)
+    # an estimator sweep takes the same path: the same rows as on the local pool
+    estimate = parse_spec({"estimate": {"estimators": "kf,fd", "runs": 2, "steps": 30}, "seeds": 2})
+    local = run_sweep(estimate, tmp_path / "est-local", workers=2, log=lambda m: None)
+    shipped = run_sweep(
+        estimate, tmp_path / "est-ray", address=ray_head, ship_files=True, log=lambda m: None
+    )
+    assert (local.done, shipped.done) == (2, 2)
+    est_rows = read_trials(tmp_path / "est-local")
+    assert strip(read_trials(tmp_path / "est-ray")) == strip(est_rows)
+    assert float(est_rows[0]["rmse.kf.x"]) > 0
+    for row in est_rows:
+        assert (tmp_path / "est-ray" / row["trial"] / "comparison.json").is_file()
 
 
 def test_train_tabular_writes_the_run_directory_it_is_given(tmp_path):
@@ -362,3 +374,52 @@ def test_train_tabular_writes_the_run_directory_it_is_given(tmp_path):
     with pytest.raises(FileExistsError, match="already holds files"):
         train_tabular(config, progress=False, run_dir=busy)
     assert sorted(p.name for p in busy.iterdir()) == ["x.txt"]
+
+
+@pytest.mark.slow
+def test_sweep_report_writes_the_page_at_the_end(tmp_path, capsys):
+    spec = write_spec(
+        tmp_path / "r.yaml", env=CARTPOLE, algo="q-learning", seeds=2, overrides=SMALL
+    )
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--out", str(out), "--report", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["done"] == 2 and summary["report"] == str(out / "report.html")
+    text = (out / "report.html").read_text()
+    assert "<h2>Comparison</h2>" in text and "<td>CartPole-v0 q-learning</td><td>2</td>" in text
+
+
+def test_the_pool_runs_longer_trials_first(tmp_path):
+    spec = parse_spec(
+        {
+            "env": CARTPOLE,
+            "algo": "q-learning",
+            "seeds": 1,
+            "overrides": {"episodes": [5, 15], "eval_every": 5, "eval_episodes": 1},
+        }
+    )
+    messages: list[str] = []
+    run_sweep(spec, tmp_path / "sweep", workers=1, log=messages.append)
+    ended = [m.split()[2] for m in messages if m.startswith("sweep: [")]
+    names = [r["trial"] for r in read_trials(tmp_path / "sweep")]  # product order: 5, then 15
+    assert ended == [names[1], names[0]]
+
+
+def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import training.sweep
+
+    real = training.sweep.run_trial
+
+    def dies(trial, run_dir):
+        if trial["seed"] == 0:
+            os._exit(3)  # the worker process ends without a row (killed, out of memory)
+        return real(trial, run_dir)
+
+    monkeypatch.setattr(training.sweep, "run_trial", dies)  # the pool forks: workers see it
+    spec = parse_spec({"env": CARTPOLE, "algo": "q-learning", "seeds": 2, "overrides": SMALL})
+    messages: list[str] = []
+    result = run_sweep(spec, tmp_path / "sweep", workers=1, log=messages.append)
+    rows = read_trials(tmp_path / "sweep")
+    assert [r["status"] for r in rows] == ["failed", "done"]
+    assert rows[0]["error"] == "its worker process died (exit code 3)"
+    assert (result.done, result.failed) == (1, 1) and "(0.0 s)" in messages[1]
