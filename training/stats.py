@@ -400,12 +400,14 @@ class Comparison:
     curves: dict[str, dict[str, Any] | None]
     scores: dict[str, list[list[float]]]  # per group its (runs x tasks) matrix
     seconds: float = 0.0
+    which: str = "final"  # each run scored by its final or its best evaluation
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable(
             {
                 "kind": self.kind,
                 "score": self.score,
+                "which": self.which,
                 "lower_is_better": self.lower_is_better,
                 "target": self.target,
                 "confidence": CONFIDENCE,
@@ -439,7 +441,7 @@ class Comparison:
     def table(self) -> str:
         """The terminal table: aggregates with intervals, steps to target, P(X > Y)."""
         what = f"RMSE {self.groups and next(iter(self.groups.values())).get('component', '')}"
-        what = what.strip() if self.kind == "estimator" else f"final evaluation {self.score}"
+        what = what.strip() if self.kind == "estimator" else f"{self.which} evaluation {self.score}"
         lines = [
             f"{what}; {100 * CONFIDENCE:.0f} % stratified bootstrap intervals "
             f"(rliable, {self.reps} resamples, seed {self.seed})"
@@ -732,6 +734,7 @@ def compare(
         improvement=improvement,
         curves=curves,
         scores={name: m.tolist() for name, m in score_dict.items()},
+        which=which,
     )
     result.seconds = round(time.perf_counter() - started, 3)
     return result

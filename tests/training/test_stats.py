@@ -136,8 +136,13 @@ def test_steps_to_target_and_reached_fraction(tmp_path):
     assert (reach["timesteps"]["min"], reach["timesteps"]["max"]) == (2000.0, 5000.0)
     assert reach["episodes"]["median"] == pytest.approx(87.5)
     assert group["mean"] == pytest.approx(100.0)  # the final evaluation, not the best
-    best = compare([tmp_path], reps=100, which="best").groups["CartPole-v0 q-learning"]
+    best_result = compare([tmp_path], reps=100, which="best")
+    best = best_result.groups["CartPole-v0 q-learning"]
     assert best["mean"] == pytest.approx((4 * 480 + 100) / 5)
+    # the table and compare.json say which evaluation scored the runs
+    assert best_result.table().startswith("best evaluation return;")
+    assert best_result.to_dict()["which"] == "best"
+    assert compare([tmp_path], reps=100).table().startswith("final evaluation return;")
 
 
 def test_group_by_a_setting_and_did_you_mean(sweep):
