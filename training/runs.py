@@ -12,13 +12,15 @@ written whole or not at all. One process writes a run at a time (:func:`lock`).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import json
 import os
+import shutil
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +35,7 @@ from robolab.fileio import (
 )
 
 __all__ = [
+    "open_new_run",
     "CHECKPOINTS",
     "CONFIG",
     "CURVE",
@@ -119,6 +122,32 @@ def save_config(run: Path, config: dict[str, Any]) -> None:
     atomic_write_text(run / CONFIG, yaml.safe_dump(config, sort_keys=False))
 
 
+@contextlib.contextmanager
+def open_new_run(
+    runs_root: str | Path | None,
+    run_dir: str | Path | None,
+    env: str,
+    algo: str,
+    seed: int,
+    resolved: dict[str, Any],
+) -> Iterator[Path]:
+    """A new run directory (``run_dir``, or a fresh one under ``runs_root``), locked for the
+    block, with its ``config.yaml`` written; if the config cannot be written the directory
+    is removed (nothing of the run is worth keeping)."""
+    run = new_run_dir(runs_root, env, algo, seed) if run_dir is None else claim_run_dir(run_dir)
+    held = lock(run).acquire()
+    try:
+        try:
+            save_config(run, resolved)
+        except BaseException:
+            held.release()
+            shutil.rmtree(run, ignore_errors=True)
+            raise
+        yield run
+    finally:
+        held.release()
+
+
 def load_config(run: str | Path) -> dict[str, Any]:
     """The run's ``config.yaml`` as a mapping with at least ``env`` and ``algo``."""
     run = Path(run)
@@ -132,9 +161,13 @@ def load_config(run: str | Path) -> dict[str, Any]:
         config = yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as err:
         reason = str(err).replace("\n", " ")
-        raise ValueError(f"{path} is not valid YAML ({reason}); restore the file or retrain") from err
-    if not isinstance(config, dict) or not isinstance(config.get("env"), str) or not isinstance(
-        config.get("algo"), str
+        raise ValueError(
+            f"{path} is not valid YAML ({reason}); restore the file or retrain"
+        ) from err
+    if (
+        not isinstance(config, dict)
+        or not isinstance(config.get("env"), str)
+        or not isinstance(config.get("algo"), str)
     ):
         raise ValueError(
             f"{path} does not hold a run's settings (a mapping with env and algo); "

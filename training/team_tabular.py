@@ -18,7 +18,6 @@ teammates' tiles (see ``training/configs/tabular.yaml``).
 
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -137,21 +136,10 @@ def train_team_tabular(
         robot = TabularConfig(**(config.to_dict() | {"seed": config.seed + i}))
         agents.append(make_tabular_agent(robot, space.n, env.action_space(names[i]).n))
     resolved = config.to_dict() | {"n_states": int(spaces[0].n), "n_actions": 4}
-    if run_dir is None:
-        run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
-    else:
-        run = runs.claim_run_dir(run_dir)
-    lock = runs.lock(run).acquire()
-    try:
-        try:
-            runs.save_config(run, resolved)
-        except BaseException:
-            lock.release()
-            shutil.rmtree(run, ignore_errors=True)
-            raise
+    with runs.open_new_run(
+        runs_root, run_dir, config.env, config.algo, config.seed, resolved
+    ) as run:
         return _train(config, run, env, eval_env, agents, progress)
-    finally:
-        lock.release()
 
 
 def _train(config: TabularConfig, run: Path, env, eval_env, agents, progress: bool) -> TrainResult:

@@ -12,7 +12,6 @@ same ``metrics.csv`` an uninterrupted run would have (``wall_time`` aside).
 
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -139,7 +138,11 @@ def _save_checkpoint(run: Path, agent: TabularAgent, env, state: _Progress, keep
     extra = state.to_dict() | {"env_rng": env.unwrapped.np_random.bit_generator.state}
     agent.save(folder / f"{name}_agent.npz", extra=extra)
     runs.write_manifest(
-        folder, name, {"agent": f"{name}_agent.npz"}, episode=state.episode, timesteps=state.timesteps
+        folder,
+        name,
+        {"agent": f"{name}_agent.npz"},
+        episode=state.episode,
+        timesteps=state.timesteps,
     )
     runs.prune_checkpoints(run, keep)
 
@@ -165,21 +168,10 @@ def train_tabular(
         "n_states": int(env.observation_space.n),
         "n_actions": int(env.action_space.n),
     }
-    if run_dir is None:
-        run = runs.new_run_dir(runs_root, config.env, config.algo, config.seed)
-    else:
-        run = runs.claim_run_dir(run_dir)
-    lock = runs.lock(run).acquire()
-    try:
-        try:
-            runs.save_config(run, resolved)
-        except BaseException:
-            lock.release()
-            shutil.rmtree(run, ignore_errors=True)  # nothing of this run is worth keeping
-            raise
+    with runs.open_new_run(
+        runs_root, run_dir, config.env, config.algo, config.seed, resolved
+    ) as run:
         return _train(config, run, env, eval_env, agent, _Progress(), progress, None)
-    finally:
-        lock.release()
 
 
 def resume_tabular(run: str | Path, progress: bool = True) -> TrainResult:
@@ -193,7 +185,9 @@ def resume_tabular(run: str | Path, progress: bool = True) -> TrainResult:
             if problem is None:
                 try:
                     path = manifest_path.parent / manifest["files"]["agent"]
-                    agent = TabularAgent.load(path, explorer=make_explorer(config), seed=config.seed)
+                    agent = TabularAgent.load(
+                        path, explorer=make_explorer(config), seed=config.seed
+                    )
                     extra = read_extra(path)
                 except (ValueError, KeyError) as err:
                     problem = str(err)

@@ -19,6 +19,8 @@ from robolab.geometry import wrap_angle
 from robolab.layouts import Layout, Tile
 
 __all__ = [
+    "draw_cleaned",
+    "draw_trail",
     "ACTION_TYPES",
     "DEFAULT_REWARDS",
     "DYNAMICS",
@@ -985,35 +987,55 @@ class CleanerEnv(MujocoEnv):
 
     # -- rendering -------------------------------------------------------------------------
     def _decorate_scene(self, scene: mujoco.MjvScene) -> None:
-        paint = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
-        eye = np.eye(3).ravel()
-        for x0, x1, y0, y1 in self.coverage.cleaned_boxes():
-            if scene.ngeom >= scene.maxgeom:
-                return
-            mujoco.mjv_initGeom(
-                scene.geoms[scene.ngeom],
-                mujoco.mjtGeom.mjGEOM_BOX,
-                np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
-                np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
-                eye,
-                paint,
-            )
-            scene.ngeom += 1
-        trail = list(self.trail)
-        color = np.array([1.0, 0.45, 0.1, 0.9], dtype=np.float32)
-        for (xa, ya), (xb, yb) in zip(trail, trail[1:], strict=False):
-            if scene.ngeom >= scene.maxgeom:
-                return
-            geom = scene.geoms[scene.ngeom]
-            # GL lines, not capsules: a few hundred tessellated capsules cut the frame rate 8x.
-            mujoco.mjv_initGeom(
-                geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye, color
-            )
-            mujoco.mjv_connector(
-                geom,
-                mujoco.mjtGeom.mjGEOM_LINE,
-                3.0,
-                np.array([xa, ya, 0.006]),
-                np.array([xb, yb, 0.006]),
-            )
-            scene.ngeom += 1
+        if draw_cleaned(scene, self.coverage):
+            draw_trail(scene, list(self.trail), (1.0, 0.45, 0.1))
+
+
+_CLEANED_PAINT = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
+_EYE = np.eye(3).ravel()
+
+
+def draw_cleaned(scene: mujoco.MjvScene, coverage: CoverageGrid) -> bool:
+    """Add the cleaned floor of ``coverage`` to ``scene`` as flat translucent boxes; False
+    when the scene ran out of geoms."""
+    for x0, x1, y0, y1 in coverage.cleaned_boxes():
+        if scene.ngeom >= scene.maxgeom:
+            return False
+        mujoco.mjv_initGeom(
+            scene.geoms[scene.ngeom],
+            mujoco.mjtGeom.mjGEOM_BOX,
+            np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
+            np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
+            _EYE,
+            _CLEANED_PAINT,
+        )
+        scene.ngeom += 1
+    return True
+
+
+def draw_trail(
+    scene: mujoco.MjvScene,
+    points: list[tuple[float, float]],
+    rgb: tuple[float, float, float],
+    max_jump: float | None = None,
+) -> bool:
+    """Add a trail (x, y points) to ``scene`` as GL lines in colour ``rgb``, skipping segments
+    longer than ``max_jump`` m; False when the scene ran out of geoms."""
+    color = np.array([*rgb, 0.9], dtype=np.float32)
+    for (xa, ya), (xb, yb) in zip(points, points[1:], strict=False):
+        if scene.ngeom >= scene.maxgeom:
+            return False
+        if max_jump is not None and math.hypot(xb - xa, yb - ya) > max_jump:
+            continue
+        geom = scene.geoms[scene.ngeom]
+        # GL lines, not capsules: a few hundred tessellated capsules cut the frame rate 8x.
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), _EYE, color)
+        mujoco.mjv_connector(
+            geom,
+            mujoco.mjtGeom.mjGEOM_LINE,
+            3.0,
+            np.array([xa, ya, 0.006]),
+            np.array([xb, yb, 0.006]),
+        )
+        scene.ngeom += 1
+    return True

@@ -23,6 +23,8 @@ from robolab.envs.cleaner import (
     MAX_RANGEFINDERS,
     RANGE_MAX,
     ROBOT_RADIUS,
+    draw_cleaned,
+    draw_trail,
 )
 from robolab.envs.room import CoverageGrid, RoomFrame, build_team_room, push_direction
 from robolab.generate import load_layout
@@ -633,40 +635,12 @@ class TeamCleanerEnv(ParallelEnv):
         return self._renderer.render(self.data, self._camera_id, decorate=self._decorate_scene)
 
     def _decorate_scene(self, scene: mujoco.MjvScene) -> None:
-        paint = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
-        eye = np.eye(3).ravel()
-        for x0, x1, y0, y1 in self.coverage.cleaned_boxes():
-            if scene.ngeom >= scene.maxgeom:
-                return
-            mujoco.mjv_initGeom(
-                scene.geoms[scene.ngeom],
-                mujoco.mjtGeom.mjGEOM_BOX,
-                np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
-                np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
-                eye,
-                paint,
-            )
-            scene.ngeom += 1
+        if not draw_cleaned(scene, self.coverage):
+            return
         for i, trail in enumerate(self.trails):
-            color = np.array([*ROBOT_COLORS[i], 0.9], dtype=np.float32)
-            points = list(trail)
-            for (xa, ya), (xb, yb) in zip(points, points[1:], strict=False):
-                if scene.ngeom >= scene.maxgeom:
-                    return
-                if math.hypot(xb - xa, yb - ya) > 1.0:
-                    continue  # the jump of entering: no line from outside the map
-                geom = scene.geoms[scene.ngeom]
-                mujoco.mjv_initGeom(
-                    geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), eye, color
-                )
-                mujoco.mjv_connector(
-                    geom,
-                    mujoco.mjtGeom.mjGEOM_LINE,
-                    3.0,
-                    np.array([xa, ya, 0.006]),
-                    np.array([xb, yb, 0.006]),
-                )
-                scene.ngeom += 1
+            # max_jump: the jump of entering, no line from outside the map
+            if not draw_trail(scene, list(trail), ROBOT_COLORS[i], max_jump=1.0):
+                return
 
     def close(self) -> None:
         if self._renderer is not None:
