@@ -39,9 +39,17 @@ def _log(message: str) -> None:
 
 
 def make_env(env_id: str, **kwargs: Any):
-    """``gymnasium.make`` with an error that lists robolab's ids when the id is unknown."""
+    """``gymnasium.make`` with an error that lists robolab's ids when the id is unknown; a
+    team id (``robolab/TeamCleaner-v0``) gives its PettingZoo ParallelEnv."""
     import gymnasium as gym
 
+    from training.deep import is_team_env, make_team_env
+
+    if is_team_env(env_id):
+        try:
+            return make_team_env(env_id, **kwargs)
+        except TypeError as err:
+            raise CLIError(f"{env_id}: {err}") from err
     if env_id not in gym.registry:
         known = ", ".join(robolab.ENV_IDS)
         raise CLIError(f"unknown env {env_id!r}; robolab's envs are: {known}")
@@ -308,6 +316,11 @@ def _train(args: argparse.Namespace):
         from training import runs
 
         config = runs.load_config(args.resume)
+        if config["algo"] in TABULAR_ALGOS and _is_team(config["env"]):
+            raise CLIError(
+                f"{args.resume} is a team run: team runs are not checkpointed, so they cannot "
+                "be resumed; train again"
+            )
         try:
             if config["algo"] in TABULAR_ALGOS:
                 result = resume_tabular(args.resume, progress=not args.json)
@@ -327,6 +340,8 @@ def _train(args: argparse.Namespace):
             f"unknown algorithm {args.algo!r}; robolab trains "
             f"{', '.join(TABULAR_ALGOS + DEEP_ALGOS)}"
         )
+    if args.algo in TABULAR_ALGOS and _is_team(args.env):
+        return _train_team(args)
     make_env(args.env).close()  # an unknown id fails here, before anything trains
     if args.algo in DEEP_ALGOS:
         if args.episodes is not None:
@@ -351,6 +366,27 @@ def _train(args: argparse.Namespace):
     return result
 
 
+def _is_team(env_id: str) -> bool:
+    from robolab.team import team_env_id
+
+    return team_env_id(env_id) is not None
+
+
+def _train_team(args: argparse.Namespace):
+    """Independent tabular learners, one per robot, on a team env (issue 13)."""
+    from training.config import ConfigError, resolve
+    from training.team_tabular import make_team_env, train_team_tabular
+
+    try:
+        config = resolve(args.env, args.algo, episodes=args.episodes, **_config_sources(args))
+        make_team_env(config.to_dict()).close()  # bad env arguments fail before the run
+        result = train_team_tabular(config, runs_root=args.runs, progress=not args.json)
+    except ConfigError as err:
+        raise CLIError(str(err)) from err
+    _report_tabular(result, config, args.json)
+    return result
+
+
 def _which(args: argparse.Namespace) -> str:
     return "final" if args.final else "best"
 
@@ -362,6 +398,31 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     _check_seed(args.seed)
     env_id = _policy_env_id(args.policy, args.env, args.layout)
+    if _is_team(env_id) and not _is_deep_team(env_id) and not _is_builtin(args.policy):
+        from training.team_tabular import evaluate_team_run, format_team
+
+        if args.layout is not None:
+            raise CLIError("a team run acts in the room it was trained on; drop --layout")
+        _log("evaluate: solving the exact team plan to compare with (up to 60 s)")
+        result = evaluate_team_run(args.policy, _which(args), seed=args.seed)
+        print(json.dumps(result) if args.json else format_team(result))
+        return 0
+    if _is_deep_team(env_id) or args.overrides:
+        result = evaluate_team(
+            env_id, args.policy, args.overrides, args.layout, args.episodes, args.seed, _which(args)
+        )
+        if args.json:
+            print(json.dumps(result))
+        else:
+            t95 = result["mean_time_to_95"]
+            print(
+                f"{args.policy} on {env_id} ({result['robots']} robots, {result['layout']}): "
+                f"coverage {result['mean_coverage']:.3f}, time to 95% "
+                + ("never" if t95 is None else f"{t95:.1f} s")
+                + f" ({result['reached_95']}/{args.episodes} episodes), robot-robot "
+                f"collisions {result['robot_collisions']}, all collisions {result['collisions']}"
+            )
+        return 0
     kwargs: dict[str, Any] = {}
     if args.layout is not None:
         from training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env
@@ -420,6 +481,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.max_steps is not None and args.max_steps < 1:
         raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
     _check_seed(args.seed)
+    env_id = _policy_env_id(args.policy, args.env, args.layout)
+    if _is_deep_team(env_id) or args.overrides:
+        stats = render_team_video(env_id, args, Path(args.out))
+        if args.json:
+            print(json.dumps(stats))
+        else:
+            print(
+                f"wrote {stats['path']} ({stats['frames']} frames; coverage {stats['coverage']:.3f})"
+            )
+        return 0
     stats = render_video(
         args.env,
         args.policy,
@@ -441,6 +512,163 @@ def cmd_render(args: argparse.Namespace) -> int:
         returns = ", ".join(f"{r:.1f}" for r in stats["returns"])
         print(f"wrote {stats['path']} ({stats['frames']} frames; returns: {returns})")
     return 0
+
+
+# -- teams (robolab/TeamCleaner-v0: a PettingZoo ParallelEnv, not a Gymnasium env) -----------
+def _is_deep_team(env_id: str) -> bool:
+    """A team env of physics robots (TeamCleaner-v0), which the deep path trains."""
+    from training.deep import is_team_env
+
+    return is_team_env(env_id)
+
+
+def _team_setup(
+    env_id: str,
+    policy_name: str,
+    overrides: list[str],
+    layout: str | None,
+    seed: int,
+    which: str,
+    **env_kwargs: Any,
+):
+    """The team env and its policy: a built-in (``exact``: the team follower on the team
+    walks, ``bounce``: random-bounce robots, ``random``) or a deep run's shared policy."""
+    from training.config import ConfigError, parse_overrides
+
+    if not _is_deep_team(env_id):
+        raise CLIError(f"key=value settings ({' '.join(overrides)}) are for team envs; drop them")
+    try:
+        settings = parse_overrides(overrides)
+    except ConfigError as err:
+        raise CLIError(str(err)) from err
+    if set(settings) - {"env_kwargs"}:
+        raise CLIError(f"only env_kwargs.NAME=VALUE settings go here, got {overrides}")
+    kwargs = dict(settings.get("env_kwargs") or {})
+    if not _is_builtin(policy_name):
+        from training import runs
+        from training.policies import run_of
+
+        config = runs.load_config(run_of(policy_name))
+        kwargs = {**(config.get("env_kwargs") or {}), **kwargs}
+    if layout is not None:
+        from robolab.generate import load_layout
+
+        kwargs["layout"] = load_layout(layout, seed=seed)
+    env = make_env(env_id, **{**kwargs, **env_kwargs})
+    from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
+    from training.deep import TeamPolicy
+
+    if policy_name == "exact":
+        policy = TeamWalkFollower(env, team_walks(env.layout, env.robots))
+    elif policy_name == "bounce":
+        policy = TeamBounce(env, seed)
+    elif policy_name == "random":
+        spaces = {a: env.action_space(a) for a in env.possible_agents}
+        for i, space in enumerate(spaces.values()):
+            space.seed(seed + i)
+
+        def policy(obs: dict[str, Any]) -> dict[str, Any]:
+            return {a: spaces[a].sample() for a in obs}
+
+    elif _is_builtin(policy_name):
+        raise CLIError(f"{env_id} takes the built-in policies exact, bounce and random")
+    else:
+        from training.policies import DeepPolicy
+
+        policy = TeamPolicy(DeepPolicy(run_of(policy_name), which=which, seed=seed))
+    return env, policy
+
+
+def evaluate_team(
+    env_id: str,
+    policy_name: str,
+    overrides: list[str],
+    layout: str | None,
+    episodes: int,
+    seed: int,
+    which: str = "best",
+) -> dict[str, Any]:
+    """A team policy over ``episodes`` (seeds seed, seed + 1, ...): coverage, time to 95 %,
+    robot-robot collisions."""
+    import numpy as np
+
+    from robolab.envs.team_cleaner import team_episode
+
+    env, policy = _team_setup(env_id, policy_name, overrides, layout, seed, which)
+    try:
+        rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
+    finally:
+        env.close()
+    times = [r["time_to_95"] for r in rows if r["time_to_95"] is not None]
+    return {
+        "policy": policy_name,
+        "env": env_id,
+        "robots": env.robots,
+        "layout": env.layout.name,
+        "episodes": episodes,
+        "mean_coverage": float(np.mean([r["coverage"] for r in rows])),
+        "mean_time_to_95": float(np.mean(times)) if len(times) == episodes else None,
+        "reached_95": len(times),
+        "robot_collisions": int(sum(r["robot_collisions"] for r in rows)),
+        "collisions": int(sum(r["collisions"] for r in rows)),
+        "mean_team_return": float(np.mean([r["team_return"] for r in rows])),
+        "mean_seconds": float(np.mean([r["seconds"] for r in rows])),
+    }
+
+
+def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The team's episodes to a video: the top view, each robot's trail in its colour."""
+    import numpy as np
+
+    from robolab.envs.team_cleaner import team_episode
+    from robolab.render import VideoWriter, overlay_text
+
+    env, policy = _team_setup(
+        env_id,
+        args.policy,
+        args.overrides,
+        args.layout,
+        args.seed,
+        _which(args),
+        render_mode="rgb_array",
+        width=args.width,
+        height=args.height,
+    )
+    frames = 0
+    rows = []
+    try:
+        with VideoWriter(out, fps=env.metadata["render_fps"]) as writer:
+
+            def emit(frame: np.ndarray, step: int, team_return: float) -> None:
+                nonlocal frames
+                if not args.no_overlay:
+                    frame = overlay_text(
+                        frame,
+                        [
+                            f"{args.policy}  {env.robots} robots  step {step}",
+                            f"coverage {env.coverage.fraction:.2f}  return {team_return:.1f}",
+                        ],
+                    )
+                writer.write(frame)
+                frames += 1
+
+            for e in range(args.episodes):
+                rows.append(
+                    team_episode(
+                        env, policy, args.seed + e, on_frame=emit, max_steps=args.max_steps
+                    )
+                )
+    finally:
+        env.close()
+    return {
+        "env": env_id,
+        "policy": args.policy,
+        "seed": args.seed,
+        "path": str(out),
+        "frames": frames,
+        "coverage": rows[-1]["coverage"],
+        "episodes": rows,
+    }
 
 
 # estimation.compare.MODES, spelt out so that building the parser imports no estimation code
@@ -492,6 +720,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_out(args.spec)
     result = run_sweep(spec, out, workers=args.workers, address=args.address)
+    page = None
+    if args.report and not result.interrupted and result.done:
+        from training.report import write_report
+
+        page = write_report(result.out, progress=None if args.json else _log)
     summary = {
         "out": str(result.out),
         "trials": result.trials,
@@ -501,6 +734,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "failed": result.failed,
         "interrupted": result.interrupted,
         "seconds": round(result.seconds, 3),
+        "report": None if page is None else str(page),
     }
     if args.json:
         print(json.dumps(summary))
@@ -512,7 +746,38 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         if result.done < result.trials:
             print(f"run the same command again to run the {result.trials - result.done} left")
+        if page is not None:
+            print(f"wrote {page}")
     return 130 if result.interrupted else 0
+
+
+def _plan_team(args: argparse.Namespace, layout: Any, result: dict[str, Any]) -> int:
+    """``plan --robots k``: the least-makespan team of k covering walks (issue 13)."""
+    from robolab import planning
+
+    if not 1 <= args.robots <= planning.MAX_TEAM:
+        raise CLIError(f"--robots must be 1 to {planning.MAX_TEAM}, got {args.robots}")
+    plan = planning.team_coverage(layout, args.robots, time_limit=args.time_limit)
+    single = plan.certificate["single_robot_moves"]
+    result |= {
+        "robots": plan.robots,
+        "team": plan.to_dict(),
+        "single_robot_moves": single,
+        "speedup": single / plan.makespan if plan.makespan else 1.0,
+    }
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    proof = "proven optimal" if plan.optimal else f"gap {100 * plan.gap:.1f}%"
+    print(
+        f"{plan.layout}: {plan.robots} robots, makespan {plan.makespan} moves (lower bound "
+        f"{plan.lower_bound}, {proof}; {plan.method}, {plan.seconds:.1f} s); one robot: {single} "
+        f"moves, speedup {result['speedup']:.2f}x (ideal {plan.robots}x)"
+    )
+    for r, walk in enumerate(plan.walks):
+        tiles = " ".join(f"{t[0]},{t[1]}" for t in walk)
+        print(f"robot_{r}: {len(walk) - 1} moves: {tiles}")
+    return 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -528,6 +793,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         result["planned_without_push_tiles"] = True
     if not args.time_limit > 0:
         raise CLIError(f"--time-limit must be a positive number of seconds, got {args.time_limit}")
+    if args.robots is not None:
+        return _plan_team(args, calm, result)
     # One budget for both walks; the exact solver makes the boustrophedon walk first and, when
     # the limit runs out, returns the best walk it has with its proven gap.
     exact = planning.exact_coverage(calm, time_limit=args.time_limit, best_effort=True)
@@ -573,9 +840,29 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plots(text: str) -> tuple[str, ...]:
+    """``--plots``: comma-separated names of training.stats.PLOTS, or none."""
+    from training.stats import PLOTS
+
+    chosen = tuple(p.strip() for p in text.split(",") if p.strip())
+    if chosen in ((), ("none",)):
+        return ()
+    for plot in chosen:
+        if plot not in PLOTS:
+            import difflib
+
+            close = difflib.get_close_matches(plot, PLOTS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CLIError(
+                f"--plots: unknown plot {plot!r}{hint}; give some of {', '.join(PLOTS)}, or none"
+            )
+    return chosen
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from training.stats import compare
 
+    plots = _plots(args.plots)
     result = compare(
         args.dirs,
         by=args.by or (),
@@ -585,13 +872,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         component=args.component,
         reps=args.reps,
         seed=args.seed,
+        curves="curves" in plots,
     )
     out = (
         Path(args.out)
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
-    return _print_written(result, result.write(out), args.json)
+    return _print_written(result, result.write(out, plots), args.json)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -647,7 +935,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     learned = models_dir() / "pretrained" / "cleaner"
     path = out / "cleaner_learned_office.mp4"
-    _log(f"demo: the learned cleaner ({learned}, trained on generated rooms) on seed-office -> {path}")
+    _log(
+        f"demo: the learned cleaner ({learned}, trained on generated rooms) on seed-office -> {path}"
+    )
     stats = render_video(
         None,
         str(learned),
@@ -723,6 +1013,15 @@ def _add_json(p: argparse.ArgumentParser, help: str = "print one JSON object") -
     p.add_argument("--json", action="store_true", help=help)
 
 
+def _add_team_overrides(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="env_kwargs.NAME=VALUE",
+        help="team env settings, e.g. env_kwargs.robots=2 (robolab/TeamCleaner-v0)",
+    )
+
+
 def _add_episode_seed(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
 
@@ -790,6 +1089,7 @@ def build_parser() -> argparse.ArgumentParser:
         "collisions/min, against the exact and boustrophedon followers",
     )
     p.add_argument("--episodes", type=int, default=100)
+    _add_team_overrides(p)
     _add_episode_seed(p)
     _add_final(p)
     _add_json(p)
@@ -814,6 +1114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="end each episode after N steps")
     p.add_argument("--depth", action="store_true", help="record the depth image instead")
     p.add_argument("--no-overlay", action="store_true", help="no step/return text on frames")
+    _add_team_overrides(p)
     _add_final(p)
     _add_json(p)
     p.set_defaults(func=cmd_render)
@@ -860,21 +1161,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of a generated room")
     p.add_argument("--time-limit", type=float, default=60.0, help="seconds for the exact solver")
+    p.add_argument(
+        "--robots",
+        type=int,
+        default=None,
+        help="plan for a team of 1 to 4 robots: the k walks of least makespan",
+    )
     _add_json(p)
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser(
         "sweep", help="train the product of envs, algos, seeds and settings (local or Ray)"
     )
-    p.add_argument("spec", help="a YAML spec: env, algo, seeds, overrides (lists are axes)")
     p.add_argument(
-        "--out", default=None, help="sweep directory (default runs/sweeps/<spec name>); rerun resumes"
+        "spec",
+        help="a YAML spec: env, algo, seeds, overrides (lists are axes), or estimate "
+        "(robolab estimate settings) and seeds",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help="sweep directory (default runs/sweeps/<spec name>); rerun resumes",
     )
     p.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: the cores)"
     )
     p.add_argument(
         "--address", default=None, metavar="HOST:PORT", help="run the trials on this Ray cluster"
+    )
+    p.add_argument(
+        "--report", action="store_true", help="write DIR/report.html (robolab report) at the end"
     )
     _add_json(p)
     p.set_defaults(func=cmd_sweep)
@@ -909,6 +1225,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per interval")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument(
+        "--plots",
+        default="aggregates,profiles,curves",
+        help="comma-separated plots to write: aggregates, profiles, curves (the learning "
+        "curves' bootstrap is skipped without it), or none",
+    )
     p.add_argument(
         "--out", default=None, help="where compare.json, .csv and plots go (default DIR)"
     )

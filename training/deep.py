@@ -42,6 +42,7 @@ from training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
     "DEEP_ALGOS",
+    "DEEP_TEAM_ENVS",
     "DeepResult",
     "ModelFileError",
     "algo_class",
@@ -56,6 +57,8 @@ __all__ = [
     "resume_deep",
     "save_checkpoint",
     "train_deep",
+    "is_team_env",
+    "make_team_env",
 ]
 
 DISCRETE_ONLY, CONTINUOUS_ONLY = {"dqn"}, {"sac", "td3"}
@@ -116,6 +119,81 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
     return value
 
 
+# -- teams (PettingZoo ParallelEnvs, parameter-shared through SuperSuit) ---------------------------
+# The team envs of physics robots, which this deep path trains (robolab/team.py has them all;
+# TeamGrid-v0's tabular learners are training/team_tabular.py's).
+DEEP_TEAM_ENVS = ("TeamCleaner-v0",)
+
+
+def is_team_env(env_id: str) -> bool:
+    from robolab.team import team_env_id
+
+    return team_env_id(env_id) in DEEP_TEAM_ENVS
+
+
+def make_team_env(env_id: str, **kwargs: Any):
+    """The PettingZoo ParallelEnv of a team id (``robolab.make_team``)."""
+    from robolab.team import make_team
+
+    return make_team(env_id, **kwargs)
+
+
+def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, Any]):
+    """``n_envs`` copies of the team, each agent one slot of an SB3 VecEnv (SuperSuit's
+    ``pettingzoo_env_to_vec_env_v1`` and ``concat_vec_envs_v1``): one policy for every
+    robot, trained on all their experience. ``max_episode_steps`` is the team's ``max_steps``."""
+    import supersuit as ss
+    from stable_baselines3.common.vec_env import VecMonitor
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    class SeededTeamVec(SB3VecEnvWrapper):
+        """SuperSuit's SB3 adapter with the ``seed`` SB3 calls (the next reset takes it)."""
+
+        def __init__(self, venv) -> None:
+            super().__init__(venv)
+            self._seed: int | None = None
+
+        def seed(self, seed: int | None = None) -> list[None]:
+            self._seed = seed
+            return [None] * self.num_envs
+
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            if attr_name == "render_mode":  # training renders nothing; SB3 asks every VecEnv
+                return [None] * self.num_envs
+            return super().get_attr(attr_name, indices)
+
+        def reset(self, seed: int | None = None, options: Any = None):
+            seed, self._seed = (self._seed if seed is None else seed), None
+            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
+            return observations
+
+    kwargs = dict(env_kwargs)
+    if "max_episode_steps" in kwargs:
+        kwargs["max_steps"] = kwargs.pop("max_episode_steps")
+    team = ss.pettingzoo_env_to_vec_env_v1(make_team_env(config.env, **kwargs))
+    venv = SeededTeamVec(ss.concat_vec_envs_v1(team, n_envs, num_cpus=0, base_class="gymnasium"))
+    venv.seed(seed)
+    return VecMonitor(venv)
+
+
+class TeamPolicy:
+    """A policy for one robot (``obs -> action``, e.g. a deep run's) acting for every robot
+    of a team: observations dict -> actions dict, the robots' observations in one batch."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, observations: dict[str, Any]) -> dict[str, Any]:
+        agents = list(observations)
+        if not agents:
+            return {}
+        actions = self.policy(np.stack([observations[a] for a in agents]))
+        return {a: np.asarray(actions[i]) for i, a in enumerate(agents)}
+
+
 def make_vec(
     config: DeepConfig, n_envs: int | None = None, seed_offset: int = 0, training: bool = False
 ):
@@ -129,6 +207,8 @@ def make_vec(
         env_kwargs.update(config.train_env_kwargs or {})
     if config.max_episode_steps:
         env_kwargs["max_episode_steps"] = config.max_episode_steps
+    if is_team_env(config.env):
+        return _team_vec(config, n_envs or config.n_envs, config.seed + seed_offset, env_kwargs)
     return make_vec_env(
         config.env,
         n_envs=n_envs or config.n_envs,
@@ -497,6 +577,18 @@ def _learn(
 def check_env_fits(config: DeepConfig) -> None:
     """The checks that need the env: the algorithm fits its action space, normalize its
     observations (a ConfigError saying what to change). A sweep runs it before any trial."""
+    if is_team_env(config.env):
+        team = make_team_env(config.env, **(config.env_kwargs or {}))
+        try:
+            check_pair(config.algo, team.action_space(team.possible_agents[0]), config.env)
+        finally:
+            team.close()
+        if config.eval_freq:
+            raise ConfigError(
+                f"{config.env} runs keep model.zip without periodic evaluations; set "
+                "eval_freq=0 and evaluate the run with 'robolab evaluate RUN'"
+            )
+        return
     probe = gym.make(config.env, **(config.env_kwargs or {}))
     wrap = resolve_wrapper(config.env_wrapper)
     probe = probe if wrap is None else wrap(probe)

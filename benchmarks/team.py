@@ -1,0 +1,205 @@
+"""The team of cleaners (issue 13): one JSON object per measurement, in groups (``--only``).
+
+``team_plan``: :func:`robolab.planning.team_coverage` (what ``robolab plan --layout L
+--robots k --json`` runs) for k = 1, 2, 3 on seed-room-a and seed-office with a 120 s limit:
+makespan, proven lower bound, gap, whether optimal, wall and CPU seconds, and the speedup
+over one robot (the single-robot optimum over the team's makespan) against the ideal k.
+
+``team_q_learning``: independent Q-learning on the grid twin, the run that ``robolab train
+--env robolab/TeamGrid-v0 --algo q-learning env_kwargs.robots=2 env_kwargs.layout=seed-room-a``
+makes (the same :func:`training.config.resolve` and trainer), evaluated as ``robolab evaluate
+RUN --json`` does (:func:`training.team_tabular.evaluate_team_run`): the greedy team's
+makespan and coverage against the exact team makespan.
+
+Wall seconds on a shared machine mislead: each line also has ``cpu_seconds`` (process time).
+
+* ``team_follower``: the team walk follower (:class:`robolab.controllers.TeamWalkFollower`)
+  driving k = 1, 2, 3 MuJoCo robots of ``TeamCleanerEnv`` along the team walks
+  (:func:`robolab.controllers.team_walks`) on seed-office: simulated time to 95 % coverage,
+  robot-robot collisions (target 0), all collisions, waits resolved by stepping aside, the
+  walks' moves, and the speedup over one robot against the ideal k;
+* ``team_learned`` (``--run RUN``): a team run's shared policy against the team follower and
+  2 random-bounce robots on the run's own env settings: coverage, time to 95 %, collisions.
+
+Run: ``python benchmarks/team.py [--only plan,learn,follower] [--rooms ...] [--robots 1 2 3]
+[--seeds 1] [--layout seed-office] [--run RUN --episodes 3]`` (``--run``: a TeamCleaner run
+to measure against the follower and random bounce).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from typing import Any
+
+from robolab import planning
+from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
+from robolab.envs.team_cleaner import TeamCleanerEnv, team_episode
+from training.config import resolve
+from training.team_tabular import evaluate_team_run, train_team_tabular
+
+ROOMS = ("seed-room-a", "seed-office")
+TIME_LIMIT = 120.0
+
+
+def _emit(**record: object) -> None:
+    print(json.dumps(record), flush=True)
+
+
+def bench_plans(rooms: list[str], team_sizes: list[int]) -> dict[tuple[str, int], int]:
+    makespans = {}
+    for room in rooms:
+        for k in team_sizes:
+            start, cpu = time.perf_counter(), time.process_time()
+            plan = planning.team_coverage(room, k, time_limit=TIME_LIMIT)
+            seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+            # Speedup over one robot: against the single-robot optimum each plan computes.
+            single = plan.certificate["single_robot_moves"]
+            makespans[room, k] = plan.makespan
+            _emit(
+                bench="team_plan",
+                layout=room,
+                robots=k,
+                makespan=plan.makespan,
+                lower_bound=plan.lower_bound,
+                optimal=plan.optimal,
+                gap=round(plan.gap, 4),
+                method=plan.method,
+                walk_moves=[len(w) - 1 for w in plan.walks],
+                seconds=round(seconds, 2),
+                cpu_seconds=round(cpu, 2),
+                time_limit=TIME_LIMIT,
+                single_robot_moves=plan.certificate["single_robot_moves"],
+                speedup=round(single / plan.makespan, 3) if plan.makespan else None,
+                ideal_speedup=k,
+                within_time_limit=seconds <= TIME_LIMIT + 1.0,
+            )
+    return makespans
+
+
+def bench_learning(seeds: int) -> None:
+    for seed in range(seeds):
+        overrides = {"env_kwargs": {"robots": 2, "layout": "seed-room-a"}}
+        config = resolve("robolab/TeamGrid-v0", "q-learning", overrides=overrides, seed=seed)
+        with tempfile.TemporaryDirectory() as root:
+            start, cpu = time.perf_counter(), time.process_time()
+            result = train_team_tabular(config, runs_root=root, progress=False)
+            seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+            ev = evaluate_team_run(result.run, seed=0, time_limit=TIME_LIMIT)
+        _emit(
+            bench="team_q_learning",
+            layout="seed-room-a",
+            robots=2,
+            seed=seed,
+            episodes=result.episodes,
+            timesteps=result.timesteps,
+            finished=ev["finished"],
+            coverage=round(ev["coverage"], 4),
+            makespan=ev["makespan"],
+            best_eval_episode=(result.best_eval or {}).get("episode"),
+            plan_makespan=ev["plan_makespan"],
+            plan_lower_bound=ev["plan_lower_bound"],
+            plan_optimal=ev["plan_optimal"],
+            makespan_ratio=None if ev["makespan_ratio"] is None else round(ev["makespan_ratio"], 3),
+            train_seconds=round(seconds, 1),
+            train_cpu_seconds=round(cpu, 1),
+        )
+
+
+def physics_follower(layout: str, robots: int, seed: int = 0) -> dict[str, Any]:
+    """One team follower episode to 95 % coverage (or 8000 steps, 400 s)."""
+    env = TeamCleanerEnv(robots=robots, layout=layout, max_steps=8000)
+    walks = team_walks(env.layout, robots)
+    follower = TeamWalkFollower(env, walks)
+    start = time.process_time()
+    result = team_episode(env, follower, seed)
+    return {
+        "benchmark": "team_follower",
+        "layout": env.layout.name,
+        "robots": robots,
+        "walk_moves": [len(w) - 1 for w in walks],
+        "time_to_95_s": result["time_to_95"],
+        "coverage": round(result["coverage"], 4),
+        "robot_collisions": result["robot_collisions"],
+        "collisions": result["collisions"],
+        "step_asides": follower.detours,
+        "cpu_s": round(time.process_time() - start, 2),
+    }
+
+
+def physics_followers(layout: str = "seed-office", ks: tuple[int, ...] = (1, 2, 3)) -> None:
+    one = None
+    for k in ks:
+        record = physics_follower(layout, k)
+        if k == 1:
+            one = record["time_to_95_s"]
+        if one and record["time_to_95_s"]:
+            record["speedup"] = round(one / record["time_to_95_s"], 3)
+            record["ideal_speedup"] = k
+        _emit(**record)
+
+
+def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
+    """A team run against the team follower and random-bounce robots, on the run's env."""
+    from training import runs
+    from training.deep import TeamPolicy, make_team_env
+    from training.policies import DeepPolicy
+
+    config = runs.load_config(run)
+    env = make_team_env(config["env"], **(config.get("env_kwargs") or {}))
+    policies = {
+        "learned": TeamPolicy(DeepPolicy(run, which="final", seed=seed)),
+        "follower": TeamWalkFollower(env, team_walks(env.layout, env.robots)),
+        "bounce": TeamBounce(env, seed),
+    }
+    for name, policy in policies.items():
+        rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
+        times = [r["time_to_95"] for r in rows]
+        _emit(
+            **{
+                "benchmark": "team_learned",
+                "policy": name,
+                "run": str(run),
+                "layout": env.layout.name,
+                "robots": env.robots,
+                "episodes": episodes,
+                "mean_seconds": round(sum(r["seconds"] for r in rows) / episodes, 2),
+                "mean_coverage": round(sum(r["coverage"] for r in rows) / episodes, 4),
+                "time_to_95_s": times,
+                "robot_collisions": sum(r["robot_collisions"] for r in rows),
+                "collisions": sum(r["collisions"] for r in rows),
+                "mean_team_return": round(sum(r["team_return"] for r in rows) / episodes, 2),
+            }
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--only", default="plan,learn,follower", help="groups: plan, learn, follower"
+    )
+    parser.add_argument("--seeds", type=int, default=1, help="learn: training seeds")
+    parser.add_argument("--rooms", nargs="+", default=list(ROOMS), help="plan: layouts")
+    parser.add_argument("--robots", nargs="+", type=int, default=[1, 2, 3], help="team sizes")
+    parser.add_argument("--layout", default="seed-office", help="follower: the layout")
+    parser.add_argument("--run", default=None, help="a TeamCleaner run directory to measure too")
+    parser.add_argument("--episodes", type=int, default=3, help="--run: evaluation episodes")
+    args = parser.parse_args()
+    groups = set(args.only.split(","))
+    unknown = groups - {"plan", "learn", "follower"}
+    if unknown:
+        parser.error(f"unknown --only groups {sorted(unknown)}; choose from plan, learn, follower")
+    if "plan" in groups:
+        bench_plans(args.rooms, args.robots)
+    if "learn" in groups:
+        bench_learning(args.seeds)
+    if "follower" in groups:
+        physics_followers(args.layout, tuple(args.robots))
+    if args.run:
+        physics_learned(args.run, args.episodes)
+
+
+if __name__ == "__main__":
+    main()
