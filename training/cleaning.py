@@ -172,7 +172,7 @@ def run_episode(
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         total += float(reward)
         # a physics warning resets MuJoCo's data (and its clock): keep the last time
-        # (rounded: the clock adds 0.005 s steps and gathers float noise)
+        # (rounded: the clock adds physics steps of 0.01 s and gathers float noise)
         now = times[-1] if "physics_warning" in info else round(float(raw.data.time), 6)
         times.append(now)
         coverage.append(float(info["coverage"]))

@@ -63,6 +63,7 @@ _PUSH_S: dict = {
 }
 DEFAULT_REWARDS = {"clean": 1.0, "collision": -0.1, "time": -0.01, "complete": 10.0}
 RANGE_MAX = 5.0  # m; a rangefinder that sees nothing reads this
+FRAME_SKIP = 5  # physics steps of models/room.xml (10 ms) per 50 ms control step
 ROBOT_RADIUS = 0.17  # m, the bumper of models/cleaner.xml (checked against it in the tests)
 _CARDINALS = (0.0, math.pi / 2, math.pi, -math.pi / 2)
 # Upper bounds on the sizes, so a typo fails here instead of exhausting memory or time.
@@ -259,7 +260,7 @@ class CleanerEnv(MujocoEnv):
         rangefinders: int = 8,
         patch_size: int = 7,
         rewards: dict[str, float] | None = None,
-        frame_skip: int = 5,
+        frame_skip: int = FRAME_SKIP,
         reset_noise_scale: float = 0.02,
         dynamics: str = "mujoco",
         render_mode: str | None = None,

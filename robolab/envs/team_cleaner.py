@@ -18,6 +18,7 @@ from robolab.checks import check_number
 from robolab.envs.base import WARNING_NAMES, MujocoEnv, ResetNeeded, init_kwargs
 from robolab.envs.cleaner import (
     DEFAULT_REWARDS,
+    FRAME_SKIP,
     MAX_CELLS_PER_TILE,
     MAX_PATCH_SIZE,
     MAX_RANGEFINDERS,
@@ -159,7 +160,7 @@ class TeamCleanerEnv(ParallelEnv):
         rangefinders: int = 8,
         patch_size: int = 7,
         rewards: dict[str, float] | None = None,
-        frame_skip: int = 10,
+        frame_skip: int = FRAME_SKIP,
         reset_noise_scale: float = 0.02,
         render_mode: str | None = None,
         width: int = 640,
