@@ -315,6 +315,11 @@ class DeepConfig:
     # (true), or sample it (false) from the seeded policy: a stochastic policy can leave a
     # state its mode would repeat for ever (the tile cleaner's argmax bumping a wall).
     deterministic: bool = True
+    # Every evaluation plays the same eval_episodes episodes (one eval env per episode, each
+    # reseeded before it): evaluations then compare the policies, not the rooms drawn. Without
+    # it an env that draws a new room per reset (layout: random) is scored on new rooms each
+    # time, and the best model is partly the luckiest draw.
+    eval_same_episodes: bool = False
     checkpoint_freq: int = 10_000  # checkpoint every this many timesteps (0: only at the end)
     keep_checkpoints: int = 3  # newest checkpoints kept, >= 1
     target_return: float | None = None  # stop once an evaluation's mean return reaches it
@@ -353,8 +358,9 @@ class DeepConfig:
             ("torch_threads", 1),
         ):
             check_number(name, getattr(self, name), low, integer=True)
-        if not isinstance(self.deterministic, bool):
-            raise ConfigError(f"deterministic must be true or false, got {self.deterministic!r}")
+        for name in ("deterministic", "eval_same_episodes"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.max_episode_steps is not None:
             check_number("max_episode_steps", self.max_episode_steps, 1, integer=True)
         if self.target_return is not None:

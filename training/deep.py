@@ -123,6 +123,8 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
 # The team envs of physics robots, which this deep path trains (robolab/team.py has them all;
 # TeamGrid-v0's tabular learners are training/team_tabular.py's).
 DEEP_TEAM_ENVS = ("TeamCleaner-v0",)
+# The eval envs' seeds: the run's seed plus this, apart from the training envs' seed + rank.
+EVAL_SEED_OFFSET = 10_000
 
 
 def is_team_env(env_id: str) -> bool:
@@ -449,9 +451,11 @@ def _callbacks(
 
         def _on_step(self) -> bool:
             parent = self.parent
-            # The eval env's Monitor holds the returns evaluate_policy just reported.
-            returns = parent.eval_env.env_method("get_episode_rewards", indices=0)[0]
-            returns = returns[-parent.n_eval_episodes :]
+            # The eval envs' Monitors hold the returns evaluate_policy just reported: env i
+            # played (n + i) // n_envs of the n episodes (SB3's split).
+            per_env = parent.eval_env.env_method("get_episode_rewards")
+            n, k = parent.n_eval_episodes, len(per_env)
+            returns = [r for i, rs in enumerate(per_env) for r in rs[len(rs) - (n + i) // k :]]
             mean = parent.last_mean_reward
             self.evals.write(
                 {
@@ -479,7 +483,21 @@ def _callbacks(
     # EvalCallback counts calls, each of n_envs timesteps; evaluations stay at multiples of
     # eval_freq timesteps across a resume because n_calls starts where the run stopped.
     every = max(config.eval_freq // config.n_envs, 1)
-    evaluation = EvalCallback(
+
+    class Evaluation(EvalCallback):
+        """SB3's EvalCallback; with ``eval_same_episodes`` the eval envs are reseeded
+        before every evaluation, so that each plays the same episodes."""
+
+        def _on_step(self) -> bool:
+            if (
+                config.eval_same_episodes
+                and self.eval_freq > 0
+                and self.n_calls % self.eval_freq == 0
+            ):
+                self.eval_env.seed(config.seed + EVAL_SEED_OFFSET)
+            return super()._on_step()
+
+    evaluation = Evaluation(
         eval_env,
         callback_on_new_best=SaveBest(),
         callback_after_eval=write_eval,
@@ -509,7 +527,8 @@ class DeepResult:
 def _eval_env(config: DeepConfig, norm: dict[str, Any] | None):
     from stable_baselines3.common.vec_env import VecNormalize
 
-    env = make_vec(config, n_envs=1, seed_offset=10_000)
+    n_envs = config.eval_episodes if config.eval_same_episodes else 1
+    env = make_vec(config, n_envs=n_envs, seed_offset=EVAL_SEED_OFFSET)
     if norm is not None:
         env = VecNormalize(env, **{**norm, "training": False, "norm_reward": False})
     return env

@@ -547,6 +547,8 @@ def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, m
 def test_deterministic_must_be_a_bool() -> None:
     with pytest.raises(ConfigError, match="deterministic must be true or false, got 'no'"):
         resolve_deep("robolab/CartPole-v0", "ppo", overrides={"deterministic": "no"})
+    with pytest.raises(ConfigError, match="eval_same_episodes must be true or false, got 1"):
+        resolve_deep("robolab/CartPole-v0", "ppo", overrides={"eval_same_episodes": 1})
 
 
 def test_a_bad_extractor_name_is_refused_before_training(tmp_path) -> None:
@@ -574,3 +576,53 @@ def test_a_deep_run_applies_its_env_wrapper_in_training_and_evaluation(tmp_path)
     assert yaml.safe_load((run / "config.yaml").read_text())["env_wrapper"] == (
         "estimation.observe:KalmanObservation"
     )
+
+
+@pytest.mark.parametrize("same", [True, False])
+def test_eval_same_episodes_plays_the_same_episodes_at_every_evaluation(
+    tmp_path, monkeypatch, same
+) -> None:
+    # Record the first observation of every evaluation episode (each eval env's reset).
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    import training.deep as deep
+
+    starts: list[np.ndarray] = []
+
+    class Record(VecEnvWrapper):
+        def reset(self):
+            obs = self.venv.reset()
+            starts.append(np.array(obs))
+            return obs
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    make = deep.make_vec
+
+    def make_recorded(config, n_envs=None, seed_offset=0, training=False):
+        venv = make(config, n_envs, seed_offset, training)
+        return venv if training else Record(venv)
+
+    monkeypatch.setattr(deep, "make_vec", make_recorded)
+    config = _tiny(
+        "robolab/CartPole-v0",
+        "ppo",
+        eval_freq=32,
+        eval_episodes=3,
+        eval_same_episodes=same,
+        normalize=False,
+    )
+    run = train_deep(config, runs_root=tmp_path, progress=False).run
+    evals = runs.read_csv(run / runs.EVAL)
+    assert len(evals) == len(starts) == 5  # one reset of the eval envs per evaluation
+    assert all(e["std_return"] >= 0 for e in evals)
+    if same:
+        # Three envs, one episode each, from the same three starts every time.
+        assert starts[0].shape[0] == 3
+        assert len({tuple(row) for row in starts[0]}) == 3
+        for later in starts[1:]:
+            np.testing.assert_array_equal(later, starts[0])
+    else:
+        assert starts[0].shape[0] == 1
+        assert not np.array_equal(starts[1], starts[0])

@@ -111,6 +111,9 @@ robolab/CleanerTiles-v1:
   deterministic: false
   eval_freq: 100000
   eval_episodes: 5
+  # The same five generated rooms at every evaluation: the best model is the best policy,
+  # not the easiest draw.
+  eval_same_episodes: true
   checkpoint_freq: 100000
   n_steps: 128
   batch_size: 256
