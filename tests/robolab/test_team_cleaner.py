@@ -35,6 +35,15 @@ def test_spaces_are_the_same_for_every_agent():
     assert len({env.action_space(a).shape for a in env.possible_agents}) == 1
 
 
+def test_the_team_steps_as_a_single_cleaner():
+    # One control step of 50 ms (5 physics steps of 10 ms), the same as Cleaner-v0's.
+    from robolab.envs.cleaner import CleanerEnv
+
+    team, single = TeamCleanerEnv(robots=2, layout=SMALL), CleanerEnv(layout=SMALL)
+    assert team.dt == single.dt == pytest.approx(0.05)
+    assert team.model.opt.timestep == single.model.opt.timestep == pytest.approx(0.01)
+
+
 def test_robots_enter_one_after_another():
     env = TeamCleanerEnv(robots=2, layout=SMALL, sensor_noise=0.0)
     obs, info = env.reset(seed=0)
