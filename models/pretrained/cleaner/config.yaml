@@ -15,6 +15,7 @@ vec_env: dummy
 eval_freq: 100000
 eval_episodes: 5
 deterministic: false
+eval_same_episodes: true
 checkpoint_freq: 100000
 keep_checkpoints: 3
 target_return: null
