@@ -22,11 +22,16 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   command's wall time, its CPU time, the statistics' own time (``seconds`` of its JSON), and
   whether every interval and probability of improvement is what rliable's own
   ``get_interval_estimates`` with ``metrics.aggregate_*`` and
-  ``metrics.probability_of_improvement`` give on the same numbers with the same seed.
-  Target: under 5 s.
-* ``stability``: how much the printed interval ends move between bootstrap seeds: the
-  standard deviation, over 4 seeds, of the IQM interval's ends at 500 and 2000 resamples
-  (rliable's own functions), beside the printed resolution.
+  ``metrics.probability_of_improvement`` give on the same numbers with the same seed and
+  resamples. Target: under 5 s (wall; the CPU time is given too, as the machine is shared).
+* ``stability``: how much the printed interval ends move between bootstrap seeds at the
+  resamples compare takes: rliable's ``StratifiedBootstrap`` (``StratifiedIndependentBootstrap``
+  for P(X > Y)) applies rliable's IQM of one group (the probability of improvement of the closest pair) to
+  4000 (1200) resamples,
+  cut into independent chunks of ``reps`` resamples; the standard deviation across chunks of
+  the 95 % percentile interval's ends (what arch's ``conf_int`` computes from a chunk) is the
+  spread between seeds at ``reps``, beside the printed resolution. One long bootstrap, so the
+  figure for several ``reps`` costs one run.
 
 Run: ``python benchmarks/sweep.py`` (or ``make bench``); ``--only local,ray,resume,compare``.
 The machine's load average is reported with each figure: on a shared machine it moves them.
@@ -35,6 +40,7 @@ The machine's load average is reported with each figure: on a shared machine it 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -43,6 +49,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import yaml
@@ -192,7 +199,20 @@ def _compare_runs(root: Path, seeds: int = 10) -> Path:
     return root
 
 
-def _rliables_own(result: dict, seed: int, reps: int) -> bool:
+@contextlib.contextmanager
+def _seeded(seed: int) -> Iterator[None]:
+    """rliable's bootstrap draws from NumPy's global generator: seed it, restore it after."""
+    import numpy as np
+
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def _rliables_own(result: dict, seed: int, reps: int, poi_reps: int) -> bool:
     """compare's intervals against rliable's functions called here on the same numbers."""
     import numpy as np
     from rliable import library, metrics
@@ -219,7 +239,7 @@ def _rliables_own(result: dict, seed: int, reps: int) -> bool:
             f"{x}|{y}": [scores[x], scores[y]] for i, x in enumerate(names) for y in names[i + 1 :]
         }
         p_points, p_intervals = library.get_interval_estimates(
-            pairs, metrics.probability_of_improvement, reps=reps
+            pairs, metrics.probability_of_improvement, reps=poi_reps
         )
     finally:
         np.random.set_state(state)
@@ -255,40 +275,68 @@ def bench_compare(tmp: Path) -> None:
         groups=len(result["groups"]),
         runs_per_group=[g["runs"] for g in result["groups"].values()],
         reps=result["reps"],
+        poi_reps=result["poi_reps"],
         command_seconds=round(wall, 2),
         command_cpu_seconds=round(cpu, 2),
         statistics_seconds=result["seconds"],
         target_seconds=5.0,
         met=wall < 5.0,
         files=sorted(result["files"]),
-        intervals_are_rliables=_rliables_own(result, result["seed"], result["reps"]),
+        intervals_are_rliables=_rliables_own(
+            result, result["seed"], result["reps"], result["poi_reps"]
+        ),
         load_average=os.getloadavg(),
     )
 
 
-def bench_stability(tmp: Path) -> None:
+def _chunk_spread(results: object, reps: int) -> list[float]:
+    """Std across independent chunks of ``reps`` bootstrap values of the 95 % percentile
+    interval's [low, high] (the ends arch's ``conf_int(method="percentile")`` takes)."""
     import numpy as np
 
-    from training.stats import _fmt, compare
+    values = np.ravel(results)
+    chunks = values[: len(values) // reps * reps].reshape(-1, reps)
+    ends = np.percentile(chunks, [2.5, 97.5], axis=1)
+    return np.round(np.std(ends, axis=1, ddof=1), 3).tolist()
+
+
+def bench_stability(tmp: Path) -> None:
+    import numpy as np
+    from rliable import library, metrics
+
+    from training.stats import POI_REPS, REPS, _fmt
 
     root = tmp / "compare"
     if not root.is_dir():
         _compare_runs(root)
-    spread = {}
-    for reps in (500, 2000):
-        ends = []
-        for seed in range(4):
-            result = compare([root], reps=reps, seed=seed, curves=False)
-            ends.append([g["iqm_ci"] for g in result.groups.values()])
-        spread[reps] = np.round(np.std(np.array(ends), axis=0), 2).tolist()
-    example = next(iter(result.groups.values()))
+    scores = {}
+    for run in sorted(root.iterdir()):
+        algo = run.name.split("__")[1]
+        scores.setdefault(algo, []).append(runs.read_csv(run / runs.EVAL)[-1]["mean_return"])
+    scores = {k: np.array(v)[:, None] for k, v in scores.items()}
+    iqm_reps = (250, 500, REPS, 2000)
+    spread: dict[str, dict[str, list[float]]] = {}
+    with _seeded(0):
+        # one group (q-learning, around 400): rliable's IQM is 0.2-0.6 ms a call
+        values = library.StratifiedBootstrap(scores["q-learning"]).apply(
+            metrics.aggregate_iqm, 4000
+        )
+        spread["q-learning"] = {str(r): _chunk_spread(values, r) for r in iqm_reps}
+        # the closest pair (400 against 450), the widest bootstrap distribution
+        x, y = scores["expected-sarsa"], scores["q-learning"]
+        boot = library.StratifiedIndependentBootstrap(x, y)
+        values = boot.apply(metrics.probability_of_improvement, 1200)
+        poi = {str(r): _chunk_spread(values, r) for r in (150, POI_REPS, 600)}
+    iqm = metrics.aggregate_iqm(scores["q-learning"])
     _emit(
         measurement="stability",
-        what="std over 4 bootstrap seeds of each group's IQM interval [low, high]",
-        groups=list(result.groups),
-        std_of_ends={str(k): v for k, v in spread.items()},
-        printed_example=f"{_fmt(example['iqm'])} [{_fmt(example['iqm_ci'][0])}, "
-        f"{_fmt(example['iqm_ci'][1])}]",
+        what="std between bootstrap seeds of the 95 % interval's [low, high] at reps resamples",
+        iqm_std_of_ends=spread,
+        iqm_printed_resolution=float(10 ** (np.floor(np.log10(abs(iqm))) - 2)),
+        iqm_printed_example=_fmt(iqm),
+        probability_of_improvement_std_of_ends={"expected-sarsa|q-learning": poi},
+        probability_printed_resolution=0.01,
+        compare_reps={"aggregates": REPS, "probability_of_improvement": POI_REPS},
         load_average=os.getloadavg(),
     )
 

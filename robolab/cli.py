@@ -871,6 +871,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         target=args.target,
         component=args.component,
         reps=args.reps,
+        poi_reps=args.poi_reps,
         seed=args.seed,
         curves="curves" in plots,
     )
@@ -1223,7 +1224,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--component", default=None, help="estimators: the RMSE component (default the first)"
     )
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per interval")
+    # training.stats.REPS and POI_REPS, spelt out so that building the parser imports no rliable
+    p.add_argument(
+        "--reps", type=int, default=1000, help="bootstrap resamples per aggregate interval"
+    )
+    p.add_argument(
+        "--poi-reps",
+        type=int,
+        default=None,
+        help="bootstrap resamples per probability of improvement (default min(reps, 300))",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument(
         "--plots",

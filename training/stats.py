@@ -5,8 +5,15 @@ seeds a mean hides how unsure it is, so every aggregate here comes with a strati
 bootstrap confidence interval, computed by rliable itself: every resample is scored by
 ``rliable.metrics`` (``aggregate_iqm``, ``aggregate_mean``, ``aggregate_median``,
 ``aggregate_optimality_gap``, ``probability_of_improvement``) inside
-``rliable.library.get_interval_estimates``, not by hand. Intervals are printed to three
-significant digits, what 2000 resamples hold (``benchmarks/sweep.py --only stability``).
+``rliable.library.get_interval_estimates``, not by hand.
+
+Resamples. Every statistic is scored by rliable's functions once per resample, and those
+cost about a millisecond a call (scipy's ``trim_mean`` and ``mannwhitneyu``), so each kind of
+statistic takes the fewest resamples its printed digits allow, measured by
+``benchmarks/sweep.py --only stability``: the aggregates :data:`REPS` (``reps``), the
+probability of improvement, printed to two decimals and one ``mannwhitneyu`` call per pair per
+resample, :data:`POI_REPS` (``poi_reps``), the drawn-only learning curves' band
+:data:`CURVE_REPS` and the performance profiles' band :data:`PROFILE_REPS`.
 
 What is compared. :func:`find_trials` walks the given directories for
 
@@ -62,6 +69,9 @@ __all__ = [
     "CURVE_POINTS",
     "PLOTS",
     "CURVE_REPS",
+    "POI_REPS",
+    "PROFILE_REPS",
+    "REPS",
     "aggregate_func",
     "compare",
     "find_trials",
@@ -85,9 +95,14 @@ _RUN_COLUMNS = ("trial", "run", "run_dir", "dir", "path", "directory")
 CONFIDENCE = 0.95
 # The plots compare writes (compare_<name>.png).
 PLOTS = ("aggregates", "profiles", "curves")
-# Learning curves are drawn, not printed: their band takes fewer resamples, at no more than
-# this many evaluation points (each point one call of rliable's IQM per resample).
-CURVE_REPS, CURVE_POINTS = 100, 20
+# Resamples per interval (see the module docstring): the aggregates' default; the
+# probability of improvement's (at most ``reps``); the learning curves' band, drawn and not
+# printed, at no more than CURVE_POINTS evaluations (each one rliable IQM call per resample);
+# the performance profiles' band (vectorised over thresholds, so cheap).
+REPS = 1000
+POI_REPS = 300
+CURVE_REPS, CURVE_POINTS = 50, 20
+PROFILE_REPS = 200
 
 
 @dataclass
@@ -401,6 +416,8 @@ class Comparison:
     scores: dict[str, list[list[float]]]  # per group its (runs x tasks) matrix
     seconds: float = 0.0
     which: str = "final"  # each run scored by its final or its best evaluation
+    poi_reps: int = POI_REPS  # resamples of the probability of improvement's intervals
+    curve_reps: int = CURVE_REPS  # of the learning curves' band
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable(
@@ -412,6 +429,9 @@ class Comparison:
                 "target": self.target,
                 "confidence": CONFIDENCE,
                 "reps": self.reps,
+                "poi_reps": self.poi_reps,
+                "curve_reps": self.curve_reps,
+                "profile_reps": min(self.reps, PROFILE_REPS),
                 "seed": self.seed,
                 "seconds": self.seconds,
                 "groups": self.groups,
@@ -472,7 +492,11 @@ class Comparison:
             lines.append("(no target: give --target for the optimality gap and steps to target)")
         if self.improvement:
             sign = "<" if self.lower_is_better else ">"
-            lines += ["", f"probability of improvement P(X {sign} Y) [95 % interval]"]
+            lines += [
+                "",
+                f"probability of improvement P(X {sign} Y) [95 % interval, "
+                f"{self.poi_reps} resamples]",
+            ]
             rows = [
                 [p["x"], p["y"], f"{p['probability']:.2f} [{p['low']:.2f}, {p['high']:.2f}]"]
                 for p in self.improvement
@@ -565,7 +589,7 @@ class Comparison:
 
         with global_seed(self.seed):
             profiles, cis = library.create_performance_profile(
-                score_dict, taus, custom_profile_func=profile, reps=min(self.reps, 500)
+                score_dict, taus, custom_profile_func=profile, reps=min(self.reps, PROFILE_REPS)
             )
         fig = Figure(figsize=(6.5, 4), dpi=110)
         ax = fig.add_subplot()
@@ -640,22 +664,29 @@ def compare(
     which: str = "final",
     target: float | None = None,
     component: str | None = None,
-    reps: int = 2000,
+    reps: int = REPS,
     seed: int = 0,
     curves: bool = True,
+    poi_reps: int | None = None,
 ) -> Comparison:
     """Compare the trials under ``paths`` (see the module docstring).
 
     ``target`` is the optimality gap's ``gamma`` and the level for steps to target (default:
     the runs' ``target_return``, or 1 for coverage and success); ``reps`` bootstrap
-    resamples per interval (the learning curves' band: at most :data:`CURVE_REPS`);
-    ``seed`` makes the intervals reproducible; ``curves=False`` leaves the learning curves
-    out (their bootstrap is a third of the time).
+    resamples per aggregate interval, ``poi_reps`` per probability of improvement (default
+    ``min(reps, POI_REPS)``), the learning curves' band at most :data:`CURVE_REPS`;
+    ``seed`` makes the intervals reproducible (one seeding of NumPy's global generator, then
+    the aggregates, the probabilities of improvement and the curves in that order, as
+    rliable's functions called one after another would draw); ``curves=False`` leaves the
+    learning curves out.
     """
     from rliable import library, metrics
 
     started = time.perf_counter()
     reps = int(check_number("reps", reps, 100, None, integer=True))
+    poi_reps = min(reps, POI_REPS) if poi_reps is None else poi_reps
+    poi_reps = int(check_number("poi_reps", poi_reps, 100, None, integer=True))
+    curve_reps = min(reps, CURVE_REPS)
     seed = int(check_number("seed", seed, 0, 2**32 - 1, integer=True))
     if target is not None:
         target = check_number("target", target)
@@ -706,7 +737,7 @@ def compare(
             p_points, p_intervals = library.get_interval_estimates(
                 pair_dict,
                 metrics.probability_of_improvement,
-                reps=reps,
+                reps=poi_reps,
                 confidence_interval_size=CONFIDENCE,
             )
             for (x, y), key in zip(pairs, pair_dict, strict=True):
@@ -720,7 +751,7 @@ def compare(
                     }
                 )
         curves = {
-            name: None if lower or not curves else _curve(group, min(reps, CURVE_REPS))
+            name: None if lower or not curves else _curve(group, curve_reps)
             for name, group in groups.items()
         }
     result = Comparison(
@@ -735,6 +766,8 @@ def compare(
         curves=curves,
         scores={name: m.tolist() for name, m in score_dict.items()},
         which=which,
+        poi_reps=poi_reps,
+        curve_reps=curve_reps,
     )
     result.seconds = round(time.perf_counter() - started, 3)
     return result
@@ -746,8 +779,8 @@ def _nan(value: Any) -> bool:
 
 
 def _fmt(value: float) -> str:
-    """Three significant digits: what a 2000-resample bootstrap holds of an interval's ends
-    (benchmarks/sweep.py measures their spread between bootstrap seeds)."""
+    """Three significant digits (benchmarks/sweep.py --only stability measures how much an
+    interval's ends move between bootstrap seeds at :data:`REPS` resamples)."""
     if _nan(value):
         return "-"
     if abs(value) >= 1000:

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from robolab.cli import main
-from training.stats import compare
+from training.stats import CURVE_REPS, POI_REPS, compare
 
 rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
 from rliable import library  # noqa: E402
@@ -68,8 +68,38 @@ def test_every_resample_is_scored_by_rliables_own_functions(sweep, monkeypatch):
     calls.update(iqm=0, poi=0)
     result = compare([root], reps=100)
     # the learning curves: rliable's IQM at each of 8 evaluations, per resample, per group
-    assert calls["iqm"] == 3 * 102 + 3 * 8 * 102
+    assert calls["iqm"] == 3 * 102 + 3 * 8 * (CURVE_REPS + 2)
     assert all(len(c["timesteps"]) == 8 for c in result.curves.values())
+
+
+def test_probability_of_improvement_takes_its_own_resamples(sweep, monkeypatch):
+    # P(X > Y) costs a scipy mannwhitneyu call per pair per resample: it takes at most
+    # POI_REPS resamples (or poi_reps), the aggregates keep reps
+    root, _ = sweep
+    calls = {"iqm": 0, "poi": 0}
+    real_iqm, real_poi = rliable_metrics.aggregate_iqm, rliable_metrics.probability_of_improvement
+
+    def counted_iqm(scores):
+        calls["iqm"] += 1
+        return real_iqm(scores)
+
+    def counted_poi(x, y):
+        calls["poi"] += 1
+        return real_poi(x, y)
+
+    monkeypatch.setattr(rliable_metrics, "aggregate_iqm", counted_iqm)
+    monkeypatch.setattr(rliable_metrics, "probability_of_improvement", counted_poi)
+    result = compare([root], reps=POI_REPS + 100, curves=False)
+    assert calls == {"iqm": 3 * (POI_REPS + 102), "poi": 3 * (POI_REPS + 2)}
+    assert (result.reps, result.poi_reps) == (POI_REPS + 100, POI_REPS)
+    calls.update(iqm=0, poi=0)
+    result = compare([root], reps=150, poi_reps=120, curves=False)
+    assert calls == {"iqm": 3 * 152, "poi": 3 * 122}
+    saved = result.to_dict()
+    assert (saved["reps"], saved["poi_reps"]) == (150, 120)
+    assert "[95 % interval, 120 resamples]" in result.table()
+    with pytest.raises(ValueError, match="poi_reps must be"):
+        compare([root], reps=150, poi_reps=10)
 
 
 def test_intervals_are_rliables_on_the_same_numbers(sweep):
