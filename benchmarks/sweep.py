@@ -310,7 +310,7 @@ def bench_stability(tmp: Path) -> None:
     if not root.is_dir():
         _compare_runs(root)
     scores = {}
-    for run in sorted(root.iterdir()):
+    for run in sorted(p for p in root.iterdir() if p.is_dir()):  # not compare's files
         algo = run.name.split("__")[1]
         scores.setdefault(algo, []).append(runs.read_csv(run / runs.EVAL)[-1]["mean_return"])
     scores = {k: np.array(v)[:, None] for k, v in scores.items()}
