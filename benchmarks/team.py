@@ -36,7 +36,8 @@ from typing import Any
 
 from robolab import planning
 from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
-from robolab.envs.team_cleaner import TeamCleanerEnv, team_episode
+from robolab.envs.team_cleaner import TeamCleanerEnv
+from robolab.team import team_episode
 from training.config import resolve
 from training.team_tabular import evaluate_team_run, train_team_tabular
 
@@ -144,11 +145,12 @@ def physics_followers(layout: str = "seed-office", ks: tuple[int, ...] = (1, 2, 
 def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
     """A team run against the team follower and random-bounce robots, on the run's env."""
     from training import runs
-    from training.deep import TeamPolicy, make_team_env
+    from training.deep import TeamPolicy
     from training.policies import DeepPolicy
+    from training.team_runs import make_team_env
 
     config = runs.load_config(run)
-    env = make_team_env(config["env"], **(config.get("env_kwargs") or {}))
+    env = make_team_env(config)
     policies = {
         "learned": TeamPolicy(DeepPolicy(run, which="final", seed=seed)),
         "follower": TeamWalkFollower(env, team_walks(env.layout, env.robots)),

@@ -43,18 +43,14 @@ def make_env(env_id: str, **kwargs: Any):
     team id (``robolab/TeamCleaner-v0``) gives its PettingZoo ParallelEnv."""
     import gymnasium as gym
 
-    from training.deep import is_team_env, make_team_env
+    from robolab.team import check_env_id, make_team
 
-    if is_team_env(env_id):
-        try:
-            return make_team_env(env_id, **kwargs)
-        except TypeError as err:
-            raise CLIError(f"{env_id}: {err}") from err
-    if env_id not in gym.registry:
-        known = ", ".join(robolab.ENV_IDS)
-        raise CLIError(f"unknown env {env_id!r}; robolab's envs are: {known}")
     try:
-        return gym.make(env_id, **kwargs)
+        kind = check_env_id(env_id)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+    try:
+        return make_team(env_id, **kwargs) if kind == "team" else gym.make(env_id, **kwargs)
     except TypeError as err:
         raise CLIError(f"{env_id}: {err}") from err
 
@@ -106,9 +102,13 @@ def _constructor_arguments(env_id: str) -> set[str]:
 
     import gymnasium as gym
 
-    if env_id not in gym.registry:
-        raise CLIError(f"unknown env {env_id!r}; robolab's envs are: {', '.join(robolab.ENV_IDS)}")
-    entry = gym.registry[env_id].entry_point
+    from robolab.team import TEAM_ENVS, check_env_id, team_env_id
+
+    try:
+        kind = check_env_id(env_id)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+    entry = TEAM_ENVS[team_env_id(env_id)] if kind == "team" else gym.registry[env_id].entry_point
     if isinstance(entry, str):
         module, _, name = entry.partition(":")
         entry = getattr(__import__(module, fromlist=[name]), name)
@@ -375,7 +375,8 @@ def _is_team(env_id: str) -> bool:
 def _train_team(args: argparse.Namespace):
     """Independent tabular learners, one per robot, on a team env (issue 13)."""
     from training.config import ConfigError, resolve
-    from training.team_tabular import make_team_env, train_team_tabular
+    from training.team_runs import make_team_env
+    from training.team_tabular import train_team_tabular
 
     try:
         config = resolve(args.env, args.algo, episodes=args.episodes, **_config_sources(args))
@@ -482,8 +483,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
     _check_seed(args.seed)
     env_id = _policy_env_id(args.policy, args.env, args.layout)
-    if _is_deep_team(env_id) or args.overrides:
-        stats = render_team_video(env_id, args, Path(args.out))
+    if _is_team(env_id) or args.overrides:
+        if _is_deep_team(env_id) or args.overrides:
+            stats = render_team_video(env_id, args, Path(args.out))
+        elif _is_builtin(args.policy):
+            raise CLIError(f"{env_id} renders team runs: give a run directory")
+        else:
+            stats = render_team_run(args, Path(args.out))
         if args.json:
             print(json.dumps(stats))
         else:
@@ -592,7 +598,7 @@ def evaluate_team(
     robot-robot collisions."""
     import numpy as np
 
-    from robolab.envs.team_cleaner import team_episode
+    from robolab.team import team_episode
 
     env, policy = _team_setup(env_id, policy_name, overrides, layout, seed, which)
     try:
@@ -618,10 +624,7 @@ def evaluate_team(
 
 def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """The team's episodes to a video: the top view, each robot's trail in its colour."""
-    import numpy as np
-
-    from robolab.envs.team_cleaner import team_episode
-    from robolab.render import VideoWriter, overlay_text
+    from training.team_runs import record_team_video
 
     env, policy = _team_setup(
         env_id,
@@ -634,41 +637,46 @@ def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[
         width=args.width,
         height=args.height,
     )
-    frames = 0
-    rows = []
     try:
-        with VideoWriter(out, fps=env.metadata["render_fps"]) as writer:
-
-            def emit(frame: np.ndarray, step: int, team_return: float) -> None:
-                nonlocal frames
-                if not args.no_overlay:
-                    frame = overlay_text(
-                        frame,
-                        [
-                            f"{args.policy}  {env.robots} robots  step {step}",
-                            f"coverage {env.coverage.fraction:.2f}  return {team_return:.1f}",
-                        ],
-                    )
-                writer.write(frame)
-                frames += 1
-
-            for e in range(args.episodes):
-                rows.append(
-                    team_episode(
-                        env, policy, args.seed + e, on_frame=emit, max_steps=args.max_steps
-                    )
-                )
+        stats = record_team_video(
+            env,
+            policy,
+            out,
+            episodes=args.episodes,
+            seed=args.seed,
+            overlay=not args.no_overlay,
+            label=args.policy,
+            max_steps=args.max_steps,
+        )
     finally:
         env.close()
-    return {
-        "env": env_id,
-        "policy": args.policy,
-        "seed": args.seed,
-        "path": str(out),
-        "frames": frames,
-        "coverage": rows[-1]["coverage"],
-        "episodes": rows,
-    }
+    return {"env": env_id, "policy": args.policy, "seed": args.seed, **stats}
+
+
+def render_team_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """A tabular team run's greedy team (robolab/TeamGrid-v0) to a video, in its own room."""
+    from training import runs
+    from training.policies import run_of
+    from training.team_runs import make_team_env, record_team_video, team_run_policy
+
+    if args.layout is not None:
+        raise CLIError("a team run acts in the room it was trained on; drop --layout")
+    run = run_of(args.policy)
+    env = make_team_env(runs.load_config(run), render_mode="rgb_array")
+    try:
+        stats = record_team_video(
+            env,
+            team_run_policy(run, env, _which(args)),
+            out,
+            episodes=args.episodes,
+            seed=args.seed,
+            overlay=not args.no_overlay,
+            label=Path(args.policy).name,
+            max_steps=args.max_steps,
+        )
+    finally:
+        env.close()
+    return {"env": runs.load_config(run)["env"], "policy": args.policy, "seed": args.seed, **stats}
 
 
 # estimation.compare.MODES, spelt out so that building the parser imports no estimation code
@@ -1296,7 +1304,15 @@ def run_json(*argv: str) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    # key=value settings may come between options (``--env E env_kwargs.robots=2 --algo ppo
+    # n_timesteps=2000``): argparse takes only the first run of them as the positional.
+    settings = [a for a in extra if "=" in a and not a.startswith("-")]
+    if settings and isinstance(getattr(args, "overrides", None), list):
+        args.overrides += settings
+        extra = [a for a in extra if a not in settings]
+    if extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     library = _library_errors()
     try:
         return int(args.func(args) or 0)

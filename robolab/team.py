@@ -11,7 +11,15 @@ import difflib
 import importlib
 from typing import Any
 
-__all__ = ["TEAM_ENVS", "aec", "make_team", "team_env_id"]
+__all__ = [
+    "TEAM_ENVS",
+    "aec",
+    "check_env_id",
+    "make_team",
+    "team_env_id",
+    "team_episode",
+    "unknown_env_message",
+]
 
 # id -> "module:class"; ids are also accepted with the "robolab/" prefix.
 TEAM_ENVS: dict[str, str] = {
@@ -27,6 +35,41 @@ def team_env_id(env_id: str) -> str | None:
         return None
     name = env_id[len(_PREFIX) :] if env_id.startswith(_PREFIX) else env_id
     return name if name in TEAM_ENVS else None
+
+
+def _known_ids() -> list[str]:
+    import robolab
+
+    return list(robolab.ENV_IDS) + [_PREFIX + k for k in TEAM_ENVS]
+
+
+def unknown_env_message(env_id: Any) -> str:
+    """The one-line error for an id that is neither a Gymnasium nor a team env, with the
+    nearest of both kinds ("did you mean ...?") and the list of robolab's ids."""
+    known = _known_ids()
+    near = difflib.get_close_matches(str(env_id), known, n=1, cutoff=0.5)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    return f"unknown env {env_id!r}{hint}; robolab's envs are: {', '.join(known)}"
+
+
+def check_env_id(env_id: Any) -> str:
+    """What ``env_id`` names: ``"team"`` (a PettingZoo team env of :data:`TEAM_ENVS`, made by
+    :func:`make_team`) or ``"gym"`` (an id in Gymnasium's registry, made by ``gymnasium.make``).
+
+    The one place that tells the two apart: ``robolab train``, ``evaluate``, ``render``,
+    ``report`` and ``sweep`` all ask here. Anything else is a ValueError naming the nearest id
+    of either kind.
+    """
+    if team_env_id(env_id) is not None:
+        return "team"
+    if isinstance(env_id, str):
+        import gymnasium as gym
+
+        import robolab  # noqa: F401  (registers robolab's Gymnasium ids)
+
+        if env_id in gym.registry:
+            return "gym"
+    raise ValueError(unknown_env_message(env_id))
 
 
 def make_team(env_id: str, **kwargs: Any):
@@ -53,3 +96,53 @@ def aec(env):
     from pettingzoo.utils.conversions import parallel_to_aec
 
     return parallel_to_aec(env)
+
+
+def team_episode(
+    env: Any,
+    policy: Any,
+    seed: int,
+    *,
+    on_frame: Any = None,
+    max_steps: int | None = None,
+    milestone: float = 0.95,
+) -> dict[str, Any]:
+    """One episode of a team policy (observations dict -> actions dict, with an optional
+    ``reset()``) in a team env: what the team reached. ``on_frame(frame, step, team_return,
+    coverage)`` gets every rendered frame (``render_mode="rgb_array"``).
+
+    Returns ``steps``, ``coverage`` (the team's, from ``infos``), ``steps_to_<milestone>``
+    (the first step with coverage >= ``milestone``, else None) and ``team_return``; an env
+    with a control step ``dt`` (TeamCleaner) adds ``seconds`` and ``time_to_<milestone>`` in
+    simulated seconds, and one with ``collision_counts()`` its ``robot_collisions`` (each
+    contact once) and ``collisions``.
+    """
+    if hasattr(policy, "reset"):
+        policy.reset()
+    obs, infos = env.reset(seed=seed)
+    coverage = max((float(i["coverage"]) for i in infos.values()), default=0.0)
+    team_return, steps, reached = 0.0, 0, None
+    if on_frame is not None:
+        on_frame(env.render(), steps, team_return, coverage)
+    while env.agents and (max_steps is None or steps < max_steps):
+        obs, rewards, _, _, infos = env.step(policy(obs))
+        steps += 1
+        team_return += float(sum(rewards.values()))
+        coverage = max((float(i["coverage"]) for i in infos.values()), default=coverage)
+        if reached is None and coverage >= milestone:
+            reached = steps
+        if on_frame is not None:
+            on_frame(env.render(), steps, team_return, coverage)
+    percent = round(100 * milestone)
+    out: dict[str, Any] = {"steps": steps}
+    dt = getattr(env, "dt", None)
+    if dt is not None:
+        out["seconds"] = round(steps * dt, 3)
+    out["coverage"] = coverage
+    if dt is not None:
+        out[f"time_to_{percent}"] = None if reached is None else round(reached * dt, 3)
+    out[f"steps_to_{percent}"] = reached
+    if hasattr(env, "collision_counts"):
+        out["robot_collisions"], out["collisions"] = env.collision_counts()
+    out["team_return"] = team_return
+    return out

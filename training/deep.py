@@ -58,7 +58,6 @@ __all__ = [
     "save_checkpoint",
     "train_deep",
     "is_team_env",
-    "make_team_env",
 ]
 
 DISCRETE_ONLY, CONTINUOUS_ONLY = {"dqn"}, {"sac", "td3"}
@@ -128,16 +127,10 @@ EVAL_SEED_OFFSET = 10_000
 
 
 def is_team_env(env_id: str) -> bool:
+    """Whether ``env_id`` is a team env that this deep path trains (``DEEP_TEAM_ENVS``)."""
     from robolab.team import team_env_id
 
     return team_env_id(env_id) in DEEP_TEAM_ENVS
-
-
-def make_team_env(env_id: str, **kwargs: Any):
-    """The PettingZoo ParallelEnv of a team id (``robolab.make_team``)."""
-    from robolab.team import make_team
-
-    return make_team(env_id, **kwargs)
 
 
 def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, Any]):
@@ -169,10 +162,11 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
             observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
             return observations
 
-    kwargs = dict(env_kwargs)
-    if "max_episode_steps" in kwargs:
-        kwargs["max_steps"] = kwargs.pop("max_episode_steps")
-    team = ss.pettingzoo_env_to_vec_env_v1(make_team_env(config.env, **kwargs))
+    from training.team_runs import make_team_env
+
+    team = ss.pettingzoo_env_to_vec_env_v1(
+        make_team_env({"env": config.env, "env_kwargs": env_kwargs})
+    )
     venv = SeededTeamVec(ss.concat_vec_envs_v1(team, n_envs, num_cpus=0, base_class="gymnasium"))
     venv.seed(seed)
     return VecMonitor(venv)
@@ -597,7 +591,9 @@ def check_env_fits(config: DeepConfig) -> None:
     """The checks that need the env: the algorithm fits its action space, normalize its
     observations (a ConfigError saying what to change). A sweep runs it before any trial."""
     if is_team_env(config.env):
-        team = make_team_env(config.env, **(config.env_kwargs or {}))
+        from training.team_runs import make_team_env
+
+        team = make_team_env(config.to_dict())
         try:
             check_pair(config.algo, team.action_space(team.possible_agents[0]), config.env)
         finally:

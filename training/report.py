@@ -141,6 +141,10 @@ def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
 
     import gymnasium as gym
 
+    from robolab.team import check_env_id
+
+    if check_env_id(config["env"]) == "team":  # a PettingZoo team: training/team_runs.py
+        return _record_team_video(run, config, out, seed)
     entry = gym.spec(config["env"]).entry_point
     if isinstance(entry, str):
         module, _, name = entry.partition(":")
@@ -155,6 +159,21 @@ def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
         return record_episodes(
             env, policy, out, episodes=1, seed=seed, label=config["algo"], progress=False
         )
+    finally:
+        env.close()
+
+
+def _record_team_video(run: Path, config: dict[str, Any], out: Path, seed: int) -> dict[str, Any]:
+    from robolab.team import team_env_id
+    from training.team_runs import make_team_env, record_team_video, team_run_policy
+
+    kwargs: dict[str, Any] = {"render_mode": "rgb_array"}
+    if team_env_id(config["env"]) == "TeamCleaner-v0":  # TeamGrid draws tile_pixels a tile
+        kwargs["width"], kwargs["height"] = VIDEO_SIZE
+    env = make_team_env(config, **kwargs)
+    try:
+        policy = team_run_policy(run, env, "best", seed=seed)
+        return record_team_video(env, policy, out, seed=seed, label=config["algo"])
     finally:
         env.close()
 

@@ -242,9 +242,7 @@ def parse_spec(
 ) -> Spec:
     """A :class:`Spec` from a loaded YAML mapping, checked for shape (names are checked by
     :func:`check_trials`)."""
-    import gymnasium as gym
-
-    import robolab
+    from robolab.team import check_env_id
 
     if not isinstance(raw, dict):
         raise SpecError(f"{where}: a sweep spec is a mapping with env, algo, seeds and overrides")
@@ -261,11 +259,10 @@ def parse_spec(
             raise SpecError(f"{where}: {key} is missing; name one or a list")
     envs = _axis("env", raw["env"])
     for env in envs:
-        if not isinstance(env, str) or (env not in gym.registry and not _is_team(env)):
-            raise SpecError(
-                f"{where}: unknown env {env!r}{_nearest(str(env), robolab.ENV_IDS)}; robolab's "
-                f"envs are {', '.join(robolab.ENV_IDS)}"
-            )
+        try:
+            check_env_id(env)  # a Gymnasium id or a team id (robolab.team)
+        except ValueError as err:
+            raise SpecError(f"{where}: {err}") from None
     algos = _axis("algo", raw["algo"])
     known = TABULAR_ALGOS + DEEP_ALGOS
     for algo in algos:
@@ -465,7 +462,7 @@ def _probe(config: Any) -> None:
         check_env_fits(config)
         return
     if _is_team(config.env):
-        from training.team_tabular import make_team_env
+        from training.team_runs import make_team_env
 
         make_team_env(config.to_dict()).close()
         return

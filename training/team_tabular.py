@@ -23,10 +23,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from robolab.team import make_team, team_env_id
 from training import runs
 from training.config import ConfigError, TabularConfig
 from training.tabular import TabularAgent
+from training.team_runs import make_team_env
 from training.train import TrainResult, make_explorer, make_tabular_agent
 
 __all__ = [
@@ -35,30 +35,12 @@ __all__ = [
     "evaluate_team_run",
     "format_team",
     "greedy_team_episode",
-    "is_team_env",
     "load_team_agents",
-    "make_team_env",
     "team_episode",
     "train_team_tabular",
 ]
 
 FINAL_PREFIX, BEST_PREFIX = "q_table_robot_", "q_table_best_robot_"
-
-
-def is_team_env(env_id: str) -> bool:
-    """Whether ``env_id`` names a PettingZoo team env (robolab.team.TEAM_ENVS)."""
-    return team_env_id(env_id) is not None
-
-
-def make_team_env(config: dict[str, Any]):
-    """The team env of a run's config (``max_episode_steps`` becomes its ``max_steps``)."""
-    kwargs = dict(config.get("env_kwargs") or {})
-    if config.get("max_episode_steps"):
-        kwargs.setdefault("max_steps", config["max_episode_steps"])
-    try:
-        return make_team(config["env"], **kwargs)
-    except TypeError as err:
-        raise ConfigError(f"{config['env']}: {err}") from None
 
 
 def _table(run: Path, prefix: str, i: int) -> Path:

@@ -28,37 +28,17 @@ from robolab.envs.cleaner import (
     draw_trail,
 )
 from robolab.envs.room import CoverageGrid, RoomFrame, build_team_room, push_direction
+from robolab.envs.team_robots import MAX_ROBOTS, ROBOT_COLORS, ContactCounter, TeamRobot
 from robolab.generate import load_layout
 from robolab.layouts import Layout, Tile
 
 __all__ = ["MAX_ROBOTS", "ROBOT_COLORS", "TeamCleanerEnv"]
 
-MAX_ROBOTS = 4
-# Each robot's trail and lid colour (orange, green, magenta, cyan): apart on the floor's beige.
-ROBOT_COLORS = ((1.0, 0.45, 0.1), (0.15, 0.75, 0.25), (0.85, 0.2, 0.75), (0.1, 0.7, 0.9))
 # A robot enters when no teammate's centre is this close to the entrance centre: two robot
 # radii (0.34 m) and a margin, so the entering robot touches nobody.
 ENTRY_CLEARANCE = 0.45
 _NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 _TEAMMATE = 3  # forward offset, left offset, in the room (per teammate in the observation)
-
-
-class _Robot:
-    """One robot of the team model, by its prefix ``robot{i}/``: ids and addresses resolved once."""
-
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, i: int, rangefinders: int):
-        p = f"robot{i}/"
-        self.body = model.body(p + "robot").id
-        self.bumper = model.geom(p + "body").id
-        root = model.joint(p + "root").id
-        self.qpos = int(model.jnt_qposadr[root])
-        self.qvel = int(model.jnt_dofadr[root])
-        self.ctrl = (model.actuator(p + "left_motor").id, model.actuator(p + "right_motor").id)
-        sensors = [model.sensor(f"{p}range_{k}").id for k in range(rangefinders)]
-        self.range_adr = np.array([model.sensor_adr[s] for s in sensors])
-        self.range_sigma = np.array([model.sensor_noise[s] for s in sensors])
-        self.xfrc = data.xfrc_applied[self.body]
-        self.parking = (float(model.body_pos[self.body][0]), float(model.body_pos[self.body][1]))
 
 
 class TeamCleanerEnv(ParallelEnv):
@@ -221,20 +201,14 @@ class TeamCleanerEnv(ParallelEnv):
         )
         self.data = mujoco.MjData(self.model)
         self._camera_id = _render.camera_id(self.model, camera)
-        self._robots = [_Robot(self.model, self.data, i, self._rangefinders) for i in range(k)]
+        self._robots = [TeamRobot(self.model, self.data, i, self._rangefinders) for i in range(k)]
         m = self.model
         self._max_speed = float(m.actuator_ctrlrange[self._robots[0].ctrl[0], 1])
         self._wheel_radius = float(m.geom_size[m.geom("robot0/left_wheel").id, 0])
         self._track = float(2 * abs(m.body("robot0/left_wheel").pos[1]))
         radius = float(m.site_size[m.site("robot0/footprint").id, 0])
         self.coverage = CoverageGrid(self.frame, self._cells, radius)
-        # geom -> robot index, for telling robot-robot contacts from wall contacts.
-        self._geom_robot = np.full(m.ngeom, -1, dtype=np.intp)
-        for i, robot in enumerate(self._robots):
-            for g in range(m.ngeom):
-                if m.body_rootid[m.geom_bodyid[g]] == robot.body:
-                    self._geom_robot[g] = i
-        self._bumper_robot = {robot.bumper: i for i, robot in enumerate(self._robots)}
+        self._contacts = ContactCounter(m, self._robots, self.dt)
 
         self.possible_agents = [f"robot_{i}" for i in range(k)]
         self.agents: list[str] = []
@@ -313,6 +287,19 @@ class TeamCleanerEnv(ParallelEnv):
         peak = max(1.0, abs(left), abs(right))
         return left / peak, right / peak
 
+    def collision_counts(self) -> tuple[int, int]:
+        """Contacts begun this episode: robot-robot contacts (each counted once, not once
+        per robot) and all contacts of every robot (walls, obstacles and teammates)."""
+        return sum(self._contacts.robot_collisions) // 2, sum(self._contacts.collisions)
+
+    def robot_collisions(self, agent: str) -> int:
+        """The robot-robot contacts the agent's robot began this episode."""
+        return self._contacts.robot_collisions[self._index[agent]]
+
+    def has_left(self, agent: str) -> bool:
+        """Whether the agent's robot has left the room through the entrance (:meth:`leave`)."""
+        return self._left[self._index[agent]]
+
     def in_room(self, agent: str) -> bool:
         """Whether the agent's robot has entered (and not left) the room."""
         return self._in_room[self._index[agent]]
@@ -364,10 +351,7 @@ class TeamCleanerEnv(ParallelEnv):
         mujoco.mj_step(self.model, self.data, nstep=20)
         self.data.time = 0.0
         self.coverage.reset()
-        self._collisions = [0] * self.k
-        self._robot_collisions = [0] * self.k
-        self._free_steps = [10**9] * self.k
-        self._pair_free: dict[tuple[int, int], int] = {}
+        self._contacts.reset()
         self._distance = [0.0] * self.k
         self._touching: list[list[str]] = [[] for _ in range(self.k)]
         for trail in self.trails:
@@ -529,42 +513,11 @@ class TeamCleanerEnv(ParallelEnv):
             trail = self.trails[i]
             if not trail or math.hypot(x1 - trail[-1][0], y1 - trail[-1][1]) > 0.03:
                 trail.append((x1, y1))
-        touching = [False] * self.k
-        pairs = set()
-        d = self.data
-        for c in range(d.ncon):
-            g1, g2 = int(d.contact[c].geom1), int(d.contact[c].geom2)
-            for g, other in ((g1, g2), (g2, g1)):
-                i = self._bumper_robot.get(g)
-                if i is None:
-                    continue
-                touching[i] = True
-                j = int(self._geom_robot[other])
-                if j >= 0 and j != i:
-                    pairs.add((min(i, j), max(i, j)))
-        # A contact counts when it begins after 0.25 s without one (Cleaner's rule), so a
-        # bumper rattling against a wall or a teammate counts once.
-        quiet = max(1, math.ceil(0.25 / self.dt - 1e-9))
+        touching = self._contacts.update(self.data)
         for i in range(self.k):
-            if touching[i]:
-                if self._free_steps[i] >= quiet:
-                    self._collisions[i] += 1
-                self._free_steps[i] = 0
-            else:
-                self._free_steps[i] += 1
             terms[i]["reward_collision"] += self._rewards["collision"] * touching[i]
-        for i, j in [(a, b) for a in range(self.k) for b in range(a + 1, self.k)]:
-            free = self._pair_free.get((i, j), 10**9)
-            if (i, j) in pairs:
-                if free >= quiet:
-                    self._robot_collisions[i] += 1
-                    self._robot_collisions[j] += 1
-                self._pair_free[(i, j)] = 0
-            else:
-                self._pair_free[(i, j)] = free + 1
         self._touching = [
-            [self.possible_agents[j] for j in range(self.k) if (min(i, j), max(i, j)) in pairs]
-            for i in range(self.k)
+            [self.possible_agents[j] for j in mates] for mates in self._contacts.mates
         ]
 
     # -- observations and infos ---------------------------------------------------------------
@@ -611,8 +564,8 @@ class TeamCleanerEnv(ParallelEnv):
             agent: {
                 **terms[i],
                 "coverage": self.coverage.fraction,
-                "collisions": self._collisions[i],
-                "robot_collisions": self._robot_collisions[i],
+                "collisions": self._contacts.collisions[i],
+                "robot_collisions": self._contacts.robot_collisions[i],
                 "touching": list(self._touching[i]),
                 "distance": self._distance[i],
                 "tile": self.robot_tile(i),
@@ -647,41 +600,3 @@ class TeamCleanerEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def team_episode(
-    env: TeamCleanerEnv,
-    policy: Any,
-    seed: int,
-    *,
-    on_frame: Any = None,
-    max_steps: int | None = None,
-    milestone: float = 0.95,
-) -> dict[str, Any]:
-    """One episode of a team policy (observations dict -> actions dict, with an optional
-    ``reset()``): what the team reached. ``on_frame(frame, step, team_return)`` gets every
-    rendered frame (``render_mode="rgb_array"``)."""
-    if hasattr(policy, "reset"):
-        policy.reset()
-    obs, _ = env.reset(seed=seed)
-    team_return, steps, reached = 0.0, 0, None
-    if on_frame is not None:
-        on_frame(env.render(), steps, team_return)
-    while env.agents and (max_steps is None or steps < max_steps):
-        obs, rewards, _, _, _ = env.step(policy(obs))
-        steps += 1
-        team_return += float(sum(rewards.values()))
-        if reached is None and env.coverage.fraction >= milestone:
-            reached = round(steps * env.dt, 3)
-        if on_frame is not None:
-            on_frame(env.render(), steps, team_return)
-    return {
-        "steps": steps,
-        "seconds": round(steps * env.dt, 3),
-        "coverage": env.coverage.fraction,
-        f"time_to_{round(100 * milestone)}": reached,
-        # Each robot-robot contact is counted by both robots.
-        "robot_collisions": sum(env._robot_collisions) // 2,
-        "collisions": sum(env._collisions),
-        "team_return": team_return,
-    }
