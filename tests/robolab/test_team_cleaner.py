@@ -95,6 +95,8 @@ def test_collision_by_hand_is_reported_for_both():
     assert last["robot_0"]["collisions"] == 1 and last["robot_1"]["collisions"] == 1
     assert last["robot_0"]["reward_collision"] == pytest.approx(-0.1)
     assert last["robot_1"]["reward_collision"] == pytest.approx(-0.1)
+    # The team's counts: one robot-robot contact (not one per robot), two contacts in all.
+    assert env.collision_counts() == (1, 2) and env.robot_collisions("robot_1") == 1
 
 
 def _run_corridor(first_cleans: bool) -> tuple[float, float, int, int]:
@@ -140,13 +142,13 @@ def test_follower_cleans_a_small_room_without_robot_collisions():
     worst_gap = np.inf
     while env.agents:
         obs, _, _, _, info = env.step(follower(obs))
-        if env._in_room[0] and env._in_room[1]:
+        if env.in_room("robot_0") and env.in_room("robot_1"):
             (x0, y0), (x1, y1) = env.robot_position(0), env.robot_position(1)
             worst_gap = min(worst_gap, float(np.hypot(x1 - x0, y1 - y0)))
-    assert env._robot_collisions == [0, 0]
-    assert env._collisions == [0, 0]
+    assert env.collision_counts() == (0, 0)  # robot-robot, and all contacts
     assert env.coverage.fraction > 0.95
-    assert env._left == [True, True]  # both came back and left through the entrance
+    # both came back and left through the entrance
+    assert env.has_left("robot_0") and env.has_left("robot_1")
     assert worst_gap > 0.34  # never closer than two robot radii
 
 

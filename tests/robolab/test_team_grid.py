@@ -10,7 +10,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 import robolab
 from robolab.envs.team_grid import TEAM_COLOURS, TeamGridEnv, resolve_moves
-from robolab.team import TEAM_ENVS, aec, make_team, team_env_id
+from robolab.team import TEAM_ENVS, aec, check_env_id, make_team, team_env_id, team_episode
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
@@ -57,6 +57,44 @@ def test_make_team_ids_and_did_you_mean():
     assert isinstance(env, TeamGridEnv) and env.possible_agents == ["robot_0", "robot_1", "robot_2"]
     with pytest.raises(ValueError, match="did you mean 'TeamGrid-v0'"):
         make_team("TeamGird-v0")
+
+
+def test_check_env_id_tells_team_ids_from_gym_ids_with_did_you_mean_for_both():
+    assert check_env_id("robolab/TeamCleaner-v0") == check_env_id("TeamGrid-v0") == "team"
+    assert check_env_id("robolab/GridRoom-v0") == check_env_id("robolab/CartPole-v0") == "gym"
+    with pytest.raises(ValueError, match="did you mean 'robolab/TeamGrid-v0'"):
+        check_env_id("robolab/TeamGird-v0")
+    with pytest.raises(ValueError, match="did you mean 'robolab/GridRoom-v0'"):
+        check_env_id("robolab/GridRom-v0")
+    with pytest.raises(ValueError, match="unknown env 7; robolab's envs are: .*TeamCleaner-v0"):
+        check_env_id(7)
+
+
+def test_team_episode_plays_a_scripted_team_to_the_end():
+    script = iter(
+        [
+            {"robot_0": UP, "robot_1": UP},
+            {"robot_0": LEFT, "robot_1": UP},
+            {"robot_0": LEFT, "robot_1": RIGHT},
+            {"robot_0": RIGHT, "robot_1": LEFT},
+            {"robot_0": DOWN, "robot_1": LEFT},
+            {"robot_1": DOWN},
+        ]
+    )
+    frames = []
+    env = TeamGridEnv(robots=2, layout=TINY, render_mode="rgb_array", tile_pixels=8)
+    out = team_episode(
+        env, lambda obs: next(script), seed=0, on_frame=lambda *a: frames.append(a[1:])
+    )
+    # The rewards of test_shared_coverage_counts_once_and_the_team_finishes_by_hand, summed.
+    assert out == {
+        "steps": 6,
+        "coverage": 1.0,
+        "steps_to_95": 3,
+        "team_return": pytest.approx(-0.55 - 0.3 - 0.55 - 0.75 + 0.75 + 1.0),
+    }
+    assert [f[0] for f in frames] == [0, 1, 2, 3, 4, 5, 6]
+    assert [f[2] for f in frames] == [0.25, 0.5, 0.75, 1.0, 1.0, 1.0, 1.0]
 
 
 def test_import_robolab_does_not_import_pettingzoo():

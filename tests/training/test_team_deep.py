@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -55,3 +60,61 @@ def test_team_run_refuses_periodic_evaluation():
     )
     with pytest.raises(ConfigError, match="eval_freq=0"):
         train_deep(config, runs_root="/nonexistent", progress=False)
+
+
+def test_train_with_settings_between_options_then_render_and_report(tmp_path, capsys):
+    from robolab.cli import main
+    from training.report import write_report
+
+    room = tmp_path / "small.txt"
+    room.write_text(SMALL)
+    # The command: key=value settings before and after --algo.
+    argv = ["train", "--env", "robolab/TeamCleaner-v0", "env_kwargs.robots=2", "--algo", "ppo"]
+    argv += ["n_timesteps=64", f"env_kwargs.layout={room}", "env_kwargs.max_steps=20"]
+    argv += ["n_envs=1", "n_steps=32", "batch_size=32", "n_epochs=1"]
+    argv += ["--runs", str(tmp_path / "runs"), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    run = Path(summary["run"])
+    config = runs.load_config(run)
+    assert config["env_kwargs"]["robots"] == 2 and config["n_timesteps"] == 64
+    assert summary["timesteps"] == 64
+    out = tmp_path / "team.mp4"
+    argv = ["render", str(run), "--out", str(out), "--width", "160", "--height", "120", "--json"]
+    assert main(argv) == 0
+    video = json.loads(capsys.readouterr().out)
+    assert video["frames"] == 21 and video["episodes"][0]["seconds"] == pytest.approx(1.0)
+    assert out.stat().st_size > 0
+    page = write_report(run, progress=lambda m: None)
+    assert "<video" in page.read_text() and (run / "video.mp4").is_file()
+
+
+def test_ctrl_c_keeps_a_checkpoint_and_resume_finishes_the_team_run(tmp_path, monkeypatch):
+    import training.deep as deep
+
+    real = deep.save_checkpoint
+    saved: list[int] = []
+
+    def save_then_ctrl_c(run, model, venv, keep):
+        path = real(run, model, venv, keep)
+        if not saved:  # Ctrl-C right after the first periodic checkpoint
+            os.kill(os.getpid(), signal.SIGINT)
+        saved.append(int(model.num_timesteps))
+        return path
+
+    monkeypatch.setattr(deep, "save_checkpoint", save_then_ctrl_c)
+    overrides = {**TINY, "checkpoint_freq": 64}
+    config = resolve_deep("robolab/TeamCleaner-v0", "ppo", n_timesteps=256, overrides=overrides)
+    result = train_deep(config, runs_root=tmp_path, progress=False)
+    # 2 robots = 2 slots: 64 timesteps a rollout of 32 steps; stopped at the next step.
+    assert result.interrupted and saved[0] == 64 and 64 <= result.timesteps < 256
+    assert not (result.run / "model.zip").exists()
+    monkeypatch.undo()
+    resumed = deep.resume_deep(result.run, progress=False)
+    assert resumed.resumed_from == saved[-1] == result.timesteps
+    assert not resumed.interrupted and resumed.timesteps >= 256
+    assert (result.run / "model.zip").is_file()
+    # Episodes of 30 steps, each logged once (those after the checkpoint were dropped).
+    rows = runs.read_csv(result.run / runs.METRICS)
+    assert all(r["length"] == 30 for r in rows)
+    assert [r["timesteps"] for r in rows] == sorted(r["timesteps"] for r in rows)

@@ -106,3 +106,41 @@ def test_a_sweep_trains_team_runs(tmp_path, room):
     assert result.done == 1 and rows[0]["status"] == "done" and int(rows[0]["train_episodes"]) == 10
     trial = tmp_path / "sweep" / rows[0]["trial"]
     assert (trial / "q_table_best_robot_1.npz").is_file()
+
+
+def test_a_sweep_spec_names_team_ids_with_did_you_mean():
+    from training.sweep import SpecError, parse_spec
+
+    spec = parse_spec({"env": ["robolab/TeamGrid-v0", "TeamCleaner-v0"], "algo": "ppo"})
+    assert spec.envs == ["robolab/TeamGrid-v0", "TeamCleaner-v0"]
+    with pytest.raises(SpecError, match="unknown env 'robolab/TeamGird-v0' \\(did you mean "):
+        parse_spec({"env": "robolab/TeamGird-v0", "algo": "q-learning"})
+
+
+def test_render_report_and_compare_a_team_sweep(tmp_path, room, capsys):
+    from training.report import write_report
+    from training.sweep import parse_spec, read_trials, run_sweep
+
+    overrides = {"env_kwargs": {"layout": str(room)}, "episodes": 20, "eval_every": 10}
+    overrides["max_episode_steps"] = 20
+    spec = parse_spec(
+        {"env": "robolab/TeamGrid-v0", "algo": "q-learning", "seeds": 2, "overrides": overrides}
+    )
+    sweep = tmp_path / "sweep"
+    assert run_sweep(spec, sweep, workers=1, log=lambda m: None).done == 2
+    run = sweep / read_trials(sweep)[0]["trial"]
+    # robolab render RUN: the greedy team of the best tables, one frame a step and the first
+    out = tmp_path / "team.mp4"
+    assert main(["render", str(run), "--out", str(out), "--json"]) == 0
+    video = json.loads(capsys.readouterr().out)
+    steps = video["episodes"][0]["steps"]
+    assert out.stat().st_size > 0 and video["frames"] == steps + 1 and 1 <= steps <= 20
+    assert main(["render", str(run), "--layout", "seed-room-a"]) == 2
+    assert "drop --layout" in capsys.readouterr().err
+    # robolab report RUN: its page with the video of the best policy
+    page = write_report(run, progress=lambda m: None)
+    assert "<video" in page.read_text() and (run / "video.mp4").is_file()
+    # robolab compare SWEEP: one group (env, algo) of the two seeds
+    assert main(["compare", str(sweep), "--reps", "100", "--json"]) == 0
+    groups = json.loads(capsys.readouterr().out)["groups"]
+    assert len(groups) == 1 and next(iter(groups.values()))["runs"] == 2
