@@ -482,6 +482,13 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.max_steps is not None and args.max_steps < 1:
         raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
     _check_seed(args.seed)
+    # ``robolab render RUN`` as ``robolab evaluate RUN``: a positional without "=" is the policy.
+    named = [o for o in args.overrides if "=" not in o]
+    if named:
+        if len(named) > 1 or args.policy != "random":
+            raise CLIError(f"render one policy: --policy RUN or RUN, got {named + [args.policy]}")
+        args.policy = named[0]
+        args.overrides = [o for o in args.overrides if "=" in o]
     env_id = _policy_env_id(args.policy, args.env, args.layout)
     if _is_team(env_id) or args.overrides:
         if _is_deep_team(env_id) or args.overrides:
