@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 
 import numpy as np
@@ -207,3 +208,16 @@ def test_aec_form_from_pettingzoo_conversion():
     from pettingzoo.utils.conversions import parallel_to_aec
 
     api_test(parallel_to_aec(TeamCleanerEnv(robots=2, layout=SMALL, max_steps=20)), num_cycles=30)
+
+
+def test_cli_takes_team_settings_anywhere_on_the_line(capsys):
+    from robolab.cli import main
+
+    argv = ["evaluate", "random", "--env", "robolab/TeamCleaner-v0", "env_kwargs.robots=3"]
+    argv += ["--episodes", "1", "env_kwargs.max_steps=5", "--json", "env_kwargs.sensor_noise=0"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robots"] == 3 and out["mean_seconds"] == pytest.approx(5 * 0.05)
+    with pytest.raises(SystemExit):  # anything else unknown is still argparse's error
+        main(["evaluate", "random", "--env", "robolab/TeamCleaner-v0", "--bogus"])
+    assert "unrecognized arguments: --bogus" in capsys.readouterr().err

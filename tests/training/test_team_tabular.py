@@ -113,7 +113,7 @@ def test_a_sweep_spec_names_team_ids_with_did_you_mean():
 
     spec = parse_spec({"env": ["robolab/TeamGrid-v0", "TeamCleaner-v0"], "algo": "ppo"})
     assert spec.envs == ["robolab/TeamGrid-v0", "TeamCleaner-v0"]
-    with pytest.raises(SpecError, match="unknown env 'robolab/TeamGird-v0' \\(did you mean "):
+    with pytest.raises(SpecError, match="did you mean 'robolab/TeamGrid-v0'"):
         parse_spec({"env": "robolab/TeamGird-v0", "algo": "q-learning"})
 
 
