@@ -62,6 +62,7 @@ def test_team_run_refuses_periodic_evaluation():
         train_deep(config, runs_root="/nonexistent", progress=False)
 
 
+@pytest.mark.slow  # trains, renders and reports: several seconds
 def test_train_with_settings_between_options_then_render_and_report(tmp_path, capsys):
     from robolab.cli import main
     from training.report import write_report
@@ -89,6 +90,7 @@ def test_train_with_settings_between_options_then_render_and_report(tmp_path, ca
     assert "<video" in page.read_text() and (run / "video.mp4").is_file()
 
 
+@pytest.mark.slow  # trains, renders and reports: several seconds
 def test_ctrl_c_keeps_a_checkpoint_and_resume_finishes_the_team_run(tmp_path, monkeypatch):
     import training.deep as deep
 

@@ -117,6 +117,7 @@ def test_a_sweep_spec_names_team_ids_with_did_you_mean():
         parse_spec({"env": "robolab/TeamGird-v0", "algo": "q-learning"})
 
 
+@pytest.mark.slow  # trains, renders and reports: several seconds
 def test_render_report_and_compare_a_team_sweep(tmp_path, room, capsys):
     from training.report import write_report
     from training.sweep import parse_spec, read_trials, run_sweep
