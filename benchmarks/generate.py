@@ -14,9 +14,15 @@ Prints one JSON object per measurement (JSON lines), all measured in this one pr
   tiles planned as floor as ``robolab plan`` does; a room whose ``--time-limit`` runs out is
   counted, not hidden);
 * ``distribution``: min / median / mean / max of sizes, free tiles and walk lengths, the share
-  of rooms with each feature, and the walks' moves per free tile.
+  of rooms with each feature, and the walks' moves per free tile;
+* ``reset``: what a reset into a new generated room costs ``robolab/Cleaner-v0`` with
+  ``layout="random"`` (``--reset-rooms`` resets, CPU and wall ms, median and mean), and its
+  two big parts timed apart on rooms drawn the same way: generating the room
+  (``LayoutSource.sample``) and building its MuJoCo model (``build_room``); against the CPU
+  of the same env's random-action steps, as a share of a 3000-step episode.
 
-Run: ``python benchmarks/generate.py`` (or ``make bench``); ``--rooms 50`` for a quick look.
+Run: ``python benchmarks/generate.py`` (or ``make bench``); ``--rooms 50`` for a quick look;
+``--only reset`` for the reset cost alone.
 """
 
 from __future__ import annotations
@@ -27,8 +33,13 @@ import statistics
 import time
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
+
+import robolab  # noqa: F401  (registers the ids)
 from robolab import planning
-from robolab.generate import GenerationStats, generate_layout
+from robolab.envs.room import build_room
+from robolab.generate import GenerationStats, LayoutSource, generate_layout
 from robolab.layouts import NO_ENTRY, PUSH, WALL, Layout
 
 
@@ -137,6 +148,58 @@ def bench_rooms(
     _emit(benchmark="generate", measurement="distribution", rooms=n, **dist)
 
 
+def _ms(values: list[float]) -> dict[str, float]:
+    return {
+        "median": round(1000 * statistics.median(values), 2),
+        "mean": round(1000 * statistics.fmean(values), 2),
+    }
+
+
+def bench_reset(resets: int, seed: int = 0, steps: int = 1000) -> None:
+    env = gym.make("robolab/Cleaner-v0", layout="random")
+    env.reset(seed=seed)  # the first build (model files, held-out set) outside the timing
+    cpu, wall = [], []
+    for _ in range(resets):
+        t, c = time.perf_counter(), time.process_time()
+        env.reset()
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    # The same draws as the env's, apart: generating the room, then building its model.
+    source, rng = LayoutSource.from_spec("random"), np.random.default_rng(seed)
+    tile_size = env.unwrapped.frame.tile_size
+    room_cpu, model_cpu = [], []
+    for _ in range(resets):
+        c = time.process_time()
+        layout = source.sample(rng)
+        room_cpu.append(time.process_time() - c)
+        c = time.process_time()
+        build_room(layout, tile_size)
+        model_cpu.append(time.process_time() - c)
+    # A step's CPU in the same env (random wheel speeds), for the share of an episode.
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    c = time.process_time()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    step_cpu = (time.process_time() - c) / steps
+    env.close()
+    _emit(
+        benchmark="generate",
+        measurement="reset",
+        env="robolab/Cleaner-v0",
+        layout="random",
+        resets=resets,
+        reset_cpu_ms=_ms(cpu),
+        reset_wall_ms=_ms(wall),
+        room_cpu_ms=_ms(room_cpu),
+        model_cpu_ms=_ms(model_cpu),
+        step_cpu_us=round(1e6 * step_cpu, 1),
+        reset_over_3000_steps=round(statistics.fmean(cpu) / (3000 * step_cpu), 4),
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rooms", type=int, default=200, help="rooms (seeds 0..rooms-1)")
@@ -144,9 +207,16 @@ def main() -> None:
         "--exact-rooms", type=int, default=30, help="rooms (the first seeds) given exact walks"
     )
     parser.add_argument("--time-limit", type=float, default=60.0, help="seconds per exact walk")
+    parser.add_argument("--reset-rooms", type=int, default=50, help="resets timed by 'reset'")
+    parser.add_argument(
+        "--only", choices=("rooms", "reset"), help="rooms: rate, rooms and distribution"
+    )
     args = parser.parse_args()
-    rooms = bench_rate(args.rooms)
-    bench_rooms(rooms, args.exact_rooms, args.time_limit)
+    if args.only in (None, "rooms"):
+        rooms = bench_rate(args.rooms)
+        bench_rooms(rooms, args.exact_rooms, args.time_limit)
+    if args.only in (None, "reset"):
+        bench_reset(args.reset_rooms)
 
 
 if __name__ == "__main__":
