@@ -44,13 +44,16 @@ import mujoco
 
 import robolab  # noqa: F401  (registers the ids)
 from robolab import planning
-from robolab.controllers import builtin_policy
+from robolab.controllers import TileWalkFollower, builtin_policy
 from robolab.layouts import BUILTIN, get_layout
 
 EPISODE_LIMITS = {"seed-room-a": 3000, "seed-office": 12000}  # control steps of 0.05 s
 # The exact follower's simulated seconds to 95 % on main a1c5be7 (timestep 5 ms x 10,
 # cylinder wheels): the physics of issue 11 must keep them within 2 %.
 EXACT_BEFORE_ISSUE_11 = {"seed-room-a": 53.1, "seed-office": 239.2}
+# The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
+# machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
+PLAN_SECONDS = 1800.0
 
 
 def _emit(**record: object) -> None:
@@ -242,10 +245,18 @@ def bench_planner() -> None:
         )
 
 
+def _policy(name: str, env: gym.Env, seed: int):
+    """``builtin_policy(name)``, but the exact walk solved with a limit a loaded machine meets."""
+    if name == "exact":
+        walk = planning.exact_coverage(env.unwrapped.layout.without_push_tiles(), PLAN_SECONDS)
+        return TileWalkFollower(env, walk.tiles)
+    return builtin_policy(name, env, seed=seed)
+
+
 def _drive(layout: str, policy_name: str, seed: int) -> dict:
     limit = EPISODE_LIMITS[layout]
     env = gym.make("robolab/Cleaner-v0", layout=layout, max_episode_steps=limit)
-    policy = builtin_policy(policy_name, env, seed=seed)
+    policy = _policy(policy_name, env, seed)
     obs, _ = env.reset(seed=seed)
     steps, terminated, truncated, info = 0, False, False, {}
     start = time.perf_counter()
@@ -266,9 +277,11 @@ def _drive(layout: str, policy_name: str, seed: int) -> dict:
 
 
 def bench_baselines(
-    seed: int, policies: tuple[str, ...] = ("exact", "boustrophedon", "bounce")
+    seed: int,
+    policies: tuple[str, ...] = ("exact", "boustrophedon", "bounce"),
+    layouts: tuple[str, ...] = tuple(EPISODE_LIMITS),
 ) -> None:
-    for layout in EPISODE_LIMITS:
+    for layout in layouts:
         results = {name: _drive(layout, name, seed) for name in policies}
         reference = results["exact"]["simulated_seconds"]
         for name, result in results.items():
@@ -355,6 +368,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000, help="steps per speed measurement")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--layouts",
+        default=",".join(EPISODE_LIMITS),
+        help="baselines / followers: layouts (of " + ", ".join(EPISODE_LIMITS) + ")",
+    )
+    parser.add_argument(
         "--baseline", default="a1c5be7", help="commit whose v0/v1 code is timed side by side"
     )
     parser.add_argument(
@@ -372,6 +390,9 @@ def main() -> None:
         "or the exact one), or the odometry noise fit",
     )
     args = parser.parse_args()
+    layouts = tuple(args.layouts.split(","))
+    if unknown := [name for name in layouts if name not in EPISODE_LIMITS]:
+        parser.error(f"--layouts: unknown {unknown}; choose from {', '.join(EPISODE_LIMITS)}")
     if args.only in (None, "side-by-side"):
         bench_side_by_side(
             args.steps // 4,
@@ -384,10 +405,10 @@ def main() -> None:
     if args.only == "side-by-side":
         return
     if args.only == "baselines":
-        bench_baselines(args.seed)
+        bench_baselines(args.seed, layouts=layouts)
         return
     if args.only == "followers":
-        bench_baselines(args.seed, ("exact",))
+        bench_baselines(args.seed, ("exact",), layouts)
         return
     if args.only == "odometry-fit":
         bench_odometry_fit(args.seed)
@@ -398,7 +419,7 @@ def main() -> None:
     bench_cleaner_steps(args.steps, args.seed)
     bench_gridroom_steps(args.steps * 5, args.seed)
     bench_planner()
-    bench_baselines(args.seed)
+    bench_baselines(args.seed, layouts=layouts)
 
 
 if __name__ == "__main__":

@@ -105,7 +105,7 @@ import robolab  # noqa: F401
 from estimation.observe import CleanerPoseEstimate, TilePoseEstimate
 from robolab import planning
 from robolab.cli import run_json
-from robolab.controllers import BUILTIN_POLICIES, builtin_policy
+from robolab.controllers import BUILTIN_POLICIES, TileWalkFollower, builtin_policy
 from robolab.layouts import Tile
 from training.policies import load_policy
 
@@ -115,6 +115,9 @@ CARTPOLE_MODES = {
     "kf": "estimation.observe:KalmanObservation",
 }
 POSE_SOURCES = ("true", "ekf", "dead-reckoning")
+# The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
+# machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
+PLAN_SECONDS = 1800.0
 
 
 def _emit(**record: object) -> None:
@@ -174,7 +177,11 @@ def run_cleaner(
     if policy_spec in BUILTIN_POLICIES:
         base = gym.make("robolab/Cleaner-v0", **make)
         env = CleanerPoseEstimate(base, pose_source=source)
-        policy = builtin_policy(policy_spec, env, seed=seed)
+        if policy_spec == "exact":
+            walk = planning.exact_coverage(base.unwrapped.layout.without_push_tiles(), PLAN_SECONDS)
+            policy = TileWalkFollower(env, walk.tiles)
+        else:
+            policy = builtin_policy(policy_spec, env, seed=seed)
     else:
         base, policy = load_policy(policy_spec, **make)
         env = CleanerPoseEstimate(base, pose_source=source)

@@ -42,6 +42,10 @@ from training.team_tabular import evaluate_team_run, train_team_tabular
 
 ROOMS = ("seed-room-a", "seed-office")
 TIME_LIMIT = 120.0
+# The follower's walks (team_walks' plan) under a wall-clock limit that a loaded machine
+# meets: past team_walks' 120 s the plan falls back to longer walks (258 moves for one robot
+# on seed-office instead of 144), and the follower's figures with it.
+FOLLOWER_PLAN_SECONDS = 600.0
 
 
 def _emit(**record: object) -> None:
@@ -111,7 +115,10 @@ def bench_learning(seeds: int) -> None:
 def physics_follower(layout: str, robots: int, seed: int = 0) -> dict[str, Any]:
     """One team follower episode to 95 % coverage (or 8000 steps, 400 s)."""
     env = TeamCleanerEnv(robots=robots, layout=layout, max_steps=8000)
-    walks = team_walks(env.layout, robots)
+    plan = planning.team_coverage(
+        env.layout.without_push_tiles(), robots, time_limit=FOLLOWER_PLAN_SECONDS
+    )
+    walks = tuple(tuple(map(tuple, w)) for w in plan.walks)  # as team_walks gives them
     follower = TeamWalkFollower(env, walks)
     start = time.process_time()
     result = team_episode(env, follower, seed)
@@ -120,6 +127,8 @@ def physics_follower(layout: str, robots: int, seed: int = 0) -> dict[str, Any]:
         "layout": env.layout.name,
         "robots": robots,
         "walk_moves": [len(w) - 1 for w in walks],
+        "plan_optimal": plan.optimal,
+        "plan_gap": round(plan.gap, 4),
         "time_to_95_s": result["time_to_95"],
         "coverage": round(result["coverage"], 4),
         "robot_collisions": result["robot_collisions"],
