@@ -1,14 +1,15 @@
 """Localisation of the cleaner: odometry, the rangefinder model, dead reckoning, EKF and UKF.
 
 Figures measured when these tests were written (seed-room-a, the exact covering walk,
-sensor noise at the MJCF sigmas):
+sensor noise at the MJCF sigmas), re-measured on the physics of issue 11 (5 steps of 10 ms
+a control step, sphere wheels):
 
-* straight drive at full speed, 60 steps (1.18 m): dead-reckoning error +1.6 cm along the
-  path (the encoders overstate travel by 1.3 %: the wheels' effective rolling radius is a
-  little under 0.035 m), < 2 mm across, < 3 mrad of heading; NEES 1.5 to 1.8.
-* spin in place at 0.6 of full wheel speed, 40 steps (4.0 rad): heading error 0.016 rad
-  with the gyro, 0.077 rad from the encoders alone (the wheels scrub; the effective track
-  is 0.24 m, not 0.23 m); the centre drifts 2 mm.
+* straight drive at full speed, 60 steps (1.17 m): dead-reckoning error +2.3 cm along the
+  path (the encoders overstate travel by 1.9 %: the wheels' effective rolling radius is a
+  little under 0.035 m), 0.7 mm across, 0.2 mrad of heading; NEES 4.9 (seed 3).
+* spin in place at 0.6 of full wheel speed, 40 steps (4.0 rad): heading error 0.6 mrad
+  with the gyro, 0.20 rad from the encoders alone (the wheels scrub; the effective track
+  is 0.24 m, not 0.23 m); the centre drifts 3 mm.
 * the ray-cast range model agrees with MuJoCo's rangefinders to 1e-14 m on every ray from
   300 random poses per layout.
 * 3 runs x 300 steps: position RMSE dead reckoning 65 mm, EKF 2.8 mm, UKF 2.8 mm; heading
@@ -185,7 +186,7 @@ def test_odometry_reproduces_a_straight_drive() -> None:
     # 60 steps at full speed from rest, east along an empty room: 1.18 m.
     err, nees, moved = _dead_reckon((1.0, 1.0), 60, (1.0, 2.75, 0.0), seed=3)
     assert moved[0] == pytest.approx(1.18, abs=0.02)
-    # Measured +1.6 cm along the path (encoders overstate travel by 1.3 %), < 2 mm across.
+    # Measured +2.3 cm along the path (encoders overstate travel by 1.9 %), 0.7 mm across.
     assert 0.0 < err[0] < 0.03
     assert abs(err[1]) < 0.005 and abs(err[2]) < 0.01
     assert nees < CHI2_999_3  # within what the odometry's own covariance expects
@@ -198,7 +199,7 @@ def test_odometry_reproduces_a_spin_in_place() -> None:
     assert np.hypot(*moved[:2]) < 0.01
     assert wrap_angle(moved[2]) == pytest.approx(wrap_angle(4.04), abs=0.1)
     assert np.hypot(*err_gyro[:2]) < 0.005
-    # Measured: 0.016 rad with the gyro, 0.077 rad from the scrubbing wheels alone.
+    # Measured: 0.6 mrad with the gyro, 0.20 rad from the scrubbing wheels alone.
     assert abs(err_gyro[2]) < 0.03
     assert abs(err_enc[2]) > 2 * abs(err_gyro[2])
     assert nees_gyro < CHI2_999_3 and nees_enc < CHI2_999_3
@@ -498,7 +499,7 @@ def test_ukf_handles_the_heading_across_pi() -> None:
 def test_runner_uses_synchronised_sensors() -> None:
     # The runner's true pose and the readings it feeds belong to the same instant: with
     # the noise off the EKF tracks to a fraction of the 4 mm a one-physics-step (10 ms) lag
-    # would cost at speed (measured 0.51 mm; without OdometryNoise's skid terms 4.2 mm, the
+    # would cost at speed (measured 0.51 mm; without OdometryNoise's skid terms 4.6 mm, the
     # filter gating the ranges after a skid at a turn's start).
     res = run_localization("seed-room-a", steps=60, seed=2, estimators=("ekf",), noise_scale=0.0)
     assert res["estimators"]["ekf"]["rmse_position"] < 1e-3
@@ -511,7 +512,7 @@ def test_runner_uses_synchronised_sensors() -> None:
     mujoco.mj_forward(raw.model, raw.data)
     fresh = raw.data.sensordata[raw.range_addresses]
     model = RangeModel.from_env(raw)
-    # Measured: 4e-6 m against the refreshed readings.
+    # Measured: 4.8e-5 m against the refreshed readings.
     assert np.abs(model.ranges(_pose(raw)) - fresh).max() < 1e-4
     np.testing.assert_allclose(after_step, fresh, atol=1e-12)
 

@@ -1,9 +1,9 @@
 """Cleaning evaluation (training/cleaning.py) and ``robolab evaluate/render --layout``.
 
-Figures measured when these tests were written (seed 0, Cleaner-v0 physics): on WIDE (4 x 3
-free tiles) the exact-walk follower reaches 95 % at 20.0 s (400 control steps of 0.05 s), the
-boustrophedon follower at 25.55 s; on SQUARE (3 x 3) the exact walk reaches it at 19.5 s and
-boustrophedon's walk ends at 93.75 %.
+Figures measured (seed 0, Cleaner-v0 physics of issue 11: 5 steps of 10 ms a control step):
+on WIDE (4 x 3 free tiles) the exact-walk follower reaches 95 % at 20.35 s (407 control steps
+of 0.05 s), the boustrophedon follower at 25.85 s; on SQUARE (3 x 3) the exact walk reaches it
+at 19.75 s and boustrophedon's walk ends at 93.75 %.
 """
 
 from __future__ import annotations
