@@ -12,9 +12,9 @@ a control step, sphere wheels):
   is 0.24 m, not 0.23 m); the centre drifts 3 mm.
 * the ray-cast range model agrees with MuJoCo's rangefinders to 1e-14 m on every ray from
   300 random poses per layout.
-* 3 runs x 300 steps: position RMSE dead reckoning 65 mm, EKF 2.8 mm, UKF 2.8 mm; heading
-  RMSE 0.040 / 0.0048 / 0.0048 rad; ANEES DR 2.75, EKF 2.80, UKF 2.81 (95 % band for 3 runs:
-  0.90 to 6.34), 90 % of the steps inside the band; NIS per reading 0.99.
+* 3 runs x 300 steps: position RMSE dead reckoning 93 mm, EKF 3.2 mm, UKF 3.1 mm; heading
+  RMSE 0.048 / 0.0053 / 0.0055 rad; ANEES DR 2.16, EKF 2.32, UKF 2.30 (95 % band for 3 runs:
+  0.90 to 6.34), 97 / 90 / 90 % of the steps inside the band; NIS per reading 0.97.
 """
 
 from __future__ import annotations
@@ -324,7 +324,7 @@ def test_filters_beat_dead_reckoning(driven: dict) -> None:
     est = driven["estimators"]
     assert driven["true"].shape == (3, 301, 3)
     dr = est["dr"]["rmse_position"]
-    # Measured: DR 65 mm, EKF and UKF 2.8 mm over 3 runs x 300 steps.
+    # Measured: DR 93 mm, EKF 3.2 mm and UKF 3.1 mm over 3 runs x 300 steps.
     assert dr > 0.02
     for name in ("ekf", "ukf"):
         assert est[name]["rmse_position"] < 0.01

@@ -250,7 +250,7 @@ def test_tiles_on_the_ekf_stay_within_a_few_cm_and_believe_their_own_coverage(
     env, observations, infos = tile_episodes["ekf"]
     raw = env.unwrapped
     errors = np.array([i["position_error"] for i in infos])
-    # measured 2.7 mm mean, 10.7 mm max over these 20 moves
+    # measured 2.9 mm mean, 10.7 mm max over these 20 moves
     assert len(infos) == 21 and 5e-4 < errors.mean() and errors.max() < 0.02
     last, obs = infos[-1], observations[-1]
     x = env.estimator.x
@@ -274,11 +274,11 @@ def test_tiles_on_the_ekf_stay_within_a_few_cm_and_believe_their_own_coverage(
 def test_dead_reckoning_drifts_more_than_the_ekf(tile_episodes) -> None:
     ekf = np.array([i["position_error"] for i in tile_episodes["ekf"][2]])
     dr = np.array([i["position_error"] for i in tile_episodes["dead-reckoning"][2]])
-    # measured over these 20 moves: EKF 2.7 / 10.7 mm (mean / max), dead reckoning 74 / 143 mm
+    # measured over these 20 moves: EKF 2.9 / 10.7 mm (mean / max), dead reckoning 72 / 131 mm
     assert dr.mean() > 5 * ekf.mean() and dr.max() > 0.03
     headings = [abs(i["heading_error"]) for i in tile_episodes["dead-reckoning"][2]]
     assert max(headings) > 0.01
-    # its believed coverage leaves the truth (measured: 18 cells of 188, 0.415 against 0.379)
+    # its believed coverage leaves the truth (measured: 16 cells of 281, 0.579 against 0.567)
     raw = tile_episodes["dead-reckoning"][0].unwrapped
     differ = np.count_nonzero(raw.coverage_believed.cleaned != raw.coverage.cleaned)
     assert differ > 0.05 * raw.coverage.count
