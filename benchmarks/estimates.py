@@ -37,15 +37,15 @@ Measured (2026-12-16, 2 loaded cores):
   position / heading RMSE; collisions):
 
   ==============  =======================================  =========================================
-  pose_source     seed-room-a (35-tile walk)               seed-office (145-tile walk; 5 ms physics)
+  pose_source     seed-room-a (35-tile walk)               seed-office (145-tile walk)
   ==============  =======================================  =========================================
-  true            0.964; 53.95 s; -; 0                     0.965; 239.2 s; -; 0
-  ekf             0.960; 54.15 s; 3.7 mm / 5.5 mrad; 0     0.965; 239.0 s; 3.1 mm / 3.9 mrad; 0
-  dead-reckoning  0.899; never; 68 mm / 32 mrad; 2         0.782; never; 431 mm / 107 mrad; 39
+  true            0.964; 53.95 s; -; 0                     0.965; 243.7 s; -; 0
+  ekf             0.960; 54.15 s; 3.7 mm / 5.5 mrad; 0     0.961; 243.85 s; 3.7 mm / 4.9 mrad; 0
+  dead-reckoning  0.899; never; 68 mm / 32 mrad; 2         0.889; never; 62 mm / 36 mrad; 10
   ==============  =======================================  =========================================
 
-  seed-room-a re-measured on issue 11's physics (10 ms x 5, sphere wheels; dead reckoning's
-  own noise terms); seed-office still from the 5 ms physics.
+  Re-measured on issue 11's physics (10 ms x 5, sphere wheels; dead reckoning's own noise
+  terms).
 
   With the registered 3000-step limit the office walk is cut at 0.583 (true), 0.585 (ekf),
   0.510 (dead reckoning).
