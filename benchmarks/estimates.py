@@ -39,10 +39,13 @@ Measured (2026-12-16, 2 loaded cores):
   ==============  =======================================  =========================================
   pose_source     seed-room-a (35-tile walk)               seed-office (145-tile walk)
   ==============  =======================================  =========================================
-  true            0.964; 53.0 s; -; 0                      0.965; 239.2 s; -; 0
-  ekf             0.964; 52.9 s; 3.1 mm / 4.5 mrad; 0      0.965; 239.0 s; 3.1 mm / 3.9 mrad; 0
-  dead-reckoning  0.899; never; 88 mm / 79 mrad; 7         0.782; never; 431 mm / 107 mrad; 39
+  true            0.964; 53.95 s; -; 0                     0.965; 243.7 s; -; 0
+  ekf             0.960; 54.15 s; 3.7 mm / 5.5 mrad; 0     0.961; 243.85 s; 3.7 mm / 4.9 mrad; 0
+  dead-reckoning  0.899; never; 68 mm / 32 mrad; 2         0.889; never; 62 mm / 36 mrad; 10
   ==============  =======================================  =========================================
+
+  Re-measured on issue 11's physics (10 ms x 5, sphere wheels; dead reckoning's own noise
+  terms).
 
   With the registered 3000-step limit the office walk is cut at 0.583 (true), 0.585 (ekf),
   0.510 (dead reckoning).
@@ -105,7 +108,7 @@ import robolab  # noqa: F401
 from estimation.observe import CleanerPoseEstimate, TilePoseEstimate
 from robolab import planning
 from robolab.cli import run_json
-from robolab.controllers import BUILTIN_POLICIES, builtin_policy
+from robolab.controllers import BUILTIN_POLICIES, TileWalkFollower, builtin_policy
 from robolab.layouts import Tile
 from training.policies import load_policy
 
@@ -115,6 +118,9 @@ CARTPOLE_MODES = {
     "kf": "estimation.observe:KalmanObservation",
 }
 POSE_SOURCES = ("true", "ekf", "dead-reckoning")
+# The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
+# machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
+PLAN_SECONDS = 1800.0
 
 
 def _emit(**record: object) -> None:
@@ -174,7 +180,11 @@ def run_cleaner(
     if policy_spec in BUILTIN_POLICIES:
         base = gym.make("robolab/Cleaner-v0", **make)
         env = CleanerPoseEstimate(base, pose_source=source)
-        policy = builtin_policy(policy_spec, env, seed=seed)
+        if policy_spec == "exact":
+            walk = planning.exact_coverage(base.unwrapped.layout.without_push_tiles(), PLAN_SECONDS)
+            policy = TileWalkFollower(env, walk.tiles)
+        else:
+            policy = builtin_policy(policy_spec, env, seed=seed)
     else:
         base, policy = load_policy(policy_spec, **make)
         env = CleanerPoseEstimate(base, pose_source=source)
