@@ -856,6 +856,9 @@ def _run_local(
                         try:
                             row = conns[slot].recv()
                         except (EOFError, OSError):
+                            # The pipe can close before the process is reaped: wait for it,
+                            # or its exit code still reads None.
+                            procs[slot].join(timeout=10)
                             code = procs[slot].exitcode
                             row = {
                                 "status": "interrupted" if stopping else "failed",
