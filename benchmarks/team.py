@@ -198,7 +198,7 @@ def main() -> None:
     parser.add_argument("--run", default=None, help="a TeamCleaner run directory to measure too")
     parser.add_argument("--episodes", type=int, default=3, help="--run: evaluation episodes")
     args = parser.parse_args()
-    groups = set(args.only.split(","))
+    groups = set(args.only.split(",")) - {""}  # --only "" --run RUN: the run alone
     unknown = groups - {"plan", "learn", "follower"}
     if unknown:
         parser.error(f"unknown --only groups {sorted(unknown)}; choose from plan, learn, follower")
