@@ -40,7 +40,6 @@ The machine's load average is reported with each figure: on a shared machine it 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import json
 import os
@@ -49,7 +48,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import yaml
@@ -199,19 +197,6 @@ def _compare_runs(root: Path, seeds: int = 10) -> Path:
     return root
 
 
-@contextlib.contextmanager
-def _seeded(seed: int) -> Iterator[None]:
-    """rliable's bootstrap draws from NumPy's global generator: seed it, restore it after."""
-    import numpy as np
-
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        yield
-    finally:
-        np.random.set_state(state)
-
-
 def _rliables_own(result: dict, seed: int, reps: int, poi_reps: int) -> bool:
     """compare's intervals against rliable's functions called here on the same numbers."""
     import numpy as np
@@ -316,7 +301,9 @@ def bench_stability(tmp: Path) -> None:
     scores = {k: np.array(v)[:, None] for k, v in scores.items()}
     iqm_reps = (250, 500, REPS, 2000)
     spread: dict[str, dict[str, list[float]]] = {}
-    with _seeded(0):
+    from training.stats import global_seed
+
+    with global_seed(0):
         # one group (q-learning, around 400): rliable's IQM is 0.2-0.6 ms a call
         values = library.StratifiedBootstrap(scores["q-learning"]).apply(
             metrics.aggregate_iqm, 4000

@@ -519,6 +519,20 @@ def scaled_noise(name: str, geometry: CleanerGeometry, noise_scale: float) -> di
 
 
 # -- runner ---------------------------------------------------------------------------------
+def walk_env(layout: Any, steps: int) -> Any:
+    """The Cleaner-v0 that localisation runs on: noise-free sensors (the runner adds the
+    noise it scores), a coverage goal that never ends the episode, ``steps`` steps and one."""
+    import gymnasium as gym
+
+    return gym.make(
+        "robolab/Cleaner-v0",
+        layout=layout,
+        sensor_noise=0.0,
+        coverage_goal=1.0,
+        max_episode_steps=steps + 1,
+    )
+
+
 def start_pose(raw: Any) -> np.ndarray:
     """The pose the env's reset aims for: the entrance centre, facing into the room."""
     entrance = raw.layout.entrance
@@ -568,8 +582,6 @@ def run_localization(
     for independent runs, is stricter than it looks (measured on seed-room-a, EKF: 0.90 of
     the steps inside for 3 runs x 300 steps, 0.55 for 20 x 400, at ANEES 2.8 and 3.25).
     """
-    import gymnasium as gym
-
     from estimation.compare import check_memory
     from robolab.controllers import TileWalkFollower, builtin_policy
 
@@ -589,13 +601,7 @@ def run_localization(
     runs, steps = check_memory(runs, steps, 3 + len(estimators) * (3 + 9 + 2))
     estimator_kwargs = dict(estimator_kwargs or {})
 
-    env = gym.make(
-        "robolab/Cleaner-v0",
-        layout=layout,
-        sensor_noise=0.0,
-        coverage_goal=1.0,
-        max_episode_steps=steps + 1,
-    )
+    env = walk_env(layout, steps)
     raw = env.unwrapped
     geometry = CleanerGeometry.from_env(raw)
     s0 = raw.reset_noise_scale

@@ -45,19 +45,12 @@ def odometry_errors(
     m, rad, m), ``wheel`` (``|d_left| + |d_right|``, rad), ``turn`` (``|gyro_z dt|``, rad),
     ``ds`` (``|ds|`` of the encoders, m), and ``dt`` (s) and ``radius`` (m).
     """
-    import gymnasium as gym
-
+    from estimation.localization import walk_env
     from robolab.controllers import builtin_policy
 
     steps = check_number("steps", steps, 1, integer=True)
     runs = check_number("runs", runs, 1, integer=True)
-    env = gym.make(
-        "robolab/Cleaner-v0",
-        layout=layout,
-        sensor_noise=0.0,
-        coverage_goal=1.0,
-        max_episode_steps=steps + 1,
-    )
+    env = walk_env(layout, steps)
     raw = env.unwrapped
     g = CleanerGeometry.from_env(raw)
     out = {
