@@ -370,11 +370,12 @@ def _num_text(text: str) -> Any:
 
 
 def _sweep_sections(
-    folder: Path, page: Path, video: bool, log: Callable[[str], None], reps: int = 2000
+    folder: Path, page: Path, video: bool, log: Callable[[str], None], reps: int | None = None
 ):
     from training.stats import AGGREGATE_TITLES, AGGREGATES, compare
 
-    result = compare([folder], by=_swept_estimate_axes(folder), reps=reps)
+    extra = {} if reps is None else {"reps": reps}  # None: compare's own default
+    result = compare([folder], by=_swept_estimate_axes(folder), **extra)
     sections = []
     heads = ["group", "runs", *[AGGREGATE_TITLES[a] for a in AGGREGATES]]
     reach = result.kind == "run" and result.target is not None
@@ -405,7 +406,8 @@ def _sweep_sections(
     target = "" if result.target is None else f"; target {result.target:g}"
     sections.append(
         f"<h2>Comparison</h2><p>{html.escape(what)}, 95 % stratified bootstrap intervals "
-        f"(rliable, {result.reps} resamples){html.escape(target)}.</p>" + _table(heads, rows)
+        f"(rliable, {result.reps} resamples; P(X &gt; Y) {result.poi_reps})"
+        f"{html.escape(target)}.</p>" + _table(heads, rows)
     )
     if result.improvement:
         sign = "<" if result.lower_is_better else ">"
@@ -456,11 +458,12 @@ def write_report(
     *,
     video: bool = True,
     progress: Callable[[str], None] | None = None,
-    reps: int = 2000,
+    reps: int | None = None,
 ) -> Path:
     """Write the report of ``path`` (a run, a sweep or an estimator comparison: see the
     module docstring) to ``out`` (default ``path/report.html``), atomically; returns it.
-    ``reps``: bootstrap resamples of a sweep's comparison (``robolab compare --reps``)."""
+    ``reps``: bootstrap resamples of a sweep's comparison (``robolab compare --reps``; None:
+    compare's default)."""
     folder = Path(path)
     if not folder.is_dir():
         raise FileNotFoundError(

@@ -202,7 +202,7 @@ class CleanerEnv(MujocoEnv):
     ``layout="random"`` (size drawn) or ``"random-WxH"`` (W x H interior tiles) draws a new
     room (:mod:`robolab.generate`) from the env's ``np_random`` at every ``reset``, so the
     seed fixes the sequence of rooms; the model, coverage grid and renderer are rebuilt for
-    it (about 35 ms a reset on a shared 2-core machine, under 1 % of a 3000-step episode).
+    it (16 CPU ms a reset, under 1 % of a 3000-step episode: `benchmarks/generate.py --only reset`).
     ``"random-WxH@SEED"`` is one fixed generated room. The observation does not depend on
     the room.
 

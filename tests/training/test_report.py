@@ -101,6 +101,10 @@ def test_sweep_report_has_the_compare_table_and_plots(sweep, tmp_path):
     for title in ("Comparison", "Aggregate metrics", "Performance profiles", "Learning curves"):
         assert f"<h2>{title}</h2>" in text
     assert "<td>CartPole-v0 q-learning</td><td>2</td>" in text
+    # robolab compare's own resample counts (the page used 2000 while compare used 1000)
+    from training.stats import POI_REPS, REPS
+
+    assert f"(rliable, {REPS} resamples; P(X &gt; Y) {POI_REPS})" in text
     data = page_data(page)
     assert data["kind"] == "sweep" and data["video"] is None
     assert data["compare"]["groups"]["CartPole-v0 q-learning"]["runs"] == 2
