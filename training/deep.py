@@ -362,7 +362,6 @@ def _callbacks(
     """SB3 callbacks of a run: episode metrics, checkpoints and stop (``RunCallback``), and
     SB3's ``EvalCallback`` for the periodic evaluation, ``eval.csv`` and the best model."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
-    from tqdm import tqdm
 
     class RunCallback(BaseCallback):
         def __init__(self) -> None:
@@ -373,14 +372,12 @@ def _callbacks(
             self.start = time.perf_counter() - wall_offset
             freq = config.checkpoint_freq
             self.next_ckpt = (start_timesteps // freq + 1) * freq if freq else None
-            self.bar = tqdm(
-                total=config.n_timesteps,
+            self.bar = runs.progress_bar(
+                config.n_timesteps,
+                f"{config.algo} {config.env}",
+                "step",
+                progress,
                 initial=start_timesteps,
-                desc=f"{config.algo} {config.env}",
-                unit="step",
-                disable=not progress,
-                file=sys.stderr,
-                mininterval=0.5,
                 smoothing=0.1,
             )
 

@@ -383,3 +383,20 @@ class StopSignals:
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old.clear()
+
+
+def progress_bar(total: int, desc: str, unit: str, enabled: bool, **kwargs: Any):
+    """The trainers' tqdm bar on stderr (``kwargs``: ``initial``, ``smoothing``, ...)."""
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        disable=not enabled,
+        file=sys.stderr,
+        mininterval=0.5,
+        **kwargs,
+    )

@@ -18,7 +18,6 @@ teammates' tiles (see ``training/configs/tabular.yaml``).
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -125,7 +124,6 @@ def train_team_tabular(
 
 
 def _train(config: TabularConfig, run: Path, env, eval_env, agents, progress: bool) -> TrainResult:
-    from tqdm import tqdm
 
     metrics = runs.CsvLog(run / runs.METRICS, runs.METRIC_COLUMNS)
     evals = runs.CsvLog(run / runs.EVAL, runs.EVAL_COLUMNS)
@@ -134,13 +132,8 @@ def _train(config: TabularConfig, run: Path, env, eval_env, agents, progress: bo
     best: dict[str, Any] | None = None
     last: dict[str, Any] | None = None
     interrupted = False
-    bar = tqdm(
-        total=config.episodes,
-        desc=f"{config.algo} {config.env} x{len(agents)}",
-        unit="ep",
-        disable=not progress,
-        file=sys.stderr,
-        mininterval=0.5,
+    bar = runs.progress_bar(
+        config.episodes, f"{config.algo} {config.env} x{len(agents)}", "ep", progress
     )
     try:
         with runs.StopSignals() as stop:

@@ -234,7 +234,6 @@ def _train(
     progress: bool,
     resumed_from: int | None,
 ) -> TrainResult:
-    from tqdm import tqdm
 
     metrics = runs.CsvLog(run / runs.METRICS, METRIC_COLUMNS)
     evals = runs.CsvLog(run / runs.EVAL, EVAL_COLUMNS)
@@ -242,14 +241,8 @@ def _train(
     interrupted, at_once = False, False
     checkpointed = resumed_from
     recent: list[float] = []
-    bar = tqdm(
-        total=config.episodes,
-        initial=state.episode,
-        desc=f"{config.algo} {config.env}",
-        unit="ep",
-        disable=not progress,
-        file=sys.stderr,
-        mininterval=0.5,
+    bar = runs.progress_bar(
+        config.episodes, f"{config.algo} {config.env}", "ep", progress, initial=state.episode
     )
     try:
         with runs.StopSignals() as stop:

@@ -71,6 +71,14 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def warn_no_render_mode() -> None:
+    """Gymnasium's warning for ``render()`` on an env made without a ``render_mode``."""
+    gym.logger.warn(
+        "render() was called without a render_mode; pass render_mode='rgb_array' when you "
+        "make the env to get frames."
+    )
+
+
 class MujocoEnv(gym.Env):
     """Base class: a compiled MuJoCo model stepped ``frame_skip`` times per env step."""
 
@@ -304,10 +312,7 @@ class MujocoEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            gym.logger.warn(
-                "render() was called without a render_mode; pass render_mode='rgb_array' "
-                "to gymnasium.make to get frames."
-            )
+            warn_no_render_mode()
             return None
         if self.render_mode == "human":
             if self._viewer is None:

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from robolab.checks import check_number
-from robolab.envs.base import STEP_BEFORE_RESET, ResetNeeded, episode_over
+from robolab.envs.base import STEP_BEFORE_RESET, ResetNeeded, episode_over, warn_no_render_mode
 from robolab.generate import LayoutSource
 from robolab.layouts import ENTRANCE, EXIT, MOVES, PUSH, Layout, Tile
 from robolab.render import MAX_FRAME_SIDE
@@ -527,10 +527,7 @@ class GridRoomEnv(gym.Env):
     # -- rendering -----------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            gym.logger.warn(
-                "render() was called without a render_mode; pass render_mode='rgb_array' "
-                "to get frames."
-            )
+            warn_no_render_mode()
             return None
         t = self._tile_pixels
         frame = draw_room(self._layout, self.cleaned_mask(), t)

@@ -15,7 +15,13 @@ from pettingzoo import ParallelEnv
 
 from robolab import render as _render
 from robolab.checks import check_number
-from robolab.envs.base import WARNING_NAMES, MujocoEnv, ResetNeeded, init_kwargs
+from robolab.envs.base import (
+    WARNING_NAMES,
+    MujocoEnv,
+    ResetNeeded,
+    init_kwargs,
+    warn_no_render_mode,
+)
 from robolab.envs.cleaner import (
     DEFAULT_REWARDS,
     FRAME_SKIP,
@@ -578,11 +584,7 @@ class TeamCleanerEnv(ParallelEnv):
     # -- rendering ----------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            import gymnasium as gym
-
-            gym.logger.warn(
-                "render() was called without a render_mode; pass render_mode='rgb_array'"
-            )
+            warn_no_render_mode()
             return None
         if self._renderer is None:
             self._renderer = _render.FrameRenderer(self.model, self._width, self._height)

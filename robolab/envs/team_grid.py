@@ -12,6 +12,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from robolab.checks import check_number
+from robolab.envs.base import warn_no_render_mode
 from robolab.envs.grid_room import (
     OBSERVATIONS,
     TileCodec,
@@ -378,12 +379,7 @@ class TeamGridEnv(ParallelEnv):
     # -- rendering -----------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            import gymnasium
-
-            gymnasium.logger.warn(
-                "render() was called without a render_mode; pass render_mode='rgb_array' "
-                "to get frames."
-            )
+            warn_no_render_mode()
             return None
         t, tiles = self._tile_pixels, self._layout.free_tiles
         frame = draw_room(self._layout, self.cleaned_mask(), t)

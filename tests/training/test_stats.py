@@ -47,8 +47,9 @@ def sweep(tmp_path):
     return tmp_path, finals
 
 
-def test_every_resample_is_scored_by_rliables_own_functions(sweep, monkeypatch):
-    root, _ = sweep
+@pytest.fixture
+def calls(monkeypatch) -> dict[str, int]:
+    """How often rliable's IQM and P(X > Y) are called (they still compute)."""
     calls = {"iqm": 0, "poi": 0}
     real_iqm, real_poi = rliable_metrics.aggregate_iqm, rliable_metrics.probability_of_improvement
 
@@ -62,6 +63,11 @@ def test_every_resample_is_scored_by_rliables_own_functions(sweep, monkeypatch):
 
     monkeypatch.setattr(rliable_metrics, "aggregate_iqm", counted_iqm)
     monkeypatch.setattr(rliable_metrics, "probability_of_improvement", counted_poi)
+    return calls
+
+
+def test_every_resample_is_scored_by_rliables_own_functions(sweep, calls):
+    root, _ = sweep
     compare([root], reps=100, curves=False)
     # 3 groups x (100 resamples + the point estimate + arch's first call); 3 pairs likewise
     assert calls == {"iqm": 3 * 102, "poi": 3 * 102}
@@ -72,23 +78,10 @@ def test_every_resample_is_scored_by_rliables_own_functions(sweep, monkeypatch):
     assert all(len(c["timesteps"]) == 8 for c in result.curves.values())
 
 
-def test_probability_of_improvement_takes_its_own_resamples(sweep, monkeypatch):
+def test_probability_of_improvement_takes_its_own_resamples(sweep, calls):
     # P(X > Y) costs a scipy mannwhitneyu call per pair per resample: it takes at most
     # POI_REPS resamples (or poi_reps), the aggregates keep reps
     root, _ = sweep
-    calls = {"iqm": 0, "poi": 0}
-    real_iqm, real_poi = rliable_metrics.aggregate_iqm, rliable_metrics.probability_of_improvement
-
-    def counted_iqm(scores):
-        calls["iqm"] += 1
-        return real_iqm(scores)
-
-    def counted_poi(x, y):
-        calls["poi"] += 1
-        return real_poi(x, y)
-
-    monkeypatch.setattr(rliable_metrics, "aggregate_iqm", counted_iqm)
-    monkeypatch.setattr(rliable_metrics, "probability_of_improvement", counted_poi)
     result = compare([root], reps=POI_REPS + 100, curves=False)
     assert calls == {"iqm": 3 * (POI_REPS + 102), "poi": 3 * (POI_REPS + 2)}
     assert (result.reps, result.poi_reps) == (POI_REPS + 100, POI_REPS)
