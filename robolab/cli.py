@@ -1247,7 +1247,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--poi-reps",
         type=int,
         default=None,
-        help="bootstrap resamples per probability of improvement (default min(reps, 300))",
+        help="bootstrap resamples per probability of improvement (default: reps)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument(

@@ -2,18 +2,21 @@
 
 Agarwal et al., "Deep RL at the Edge of the Statistical Precipice" (NeurIPS 2021): with few
 seeds a mean hides how unsure it is, so every aggregate here comes with a stratified
-bootstrap confidence interval, computed by rliable itself: every resample is scored by
-``rliable.metrics`` (``aggregate_iqm``, ``aggregate_mean``, ``aggregate_median``,
-``aggregate_optimality_gap``, ``probability_of_improvement``) inside
-``rliable.library.get_interval_estimates``, not by hand.
+bootstrap confidence interval, computed by rliable itself: the resamples are drawn and the
+intervals taken by ``rliable.library.get_interval_estimates`` (its ``StratifiedBootstrap``),
+and every resample is scored by ``rliable.metrics``' definitions: ``aggregate_mean``,
+``aggregate_median`` and ``aggregate_optimality_gap`` themselves, and :func:`iqm` and
+:func:`probability_of_improvement`, NumPy forms of ``aggregate_iqm`` and
+``probability_of_improvement`` that give the same numbers (to 1e-12; tested against rliable's
+on ties and uneven run counts). rliable's two call scipy (``trim_mean``, ``mannwhitneyu``),
+whose per-call argument handling costs 0.5 to 2.7 ms a call, once per resample: that was most
+of a comparison's time. The interval of every statistic is rliable's: ``benchmarks/sweep.py
+--only compare`` checks compare's intervals against rliable's functions on the same numbers.
 
-Resamples. Every statistic is scored by rliable's functions once per resample, and those
-cost about a millisecond a call (scipy's ``trim_mean`` and ``mannwhitneyu``), so each kind of
-statistic takes the fewest resamples its printed digits allow, measured by
-``benchmarks/sweep.py --only stability``: the aggregates :data:`REPS` (``reps``), the
-probability of improvement, printed to two decimals and one ``mannwhitneyu`` call per pair per
-resample, :data:`POI_REPS` (``poi_reps``), the drawn-only learning curves' band
-:data:`CURVE_REPS` and the performance profiles' band :data:`PROFILE_REPS`.
+Resamples. The aggregates and the probability of improvement take :data:`REPS` (``reps``;
+``poi_reps`` for the second), the drawn-only learning curves' band :data:`CURVE_REPS` and the
+performance profiles' band :data:`PROFILE_REPS`; ``benchmarks/sweep.py --only stability``
+measures how much the printed digits move between bootstrap seeds at those counts.
 
 What is compared. :func:`find_trials` walks the given directories for
 
@@ -76,6 +79,8 @@ __all__ = [
     "compare",
     "find_trials",
     "global_seed",
+    "iqm",
+    "probability_of_improvement",
 ]
 
 # The aggregates, in the order of rliable's examples (and of the arrays below).
@@ -97,11 +102,10 @@ CONFIDENCE = 0.95
 PLOTS = ("aggregates", "profiles", "curves")
 # Resamples per interval (see the module docstring): the aggregates' default; the
 # probability of improvement's (at most ``reps``); the learning curves' band, drawn and not
-# printed, at no more than CURVE_POINTS evaluations (each one rliable IQM call per resample);
-# the performance profiles' band (vectorised over thresholds, so cheap).
+# printed, at no more than CURVE_POINTS evaluations; the performance profiles' band.
 REPS = 1000
-POI_REPS = 300
-CURVE_REPS, CURVE_POINTS = 50, 20
+POI_REPS = 1000
+CURVE_REPS, CURVE_POINTS = 200, 20
 PROFILE_REPS = 200
 
 
@@ -279,21 +283,76 @@ def global_seed(seed: int) -> Iterator[None]:
         np.random.set_state(state)
 
 
+def _library():
+    """``rliable.library``, with ``arch``'s package ``__init__`` put off until something asks
+    for one of its names.
+
+    rliable draws its resamples with ``arch.bootstrap``; importing that runs ``arch``'s
+    ``__init__`` first, which imports ``arch``'s volatility models (``arch.univariate``, with
+    statsmodels: about 400 modules and 1.2 s of the 3.3 s that importing rliable took here)
+    that the bootstrap never uses. So unless ``arch`` is imported already, its package module
+    is made without running ``__init__``, and a module ``__getattr__`` runs it the first time
+    any other code asks the package for a name (``arch.arch_model``, ``arch.__version__``):
+    the package stays whole for everyone else, only later.
+    """
+    import importlib.util
+    import sys
+
+    if "arch" not in sys.modules:
+        spec = importlib.util.find_spec("arch")
+        if spec is not None and spec.loader is not None and spec.submodule_search_locations:
+            package = importlib.util.module_from_spec(spec)
+            finished = False
+
+            def __getattr__(name: str) -> Any:
+                nonlocal finished
+                if finished or name.startswith("__") and name not in ("__version__", "__all__"):
+                    raise AttributeError(f"module 'arch' has no attribute {name!r}")
+                finished = True
+                spec.loader.exec_module(package)  # arch's own __init__, now
+                return getattr(package, name)
+
+            package.__getattr__ = __getattr__  # type: ignore[attr-defined]
+            sys.modules["arch"] = package
+    from rliable import library
+
+    return library
+
+
+def iqm(scores: np.ndarray) -> float:
+    """``rliable.metrics.aggregate_iqm``: the 25 % trimmed mean of every run of every task
+    (``scipy.stats.trim_mean(scores, 0.25, axis=None)``), without scipy's per-call cost."""
+    flat = np.sort(np.ravel(scores))
+    cut = int(0.25 * flat.size)
+    return float(flat[cut : flat.size - cut].mean())
+
+
+def _iqm_columns(scores: np.ndarray) -> np.ndarray:
+    """:func:`iqm` of each ``scores[..., k]`` at once (the learning curves' points)."""
+    flat = np.sort(scores.reshape(-1, scores.shape[-1]), axis=0)
+    cut = int(0.25 * flat.shape[0])
+    return flat[cut : flat.shape[0] - cut].mean(axis=0)
+
+
+def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """``rliable.metrics.probability_of_improvement``: per task the Mann-Whitney U of X over Y
+    divided by ``n_x n_y`` (the fraction of pairs with X > Y, ties counting one half), averaged
+    over tasks; (runs x tasks) matrices with the same tasks."""
+    x, y = scores_x[:, None, :], scores_y[None, :, :]
+    per_task = (x > y).mean(axis=(0, 1)) + 0.5 * (x == y).mean(axis=(0, 1))
+    return float(np.mean(per_task))
+
+
 def aggregate_func(gamma: float | None):
     """The four aggregates of a (runs x tasks) matrix as one array, the way rliable's
-    examples pass them to ``get_interval_estimates``: ``rliable.metrics``' IQM, mean, median
-    and optimality gap (NaN without a ``gamma``)."""
+    examples pass them to ``get_interval_estimates``: IQM (:func:`iqm`), and
+    ``rliable.metrics``' mean, median and optimality gap (NaN without a ``gamma``)."""
     from rliable import metrics
 
     def func(scores: np.ndarray) -> np.ndarray:
         gap = math.nan if gamma is None else metrics.aggregate_optimality_gap(scores, gamma)
         return np.array(
-            [
-                metrics.aggregate_iqm(scores),
-                metrics.aggregate_mean(scores),
-                metrics.aggregate_median(scores),
-                gap,
-            ]
+            [iqm(scores), metrics.aggregate_mean(scores), metrics.aggregate_median(scores), gap]
         )
 
     return func
@@ -366,7 +425,7 @@ def _spread(values: list[float]) -> dict[str, float | None]:
 def _curve(group: list[Trial], reps: int) -> dict[str, Any] | None:
     """IQM across the group's runs of their evaluations against timesteps, with its
     interval. A run that stopped early (it reached its target) keeps its last value."""
-    from rliable import library, metrics
+    library = _library()
 
     if not group or not all(t.curve for t in group):
         return None
@@ -385,11 +444,9 @@ def _curve(group: list[Trial], reps: int) -> dict[str, Any] | None:
         rows.append(vs[np.clip(at, 0, len(vs) - 1)])
     scores = np.array(rows)[:, None, :]  # runs x 1 task x points
 
-    def iqm_per_point(s: np.ndarray) -> np.ndarray:  # rliable's sample-efficiency recipe
-        return np.array([metrics.aggregate_iqm(s[..., k]) for k in range(s.shape[-1])])
-
+    # rliable's sample-efficiency recipe: the IQM at each point, per resample
     point, interval = library.get_interval_estimates(
-        {"curve": scores}, iqm_per_point, reps=reps, confidence_interval_size=CONFIDENCE
+        {"curve": scores}, _iqm_columns, reps=reps, confidence_interval_size=CONFIDENCE
     )
     return {
         "timesteps": [float(x) for x in xs],
@@ -566,12 +623,14 @@ class Comparison:
                 ax.spines[side].set_visible(False)
         what = "RMSE" if self.kind == "estimator" else self.score
         fig.supxlabel(f"{what} ({100 * CONFIDENCE:.0f} % bootstrap intervals)", fontsize=9)
-        fig.tight_layout()
+        fig.set_layout_engine("constrained")
         return fig
 
     def _plot_profiles(self):
         from matplotlib.figure import Figure
-        from rliable import library, plot_utils
+        from rliable import plot_utils
+
+        library = _library()
 
         score_dict = {k: np.asarray(v, dtype=float) for k, v in self.scores.items()}
         everything = np.concatenate([s.ravel() for s in score_dict.values()])
@@ -607,7 +666,7 @@ class Comparison:
             ticklabelsize="small",
         )
         ax.legend(loc="best", fontsize=8)
-        fig.tight_layout()
+        fig.set_layout_engine("constrained")
         return fig
 
     def _plot_curves(self):
@@ -639,7 +698,7 @@ class Comparison:
         ax.set_title(
             f"learning curves: IQM across seeds, {100 * CONFIDENCE:.0f} % band", fontsize=9
         )
-        fig.tight_layout()
+        fig.set_layout_engine("constrained")
         return fig
 
 
@@ -680,7 +739,7 @@ def compare(
     rliable's functions called one after another would draw); ``curves=False`` leaves the
     learning curves out.
     """
-    from rliable import library, metrics
+    library = _library()
 
     started = time.perf_counter()
     reps = int(check_number("reps", reps, 100, None, integer=True))
@@ -736,7 +795,7 @@ def compare(
             pair_dict = {f"{x}|{y}": [sign * a, sign * b] for (x, y), (a, b) in pairs.items()}
             p_points, p_intervals = library.get_interval_estimates(
                 pair_dict,
-                metrics.probability_of_improvement,
+                probability_of_improvement,
                 reps=poi_reps,
                 confidence_interval_size=CONFIDENCE,
             )

@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from robolab.cli import main
+from training import stats
 from training.stats import CURVE_REPS, POI_REPS, compare
 
 rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
@@ -49,9 +50,9 @@ def sweep(tmp_path):
 
 @pytest.fixture
 def calls(monkeypatch) -> dict[str, int]:
-    """How often rliable's IQM and P(X > Y) are called (they still compute)."""
+    """How often the IQM and P(X > Y) score a resample (they still compute)."""
     calls = {"iqm": 0, "poi": 0}
-    real_iqm, real_poi = rliable_metrics.aggregate_iqm, rliable_metrics.probability_of_improvement
+    real_iqm, real_poi = stats.iqm, stats.probability_of_improvement
 
     def counted_iqm(scores):
         calls["iqm"] += 1
@@ -61,28 +62,50 @@ def calls(monkeypatch) -> dict[str, int]:
         calls["poi"] += 1
         return real_poi(x, y)
 
-    monkeypatch.setattr(rliable_metrics, "aggregate_iqm", counted_iqm)
-    monkeypatch.setattr(rliable_metrics, "probability_of_improvement", counted_poi)
+    monkeypatch.setattr(stats, "iqm", counted_iqm)
+    monkeypatch.setattr(stats, "probability_of_improvement", counted_poi)
     return calls
 
 
-def test_every_resample_is_scored_by_rliables_own_functions(sweep, calls):
+def test_iqm_and_probability_of_improvement_are_rliables_numbers():
+    # compare scores each resample with NumPy forms of rliable's aggregate_iqm and
+    # probability_of_improvement (rliable's call scipy at ~1 ms a call): the same numbers,
+    # on ties, uneven run counts, several tasks and the sizes where the trim cut rounds
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        runs_x, runs_y, tasks = rng.integers(1, 13), rng.integers(1, 13), rng.integers(1, 4)
+        x = rng.integers(0, 6, (runs_x, tasks)).astype(float) * (1.0 if trial % 2 else 97.3)
+        y = (
+            rng.normal(2.5, 2.0, (runs_y, tasks))
+            if trial % 3 == 0
+            else rng.integers(0, 6, (runs_y, tasks)).astype(float)
+        )
+        assert stats.iqm(x) == pytest.approx(rliable_metrics.aggregate_iqm(x), rel=1e-12, abs=1e-12)
+        assert stats.probability_of_improvement(x, y) == pytest.approx(
+            rliable_metrics.probability_of_improvement(x, y), abs=1e-12
+        )
+    same = rng.normal(size=(7, 2))
+    assert stats.probability_of_improvement(same, same.copy()) == 0.5
+    # the learning curves' per-point IQM is the same IQM at each point
+    curves = rng.normal(size=(10, 1, 8))
+    np.testing.assert_allclose(
+        stats._iqm_columns(curves),
+        [rliable_metrics.aggregate_iqm(curves[..., k]) for k in range(8)],
+        rtol=1e-12,
+    )
+
+
+def test_every_resample_is_scored(sweep, calls):
     root, _ = sweep
     compare([root], reps=100, curves=False)
     # 3 groups x (100 resamples + the point estimate + arch's first call); 3 pairs likewise
     assert calls == {"iqm": 3 * 102, "poi": 3 * 102}
-    calls.update(iqm=0, poi=0)
-    result = compare([root], reps=100)
-    # the learning curves: rliable's IQM at each of 8 evaluations, per resample, per group
-    assert calls["iqm"] == 3 * 102 + 3 * 8 * (CURVE_REPS + 2)
-    assert all(len(c["timesteps"]) == 8 for c in result.curves.values())
 
 
 def test_probability_of_improvement_takes_its_own_resamples(sweep, calls):
-    # P(X > Y) costs a scipy mannwhitneyu call per pair per resample: it takes at most
-    # POI_REPS resamples (or poi_reps), the aggregates keep reps
     root, _ = sweep
     result = compare([root], reps=POI_REPS + 100, curves=False)
+    # poi_reps defaults to min(reps, POI_REPS)
     assert calls == {"iqm": 3 * (POI_REPS + 102), "poi": 3 * (POI_REPS + 2)}
     assert (result.reps, result.poi_reps) == (POI_REPS + 100, POI_REPS)
     calls.update(iqm=0, poi=0)
@@ -93,6 +116,19 @@ def test_probability_of_improvement_takes_its_own_resamples(sweep, calls):
     assert "[95 % interval, 120 resamples]" in result.table()
     with pytest.raises(ValueError, match="poi_reps must be"):
         compare([root], reps=150, poi_reps=10)
+
+
+def test_learning_curves_have_a_band_at_every_evaluation(sweep):
+    root, _ = sweep
+    result = compare([root], reps=100)
+    assert result.curve_reps == min(100, CURVE_REPS)
+    for curve in result.curves.values():
+        assert len(curve["timesteps"]) == 8
+        assert all(
+            lo <= m <= hi
+            for lo, m, hi in zip(curve["low"], curve["iqm"], curve["high"], strict=True)
+        )
+        assert curve["high"][-1] > curve["low"][-1]
 
 
 def test_intervals_are_rliables_on_the_same_numbers(sweep):
@@ -254,3 +290,28 @@ def test_cli_compare_bad_input_is_one_line(tmp_path, capsys):
     assert "is not a directory" in capsys.readouterr().err
     assert main(["compare", str(tmp_path)]) == 2
     assert "found no evaluated runs" in capsys.readouterr().err
+
+
+def test_rliable_comes_without_archs_volatility_models_and_arch_stays_whole():
+    # compare imports rliable (its bootstrap is arch.bootstrap) without arch's __init__ and
+    # the statsmodels it pulls in; the package still answers every name once asked
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from training.stats import _library\n"
+        "_library()\n"
+        "print(any(m.startswith('statsmodels') for m in sys.modules))\n"
+        "import arch\n"
+        "from arch import arch_model\n"
+        "print(callable(arch_model), bool(arch.__version__))\n"
+        "try:\n"
+        "    arch.no_such_name\n"
+        "except AttributeError:\n"
+        "    print('AttributeError')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert done.stdout.split("\n")[:3] == ["False", "True True", "AttributeError"]
