@@ -3,7 +3,8 @@
 Settings are a :class:`training.config.DeepConfig` (``resolve_deep``: RL Zoo's format in
 ``training/configs/deep/<algo>.yaml``, checked before anything is created). A run keeps
 ``config.yaml``, ``metrics.csv`` (one row per finished episode), ``eval.csv`` (periodic
-deterministic evaluations, by SB3's ``EvalCallback``), TensorBoard events in ``tb_*/``,
+deterministic evaluations, by SB3's ``EvalCallback``; a team run's by
+:func:`_team_evaluation`), TensorBoard events in ``tb_*/``,
 ``checkpoints/`` (model, replay buffer for off-policy algorithms, normalisation statistics,
 and a manifest with their SHA-256 written last: see :mod:`training.runs`),
 ``best_model.zip`` (+ ``best_vecnormalize.pkl``, the statistics it was evaluated with), the
@@ -170,6 +171,119 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
     venv = SeededTeamVec(ss.concat_vec_envs_v1(team, n_envs, num_cpus=0, base_class="gymnasium"))
     venv.seed(seed)
     return VecMonitor(venv)
+
+
+def _team_eval_env(config: DeepConfig):
+    """The team env a team run is evaluated in: ``env_kwargs`` (not ``train_env_kwargs``) and
+    the run's ``max_episode_steps``, as ``robolab evaluate RUN`` makes it."""
+    from training.team_runs import make_team_env
+
+    return make_team_env(config.to_dict())
+
+
+class _ModelActs:
+    """The model being trained as ``obs batch -> actions``: observations normalised with the
+    training envs' current statistics (``normalize_obs`` reads them, it does not update them),
+    the most likely action or (``deterministic: false``) a sample."""
+
+    def __init__(self, model, deterministic: bool) -> None:
+        self.model, self.deterministic = model, deterministic
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        vecnorm = self.model.get_vec_normalize_env()
+        if vecnorm is not None:
+            obs = vecnorm.normalize_obs(obs)
+        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        return action
+
+
+def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_timesteps: int):
+    """The periodic evaluation of a team run (SB3's ``EvalCallback`` cannot: it counts
+    episodes per VecEnv slot, and a team's slots are its robots).
+
+    Every ``eval_freq`` timesteps (SB3's, counted over every robot's slot, as training's
+    ``n_timesteps``) the shared policy (:class:`TeamPolicy`) plays ``eval_episodes`` whole
+    episodes of ``env``, a team env of its own (:func:`_team_eval_env`), one after another:
+    seeds ``seed + EVAL_SEED_OFFSET + i`` for episode i, the same at every evaluation with
+    ``eval_same_episodes``, else the next ``eval_episodes`` seeds at each evaluation (by the
+    evaluation's number, so a resumed run plays what it would have). A sampling policy
+    (``deterministic: false``) draws from torch's generator seeded with the first episode's
+    seed and put back afterwards, so an evaluation is repeatable and training's random stream
+    is the one it would be without evaluations.
+
+    Each evaluation is one ``eval.csv`` row (:func:`training.team_runs.evaluate_team`: the
+    team's return, success rate and coverage) and the progress line's ``eval`` figures. The
+    best is chosen as single-robot deep runs choose it (SB3's ``EvalCallback``): the highest
+    mean return, strictly higher than every evaluation before (after a resume, the rows kept
+    in ``eval.csv``); it is saved as ``best_model.zip`` with ``best_vecnormalize.pkl``, the
+    statistics it was evaluated with. Training stops once the mean return reaches
+    ``target_return``.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from training.team_runs import evaluate_team
+
+    freq, episodes = config.eval_freq, config.eval_episodes
+    base = config.seed + EVAL_SEED_OFFSET
+
+    class TeamEvaluation(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.evals = runs.CsvLog(run / runs.EVAL, EVAL_COLUMNS)
+            self.next_eval = (start_timesteps // freq + 1) * freq
+            self.best = max(
+                (r["mean_return"] for r in runs.read_csv(run / runs.EVAL)), default=-np.inf
+            )
+            self.reached_target_at: int | None = None
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps < self.next_eval:
+                return True
+            number = self.num_timesteps // freq  # this evaluation's number (1, 2, ...)
+            self.next_eval = (number + 1) * freq
+            first = base if config.eval_same_episodes else base + (number - 1) * episodes
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(first)
+                result = evaluate_team(
+                    env,
+                    TeamPolicy(_ModelActs(self.model, config.deterministic)),
+                    range(first, first + episodes),
+                )
+            mean = result["mean_return"]
+            self.evals.write(
+                {
+                    "episode": run_callback.episode,
+                    "timesteps": self.num_timesteps,
+                    "mean_return": mean,
+                    "std_return": result["std_return"],
+                    "success_rate": result["success_rate"],
+                    "mean_coverage": result["mean_coverage"],
+                    "wall_time": run_callback.wall(),
+                }
+            )
+            run_callback.postfix = {
+                "eval_return": f"{mean:.1f}",
+                "eval_coverage": f"{result['mean_coverage']:.2f}",
+            }
+            if mean > self.best:
+                self.best = mean
+                vecnorm = self.model.get_vec_normalize_env()
+                # Statistics first: the model is what makes the new best count.
+                if vecnorm is not None:
+                    with atomic_path(run / BEST_VECNORMALIZE) as tmp:
+                        vecnorm.save(str(tmp))
+                with atomic_path(run / BEST_MODEL) as tmp:
+                    self.model.save(tmp)
+            if config.target_return is not None and mean >= config.target_return:
+                self.reached_target_at = self.num_timesteps
+                return False
+            return True
+
+        def close(self) -> None:
+            self.evals.close()
+
+    return TeamEvaluation()
 
 
 class TeamPolicy:
@@ -369,6 +483,7 @@ def _callbacks(
             self.metrics = runs.CsvLog(run / runs.METRICS, METRIC_COLUMNS)
             self.episode = len(runs.read_csv(run / runs.METRICS))
             self.recent: list[float] = []
+            self.postfix: dict[str, str] = {}  # an evaluation's figures (team runs)
             self.start = time.perf_counter() - wall_offset
             freq = config.checkpoint_freq
             self.next_ckpt = (start_timesteps // freq + 1) * freq if freq else None
@@ -405,7 +520,9 @@ def _callbacks(
                     self.logger.record("charts/episodic_length", length)
             self.bar.update(self.num_timesteps - self.bar.n)
             if self.recent:
-                self.bar.set_postfix(mean_return=f"{np.mean(self.recent):.1f}", refresh=False)
+                self.bar.set_postfix(
+                    mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
+                )
             if self.next_ckpt is not None and self.num_timesteps >= self.next_ckpt:
                 save_checkpoint(run, self.model, self.training_env, config.keep_checkpoints)
                 self.next_ckpt += config.checkpoint_freq
@@ -470,6 +587,9 @@ def _callbacks(
     run_callback = RunCallback()
     if not config.eval_freq:
         return run_callback, run_callback, None
+    if is_team_env(config.env):
+        team_eval = _team_evaluation(config, run, eval_env, run_callback, start_timesteps)
+        return CallbackList([run_callback, team_eval]), run_callback, team_eval
     write_eval = WriteEval(run_callback)
     # EvalCallback counts calls, each of n_envs timesteps; evaluations stay at multiples of
     # eval_freq timesteps across a resume because n_calls starts where the run stopped.
@@ -536,7 +656,10 @@ def _learn(
 ) -> DeepResult:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    eval_env = _eval_env(config, _normalize_kwargs(config))
+    if is_team_env(config.env):
+        eval_env = _team_eval_env(config) if config.eval_freq else None
+    else:
+        eval_env = _eval_env(config, _normalize_kwargs(config))
     rows = runs.read_csv(run / runs.METRICS)
     wall_offset = rows[-1]["wall_time"] if rows else 0.0
     start = time.perf_counter()
@@ -573,7 +696,8 @@ def _learn(
             run, f"{config.algo} on {config.env} (seed {config.seed})", x="timesteps"
         )
     venv.close()
-    eval_env.close()
+    if eval_env is not None:
+        eval_env.close()
     return DeepResult(
         run,
         int(model.num_timesteps),
@@ -595,11 +719,6 @@ def check_env_fits(config: DeepConfig) -> None:
             check_pair(config.algo, team.action_space(team.possible_agents[0]), config.env)
         finally:
             team.close()
-        if config.eval_freq:
-            raise ConfigError(
-                f"{config.env} runs keep model.zip without periodic evaluations; set "
-                "eval_freq=0 and evaluate the run with 'robolab evaluate RUN'"
-            )
         return
     probe = gym.make(config.env, **(config.env_kwargs or {}))
     wrap = resolve_wrapper(config.env_wrapper)

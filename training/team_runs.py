@@ -5,11 +5,13 @@ A team run is an ordinary run directory whose ``env`` is a team id (:mod:`robola
 independent tabular learners on ``robolab/TeamGrid-v0`` (:mod:`training.team_tabular`, one
 table per robot) or parameter-shared PPO on ``robolab/TeamCleaner-v0`` (:mod:`training.deep`,
 one SB3 model for every robot). ``robolab evaluate``, ``render`` and ``report`` reach both
-through here.
+through here; :func:`evaluate_team` scores a team policy over episodes (a team PPO run's
+periodic evaluations, ``eval.csv``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +21,7 @@ from robolab.team import make_team, team_episode
 from training import runs
 from training.config import DEEP_ALGOS, ConfigError
 
-__all__ = ["make_team_env", "record_team_video", "team_run_policy"]
+__all__ = ["evaluate_team", "make_team_env", "record_team_video", "team_run_policy"]
 
 
 def make_team_env(config: dict[str, Any], **extra: Any):
@@ -40,6 +42,30 @@ def make_team_env(config: dict[str, Any], **extra: Any):
         return make_team(config["env"], **kwargs)
     except TypeError as err:
         raise ConfigError(f"{config['env']}: {err}") from None
+
+
+def evaluate_team(env: Any, policy: Any, seeds: Sequence[int]) -> dict[str, Any]:
+    """One episode of a team policy (observations dict -> actions dict) in the team env
+    ``env`` per seed (:func:`robolab.team.team_episode`), summed up in ``eval.csv``'s terms:
+    ``mean_return``, ``std_return`` (of the team's return: the sum of the robots' rewards of an
+    episode), ``success_rate`` (the fraction of episodes whose coverage reached the env's
+    ``coverage_goal``; None for an env without one), ``mean_coverage`` (the team's coverage at
+    the episode's end), and ``episodes``, ``steps`` (team steps played), ``returns``."""
+    if not seeds:
+        raise ValueError("evaluate_team needs at least one seed")
+    rows = [team_episode(env, policy, int(seed)) for seed in seeds]
+    returns = [float(r["team_return"]) for r in rows]
+    coverage = [float(r["coverage"]) for r in rows]
+    goal = getattr(getattr(env, "unwrapped", env), "coverage_goal", None)
+    return {
+        "episodes": len(rows),
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "success_rate": None if goal is None else float(np.mean([c >= goal for c in coverage])),
+        "mean_coverage": float(np.mean(coverage)),
+        "steps": int(sum(r["steps"] for r in rows)),
+        "returns": returns,
+    }
 
 
 class GreedyTeam:

@@ -12,7 +12,6 @@ import pytest
 
 from robolab.cli import run_json
 from training import runs
-from training.config import ConfigError
 from training.deep import make_vec, resolve_deep, train_deep
 
 SMALL = "######\n#....#\n#....#\n#....#\n##E###"
@@ -52,14 +51,6 @@ def test_tiny_ppo_run_is_evaluated_by_evaluate(tmp_path):
     assert 0.0 < out["mean_coverage"] <= 1.0
     assert out["mean_seconds"] == pytest.approx(30 * 0.05)
     assert isinstance(out["robot_collisions"], int)
-
-
-def test_team_run_refuses_periodic_evaluation():
-    config = resolve_deep(
-        "robolab/TeamCleaner-v0", "ppo", n_timesteps=64, overrides={**TINY, "eval_freq": 100}
-    )
-    with pytest.raises(ConfigError, match="eval_freq=0"):
-        train_deep(config, runs_root="/nonexistent", progress=False)
 
 
 @pytest.mark.slow  # trains, renders and reports: several seconds

@@ -125,16 +125,22 @@ robolab/CleanerTiles-v1:
   policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
 
 # The team of cleaners (issue 13): one policy shared by every robot (SuperSuit turns the
-# PettingZoo ParallelEnv into an SB3 VecEnv of n_envs x robots slots). Short episodes
-# (max_steps 600: 30 s) so that a brief run sees many; no periodic evaluation (SB3's
-# EvalCallback reads Monitor files the team's vector env does not have): the run keeps
-# model.zip, which 'robolab evaluate RUN' measures (coverage, time to 95 %, collisions).
+# PettingZoo ParallelEnv into an SB3 VecEnv of n_envs x robots slots; timesteps count every
+# robot's). Short episodes (max_steps 600: 30 s) so that a brief run sees many. Evaluations
+# (training/deep.py's team evaluation: the team's return, success and coverage) play whole
+# team episodes one after another: an episode of 600 steps took 1.89 CPU s and training
+# 416 timesteps a CPU s (runs of 4,096 and 8,192 timesteps of this config, 2 robots, an
+# evaluation episode timed in each), so 2 episodes every 10,000 timesteps are 14 % of a
+# run's CPU. The same two episodes each time: the best model is the best policy, not the
+# kindest noise.
 robolab/TeamCleaner-v0:
   n_envs: 2
   n_timesteps: 50000
   policy: MlpPolicy
   normalize: true
-  eval_freq: 0
+  eval_freq: 10000
+  eval_episodes: 2
+  eval_same_episodes: true
   env_kwargs:
     robots: 2
     layout: seed-room-a

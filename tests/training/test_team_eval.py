@@ -1,0 +1,146 @@
+"""Periodic evaluations of team PPO runs (issue 13): eval.csv, best_model.zip, and the commands
+that read them (evaluate, sweep's trials.csv, compare, report)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from training import runs
+from training.deep import EVAL_SEED_OFFSET, TeamPolicy, resolve_deep, train_deep
+
+SMALL = "######\n#....#\n#....#\n#....#\n##E###"
+# 2 robots = 2 SB3 slots: a rollout of 64 steps is 128 timesteps; evaluations every 256.
+TINY = {
+    "env_kwargs": {"robots": 2, "layout": SMALL, "max_steps": 30},
+    "n_envs": 1,
+    "n_steps": 64,
+    "batch_size": 64,
+    "n_epochs": 1,
+    "eval_freq": 256,
+    "eval_episodes": 2,
+    "checkpoint_freq": 0,
+}
+
+
+def _tiny(n_timesteps: int = 1024, seed: int = 0, **overrides):
+    return resolve_deep(
+        "robolab/TeamCleaner-v0",
+        "ppo",
+        n_timesteps=n_timesteps,
+        seed=seed,
+        overrides={**TINY, **overrides},
+    )
+
+
+@pytest.fixture(scope="module")
+def team_run(tmp_path_factory):
+    """A tiny team PPO run with four evaluations (trained once for the tests below)."""
+    config = _tiny(eval_same_episodes=True)
+    result = train_deep(config, runs_root=tmp_path_factory.mktemp("runs"), progress=False)
+    return result.run
+
+
+def _replay(run, which: str, seeds) -> dict:
+    """The run's saved policy (``which``) played on ``seeds`` in the run's own team env."""
+    from training.policies import DeepPolicy
+    from training.team_runs import evaluate_team, make_team_env
+
+    env = make_team_env(runs.load_config(run))
+    try:
+        return evaluate_team(env, TeamPolicy(DeepPolicy(run, which=which)), seeds)
+    finally:
+        env.close()
+
+
+def test_a_team_run_writes_an_evaluation_every_eval_freq_timesteps(team_run):
+    rows = runs.read_csv(team_run / runs.EVAL)
+    assert [r["timesteps"] for r in rows] == [256, 512, 768, 1024]
+    for r in rows:
+        # The team's coverage of the 12-tile room, and the fraction of the 2 episodes at 95 %.
+        assert 0.0 < r["mean_coverage"] <= 1.0 and r["success_rate"] in (0.0, 0.5, 1.0)
+        assert np.isfinite(r["mean_return"]) and r["std_return"] >= 0.0
+    assert (team_run / "best_model.zip").is_file()
+    assert (team_run / "best_vecnormalize.pkl").is_file()
+
+
+def test_best_model_is_the_policy_of_the_best_evaluation(team_run):
+    rows = runs.read_csv(team_run / runs.EVAL)
+    best = next(r for r in rows if r["mean_return"] == max(x["mean_return"] for x in rows))
+    # eval_same_episodes: every evaluation played seeds seed + 10000 and seed + 10001.
+    seeds = [EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + 1]
+    replayed = _replay(team_run, "best", seeds)
+    assert replayed["mean_return"] == pytest.approx(best["mean_return"], abs=1e-9)
+    assert replayed["mean_coverage"] == pytest.approx(best["mean_coverage"], abs=1e-9)
+    assert replayed["std_return"] == pytest.approx(best["std_return"], abs=1e-9)
+
+
+def test_evaluation_seeds_follow_eval_same_episodes(tmp_path, monkeypatch):
+    import training.team_runs as team_runs
+
+    real, played = team_runs.evaluate_team, {}
+
+    def record(env, policy, seeds):
+        played.setdefault(key, []).append(list(seeds))
+        return real(env, policy, seeds)
+
+    monkeypatch.setattr(team_runs, "evaluate_team", record)
+    for key, same in (("same", True), ("new", False)):
+        config = _tiny(512, seed=3, eval_same_episodes=same)
+        train_deep(config, runs_root=tmp_path / key, progress=False)
+    base = 3 + EVAL_SEED_OFFSET
+    assert played["same"] == [[base, base + 1], [base, base + 1]]
+    assert played["new"] == [[base, base + 1], [base + 2, base + 3]]
+
+
+def test_a_sampling_policy_evaluates_repeatably_and_leaves_training_alone(tmp_path):
+    # deterministic: false samples from torch's generator; the evaluation seeds it and puts
+    # it back, so the run trains as it would without evaluations.
+    with_evals = train_deep(
+        _tiny(512, deterministic=False, eval_same_episodes=True), tmp_path / "a", progress=False
+    ).run
+    without = train_deep(
+        _tiny(512, deterministic=False, eval_freq=0), tmp_path / "b", progress=False
+    ).run
+    returns = [
+        [r["return"] for r in runs.read_csv(run / runs.METRICS)] for run in (with_evals, without)
+    ]
+    assert returns[0] and returns[0] == returns[1]
+    rows = runs.read_csv(with_evals / runs.EVAL)
+    assert len(rows) == 2 and not (without / runs.EVAL).exists()
+
+
+def test_target_return_stops_a_team_run_at_its_first_evaluation(tmp_path):
+    result = train_deep(_tiny(1024, target_return=-1e9), tmp_path, progress=False)
+    assert result.reached_target_at == 256 and result.timesteps == 256
+    assert [r["timesteps"] for r in runs.read_csv(result.run / runs.EVAL)] == [256]
+
+
+@pytest.mark.slow  # trains twice: several seconds
+def test_ctrl_c_then_resume_keeps_one_evaluation_per_eval_freq(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    import training.deep as deep
+
+    real, saved = deep.save_checkpoint, []
+
+    def save_then_ctrl_c(run, model, venv, keep):
+        path = real(run, model, venv, keep)
+        if not saved:  # Ctrl-C right after the first periodic checkpoint
+            os.kill(os.getpid(), signal.SIGINT)
+        saved.append(int(model.num_timesteps))
+        return path
+
+    monkeypatch.setattr(deep, "save_checkpoint", save_then_ctrl_c)
+    result = train_deep(_tiny(1024, checkpoint_freq=384), tmp_path, progress=False)
+    # The checkpoint at 384 (3 rollouts of 128), stopped at the next step: the evaluation at
+    # 256 is kept, nothing later was evaluated.
+    assert result.interrupted and saved[0] == 384 and result.timesteps < 512
+    assert [r["timesteps"] for r in runs.read_csv(result.run / runs.EVAL)] == [256]
+    monkeypatch.undo()
+    resumed = deep.resume_deep(result.run, progress=False)
+    assert not resumed.interrupted and resumed.timesteps >= 1024
+    rows = runs.read_csv(result.run / runs.EVAL)
+    assert [r["timesteps"] for r in rows] == [256, 512, 768, 1024]
+    assert (result.run / "best_model.zip").is_file()
