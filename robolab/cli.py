@@ -422,6 +422,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 + ("never" if t95 is None else f"{t95:.1f} s")
                 + f" ({result['reached_95']}/{args.episodes} episodes), robot-robot "
                 f"collisions {result['robot_collisions']}, all collisions {result['collisions']}"
+                + (
+                    ""
+                    if result["policy_file"] is None
+                    else f" ({result['which']}: {Path(result['policy_file']).name})"
+                )
             )
         return 0
     kwargs: dict[str, Any] = {}
@@ -613,9 +618,13 @@ def evaluate_team(
     finally:
         env.close()
     times = [r["time_to_95"] for r in rows if r["time_to_95"] is not None]
+    # A run's model file (best_model.zip, or model.zip with --final or without a best).
+    source = getattr(getattr(policy, "policy", None), "path", None)
     return {
         "policy": policy_name,
         "env": env_id,
+        "which": None if source is None else which,
+        "policy_file": None if source is None else str(source),
         "robots": env.robots,
         "layout": env.layout.name,
         "episodes": episodes,

@@ -2,14 +2,14 @@
 
 Settings are a :class:`training.config.DeepConfig` (``resolve_deep``: RL Zoo's format in
 ``training/configs/deep/<algo>.yaml``, checked before anything is created). A run keeps
-``config.yaml``, ``metrics.csv`` (one row per finished episode), ``eval.csv`` (periodic
-deterministic evaluations, by SB3's ``EvalCallback``; a team run's by
-:func:`_team_evaluation`), TensorBoard events in ``tb_*/``,
-``checkpoints/`` (model, replay buffer for off-policy algorithms, normalisation statistics,
-and a manifest with their SHA-256 written last: see :mod:`training.runs`),
-``best_model.zip`` (+ ``best_vecnormalize.pkl``, the statistics it was evaluated with), the
-final ``model.zip`` and ``vecnormalize.pkl``, and ``learning_curve.png``. Every file but the
-CSVs is written to a temporary name and renamed (:func:`robolab.fileio.atomic_path`), and a
+``config.yaml``, ``metrics.csv`` (one row per finished episode; a team run's one per team
+episode, its return the sum of the robots'), ``eval.csv`` (periodic deterministic
+evaluations, by SB3's ``EvalCallback``; a team run's by :func:`_team_evaluation`),
+TensorBoard events in ``tb_*/``, ``checkpoints/`` (model, replay buffer for off-policy
+algorithms, normalisation statistics, and a manifest with their SHA-256 written last: see
+:mod:`training.runs`), ``best_model.zip`` (+ ``best_vecnormalize.pkl``, the statistics it
+was evaluated with), the final ``model.zip`` and ``vecnormalize.pkl``, and
+``learning_curve.png``. Every file but the CSVs is written to a temporary name and renamed (:func:`robolab.fileio.atomic_path`), and a
 run directory is locked while a process writes it. Ctrl-C or SIGTERM stops at the next step,
 saves a checkpoint and exits normally; :func:`resume_deep` continues from the newest intact
 checkpoint with the same timestep count, replay buffer, statistics and torch threads.
@@ -477,6 +477,8 @@ def _callbacks(
     SB3's ``EvalCallback`` for the periodic evaluation, ``eval.csv`` and the best model."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 
+    team = is_team_env(config.env)
+
     class RunCallback(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
@@ -499,25 +501,44 @@ def _callbacks(
         def wall(self) -> float:
             return round(time.perf_counter() - self.start, 3)
 
+        def _ended(self) -> list[tuple[float, int]]:
+            """(return, length) of the episodes that ended at this step. A team's robots are
+            consecutive slots of the VecEnv and end their episode together (SuperSuit's
+            rule): their slots make one team episode, its return the sum of theirs (the
+            team's return, as its evaluations score it)."""
+            ended = [
+                (i, info["episode"])
+                for i, info in enumerate(self.locals["infos"])
+                if "episode" in info
+            ]
+            if not team:
+                return [(float(e["r"]), int(e["l"])) for _, e in ended]
+            robots = self.training_env.num_envs // config.n_envs
+            copies: dict[int, list[Any]] = {}
+            for i, e in ended:
+                copies.setdefault(i // robots, []).append(e)
+            return [
+                (float(sum(e["r"] for e in es)), int(max(e["l"] for e in es)))
+                for es in copies.values()
+            ]
+
         def _on_step(self) -> bool:
             wall = self.wall()
-            for info in self.locals["infos"]:
-                if "episode" in info:
-                    self.episode += 1
-                    r, length = float(info["episode"]["r"]), int(info["episode"]["l"])
-                    self.recent = (self.recent + [r])[-100:]
-                    self.metrics.write(
-                        {
-                            "episode": self.episode,
-                            "return": r,
-                            "length": length,
-                            "epsilon": getattr(self.model, "exploration_rate", float("nan")),
-                            "wall_time": wall,
-                            "timesteps": self.num_timesteps,
-                        }
-                    )
-                    self.logger.record("charts/episodic_return", r)
-                    self.logger.record("charts/episodic_length", length)
+            for r, length in self._ended():
+                self.episode += 1
+                self.recent = (self.recent + [r])[-100:]
+                self.metrics.write(
+                    {
+                        "episode": self.episode,
+                        "return": r,
+                        "length": length,
+                        "epsilon": getattr(self.model, "exploration_rate", float("nan")),
+                        "wall_time": wall,
+                        "timesteps": self.num_timesteps,
+                    }
+                )
+                self.logger.record("charts/episodic_return", r)
+                self.logger.record("charts/episodic_length", length)
             self.bar.update(self.num_timesteps - self.bar.n)
             if self.recent:
                 self.bar.set_postfix(

@@ -3,6 +3,8 @@ that read them (evaluate, sweep's trials.csv, compare, report)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -144,3 +146,96 @@ def test_ctrl_c_then_resume_keeps_one_evaluation_per_eval_freq(tmp_path, monkeyp
     rows = runs.read_csv(result.run / runs.EVAL)
     assert [r["timesteps"] for r in rows] == [256, 512, 768, 1024]
     assert (result.run / "best_model.zip").is_file()
+
+
+def test_metrics_have_a_row_per_team_episode(team_run):
+    rows = runs.read_csv(team_run / runs.METRICS)
+    # 1024 timesteps are 512 team steps (2 robots' slots): 17 whole team episodes of 30 steps
+    # (one row each, not one per robot), logged at every 60 timesteps.
+    assert len(rows) == 17 and all(r["length"] == 30 for r in rows)
+    assert [r["timesteps"] for r in rows] == [60 * (i + 1) for i in range(17)]
+    # The eval rows count the team episodes finished before them.
+    assert [r["episode"] for r in runs.read_csv(team_run / runs.EVAL)] == [4, 8, 12, 17]
+
+
+def test_evaluate_plays_best_model_and_final_plays_model(team_run, tmp_path, capsys):
+    import shutil
+
+    from robolab.cli import main, run_json
+
+    rows = runs.read_csv(team_run / runs.EVAL)
+    best = next(r for r in rows if r["mean_return"] == max(x["mean_return"] for x in rows))
+    # robolab evaluate RUN on the run's own evaluation seeds: the best evaluation again.
+    args = ["evaluate", str(team_run), "--episodes", "2", "--seed", str(EVAL_SEED_OFFSET)]
+    out = run_json(*args)
+    assert out["which"] == "best" and out["policy_file"] == str(team_run / "best_model.zip")
+    assert out["mean_team_return"] == pytest.approx(best["mean_return"], abs=1e-9)
+    assert out["mean_coverage"] == pytest.approx(best["mean_coverage"], abs=1e-9)
+    final = run_json(*args, "--final")
+    assert final["which"] == "final" and final["policy_file"] == str(team_run / "model.zip")
+    replayed = _replay(team_run, "final", [EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + 1])
+    assert final["mean_team_return"] == pytest.approx(replayed["mean_return"], abs=1e-9)
+    # Which file each reads: a damaged model.zip stops --final only, a damaged best_model.zip
+    # the default only.
+    for damaged, fails, works in (
+        ("model.zip", ["--final"], []),
+        ("best_model.zip", [], ["--final"]),
+    ):
+        copy = tmp_path / damaged
+        shutil.copytree(team_run, copy, ignore=shutil.ignore_patterns(".lock"))
+        (copy / damaged).write_bytes(b"not a zip")
+        copied = ["evaluate", str(copy), "--episodes", "1"]
+        assert main([*copied, *fails]) == 2
+        assert damaged in capsys.readouterr().err
+        assert main([*copied, *works, "--json"]) == 0
+        capsys.readouterr()
+
+
+def test_report_of_a_team_run_shows_its_evaluations(team_run, tmp_path):
+    from training.report import write_report
+
+    page = write_report(team_run, tmp_path / "report.html", video=False, progress=lambda m: None)
+    text = page.read_text()
+    assert "Evaluations (4)" in text and "mean_coverage" in text
+    assert text.count('alt="learning curve"') == 1
+    data = json.loads(text.split('id="report-data">')[1].split("</script>")[0])
+    assert [r["timesteps"] for r in data["evaluations"]] == [256, 512, 768, 1024]
+    best = max(r["mean_return"] for r in runs.read_csv(team_run / runs.EVAL))
+    assert f"<td>best evaluation return</td><td>{best:.4g}</td>" in text
+
+
+@pytest.mark.slow  # two tiny team trainings in a sweep: several seconds
+def test_a_sweep_of_team_runs_fills_its_evaluations_and_compare_scores_them(tmp_path, capsys):
+    from robolab.cli import main
+    from training.sweep import parse_spec, read_trials, run_sweep
+
+    room = tmp_path / "small.txt"
+    room.write_text(SMALL)
+    overrides = {k: v for k, v in TINY.items() if k != "env_kwargs"}
+    overrides |= {"env_kwargs": {**TINY["env_kwargs"], "layout": str(room)}, "timesteps": 512}
+    spec = parse_spec(
+        {"env": "robolab/TeamCleaner-v0", "algo": "ppo", "seeds": 2, "overrides": overrides}
+    )
+    sweep = tmp_path / "sweep"
+    assert run_sweep(spec, sweep, workers=1, log=lambda m: None).done == 2
+    trials = read_trials(sweep)
+    for row in trials:
+        evals = runs.read_csv(sweep / row["trial"] / runs.EVAL)
+        assert row["status"] == "done" and int(row["evaluations"]) == 2 == len(evals)
+        assert float(row["final_return"]) == pytest.approx(evals[-1]["mean_return"])
+        assert float(row["final_coverage"]) == pytest.approx(evals[-1]["mean_coverage"])
+        assert float(row["final_success_rate"]) == evals[-1]["success_rate"]
+        assert float(row["best_return"]) == pytest.approx(max(r["mean_return"] for r in evals))
+        assert int(row["best_timesteps"]) in (256, 512)
+    # robolab compare SWEEP --score coverage: one group of the two seeds; IQM of two is their mean.
+    argv = ["compare", str(sweep), "--score", "coverage", "--reps", "100", "--plots", "none"]
+    assert main([*argv, "--json"]) == 0
+    groups = json.loads(capsys.readouterr().out)["groups"]
+    (group,) = groups.values()
+    mean = np.mean([float(r["final_coverage"]) for r in trials])
+    assert group["runs"] == 2 and group["iqm"] == pytest.approx(mean)
+    assert main(argv) == 0
+    table = capsys.readouterr().out
+    assert "final evaluation coverage" in table
+    (row,) = [line for line in table.splitlines() if line.startswith("TeamCleaner-v0 ppo")]
+    assert row.split()[2:4] == ["2", f"{group['iqm']:.3g}"]
