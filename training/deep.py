@@ -209,7 +209,10 @@ def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_tim
     evaluation's number, so a resumed run plays what it would have). A sampling policy
     (``deterministic: false``) draws from torch's generator seeded with the first episode's
     seed and put back afterwards, so an evaluation is repeatable and training's random stream
-    is the one it would be without evaluations.
+    is the one it would be without evaluations. ``robolab evaluate RUN --seed S --episodes
+    E``, S the evaluation's first seed (``seed + 10000`` with ``eval_same_episodes``) and
+    E = ``eval_episodes``, plays it again with the saved model: the same env and seeds and,
+    sampling, the same torch seed (``DeepPolicy`` seeds torch with S).
 
     Each evaluation is one ``eval.csv`` row (:func:`training.team_runs.evaluate_team`: the
     team's return, success rate and coverage) and the progress line's ``eval`` figures. The
