@@ -128,11 +128,11 @@ robolab/CleanerTiles-v1:
 # PettingZoo ParallelEnv into an SB3 VecEnv of n_envs x robots slots; timesteps count every
 # robot's). Short episodes (max_steps 600: 30 s) so that a brief run sees many. Evaluations
 # (training/deep.py's team evaluation: the team's return, success and coverage) play whole
-# team episodes one after another: an episode of 600 steps took 1.89 CPU s and training
-# 416 timesteps a CPU s (runs of 4,096 and 8,192 timesteps of this config, 2 robots, an
-# evaluation episode timed in each), so 2 episodes every 10,000 timesteps are 14 % of a
-# run's CPU. The same two episodes each time: the best model is the best policy, not the
-# kindest noise.
+# team episodes one after another: an episode of 600 steps took 1.0 to 2.0 CPU s (1.67 on
+# average over 8) and training 416 timesteps a CPU s (two pairs of runs of 4,096 and 8,192
+# timesteps of this config, 2 evaluation episodes timed in each run), so 2 episodes every
+# 10,000 timesteps are 12 % of a run's CPU (14 % at the slowest episode). The same two
+# episodes each time: the best model is the best policy, not the kindest noise.
 robolab/TeamCleaner-v0:
   n_envs: 2
   n_timesteps: 50000
