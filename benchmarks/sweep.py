@@ -241,37 +241,42 @@ def _rliables_own(result: dict, seed: int, reps: int, poi_reps: int) -> bool:
 
 
 def bench_compare(tmp: Path) -> None:
+    """``robolab compare DIR --json`` as a user runs it, in a new process: with its three
+    plots (the default) and with ``--plots none``."""
     import resource
 
     root = _compare_runs(tmp / "compare")
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     )
-    command = [sys.executable, "-m", "robolab.cli", "compare", str(root), "--json"]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    done = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    result = json.loads(done.stdout)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    _emit(
-        measurement="compare",
-        groups=len(result["groups"]),
-        runs_per_group=[g["runs"] for g in result["groups"].values()],
-        reps=result["reps"],
-        poi_reps=result["poi_reps"],
-        command_seconds=round(wall, 2),
-        command_cpu_seconds=round(cpu, 2),
-        statistics_seconds=result["seconds"],
-        target_seconds=5.0,
-        met=wall < 5.0,
-        files=sorted(result["files"]),
-        intervals_are_rliables=_rliables_own(
-            result, result["seed"], result["reps"], result["poi_reps"]
-        ),
-        load_average=os.getloadavg(),
-    )
+    for plots in ("aggregates,profiles,curves", "none"):
+        command = [sys.executable, "-m", "robolab.cli", "compare", str(root), "--json"]
+        command += ["--plots", plots]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        done = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        result = json.loads(done.stdout)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        _emit(
+            measurement="compare",
+            plots=plots,
+            groups=len(result["groups"]),
+            runs_per_group=[g["runs"] for g in result["groups"].values()],
+            reps=result["reps"],
+            poi_reps=result["poi_reps"],
+            command_seconds=round(wall, 2),
+            command_cpu_seconds=round(cpu, 2),
+            statistics_seconds=result["seconds"],
+            target_seconds=5.0,
+            met=wall < 5.0,
+            files=sorted(result["files"]),
+            intervals_are_rliables=_rliables_own(
+                result, result["seed"], result["reps"], result["poi_reps"]
+            ),
+            load_average=os.getloadavg(),
+        )
 
 
 def _chunk_spread(results: object, reps: int) -> list[float]:
