@@ -25,6 +25,8 @@ __all__ = [
 TEAM_ENVS: dict[str, str] = {
     "TeamGrid-v0": "robolab.envs.team_grid:TeamGridEnv",
     "TeamCleaner-v0": "robolab.envs.team_cleaner:TeamCleanerEnv",
+    # The team on tile moves with CleanerTiles-v1's maps: its single policy drives every robot.
+    "TeamCleanerTiles-v0": "robolab.envs.team_tiles:TeamCleanerTilesEnv",
 }
 _PREFIX = "robolab/"
 

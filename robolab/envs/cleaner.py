@@ -14,6 +14,19 @@ from gymnasium import spaces
 from robolab.checks import check_number
 from robolab.envs.base import STEP_BEFORE_RESET, MujocoEnv, ResetNeeded, episode_over, init_kwargs
 from robolab.envs.room import CoverageGrid, RoomFrame, build_room, push_direction
+from robolab.envs.tile_moves import (
+    CARDINALS,
+    KINEMATIC_BUMP_S,
+    KINEMATIC_MOVE_S,
+    KINEMATIC_REFUSE_S,
+    PUSH_S,
+    TILE_MOVES,
+    TileMove,
+    bumper_blocked_towards,
+    clamp,
+    kinematic_move,
+    tile_target,
+)
 from robolab.generate import LayoutSource
 from robolab.geometry import wrap_angle
 from robolab.layouts import Layout, Tile
@@ -33,49 +46,24 @@ __all__ = [
 
 ACTION_TYPES = ("continuous", "discrete", "tiles")
 MACROS = ("forward", "turn_left", "turn_right")
-# action_type="tiles": drive to a neighbour tile, named relative to the robot's heading.
-TILE_MOVES = ("forward", "left", "right", "back")
 DYNAMICS = ("mujoco", "kinematic")
-# dynamics="kinematic": what a tile move takes in MuJoCo, measured with the tile-move controller
-# on empty-10x10 (900 random moves; sd 0.02-0.09 s): straight on 1.26-1.30 s, a quarter turn
-# and on 1.77 s, a half turn and on 2.27 s; into a wall 0.39 s ahead, 0.94 s after a turn.
-# Re-measured at issue 11's 10 ms physics (`python benchmarks/cleaner.py --only tile-clock
-# --tile-clock-moves 600`, sd 0.02-0.1 s): 1.281, 1.768, 1.769, 2.263 s; into a wall 0.42 s
-# ahead, 0.99-1.01 s after a quarter turn (no half turn into a wall drawn; kept at 1.45 s).
-_KINEMATIC_MOVE_S = {0: 1.28, 1: 1.77, 2: 1.77, 3: 2.27}
-_KINEMATIC_BUMP_S = {0: 0.4, 1: 1.0, 2: 1.0, 3: 1.45}
-# Refused (off the map, out through the entrance): the turn to face it and 0.25 s standing,
-# measured on seed-room-a's entrance: 0.30-0.35 s ahead, 1.2 s a quarter turn, 1.85 s a half
-# (1.95 s at 10 ms; the other refusals not re-measured).
-_KINEMATIC_REFUSE_S = {0: 0.3, 1: 1.2, 2: 1.2, 3: 1.95}
-# Push tiles (30 N), measured on seed-room-wind's four from every side: onto one 0.7 s
-# (reached anywhere on it); off it with the push 0.35-0.5 s straight on, 0.6 s after a turn;
-# across it 3.35-3.65 s straight on, 2.3 s after a turn; against it never (the 4 s time-out);
-# into a wall 2.85-4.4 s.
-_PUSH_S: dict = {
-    "onto": 0.7,
-    ("along", "straight"): 0.45,
-    ("along", "turn"): 0.6,
-    ("across", "straight"): 3.5,
-    ("across", "turn"): 2.3,
-    "against": 4.0,
-    "wall": 3.5,
-}
+# The tile moves' clock constants live with their controller (robolab.envs.tile_moves).
+_KINEMATIC_MOVE_S = KINEMATIC_MOVE_S
+_KINEMATIC_BUMP_S = KINEMATIC_BUMP_S
+_KINEMATIC_REFUSE_S = KINEMATIC_REFUSE_S
+_PUSH_S = PUSH_S
 DEFAULT_REWARDS = {"clean": 1.0, "collision": -0.1, "time": -0.01, "complete": 10.0}
 RANGE_MAX = 5.0  # m; a rangefinder that sees nothing reads this
 FRAME_SKIP = 5  # physics steps of models/room.xml (10 ms) per 50 ms control step
 ROBOT_RADIUS = 0.17  # m, the bumper of models/cleaner.xml (checked against it in the tests)
-_CARDINALS = (0.0, math.pi / 2, math.pi, -math.pi / 2)
+_CARDINALS = CARDINALS
 # Upper bounds on the sizes, so a typo fails here instead of exhausting memory or time.
 MAX_CELLS_PER_TILE = 64
 MAX_RANGEFINDERS = 360
 MAX_PATCH_SIZE = 101
 
 
-def _clamp(value: float, low: float, high: float) -> float:
-    """``value`` limited to [low, high]: np.clip's result for a float, without its overhead
-    (the tile-move and macro controllers call it every control step)."""
-    return low if value < low else high if value > high else value
+_clamp = clamp
 
 
 Pose = tuple[float, float, float]  # x (m), y (m), heading (rad) in the map frame
@@ -857,26 +845,21 @@ class CleanerEnv(MujocoEnv):
                 return warning
         return None
 
-    # -- tile moves (action_type="tiles") ---------------------------------------------
+    # -- tile moves (action_type="tiles"): the controller is robolab.envs.tile_moves' --------
     def _tile_target(self, move: int) -> tuple[Tile, int]:
         """The tile ``TILE_MOVES[move]`` leads to and the cardinal heading it faces."""
-        heading = (self._move_heading + (0, 1, 3, 2)[move]) % 4
-        dr, dc = ((0, 1), (-1, 0), (0, -1), (1, 0))[heading]
-        r, c = self._move_tile
-        return (r + dr, c + dc), heading
+        return tile_target(self._move_tile, self._move_heading, move)
 
     def _on_map(self, tile: Tile) -> bool:
         return 0 <= tile[0] < self.layout.height and 0 <= tile[1] < self.layout.width
 
     def _run_tile_move(self, move: int, terms: dict[str, float]) -> str | None:
         """Drive to the centre of the neighbour tile ``TILE_MOVES[move]`` of the robot's
-        heading: turn in place while the target is more than 0.6 rad off, otherwise drive at
-        full speed with proportional steering (:class:`robolab.controllers.TileWalkFollower`'s
-        law). The move ends within 6 cm of the target centre without braking, so moves
-        straight on flow into each other; on a bumper contact towards the target (a wall, a
-        no-entry tile) the robot reverses to its tile's centre; after 4 s in any case. A
-        target off the map (out through the entrance) is refused: the robot turns to face it
-        and waits 0.25 s."""
+        heading with :class:`robolab.envs.tile_moves.TileMove` (turn in place while the
+        target is more than 0.6 rad off, otherwise full speed with proportional steering;
+        done within 6 cm of the centre without braking; on a bumper contact towards the
+        target reverse to the tile's centre; after 4 s in any case). A target off the map
+        (out through the entrance) is refused: the robot turns to face it and waits 0.25 s."""
         bx, by, _ = self.believed_pose()
         actual = self.frame.tile_at(bx, by)
         if actual != self._move_tile and self.layout.is_free(actual):
@@ -884,45 +867,27 @@ class CleanerEnv(MujocoEnv):
         target, heading = self._tile_target(move)
         self._move_heading = heading
         self._move_blocked = True
-        if not self._on_map(target):
-            return self._refuse_move(heading, terms)
-        tx, ty = self.frame.center(target)
-        # A push tile pushes the robot off its centre: arriving on it anywhere will do.
-        push = self.layout.push(target) is not None
-        for _ in range(max(1, int(4.0 / self.dt))):
+        controller = TileMove(
+            self.frame, self._move_tile, target, heading, self.dt, refuse=not self._on_map(target)
+        )
+        yaw_rate = self._root_qvel + 5
+        while True:
             x, y, h = self.believed_pose()
-            distance = math.hypot(tx - x, ty - y)
-            if distance < 0.06 or (push and self.frame.tile_at(x, y) == target):
-                self._move_tile = target
-                self._move_blocked = False
-                return None
-            error = wrap_angle(math.atan2(ty - y, tx - x) - h)
-            if abs(error) > 0.6:
-                v, w = 0.0, _clamp(4.0 * error, -3.0, 3.0)
-            else:
-                v, w = 0.4 * math.cos(error), _clamp(5.0 * error, -3.0, 3.0)
-            warning = self._control_step(*self.wheel_speeds(v, w), terms)
-            if warning is not None:
-                return warning
-            if self._free_steps == 0 and self._blocked_towards(tx, ty):
-                return self._return_to_tile(terms)
-        return None
-
-    def _refuse_move(self, heading: int, terms: dict[str, float]) -> str | None:
-        """Turn in place to face ``heading`` (at most 2 s), then stand for 0.25 s."""
-        for _ in range(max(1, int(2.0 / self.dt))):
-            error = wrap_angle(_CARDINALS[heading] - self.believed_pose()[2])
-            if abs(error) < 0.05 and abs(self.body_velocity()[2]) < 0.3:
+            command = controller.command(x, y, h, float(self._qvel[yaw_rate]))
+            if command is None:
                 break
-            warning = self._control_step(
-                *self.wheel_speeds(0.0, _clamp(4.0 * error, -3.0, 3.0)), terms
-            )
+            warning = self._control_step(*self.wheel_speeds(*command), terms)
             if warning is not None:
                 return warning
-        for _ in range(max(1, round(0.25 / self.dt))):
-            warning = self._control_step(0.0, 0.0, terms)
-            if warning is not None:
-                return warning
+            if (
+                controller.driving
+                and self._free_steps == 0
+                and self._blocked_towards(*controller.target_center)
+            ):
+                controller.bump()
+        if controller.reached:
+            self._move_tile = target
+            self._move_blocked = False
         return None
 
     def _blocked_towards(self, tx: float, ty: float) -> bool:
@@ -936,92 +901,40 @@ class CleanerEnv(MujocoEnv):
             # body frame and compares it with the target's direction in its believed frame.
             bx, by, bh = self._belief
             aim = math.atan2(ty - by, tx - bx) - bh + self.robot_heading()
-        d = self.data
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            if self._bumper not in (contact.geom1, contact.geom2):
-                continue
-            px, py = contact.pos[0] - x, contact.pos[1] - y
-            if abs(wrap_angle(math.atan2(py, px) - aim)) < math.pi / 3:
-                return True
-        return False
+        return bumper_blocked_towards(self.data, self._bumper, x, y, aim)
 
     def _kinematic_move(self, move: int, terms: dict[str, float]) -> None:
-        """``dynamics="kinematic"``: the tile move without physics, for fast training. The
-        robot is put on the target tile's centre facing the move's direction (moving on at
-        0.4 m/s, as the controller leaves it); the footprint cleans the straight path
-        between the centres; the clock and the time reward advance by what the move takes
-        in MuJoCo (``_KINEMATIC_MOVE_S``). A move into a wall or a no-entry tile is a
-        collision: the robot turns to face it and stays; one off the map is refused as in
-        MuJoCo (no collision). Push tiles as measured in MuJoCo (``_PUSH_S``): they take
-        their own times, and the robot cannot leave one against its push."""
+        """``dynamics="kinematic"``: the tile move without physics, for fast training
+        (:func:`robolab.envs.tile_moves.kinematic_move`). The robot is put on the target
+        tile's centre facing the move's direction (moving on at 0.4 m/s, as the controller
+        leaves it); the footprint cleans the straight path between the centres; the clock
+        and the time reward advance by what the move takes in MuJoCo (``KINEMATIC_MOVE_S``).
+        A move into a wall or a no-entry tile is a collision: the robot turns to face it and
+        stays; one off the map is refused as in MuJoCo (no collision). Push tiles as
+        measured in MuJoCo (``PUSH_S``): they take their own times, and the robot cannot
+        leave one against its push."""
         target, heading = self._tile_target(move)
         self._move_heading = heading
         yaw = _CARDINALS[heading]
         x0, y0 = self.frame.center(self._move_tile)
-        self._move_blocked = True
-        push = self.layout.push(self._move_tile)
-        step = (target[0] - self._move_tile[0], target[1] - self._move_tile[1])
-        turned = "turn" if move else "straight"
-        if push is not None and step == (-push[0], -push[1]):
-            # Against a push tile's push the robot cannot leave it: the move times out.
-            seconds = _PUSH_S["against"]
-            x1, y1 = x0, y0
-            speed = 0.0
-        elif push is not None and not self.layout.is_free(target):
-            seconds = _PUSH_S["wall"]  # pushed while it turns, then the bump
-            x1, y1 = x0, y0
+        outcome = kinematic_move(self.layout, self._move_tile, move, target)
+        if outcome.collision:
             self._collisions += 1
             terms["reward_collision"] += self._rewards["collision"]
-            speed = 0.0
-        elif self.layout.is_free(target):
-            if push is not None:  # off a push tile, with its push or across it
-                seconds = _PUSH_S[("along" if step == push else "across", turned)]
-            elif self.layout.push(target) is not None:
-                seconds = _KINEMATIC_MOVE_S[move] + _PUSH_S["onto"] - _KINEMATIC_MOVE_S[0]
-            else:
-                seconds = _KINEMATIC_MOVE_S[move]
-            x1, y1 = self.frame.center(target)
-            self._move_tile = target
-            self._move_blocked = False
-            speed = 0.4
-        elif not self._on_map(target):
-            seconds = _KINEMATIC_REFUSE_S[move]
-            x1, y1 = x0, y0
-            speed = 0.0
-        else:
-            seconds = _KINEMATIC_BUMP_S[move]
-            x1, y1 = x0, y0
-            self._collisions += 1
-            terms["reward_collision"] += self._rewards["collision"]  # MuJoCo: about 1 step touching
-            speed = 0.0
+        self._move_tile = outcome.tile
+        self._move_blocked = not outcome.reached
+        x1, y1 = self.frame.center(outcome.tile)
         # qpos and qvel only: the observation's rangefinder read-out runs the kinematics.
         self._place(x1, y1, yaw)
+        speed = outcome.speed
         self._qvel[self._root_qvel : self._root_qvel + 2] = (
             speed * math.cos(yaw),
             speed * math.sin(yaw),
         )
         self._sweep(x0, y0, x1, y1, terms)
-        steps = max(1, round(seconds / self.dt))
+        steps = max(1, round(outcome.seconds / self.dt))
         self.data.time += steps * self.dt
         terms["reward_time"] += self._rewards["time"] * steps
-
-    def _return_to_tile(self, terms: dict[str, float]) -> str | None:
-        """Reverse to the centre of ``self._move_tile`` after a bumper contact (at most 2 s)."""
-        tx, ty = self.frame.center(self._move_tile)
-        for _ in range(max(1, int(2.0 / self.dt))):
-            x, y, h = self.believed_pose()
-            if math.hypot(tx - x, ty - y) < 0.06:
-                break
-            # Reverse along the line to the centre: the robot faces away from it.
-            error = wrap_angle(math.atan2(y - ty, x - tx) - h)
-            v = -0.25 * max(0.0, math.cos(error))
-            warning = self._control_step(
-                *self.wheel_speeds(v, _clamp(5.0 * error, -3.0, 3.0)), terms
-            )
-            if warning is not None:
-                return warning
-        return None
 
     # -- rendering -------------------------------------------------------------------------
     def _decorate_scene(self, scene: mujoco.MjvScene) -> None:

@@ -253,6 +253,20 @@ class CoverageMaps:
         self._update_frontier(cells)  # an obstacle is never frontier; its neighbours keep theirs
 
     # -- the observation --------------------------------------------------------------------
+    def observe_with_obstacles(
+        self, x: float, y: float, heading: float, iy: np.ndarray, ix: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`observe` with grid cells (iy, ix) drawn as obstacles in this observation
+        only (a team's robot sees its teammates' footprints); the maps are left as they were."""
+        if len(iy) == 0:
+            return self.observe(x, y, heading)
+        cells = np.unique(self._flat(iy, ix))
+        self._add(1, cells, 1)
+        try:
+            return self.observe(x, y, heading)
+        finally:
+            self._add(1, cells, -1)
+
     def observe(self, x: float, y: float, heading: float) -> np.ndarray:
         """The ``(3 * scales, size, size)`` uint8 maps for the robot at (x, y) facing ``heading``."""
         # Inside the grid every sample lies within the margin (so truncation is floor).

@@ -35,7 +35,7 @@ from robolab.envs.cleaner import (
 )
 from robolab.envs.room import CoverageGrid, RoomFrame, build_team_room, push_direction
 from robolab.envs.team_robots import MAX_ROBOTS, ROBOT_COLORS, ContactCounter, TeamRobot
-from robolab.generate import load_layout
+from robolab.generate import LayoutSource
 from robolab.layouts import Layout, Tile
 
 __all__ = ["MAX_ROBOTS", "ROBOT_COLORS", "TeamCleanerEnv"]
@@ -106,7 +106,7 @@ class TeamCleanerEnv(ParallelEnv):
     | Name           | Type | Default | Meaning |
     |----------------|------|---------|---------|
     | `robots`       | int  | 2       | robots in the team, 1 to 4 |
-    | `layout`       | str, Path, Layout | `"seed-room-a"` | as Cleaner's (a fixed room; `random-WxH@SEED` for a generated one) |
+    | `layout`       | str, Path, Layout | `"seed-room-a"` | as Cleaner's (`random`, `random-WxH`: a new generated room at every reset, from the reset's seed) |
     | `starts`       | list of tiles | None | a (row, col) free tile per robot to start on instead of entering |
     | `team_reward`  | bool | False   | every agent receives the team's total reward |
     | `max_steps`    | int  | 3000    | control steps (0.05 s) before truncation |
@@ -155,8 +155,11 @@ class TeamCleanerEnv(ParallelEnv):
     ) -> None:
         self._init_kwargs = init_kwargs(locals())
         k = check_number("robots", robots, 1, MAX_ROBOTS, integer=True)
-        self.layout = load_layout(layout)
-        self._init_kwargs["layout"] = self.layout
+        # A fixed layout, or (random, random-WxH) a new generated room at every reset.
+        self._layouts = LayoutSource.from_spec(layout)
+        self.layout = self._layouts.default
+        # A copy rebuilds from the resolved layout, not from a file that may have moved.
+        self._init_kwargs["layout"] = self._layouts if self._layouts.is_random else self.layout
         tile_size = check_number("tile_size", tile_size, 0.4, 5.0)
         self._cells = check_number(
             "cells_per_tile", cells_per_tile, 1, MAX_CELLS_PER_TILE, integer=True
@@ -190,6 +193,11 @@ class TeamCleanerEnv(ParallelEnv):
         self._rewards = {**DEFAULT_REWARDS}
         for name, value in (rewards or {}).items():
             self._rewards[name] = check_number(f"rewards[{name!r}]", value)
+        if starts is not None and self._layouts.is_random:
+            raise ValueError(
+                f"starts names tiles of one room; layout={self._layouts.name!r} draws a new "
+                "room at every reset: give a fixed layout, or leave starts out"
+            )
         self._starts = None if starts is None else self._check_starts(starts, k)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
@@ -199,22 +207,10 @@ class TeamCleanerEnv(ParallelEnv):
         self._team_reward = bool(team_reward)
         self._frame_skip = frame_skip
         self.render_mode = render_mode
-        self.frame = RoomFrame(self.layout, float(tile_size))
-        # Parked robots wait in a row south-west of the map, beyond the boundary wall.
-        parking = [(-1.5 - 1.0 * i, -1.5) for i in range(k)]
-        self.model = build_team_room(
-            self.layout, float(tile_size), k, self._rangefinders, parking, list(ROBOT_COLORS[:k])
-        )
-        self.data = mujoco.MjData(self.model)
-        self._camera_id = _render.camera_id(self.model, camera)
-        self._robots = [TeamRobot(self.model, self.data, i, self._rangefinders) for i in range(k)]
-        m = self.model
-        self._max_speed = float(m.actuator_ctrlrange[self._robots[0].ctrl[0], 1])
-        self._wheel_radius = float(m.geom_size[m.geom("robot0/left_wheel").id, 0])
-        self._track = float(2 * abs(m.body("robot0/left_wheel").pos[1]))
-        radius = float(m.site_size[m.site("robot0/footprint").id, 0])
-        self.coverage = CoverageGrid(self.frame, self._cells, radius)
-        self._contacts = ContactCounter(m, self._robots, self.dt)
+        self._tile_size = float(tile_size)
+        self._camera = camera
+        self._renderer: _render.FrameRenderer | None = None
+        self._build_room(self.layout)
 
         self.possible_agents = [f"robot_{i}" for i in range(k)]
         self.agents: list[str] = []
@@ -228,12 +224,36 @@ class TeamCleanerEnv(ParallelEnv):
             a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
         }
         self.trails = [deque(maxlen=600) for _ in range(k)]
-        self._renderer: _render.FrameRenderer | None = None
         self._np_random, _ = seeding.np_random(None)
         self._ready = False
         self._in_room = [False] * k
         self._left = [False] * k
         self._leaving: set[int] = set()
+
+    def _build_room(self, layout: Layout) -> None:
+        """Build ``layout`` with the team into a new model and make it the env's room (in
+        ``__init__``, and at every reset into a generated room)."""
+        k = self.k
+        self.layout = layout
+        self.frame = RoomFrame(layout, self._tile_size)
+        # Parked robots wait in a row south-west of the map, beyond the boundary wall.
+        parking = [(-1.5 - 1.0 * i, -1.5) for i in range(k)]
+        self.model = build_team_room(
+            layout, self._tile_size, k, self._rangefinders, parking, list(ROBOT_COLORS[:k])
+        )
+        self.data = mujoco.MjData(self.model)
+        self._camera_id = _render.camera_id(self.model, self._camera)
+        self._robots = [TeamRobot(self.model, self.data, i, self._rangefinders) for i in range(k)]
+        m = self.model
+        self._max_speed = float(m.actuator_ctrlrange[self._robots[0].ctrl[0], 1])
+        self._wheel_radius = float(m.geom_size[m.geom("robot0/left_wheel").id, 0])
+        self._track = float(2 * abs(m.body("robot0/left_wheel").pos[1]))
+        radius = float(m.site_size[m.site("robot0/footprint").id, 0])
+        self.coverage = CoverageGrid(self.frame, self._cells, radius)
+        self._contacts = ContactCounter(m, self._robots, self.dt)
+        if self._renderer is not None:  # it holds the old model's GL context
+            self._renderer.close()
+            self._renderer = None
 
     def _check_starts(self, starts: Any, k: int) -> tuple[Tile, ...]:
         try:
@@ -343,6 +363,8 @@ class TeamCleanerEnv(ParallelEnv):
             self._np_random, _ = seeding.np_random(seed)
             for i, agent in enumerate(self.possible_agents):
                 self._action_spaces[agent].seed(seed + i)
+        if self._layouts.is_random:
+            self._build_room(self._layouts.sample(self._np_random))
         mujoco.mj_resetData(self.model, self.data)
         self._in_room = [False] * self.k
         self._left = [False] * self.k
@@ -360,6 +382,7 @@ class TeamCleanerEnv(ParallelEnv):
         self._contacts.reset()
         self._distance = [0.0] * self.k
         self._touching: list[list[str]] = [[] for _ in range(self.k)]
+        self._touching_now = [False] * self.k
         for trail in self.trails:
             trail.clear()
         for i in range(self.k):
@@ -438,29 +461,15 @@ class TeamCleanerEnv(ParallelEnv):
             self._enter(entering)
             x, y = self.robot_position(entering)
             self.trails[entering].append((x, y))
-        starts = []
+        wheels = []
         for i, agent in enumerate(self.possible_agents):
-            r = self._robots[i]
             left = right = 0.0
             if self._in_room[i] and agent in live and agent in actions:
                 a = MujocoEnv._check_box(actions[agent], (2,))
                 left, right = float(a[0]), float(a[1])
-            self.data.ctrl[r.ctrl[0]] = left * self._max_speed
-            self.data.ctrl[r.ctrl[1]] = right * self._max_speed
-            x0, y0 = self.robot_position(i)
-            starts.append((x0, y0))
-            push = None
-            if self._in_room[i] and self._push_force:
-                push = push_direction(self.layout, self.frame.tile_at(x0, y0))
-            r.xfrc[:3] = (
-                0.0
-                if push is None
-                else (push[0] * self._push_force, push[1] * self._push_force, 0.0)
-            )
-        warning = self._step_physics()
+            wheels.append((left, right))
+        warning = self._tick(wheels, terms)
         self._steps += 1
-        if warning is None:
-            self._sweep_and_touch(starts, terms)
         done = warning is None and self.coverage.fraction >= self._goal
         for i, agent in enumerate(self.possible_agents):
             if agent in live:
@@ -490,6 +499,32 @@ class TeamCleanerEnv(ParallelEnv):
         infos = {a: infos[a] for a in live}
         return obs, rewards, terminations, truncations, infos
 
+    def _tick(self, wheels: list[tuple[float, float]], terms: list[dict[str, float]]) -> str | None:
+        """One control step with robot i's wheel commands ``wheels[i]`` in [-1, 1] (a robot
+        outside the room is held at 0): push tiles' forces, the physics, then the sweeps and
+        contacts into ``terms``. A MuJoCo warning's text, or None."""
+        starts = []
+        for i, (left, right) in enumerate(wheels):
+            r = self._robots[i]
+            if not self._in_room[i]:
+                left = right = 0.0
+            self.data.ctrl[r.ctrl[0]] = left * self._max_speed
+            self.data.ctrl[r.ctrl[1]] = right * self._max_speed
+            x0, y0 = self.robot_position(i)
+            starts.append((x0, y0))
+            push = None
+            if self._in_room[i] and self._push_force:
+                push = push_direction(self.layout, self.frame.tile_at(x0, y0))
+            r.xfrc[:3] = (
+                0.0
+                if push is None
+                else (push[0] * self._push_force, push[1] * self._push_force, 0.0)
+            )
+        warning = self._step_physics()
+        if warning is None:
+            self._sweep_and_touch(starts, terms)
+        return warning
+
     def _step_physics(self) -> str | None:
         # Sensors are read only by the observation (mj_sensorPos there): skip them here.
         opt = self.model.opt
@@ -516,15 +551,22 @@ class TeamCleanerEnv(ParallelEnv):
             self._distance[i] += math.hypot(x1 - x0, y1 - y0)
             new = self.coverage.sweep(x0, y0, x1, y1)
             terms[i]["reward_clean"] += self._rewards["clean"] * new / area
+            if new:
+                self._swept(x0, y0, x1, y1, terms[i])
             trail = self.trails[i]
             if not trail or math.hypot(x1 - trail[-1][0], y1 - trail[-1][1]) > 0.03:
                 trail.append((x1, y1))
         touching = self._contacts.update(self.data)
+        self._touching_now = touching
         for i in range(self.k):
             terms[i]["reward_collision"] += self._rewards["collision"] * touching[i]
         self._touching = [
             [self.possible_agents[j] for j in mates] for mates in self._contacts.mates
         ]
+
+    def _swept(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> None:
+        """A robot's footprint from (x0, y0) to (x1, y1) has just cleaned new cells (a hook:
+        the tile team's maps and total variation take them up)."""
 
     # -- observations and infos ---------------------------------------------------------------
     def _observations(self) -> dict[str, np.ndarray]:
@@ -539,12 +581,7 @@ class TeamCleanerEnv(ParallelEnv):
             ch, sh = math.cos(h), math.sin(h)
             v = d.qvel[r.qvel : r.qvel + 6]
             vx, vy = float(v[0]), float(v[1])
-            reading = d.sensordata[r.range_adr].copy()
-            reading[reading < 0] = RANGE_MAX
-            if self._sensor_noise > 0:
-                noise = self._np_random.standard_normal(len(reading))
-                reading += self._sensor_noise * r.range_sigma * noise
-            reading = np.minimum(np.maximum(reading, 0.0), RANGE_MAX)
+            reading = self._readings(i)
             mates = []
             for j in range(self.k):
                 if j == i:
@@ -564,6 +601,17 @@ class TeamCleanerEnv(ParallelEnv):
                 )
             )
         return out
+
+    def _readings(self, i: int) -> np.ndarray:
+        """Robot i's noisy rangefinder distances (m; RANGE_MAX where nothing is in reach),
+        from ``sensordata`` after ``mj_sensorPos``."""
+        r = self._robots[i]
+        reading = self.data.sensordata[r.range_adr].copy()
+        reading[reading < 0] = RANGE_MAX
+        if self._sensor_noise > 0:
+            noise = self._np_random.standard_normal(len(reading))
+            reading += self._sensor_noise * r.range_sigma * noise
+        return np.minimum(np.maximum(reading, 0.0), RANGE_MAX)
 
     def _infos(self, terms: list[dict[str, float]]) -> dict[str, dict[str, Any]]:
         return {

@@ -37,19 +37,23 @@ TEAM_COLOURS: tuple[tuple[int, int, int], ...] = (
 _INT_TYPES = frozenset((int, np.int64, np.int32, np.intp))
 
 
-def resolve_moves(pos: list[int], dest: list[int], shared: int) -> list[bool]:
+def resolve_moves(
+    pos: list[Any], dest: list[Any], shared: Any, *, follow: bool = True
+) -> list[bool]:
     """Which robots' moves go ahead when all move at once: the conflict rule.
 
     ``pos[i]``/``dest[i]`` are robot i's tile now and the tile its action leads to (its own
     tile when it bumps); ``shared`` is the one tile that holds any number of robots (the
-    entrance). Robots are stopped, never moved, until nothing changes, so the result does not
-    depend on the order of the checks:
+    entrance; None: no such tile). Robots are stopped, never moved, until nothing changes, so
+    the result does not depend on the order of the checks:
 
     * two robots that would swap tiles both stay (they would pass through each other);
     * of robots that would end on one tile (not ``shared``), the lowest index goes, the rest stay;
     * a robot whose tile-to-be holds a robot that stays, stays (unless it is ``shared``).
 
     A robot may follow one that moves on, so chains and cycles of three or more move together.
+    ``follow=False`` (robots with bodies, whose moves take different times): a robot whose
+    tile-to-be holds any robot now stays, so no robot drives into one still leaving.
     """
     k = len(pos)
     go = [dest[i] != pos[i] for i in range(k)]
@@ -65,7 +69,7 @@ def resolve_moves(pos: list[int], dest: list[int], shared: int) -> list[bool]:
                     continue
                 swap = go[j] and dest[j] == pos[i] and pos[j] == d
                 claimed = go[j] and j < i and dest[j] == d and d != shared
-                occupied = not go[j] and pos[j] == d and d != shared
+                occupied = (not go[j] or not follow) and pos[j] == d and d != shared
                 if swap or claimed or occupied:
                     go[i], changed = False, True
                     break
