@@ -116,7 +116,7 @@ def team_episode(
     Returns ``steps``, ``coverage`` (the team's, from ``infos``), ``steps_to_<milestone>``
     (the first step with coverage >= ``milestone``, else None) and ``team_return``; an env
     with a control step ``dt`` (TeamCleaner) adds ``seconds`` and ``time_to_<milestone>`` in
-    simulated seconds, and one with ``collision_counts()`` its ``robot_collisions`` (each
+    simulated seconds (from its ``clock`` if it has one: TeamCleanerTiles' steps are moves), and one with ``collision_counts()`` its ``robot_collisions`` (each
     contact once) and ``collisions``.
     """
     if hasattr(policy, "reset"):
@@ -124,6 +124,9 @@ def team_episode(
     obs, infos = env.reset(seed=seed)
     coverage = max((float(i["coverage"]) for i in infos.values()), default=0.0)
     team_return, steps, reached = 0.0, 0, None
+    # A team whose steps take different times (tile moves) keeps its own clock.
+    clock = (lambda: env.clock) if hasattr(env, "clock") else None
+    reached_at = None
     if on_frame is not None:
         on_frame(env.render(), steps, team_return, coverage)
     while env.agents and (max_steps is None or steps < max_steps):
@@ -133,15 +136,20 @@ def team_episode(
         coverage = max((float(i["coverage"]) for i in infos.values()), default=coverage)
         if reached is None and coverage >= milestone:
             reached = steps
+            reached_at = None if clock is None else clock()
         if on_frame is not None:
             on_frame(env.render(), steps, team_return, coverage)
     percent = round(100 * milestone)
     out: dict[str, Any] = {"steps": steps}
     dt = getattr(env, "dt", None)
-    if dt is not None:
+    if clock is not None:
+        out["seconds"] = round(clock(), 3)
+    elif dt is not None:
         out["seconds"] = round(steps * dt, 3)
     out["coverage"] = coverage
-    if dt is not None:
+    if clock is not None:
+        out[f"time_to_{percent}"] = None if reached_at is None else round(reached_at, 3)
+    elif dt is not None:
         out[f"time_to_{percent}"] = None if reached is None else round(reached * dt, 3)
     out[f"steps_to_{percent}"] = reached
     if hasattr(env, "collision_counts"):

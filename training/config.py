@@ -330,6 +330,9 @@ class DeepConfig:
     # from more threads and lose much to their contention.
     torch_threads: int = 1
     env_wrapper: Any = None  # wrappers around each env, as RL Zoo's (see training/wrappers.py)
+    # Start from another run's policy parameters (a run directory or model zip; a path under
+    # models/ as in the repository, e.g. models/pretrained/cleaner): see training.deep.init_policy.
+    init_from: str | None = None
     algo_kwargs: dict[str, Any] = field(default_factory=dict)  # the SB3 class's own arguments
 
     def validate(self) -> None:
@@ -366,6 +369,10 @@ class DeepConfig:
         if self.target_return is not None:
             check_number("target_return", self.target_return)
         check_number("noise_std", self.noise_std, 0)
+        if self.init_from is not None and not isinstance(self.init_from, str):
+            raise ConfigError(
+                f"init_from must be a run directory or model file, got {self.init_from!r}"
+            )
         if not isinstance(self.policy, str):
             raise ConfigError(f"policy must be an SB3 policy name, got {self.policy!r}")
         if not isinstance(self.env_kwargs, dict):

@@ -47,6 +47,7 @@ __all__ = [
     "ModelFileError",
     "algo_class",
     "build_model",
+    "init_policy",
     "check_env_fits",
     "check_pair",
     "check_model_file",
@@ -121,7 +122,7 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
 # -- teams (PettingZoo ParallelEnvs, parameter-shared through SuperSuit) ---------------------------
 # The team envs of physics robots, which this deep path trains (robolab/team.py has them all;
 # TeamGrid-v0's tabular learners are training/team_tabular.py's).
-DEEP_TEAM_ENVS = ("TeamCleaner-v0",)
+DEEP_TEAM_ENVS = ("TeamCleaner-v0", "TeamCleanerTiles-v0")
 # The eval envs' seeds: the run's seed plus this, apart from the training envs' seed + rank.
 EVAL_SEED_OFFSET = 10_000
 
@@ -186,7 +187,12 @@ class TeamPolicy:
         agents = list(observations)
         if not agents:
             return {}
-        actions = self.policy(np.stack([observations[a] for a in agents]))
+        first = observations[agents[0]]
+        if isinstance(first, dict):  # a Dict observation (the maps): one batch per key
+            batch: Any = {k: np.stack([observations[a][k] for a in agents]) for k in first}
+        else:
+            batch = np.stack([observations[a] for a in agents])
+        actions = self.policy(batch)
         return {a: np.asarray(actions[i]) for i, a in enumerate(agents)}
 
 
@@ -319,6 +325,59 @@ def load_vecnormalize(path: Path, venv=None):
     if venv is not None:
         vecnorm.set_venv(venv)
     return vecnorm
+
+
+# -- starting from another run's policy (init_from) ----------------------------------------------
+def _init_source(source: str | Path) -> Path:
+    """The model file ``init_from`` names: a model zip, or a run directory's best model (else
+    its final one); a relative path that is not here is looked up beside robolab's models/."""
+    path = Path(source)
+    if not path.exists() and path.parts[:1] == ("models",):
+        from robolab.assets import models_dir
+
+        path = models_dir().joinpath(*path.parts[1:])
+    if path.is_dir():
+        for name in (BEST_MODEL, MODEL):
+            if (path / name).is_file():
+                return path / name
+        raise ConfigError(f"init_from={source!r}: {path} has no {BEST_MODEL} or {MODEL}")
+    if not path.is_file():
+        raise ConfigError(
+            f"init_from={source!r} is neither a run directory nor a model file; give a run "
+            "directory (e.g. models/pretrained/cleaner) or its model zip"
+        )
+    return path
+
+
+def init_policy(model, source: str | Path) -> Path:
+    """Load the policy parameters (not the optimiser's state, not any normalisation
+    statistics) of the model ``source`` names into ``model``, which must act in the same
+    observation and action spaces with the same network; returns the file loaded."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    path = _init_source(source)
+    check_model_file(path, "model to start from")
+    try:
+        data, params, _ = load_from_zip_file(path, device="cpu")
+    except _UNREADABLE as err:
+        raise ModelFileError(f"{path} is not a readable model ({_reason(err)})") from err
+    for what in ("observation_space", "action_space"):
+        theirs, ours = (data or {}).get(what), getattr(model, what)
+        if theirs != ours:
+            raise ConfigError(
+                f"init_from={str(source)!r}: its {what.replace('_', ' ')} {theirs} is not this "
+                f"env's {ours}; start from a model trained on the same spaces"
+            )
+    if "policy" not in params:
+        raise ModelFileError(f"{path} holds no policy parameters")
+    try:
+        model.set_parameters({"policy": params["policy"]}, exact_match=False, device="cpu")
+    except (RuntimeError, ValueError) as err:  # torch: missing keys or mismatched shapes
+        raise ConfigError(
+            f"init_from={str(source)!r}: its policy network does not fit this config's "
+            f"({_reason(err)[:300]}); use the same policy and policy_kwargs"
+        ) from err
+    return path
 
 
 # -- checkpoints ---------------------------------------------------------------------------------
@@ -640,6 +699,8 @@ def train_deep(
         if norm is not None:
             venv = VecNormalize(venv, **norm)
         model = build_model(config, venv)
+        if config.init_from is not None:
+            init_policy(model, config.init_from)
     except BaseException:
         venv.close()
         raise

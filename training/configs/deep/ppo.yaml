@@ -147,3 +147,31 @@ robolab/TeamCleaner-v0:
   ent_coef: 0.001
   learning_rate: 0.0003
   policy_kwargs: "dict(net_arch=[128, 128])"
+
+# The team on tile moves (issue 13): every robot sees exactly what CleanerTiles-v1's robot
+# sees, so the team starts from the shipped single cleaner's policy (init_from: its
+# parameters, not its optimiser) and PPO shares one policy between the robots (n_envs teams
+# x 2 robots = 8 slots, CleanerTiles-v1's 8 envs). As CleanerTiles-v1: generated rooms,
+# trained in the kinematic twin, evaluated (robolab evaluate RUN) in MuJoCo. A team of 2
+# needs about half the moves: training episodes end after 300 team steps. A lower learning
+# rate than from scratch, so that the first updates do not undo the start (a choice, not
+# measured against 0.0003).
+robolab/TeamCleanerTiles-v0:
+  n_envs: 4
+  # The budget that fitted half an hour of a shared machine's spare CPU (issue 13's run).
+  n_timesteps: 50000
+  policy: MultiInputPolicy
+  init_from: models/pretrained/cleaner
+  env_kwargs: {robots: 2, layout: random}
+  train_env_kwargs: {dynamics: kinematic, max_episode_steps: 300}
+  deterministic: false
+  eval_freq: 0
+  checkpoint_freq: 10000
+  n_steps: 128
+  batch_size: 256
+  gae_lambda: 0.95
+  gamma: 0.99
+  n_epochs: 4
+  ent_coef: 0.01
+  learning_rate: 0.0001
+  policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
