@@ -21,6 +21,13 @@ Wall seconds on a shared machine mislead: each line also has ``cpu_seconds`` (pr
 * ``team_learned`` (``--run RUN``): a team run's shared policy against the team follower and
   2 random-bounce robots on the run's own env settings: coverage, time to 95 %, collisions.
 
+* ``team_tiles`` (``--only zeroshot``): the tile team (``robolab/TeamCleanerTiles-v0`` in
+  MuJoCo, 2 robots) with the shipped single cleaner's policy on every robot, zero-shot, on
+  ``--rooms``: coverage, time to 95 %, robot collisions over ``--episodes`` seeded episodes
+  (the policy samples, seeded); with ``--run`` a TeamCleanerTiles run's policy the same way;
+* ``team_baseline`` (``--only baselines``): the team follower and 2 random-bounce robots on
+  ``TeamCleanerEnv`` (300 s episodes) on ``--rooms``, for the same table.
+
 Run: ``python benchmarks/team.py [--only plan,learn,follower] [--rooms ...] [--robots 1 2 3]
 [--seeds 1] [--layout seed-office] [--run RUN --episodes 3]`` (``--run``: a TeamCleaner run
 to measure against the follower and random bounce).
@@ -47,6 +54,8 @@ TIME_LIMIT = 120.0
 # meets: past team_walks' 120 s the plan falls back to longer walks (258 moves for one robot
 # on seed-office instead of 144), and the follower's figures with it.
 FOLLOWER_PLAN_SECONDS = 600.0
+# The baselines' episodes on the wheel-speed team: 300 s of 0.05 s control steps.
+BASELINE_STEPS = 6000
 
 
 def _emit(**record: object) -> None:
@@ -151,14 +160,76 @@ def physics_followers(layout: str = "seed-office", ks: tuple[int, ...] = (1, 2, 
         _emit(**record)
 
 
+def _team_record(name: str, env: Any, policy: Any, episodes: int, seed: int) -> dict[str, Any]:
+    """``episodes`` seeded team episodes of ``policy`` in ``env``: what a table row needs."""
+    start = time.process_time()
+    rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
+    times = [r["time_to_95"] for r in rows]
+    reached = [t for t in times if t is not None]
+    return {
+        "policy": name,
+        "env": type(env).__name__,
+        "layout": env.layout.name,
+        "robots": env.robots,
+        "episodes": episodes,
+        "mean_seconds": round(sum(r["seconds"] for r in rows) / episodes, 2),
+        "mean_coverage": round(sum(r["coverage"] for r in rows) / episodes, 4),
+        "time_to_95_s": times,
+        "mean_time_to_95_s": round(sum(reached) / len(reached), 2) if reached else None,
+        "reached_95": len(reached),
+        "robot_collisions": sum(r["robot_collisions"] for r in rows),
+        "collisions": sum(r["collisions"] for r in rows),
+        "mean_team_return": round(sum(r["team_return"] for r in rows) / episodes, 2),
+        "cpu_s": round(time.process_time() - start, 1),
+    }
+
+
+def team_baselines(
+    layout: str, robots: int, episodes: int, seed: int = 0, max_steps: int = BASELINE_STEPS
+) -> None:
+    """The team follower and ``robots`` random-bounce robots on the wheel-speed team
+    (``TeamCleanerEnv``, ``max_steps`` control steps of 0.05 s)."""
+    env = TeamCleanerEnv(robots=robots, layout=layout, max_steps=max_steps)
+    walks = team_walks(env.layout, env.robots)
+    for name, policy, n in (
+        ("follower", TeamWalkFollower(env, walks), 1),  # deterministic but for the reset noise
+        ("bounce", TeamBounce(env, seed), episodes),
+    ):
+        _emit(benchmark="team_baseline", max_steps=max_steps, **_team_record(name, env, policy, n, seed))
+
+
+def tile_team(
+    layout: str, robots: int, episodes: int, seed: int = 0, run: str | None = None
+) -> None:
+    """The tile team (``TeamCleanerTilesEnv``, MuJoCo) driven by a run's policy on every
+    robot; without ``run`` the shipped single cleaner (``models/pretrained/cleaner``,
+    zero-shot: trained alone, never with a teammate)."""
+    from robolab.assets import models_dir
+    from robolab.envs.team_tiles import TeamCleanerTilesEnv
+    from training.deep import TeamPolicy
+    from training.policies import DeepPolicy
+
+    source = run or str(models_dir() / "pretrained" / "cleaner")
+    name = "learned" if run else "zero_shot"
+    policy = TeamPolicy(DeepPolicy(source, which="best", seed=seed))
+    env = TeamCleanerTilesEnv(robots=robots, layout=layout)
+    _emit(benchmark="team_tiles", source=source, **_team_record(name, env, policy, episodes, seed))
+
+
 def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
-    """A team run against the team follower and random-bounce robots, on the run's env."""
+    """A team run against the team follower and random-bounce robots, on the run's env (a
+    TeamCleanerTiles run: on seed-room-a and seed-office, the baselines on TeamCleanerEnv)."""
     from training import runs
     from training.deep import TeamPolicy
     from training.policies import DeepPolicy
     from training.team_runs import make_team_env
 
     config = runs.load_config(run)
+    if config["env"].endswith("TeamCleanerTiles-v0"):
+        robots = int((config.get("env_kwargs") or {}).get("robots", 2))
+        for layout in ROOMS:
+            tile_team(layout, robots, episodes, seed, run=run)
+        return
     env = make_team_env(config)
     policies = {
         "learned": TeamPolicy(DeepPolicy(run, which="final", seed=seed)),
@@ -189,25 +260,34 @@ def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--only", default="plan,learn,follower", help="groups: plan, learn, follower"
+        "--only",
+        default="plan,learn,follower",
+        help="groups: plan, learn, follower, zeroshot, baselines",
     )
     parser.add_argument("--seeds", type=int, default=1, help="learn: training seeds")
     parser.add_argument("--rooms", nargs="+", default=list(ROOMS), help="plan: layouts")
     parser.add_argument("--robots", nargs="+", type=int, default=[1, 2, 3], help="team sizes")
     parser.add_argument("--layout", default="seed-office", help="follower: the layout")
     parser.add_argument("--run", default=None, help="a TeamCleaner run directory to measure too")
-    parser.add_argument("--episodes", type=int, default=3, help="--run: evaluation episodes")
+    parser.add_argument("--episodes", type=int, default=3, help="--run, zeroshot: episodes")
     args = parser.parse_args()
     groups = set(args.only.split(",")) - {""}  # --only "" --run RUN: the run alone
-    unknown = groups - {"plan", "learn", "follower"}
+    known = {"plan", "learn", "follower", "zeroshot", "baselines"}
+    unknown = groups - known
     if unknown:
-        parser.error(f"unknown --only groups {sorted(unknown)}; choose from plan, learn, follower")
+        parser.error(f"unknown --only groups {sorted(unknown)}; choose from {', '.join(sorted(known))}")
     if "plan" in groups:
         bench_plans(args.rooms, args.robots)
     if "learn" in groups:
         bench_learning(args.seeds)
     if "follower" in groups:
         physics_followers(args.layout, tuple(args.robots))
+    if "zeroshot" in groups:
+        for room in args.rooms:
+            tile_team(room, 2, args.episodes)
+    if "baselines" in groups:
+        for room in args.rooms:
+            team_baselines(room, 2, args.episodes)
     if args.run:
         physics_learned(args.run, args.episodes)
 

@@ -131,6 +131,10 @@ def _policy_env_id(policy: str, env_id: str | None, layout: str | None = None) -
 
     config = runs.load_config(run_of(policy))
     if env_id is not None and env_id != config["env"]:
+        from robolab.team import single_robot_env
+
+        if single_robot_env(env_id) == config["env"]:
+            return env_id  # a single robot's policy on every robot of a team (TeamPolicy)
         raise CLIError(f"{policy} was trained on {config['env']}, not {env_id}; drop --env")
     return config["env"]
 
@@ -562,7 +566,8 @@ def _team_setup(
         from training.policies import run_of
 
         config = runs.load_config(run_of(policy_name))
-        kwargs = {**(config.get("env_kwargs") or {}), **kwargs}
+        if config["env"] == env_id:  # not a single robot's run driving a team
+            kwargs = {**(config.get("env_kwargs") or {}), **kwargs}
     if layout is not None:
         from robolab.generate import load_layout
 

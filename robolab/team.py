@@ -12,10 +12,12 @@ import importlib
 from typing import Any
 
 __all__ = [
+    "SINGLE_ROBOT_ENVS",
     "TEAM_ENVS",
     "aec",
     "check_env_id",
     "make_team",
+    "single_robot_env",
     "team_env_id",
     "team_episode",
     "unknown_env_message",
@@ -29,6 +31,9 @@ TEAM_ENVS: dict[str, str] = {
     "TeamCleanerTiles-v0": "robolab.envs.team_tiles:TeamCleanerTilesEnv",
 }
 _PREFIX = "robolab/"
+# A team env whose every robot acts in exactly a single-robot env's spaces: a policy trained
+# on that env (e.g. models/pretrained/cleaner) drives every robot of the team unchanged.
+SINGLE_ROBOT_ENVS: dict[str, str] = {"TeamCleanerTiles-v0": "robolab/CleanerTiles-v1"}
 
 
 def team_env_id(env_id: str) -> str | None:
@@ -37,6 +42,12 @@ def team_env_id(env_id: str) -> str | None:
         return None
     name = env_id[len(_PREFIX) :] if env_id.startswith(_PREFIX) else env_id
     return name if name in TEAM_ENVS else None
+
+
+def single_robot_env(env_id: str) -> str | None:
+    """The Gymnasium id whose policies drive every robot of team env ``env_id``, or None."""
+    name = team_env_id(env_id)
+    return None if name is None else SINGLE_ROBOT_ENVS.get(name)
 
 
 def _known_ids() -> list[str]:

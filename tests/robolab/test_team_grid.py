@@ -50,7 +50,7 @@ def test_aec_form_passes_pettingzoo_api_test():
 
 
 def test_make_team_ids_and_did_you_mean():
-    assert set(TEAM_ENVS) == {"TeamGrid-v0", "TeamCleaner-v0"}
+    assert set(TEAM_ENVS) == {"TeamGrid-v0", "TeamCleaner-v0", "TeamCleanerTiles-v0"}
     assert team_env_id("robolab/TeamGrid-v0") == "TeamGrid-v0"
     assert team_env_id("robolab/GridRoom-v0") is None
     env = robolab.make_team("robolab/TeamGrid-v0", robots=3, layout=ROOM)
