@@ -164,15 +164,18 @@ robolab/TeamCleaner-v0:
 # measured against 0.0003).
 robolab/TeamCleanerTiles-v0:
   n_envs: 4
-  # The budget that fitted half an hour of a shared machine's spare CPU (issue 13's run).
-  n_timesteps: 50000
+  n_timesteps: 300000
   policy: MultiInputPolicy
   init_from: models/pretrained/cleaner
   env_kwargs: {robots: 2, layout: random}
   train_env_kwargs: {dynamics: kinematic, max_episode_steps: 300}
   deterministic: false
-  eval_freq: 0
-  checkpoint_freq: 10000
+  # Evaluated in MuJoCo (env_kwargs) on the same three generated rooms every 25,000
+  # timesteps: the best model is the best policy, not the easiest draw.
+  eval_freq: 25000
+  eval_episodes: 3
+  eval_same_episodes: true
+  checkpoint_freq: 25000
   n_steps: 128
   batch_size: 256
   gae_lambda: 0.95
