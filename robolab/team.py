@@ -12,10 +12,12 @@ import importlib
 from typing import Any
 
 __all__ = [
+    "SINGLE_ROBOT_ENVS",
     "TEAM_ENVS",
     "aec",
     "check_env_id",
     "make_team",
+    "single_robot_env",
     "team_env_id",
     "team_episode",
     "unknown_env_message",
@@ -25,8 +27,13 @@ __all__ = [
 TEAM_ENVS: dict[str, str] = {
     "TeamGrid-v0": "robolab.envs.team_grid:TeamGridEnv",
     "TeamCleaner-v0": "robolab.envs.team_cleaner:TeamCleanerEnv",
+    # The team on tile moves with CleanerTiles-v1's maps: its single policy drives every robot.
+    "TeamCleanerTiles-v0": "robolab.envs.team_tiles:TeamCleanerTilesEnv",
 }
 _PREFIX = "robolab/"
+# A team env whose every robot acts in exactly a single-robot env's spaces: a policy trained
+# on that env (e.g. models/pretrained/cleaner) drives every robot of the team unchanged.
+SINGLE_ROBOT_ENVS: dict[str, str] = {"TeamCleanerTiles-v0": "robolab/CleanerTiles-v1"}
 
 
 def team_env_id(env_id: str) -> str | None:
@@ -35,6 +42,12 @@ def team_env_id(env_id: str) -> str | None:
         return None
     name = env_id[len(_PREFIX) :] if env_id.startswith(_PREFIX) else env_id
     return name if name in TEAM_ENVS else None
+
+
+def single_robot_env(env_id: str) -> str | None:
+    """The Gymnasium id whose policies drive every robot of team env ``env_id``, or None."""
+    name = team_env_id(env_id)
+    return None if name is None else SINGLE_ROBOT_ENVS.get(name)
 
 
 def _known_ids() -> list[str]:
@@ -114,7 +127,7 @@ def team_episode(
     Returns ``steps``, ``coverage`` (the team's, from ``infos``), ``steps_to_<milestone>``
     (the first step with coverage >= ``milestone``, else None) and ``team_return``; an env
     with a control step ``dt`` (TeamCleaner) adds ``seconds`` and ``time_to_<milestone>`` in
-    simulated seconds, and one with ``collision_counts()`` its ``robot_collisions`` (each
+    simulated seconds (from its ``clock`` if it has one: TeamCleanerTiles' steps are moves), and one with ``collision_counts()`` its ``robot_collisions`` (each
     contact once) and ``collisions``.
     """
     if hasattr(policy, "reset"):
@@ -122,6 +135,9 @@ def team_episode(
     obs, infos = env.reset(seed=seed)
     coverage = max((float(i["coverage"]) for i in infos.values()), default=0.0)
     team_return, steps, reached = 0.0, 0, None
+    # A team whose steps take different times (tile moves) keeps its own clock.
+    clock = (lambda: env.clock) if hasattr(env, "clock") else None
+    reached_at = None
     if on_frame is not None:
         on_frame(env.render(), steps, team_return, coverage)
     while env.agents and (max_steps is None or steps < max_steps):
@@ -131,15 +147,20 @@ def team_episode(
         coverage = max((float(i["coverage"]) for i in infos.values()), default=coverage)
         if reached is None and coverage >= milestone:
             reached = steps
+            reached_at = None if clock is None else clock()
         if on_frame is not None:
             on_frame(env.render(), steps, team_return, coverage)
     percent = round(100 * milestone)
     out: dict[str, Any] = {"steps": steps}
     dt = getattr(env, "dt", None)
-    if dt is not None:
+    if clock is not None:
+        out["seconds"] = round(clock(), 3)
+    elif dt is not None:
         out["seconds"] = round(steps * dt, 3)
     out["coverage"] = coverage
-    if dt is not None:
+    if clock is not None:
+        out[f"time_to_{percent}"] = None if reached_at is None else round(reached_at, 3)
+    elif dt is not None:
         out[f"time_to_{percent}"] = None if reached is None else round(reached * dt, 3)
     out[f"steps_to_{percent}"] = reached
     if hasattr(env, "collision_counts"):
