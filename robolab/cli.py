@@ -566,18 +566,24 @@ def _team_setup(
     if set(settings) - {"env_kwargs"}:
         raise CLIError(f"only env_kwargs.NAME=VALUE settings go here, got {overrides}")
     kwargs = dict(settings.get("env_kwargs") or {})
+    run_config = None
     if not _is_builtin(policy_name):
         from training import runs
         from training.policies import run_of
 
         config = runs.load_config(run_of(policy_name))
         if config["env"] == env_id:  # not a single robot's run driving a team
-            kwargs = {**(config.get("env_kwargs") or {}), **kwargs}
+            run_config = config
     if layout is not None:
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(layout, seed=seed)
-    env = make_env(env_id, **{**kwargs, **env_kwargs})
+    if run_config is not None:  # the run's own team: its env_kwargs and its time limit
+        from training.team_runs import make_team_env
+
+        env = make_team_env(run_config, **{**kwargs, **env_kwargs})
+    else:
+        env = make_env(env_id, **{**kwargs, **env_kwargs})
     from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
     from training.deep import TeamPolicy
 

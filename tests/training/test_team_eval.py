@@ -239,3 +239,22 @@ def test_a_sweep_of_team_runs_fills_its_evaluations_and_compare_scores_them(tmp_
     assert "final evaluation coverage" in table
     (row,) = [line for line in table.splitlines() if line.startswith("TeamCleaner-v0 ppo")]
     assert row.split()[2:4] == ["2", f"{group['iqm']:.3g}"]
+
+
+def test_evaluate_keeps_a_team_runs_max_episode_steps(team_run, tmp_path):
+    # a team run whose time limit is max_episode_steps (not env_kwargs.max_steps) is evaluated
+    # with that limit, not the env's default 3000 steps
+    import shutil
+
+    import yaml
+
+    from robolab.cli import run_json
+
+    copy = tmp_path / "limited"
+    shutil.copytree(team_run, copy, ignore=shutil.ignore_patterns(".lock"))
+    config = yaml.safe_load((copy / "config.yaml").read_text())
+    del config["env_kwargs"]["max_steps"]
+    config["max_episode_steps"] = 12
+    (copy / "config.yaml").write_text(yaml.safe_dump(config))
+    out = run_json("evaluate", str(copy), "--episodes", "1")
+    assert out["mean_seconds"] == pytest.approx(12 * 0.05)
