@@ -68,6 +68,8 @@ def _space(space: Any) -> str:
 
 
 def cmd_envs(args: argparse.Namespace) -> int:
+    from robolab.team import TEAM_ENVS, make_team
+
     rows = []
     for env_id in robolab.ENV_IDS:
         env = make_env(env_id)
@@ -81,6 +83,20 @@ def cmd_envs(args: argparse.Namespace) -> int:
             }
         )
         env.close()
+    for name in TEAM_ENVS:  # PettingZoo teams: one robot's spaces, at the default team size
+        team = make_team(name)
+        agent = team.possible_agents[0]
+        rows.append(
+            {
+                "id": f"robolab/{name}",
+                "robots": team.robots,
+                "observation_space": _space(team.observation_space(agent)),
+                "action_space": _space(team.action_space(agent)),
+                "max_episode_steps": team.max_steps,
+                "control_dt": getattr(team, "dt", None),
+            }
+        )
+        team.close()
     if args.json:
         print(json.dumps({"envs": rows}))
         return 0
@@ -89,9 +105,11 @@ def cmd_envs(args: argparse.Namespace) -> int:
     act = max(len("action"), *(len(r["action_space"]) for r in rows))
     print(f"{'id':<{width}}  {'observation':<{obs}}  {'action':<{act}}  steps  dt")
     for r in rows:
+        dt = "-" if r["control_dt"] is None else f"{r['control_dt']:.3f}"
+        team = f"  (team of {r['robots']}, per robot)" if "robots" in r else ""
         print(
             f"{r['id']:<{width}}  {r['observation_space']:<{obs}}  {r['action_space']:<{act}}  "
-            f"{r['max_episode_steps']:<6} {r['control_dt']:.3f}"
+            f"{r['max_episode_steps']:<6} {dt}{team}"
         )
     return 0
 

@@ -293,6 +293,11 @@ class TeamCleanerEnv(ParallelEnv):
         return self.k
 
     @property
+    def max_steps(self) -> int:
+        """Steps of an episode before it is truncated."""
+        return self._max_steps
+
+    @property
     def range_sensor_names(self) -> tuple[str, ...]:
         """One robot's rangefinder names (without its prefix), in observation order."""
         return tuple(f"range_{i}" for i in range(self._rangefinders))

@@ -239,6 +239,11 @@ class TeamGridEnv(ParallelEnv):
         return self._k
 
     @property
+    def max_steps(self) -> int:
+        """Steps of an episode before it is truncated."""
+        return self._max_steps
+
+    @property
     def team_reward(self) -> bool:
         return self._team_reward
 

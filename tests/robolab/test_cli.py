@@ -14,9 +14,14 @@ from robolab.cli import main
 def test_envs_json_lists_every_id(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["envs", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert [row["id"] for row in out["envs"]] == list(robolab.ENV_IDS)
+    teams = ["robolab/TeamGrid-v0", "robolab/TeamCleaner-v0", "robolab/TeamCleanerTiles-v0"]
+    assert [row["id"] for row in out["envs"]] == list(robolab.ENV_IDS) + teams
     cartpole = out["envs"][0]
     assert cartpole["action_space"] == "Discrete(2)" and cartpole["max_episode_steps"] == 500
+    tiles = out["envs"][-1]  # a team: one robot's spaces, CleanerTiles-v1's
+    assert tiles["robots"] == 2 and tiles["action_space"] == "Discrete(4)"
+    single = next(r for r in out["envs"] if r["id"] == "robolab/CleanerTiles-v1")
+    assert tiles["observation_space"] == single["observation_space"]
 
 
 def test_envs_table(capsys: pytest.CaptureFixture[str]) -> None:
