@@ -475,10 +475,24 @@ class TeamCleanerEnv(ParallelEnv):
             wheels.append((left, right))
         warning = self._tick(wheels, terms)
         self._steps += 1
+        return self._end_step(terms, live, left_now, warning)
+
+    def _end_step(
+        self,
+        terms: list[dict[str, float]],
+        live: set[str],
+        left_now: set[str],
+        warning: str | None,
+        ticks: int = 1,
+    ) -> tuple[dict, dict, dict, dict, dict]:
+        """A step's rewards, ends, observations and infos once the robots have moved: the time
+        term per control tick of the step (``ticks``), the completion bonus, no reward at all
+        after a physics warning (which truncates), the team's total to every robot with
+        ``team_reward``; ``live`` the agents at the step's start, ``left_now`` those that left."""
         done = warning is None and self.coverage.fraction >= self._goal
         for i, agent in enumerate(self.possible_agents):
             if agent in live:
-                terms[i]["reward_time"] += self._rewards["time"]
+                terms[i]["reward_time"] += self._rewards["time"] * ticks
                 if done:
                     terms[i]["reward_complete"] = self._rewards["complete"]
         if warning is not None:

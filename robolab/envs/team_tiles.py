@@ -305,34 +305,7 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
         self._steps += 1
         if warning is None:
             self._enter_next()
-        done = warning is None and self.coverage.fraction >= self._goal
-        for i, agent in enumerate(self.possible_agents):
-            if agent in live:
-                terms[i]["reward_time"] += self._rewards["time"] * ticks
-                if done:
-                    terms[i]["reward_complete"] = self._rewards["complete"]
-        if warning is not None:
-            for t in terms:
-                for name in t:
-                    t[name] = 0.0
-        own = [sum(t.values()) for t in terms]
-        total = sum(own[i] for i, a in enumerate(self.possible_agents) if a in live)
-        obs = self._observations()
-        infos = self._infos(terms)
-        rewards, terminations, truncations = {}, {}, {}
-        truncated = warning is not None or self._steps >= self._max_steps
-        all_left = all(self._left[i] or self.possible_agents[i] in left_now for i in range(k))
-        for agent in self.agents:
-            j = self._index[agent]
-            rewards[agent] = total if self._team_reward else own[j]
-            terminations[agent] = done or agent in left_now or all_left
-            truncations[agent] = truncated and not terminations[agent]
-            if warning is not None:
-                infos[agent]["physics_warning"] = warning
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
-        obs = {a: obs[a] for a in live}
-        infos = {a: infos[a] for a in live}
-        return obs, rewards, terminations, truncations, infos
+        return self._end_step(terms, live, left_now, warning, ticks)
 
     # -- the moves ------------------------------------------------------------------------------
     def _plan(self, actions: dict[str, Any], live: set[str]) -> dict[int, tuple[int, Tile, bool]]:
