@@ -173,7 +173,6 @@ class CleanerMapsEnv(CleanerEnv):
         and after every change of room; their sizes follow the room, the observation not)."""
         grid = self.coverage
         self._tv = TotalVariation(grid.free)
-        self._tv_open = self._tv.grid  # 0 where free floor is not cleaned yet
         self._tv_edges_per_tile = grid.k  # cell edges along one tile edge
         self._maps: CoverageMaps | None = None
         if self._observation == "maps":
@@ -214,17 +213,7 @@ class CleanerMapsEnv(CleanerEnv):
         new = super()._sweep(x0, y0, x1, y1, terms)
         if not new:
             return new
-        # The new cells lie in the window the footprint swept.
-        grid = self.coverage
-        r, c = grid.radius, grid.cell
-        ny, nx = grid.free.shape
-        ix0, ix1 = max(int((min(x0, x1) - r) / c), 0), min(int((max(x0, x1) + r) / c) + 1, nx)
-        iy0, iy1 = max(int((min(y0, y1) - r) / c), 0), min(int((max(y0, y1) + r) / c) + 1, ny)
-        window = (slice(iy0, iy1), slice(ix0, ix1))
-        iy, ix = np.nonzero(grid.cleaned[window] & (self._tv_open[window] == 0))
-        iy += iy0
-        ix += ix0
-        change = self._tv.add(iy, ix)
+        change, iy, ix = self._tv.add_swept(self.coverage, x0, y0, x1, y1)
         terms["reward_tv"] -= self._tv_weight * change / self._tv_edges_per_tile
         if self._maps is not None and self.coverage_believed is None:
             self._maps.add_cleaned(iy, ix)

@@ -29,6 +29,7 @@ the pooled grids, whose blocks are fixed in the world.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -311,6 +312,23 @@ class TotalVariation:
         """The total variation counted over the whole grid."""
         done = self._state > 0
         return int((done[1:] != done[:-1]).sum() + (done[:, 1:] != done[:, :-1]).sum())
+
+    def add_swept(
+        self, coverage: Any, x0: float, y0: float, x1: float, y1: float
+    ) -> tuple[int, np.ndarray, np.ndarray]:
+        """Mark done the cells of ``coverage`` (a :class:`robolab.envs.room.CoverageGrid`, the
+        same grid) that are cleaned and not done yet in the window a footprint swept from
+        (x0, y0) to (x1, y1), where the only new cells of that sweep lie: the change in total
+        variation and the cells (iy, ix)."""
+        r, c = coverage.radius, coverage.cell
+        ny, nx = coverage.free.shape
+        ix0, ix1 = max(int((min(x0, x1) - r) / c), 0), min(int((max(x0, x1) + r) / c) + 1, nx)
+        iy0, iy1 = max(int((min(y0, y1) - r) / c), 0), min(int((max(y0, y1) + r) / c) + 1, ny)
+        window = (slice(iy0, iy1), slice(ix0, ix1))
+        iy, ix = np.nonzero(coverage.cleaned[window] & (self.grid[window] == 0))
+        iy += iy0
+        ix += ix0
+        return self.add(iy, ix), iy, ix
 
     def add(self, iy: np.ndarray, ix: np.ndarray) -> int:
         """Mark free cells (iy, ix) done; return the change in total variation."""

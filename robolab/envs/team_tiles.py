@@ -216,7 +216,6 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
         super()._build_room(layout)
         grid = self.coverage
         self._tv = TotalVariation(grid.free)
-        self._tv_open = self._tv.grid  # 0 where free floor is not cleaned yet
         self._maps = CoverageMaps(grid.free, grid.cell, obstacles="known", **self._map_args)
         top_speed = self._wheel_radius * self._max_speed
         self._velocity_scale = (1 / top_speed, 1 / top_speed, self._track / (2 * top_speed))
@@ -438,18 +437,8 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
     def _swept(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> None:
         if not self._tv_ready:
             return
-        # The new cells lie in the window the footprint swept (as CleanerMapsEnv's).
-        grid = self.coverage
-        r, c = grid.radius, grid.cell
-        ny, nx = grid.free.shape
-        ix0, ix1 = max(int((min(x0, x1) - r) / c), 0), min(int((max(x0, x1) + r) / c) + 1, nx)
-        iy0, iy1 = max(int((min(y0, y1) - r) / c), 0), min(int((max(y0, y1) + r) / c) + 1, ny)
-        window = (slice(iy0, iy1), slice(ix0, ix1))
-        iy, ix = np.nonzero(grid.cleaned[window] & (self._tv_open[window] == 0))
-        iy += iy0
-        ix += ix0
-        change = self._tv.add(iy, ix)
-        terms["reward_tv"] -= self._tv_weight * change / grid.k
+        change, iy, ix = self._tv.add_swept(self.coverage, x0, y0, x1, y1)
+        terms["reward_tv"] -= self._tv_weight * change / self.coverage.k
         self._maps.add_cleaned(iy, ix)
 
     def _footprint_cells(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
