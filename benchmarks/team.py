@@ -237,23 +237,8 @@ def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
         "bounce": TeamBounce(env, seed),
     }
     for name, policy in policies.items():
-        rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
-        times = [r["time_to_95"] for r in rows]
         _emit(
-            **{
-                "benchmark": "team_learned",
-                "policy": name,
-                "run": str(run),
-                "layout": env.layout.name,
-                "robots": env.robots,
-                "episodes": episodes,
-                "mean_seconds": round(sum(r["seconds"] for r in rows) / episodes, 2),
-                "mean_coverage": round(sum(r["coverage"] for r in rows) / episodes, 4),
-                "time_to_95_s": times,
-                "robot_collisions": sum(r["robot_collisions"] for r in rows),
-                "collisions": sum(r["collisions"] for r in rows),
-                "mean_team_return": round(sum(r["team_return"] for r in rows) / episodes, 2),
-            }
+            benchmark="team_learned", run=str(run), **_team_record(name, env, policy, episodes, seed)
         )
 
 

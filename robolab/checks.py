@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_number", "is_real"]
+__all__ = ["check_number", "check_rewards", "is_real"]
 
 
 def is_real(value: Any) -> bool:
@@ -67,3 +67,19 @@ def check_number(
     if not ok:
         raise ValueError(f"{name} must be {expected}, got {value!r}")
     return int(value) if integer else float(value)
+
+
+def check_rewards(rewards: Any, defaults: dict[str, float]) -> dict[str, float]:
+    """``defaults`` with the weights ``rewards`` (a dict, or None) overrides, each a finite
+    number; a name not in ``defaults`` is refused with the names there are."""
+    if rewards is not None and not isinstance(rewards, dict):
+        raise ValueError(f"rewards must be a dict of reward weights, got {rewards!r}")
+    unknown = set(rewards or {}) - set(defaults)
+    if unknown:
+        raise ValueError(
+            f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(defaults)}"
+        )
+    weights = dict(defaults)
+    for name, value in (rewards or {}).items():
+        weights[name] = check_number(f"rewards[{name!r}]", value)
+    return weights

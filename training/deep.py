@@ -272,13 +272,7 @@ def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_tim
             }
             if mean > self.best:
                 self.best = mean
-                vecnorm = self.model.get_vec_normalize_env()
-                # Statistics first: the model is what makes the new best count.
-                if vecnorm is not None:
-                    with atomic_path(run / BEST_VECNORMALIZE) as tmp:
-                        vecnorm.save(str(tmp))
-                with atomic_path(run / BEST_MODEL) as tmp:
-                    self.model.save(tmp)
+                save_best(run, self.model)
             if config.target_return is not None and mean >= config.target_return:
                 self.reached_target_at = self.num_timesteps
                 return False
@@ -498,6 +492,18 @@ def init_policy(model, source: str | Path) -> Path:
 
 
 # -- checkpoints ---------------------------------------------------------------------------------
+def save_best(run: Path, model: Any) -> None:
+    """A new best evaluation's model (``best_model.zip``) and the VecNormalize statistics
+    it was evaluated with, each atomically."""
+    vecnorm = model.get_vec_normalize_env()
+    # Statistics first: the model is what makes the new best count.
+    if vecnorm is not None:
+        with atomic_path(run / BEST_VECNORMALIZE) as tmp:
+            vecnorm.save(str(tmp))
+    with atomic_path(run / BEST_MODEL) as tmp:
+        model.save(tmp)
+
+
 def save_checkpoint(run: Path, model, venv, keep: int) -> Path:
     """Model (+ replay buffer, + normalisation) under checkpoints/, then a manifest with hashes."""
     from stable_baselines3.common.vec_env import VecNormalize
@@ -622,13 +628,7 @@ def _callbacks(
         """On a new best evaluation: the model (and the statistics it was evaluated with)."""
 
         def _on_step(self) -> bool:
-            vecnorm = self.model.get_vec_normalize_env()
-            # Statistics first: the model is what makes the new best count.
-            if vecnorm is not None:
-                with atomic_path(run / BEST_VECNORMALIZE) as tmp:
-                    vecnorm.save(str(tmp))
-            with atomic_path(run / BEST_MODEL) as tmp:
-                self.model.save(tmp)
+            save_best(run, self.model)
             return True
 
     class WriteEval(BaseCallback):

@@ -9,7 +9,7 @@ and every resample is scored by ``rliable.metrics``' definitions: ``aggregate_me
 :func:`probability_of_improvement`, NumPy forms of ``aggregate_iqm`` and
 ``probability_of_improvement`` that give the same numbers (to 1e-12; tested against rliable's
 on ties and uneven run counts). rliable's two call scipy (``trim_mean``, ``mannwhitneyu``),
-whose per-call argument handling costs 0.5 to 2.7 ms a call, once per resample: that was most
+whose calls cost 0.2 to 2.8 ms each (most of it scipy's per-call argument handling), once per resample: that was most
 of a comparison's time. The interval of every statistic is rliable's: ``benchmarks/sweep.py
 --only compare`` checks compare's intervals against rliable's functions on the same numbers.
 

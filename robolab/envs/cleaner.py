@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from robolab.checks import check_number
+from robolab.checks import check_number, check_rewards
 from robolab.envs.base import STEP_BEFORE_RESET, MujocoEnv, ResetNeeded, episode_over, init_kwargs
 from robolab.envs.room import CoverageGrid, RoomFrame, build_room, push_direction
 from robolab.envs.tile_moves import (
@@ -286,16 +286,7 @@ class CleanerEnv(MujocoEnv):
             )
         push_force = check_number("push_force", push_force, 0.0)
         sensor_noise = check_number("sensor_noise", sensor_noise, 0.0)
-        if rewards is not None and not isinstance(rewards, dict):
-            raise ValueError(f"rewards must be a dict of reward weights, got {rewards!r}")
-        unknown = set(rewards or {}) - set(DEFAULT_REWARDS)
-        if unknown:
-            raise ValueError(
-                f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(DEFAULT_REWARDS)}"
-            )
-        weights = {**DEFAULT_REWARDS}
-        for name, value in (rewards or {}).items():
-            weights[name] = check_number(f"rewards[{name!r}]", value)
+        weights = check_rewards(rewards, DEFAULT_REWARDS)
         # The start pose must keep the robot (radius 0.17 m) on the entrance tile, clear of
         # the walls on either side of it.
         noise_limit = round(tile_size / 2 - ROBOT_RADIUS, 9)  # 0.25 - 0.17 is 0.0799...

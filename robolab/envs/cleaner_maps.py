@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from robolab.checks import check_rewards
 from robolab.envs.cleaner import DEFAULT_REWARDS, RANGE_MAX, CleanerEnv
 from robolab.envs.coverage_maps import OBSTACLE_MODES, CoverageMaps, TotalVariation
 from robolab.layouts import Layout
@@ -129,15 +130,8 @@ class CleanerMapsEnv(CleanerEnv):
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         if obstacles not in OBSTACLE_MODES:
             raise ValueError(f"obstacles must be one of {OBSTACLE_MODES}, got {obstacles!r}")
-        unknown = set(rewards or {}) - set(DEFAULT_REWARDS_V1)
-        if unknown:
-            raise ValueError(
-                f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(DEFAULT_REWARDS_V1)}"
-            )
-        weights = {**DEFAULT_REWARDS_V1, **(rewards or {})}
+        weights = check_rewards(rewards, DEFAULT_REWARDS_V1)
         tv = weights.pop("tv")
-        if not (isinstance(tv, (int, float)) and math.isfinite(tv)):
-            raise ValueError(f"rewards['tv'] must be a finite number, got {tv!r}")
         super().__init__(layout, rewards=weights, **kwargs)
         self._observation = observation
         self._tv_weight = float(tv)

@@ -14,7 +14,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from robolab import render as _render
-from robolab.checks import check_number
+from robolab.checks import check_number, check_rewards
 from robolab.envs.base import (
     WARNING_NAMES,
     MujocoEnv,
@@ -183,16 +183,7 @@ class TeamCleanerEnv(ParallelEnv):
             raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
         if not isinstance(team_reward, (bool, np.bool_)):
             raise ValueError(f"team_reward must be True or False, got {team_reward!r}")
-        if rewards is not None and not isinstance(rewards, dict):
-            raise ValueError(f"rewards must be a dict of reward weights, got {rewards!r}")
-        unknown = set(rewards or {}) - set(DEFAULT_REWARDS)
-        if unknown:
-            raise ValueError(
-                f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(DEFAULT_REWARDS)}"
-            )
-        self._rewards = {**DEFAULT_REWARDS}
-        for name, value in (rewards or {}).items():
-            self._rewards[name] = check_number(f"rewards[{name!r}]", value)
+        self._rewards = check_rewards(rewards, DEFAULT_REWARDS)
         if starts is not None and self._layouts.is_random:
             raise ValueError(
                 f"starts names tiles of one room; layout={self._layouts.name!r} draws a new "
@@ -441,7 +432,12 @@ class TeamCleanerEnv(ParallelEnv):
                 return i
         return None
 
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+    def _begin_step(
+        self, actions: dict[str, Any]
+    ) -> tuple[set[str], list[dict[str, float]], set[str]]:
+        """A step's checks and its first move: the robots that :meth:`leave` took out are
+        parked. The agents at the step's start, zeroed reward terms per robot, and the agents
+        that left now."""
         if not self._ready or not self.agents:
             raise ResetNeeded(
                 "step() was called before reset() or after every agent finished: call "
@@ -456,11 +452,14 @@ class TeamCleanerEnv(ParallelEnv):
         terms = [dict.fromkeys(self._REWARD_TERMS, 0.0) for _ in range(self.k)]
         left_now = set()
         for i in sorted(self._leaving):
-            r = self._robots[i]
-            self._place(i, *r.parking, 0.0)
+            self._place(i, *self._robots[i].parking, 0.0)
             self._in_room[i], self._left[i] = False, True
             left_now.add(self.possible_agents[i])
         self._leaving.clear()
+        return live, terms, left_now
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        live, terms, left_now = self._begin_step(actions)
         entering = self._next_to_enter()
         if entering is not None:
             self._enter(entering)

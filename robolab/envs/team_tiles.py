@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from robolab.envs.base import MujocoEnv, ResetNeeded, init_kwargs
+from robolab.checks import check_rewards
+from robolab.envs.base import MujocoEnv, init_kwargs
 from robolab.envs.cleaner import DYNAMICS, FRAME_SKIP, RANGE_MAX
 from robolab.envs.cleaner_maps import DEFAULT_REWARDS_V1
 from robolab.envs.coverage_maps import CoverageMaps, TotalVariation
@@ -151,17 +152,8 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
         arguments = init_kwargs(locals())
         if dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
-        if rewards is not None and not isinstance(rewards, dict):
-            raise ValueError(f"rewards must be a dict of reward weights, got {rewards!r}")
-        unknown = set(rewards or {}) - set(DEFAULT_REWARDS_V1)
-        if unknown:
-            raise ValueError(
-                f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(DEFAULT_REWARDS_V1)}"
-            )
-        weights = dict(rewards or {})
-        tv = weights.pop("tv", DEFAULT_REWARDS_V1["tv"])
-        if isinstance(tv, bool) or not (isinstance(tv, (int, float)) and math.isfinite(tv)):
-            raise ValueError(f"rewards['tv'] must be a finite number, got {tv!r}")
+        weights = check_rewards(rewards, DEFAULT_REWARDS_V1)
+        tv = weights.pop("tv")
         # Read by _build_room, which the base's __init__ calls.
         self._tv_weight = float(tv)
         self._map_args = {"size": map_size, "scales": map_scales, "factor": map_factor}
@@ -274,26 +266,9 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
         self._tv_ready = True
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self._ready or not self.agents:
-            raise ResetNeeded(
-                "step() was called before reset() or after every agent finished: call "
-                "env.reset() first"
-            )
-        live = set(self.agents)
-        unknown = set(actions) - set(self.possible_agents)
-        if unknown:
-            raise ValueError(
-                f"actions for unknown agents {sorted(unknown)}; the agents are {self.agents}"
-            )
-        k = self.k
-        terms = [dict.fromkeys(self._REWARD_TERMS, 0.0) for _ in range(k)]
-        left_now = set()
-        for i in sorted(self._leaving):
-            self._place(i, *self._robots[i].parking, 0.0)
-            self._in_room[i], self._left[i] = False, True
-            self._move_tile[i] = None
-            left_now.add(self.possible_agents[i])
-        self._leaving.clear()
+        live, terms, left_now = self._begin_step(actions)
+        for agent in left_now:
+            self._move_tile[self._index[agent]] = None
         moves = self._plan(actions, live)
         start_time = self.data.time
         if self._kinematic:

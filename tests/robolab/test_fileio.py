@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from robolab.checks import check_number
+from robolab.checks import check_number, check_rewards
 from robolab.fileio import (
     DirectoryLock,
     DirectoryLockedError,
@@ -76,6 +76,18 @@ def test_lock_refuses_a_second_process_and_is_freed(tmp_path):
 def test_check_number_refuses(value, kwargs, message):
     with pytest.raises(ValueError, match=message):
         check_number("gamma", value, **kwargs)
+
+
+def test_check_rewards_overrides_the_defaults_and_names_what_is_wrong():
+    defaults = {"clean": 1.0, "time": -0.01}
+    assert check_rewards(None, defaults) == defaults
+    assert check_rewards({"time": -1}, defaults) == {"clean": 1.0, "time": -1.0}
+    with pytest.raises(ValueError, match="rewards must be a dict of reward weights, got"):
+        check_rewards([1.0], defaults)
+    with pytest.raises(ValueError, match=r"unknown reward weight\(s\) \['tme'\]; the weights are"):
+        check_rewards({"tme": 1.0}, defaults)
+    with pytest.raises(ValueError, match=r"rewards\['clean'\] must be a finite number, got True"):
+        check_rewards({"clean": True}, defaults)
 
 
 def test_check_number_accepts_numpy_scalars():

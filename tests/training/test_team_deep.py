@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
 from pathlib import Path
 
 import numpy as np
@@ -82,20 +80,12 @@ def test_train_with_settings_between_options_then_render_and_report(tmp_path, ca
 
 
 @pytest.mark.slow  # trains, renders and reports: several seconds
-def test_ctrl_c_keeps_a_checkpoint_and_resume_finishes_the_team_run(tmp_path, monkeypatch):
+def test_ctrl_c_keeps_a_checkpoint_and_resume_finishes_the_team_run(
+    tmp_path, monkeypatch, ctrl_c_after_first_checkpoint
+):
     import training.deep as deep
 
-    real = deep.save_checkpoint
-    saved: list[int] = []
-
-    def save_then_ctrl_c(run, model, venv, keep):
-        path = real(run, model, venv, keep)
-        if not saved:  # Ctrl-C right after the first periodic checkpoint
-            os.kill(os.getpid(), signal.SIGINT)
-        saved.append(int(model.num_timesteps))
-        return path
-
-    monkeypatch.setattr(deep, "save_checkpoint", save_then_ctrl_c)
+    saved = ctrl_c_after_first_checkpoint
     overrides = {**TINY, "checkpoint_freq": 64}
     config = resolve_deep("robolab/TeamCleaner-v0", "ppo", n_timesteps=256, overrides=overrides)
     result = train_deep(config, runs_root=tmp_path, progress=False)

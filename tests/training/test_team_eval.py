@@ -119,22 +119,12 @@ def test_target_return_stops_a_team_run_at_its_first_evaluation(tmp_path):
 
 
 @pytest.mark.slow  # trains twice: several seconds
-def test_ctrl_c_then_resume_keeps_one_evaluation_per_eval_freq(tmp_path, monkeypatch):
-    import os
-    import signal
-
+def test_ctrl_c_then_resume_keeps_one_evaluation_per_eval_freq(
+    tmp_path, monkeypatch, ctrl_c_after_first_checkpoint
+):
     import training.deep as deep
 
-    real, saved = deep.save_checkpoint, []
-
-    def save_then_ctrl_c(run, model, venv, keep):
-        path = real(run, model, venv, keep)
-        if not saved:  # Ctrl-C right after the first periodic checkpoint
-            os.kill(os.getpid(), signal.SIGINT)
-        saved.append(int(model.num_timesteps))
-        return path
-
-    monkeypatch.setattr(deep, "save_checkpoint", save_then_ctrl_c)
+    saved = ctrl_c_after_first_checkpoint
     result = train_deep(_tiny(1024, checkpoint_freq=384), tmp_path, progress=False)
     # The checkpoint at 384 (3 rollouts of 128), stopped at the next step: the evaluation at
     # 256 is kept, nothing later was evaluated.
