@@ -24,6 +24,9 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   ``get_interval_estimates`` with ``metrics.aggregate_*`` and
   ``metrics.probability_of_improvement`` give on the same numbers with the same seed and
   resamples. Target: under 5 s (wall; the CPU time is given too, as the machine is shared).
+  The plots are drawn in a second process while the statistics are computed
+  (:class:`training.compare_plots.Drawer`); ``--plots none`` is measured beside it.
+  ``--repeat`` runs of each, in turn.
 * ``stability``: how much the printed interval ends move between bootstrap seeds at the
   resamples compare takes: rliable's ``StratifiedBootstrap`` (``StratifiedIndependentBootstrap``
   for P(X > Y)) applies rliable's IQM of one group (the probability of improvement of the closest pair) to
@@ -240,16 +243,16 @@ def _rliables_own(result: dict, seed: int, reps: int, poi_reps: int) -> bool:
     return ok
 
 
-def bench_compare(tmp: Path) -> None:
+def bench_compare(tmp: Path, repeat: int = 3) -> None:
     """``robolab compare DIR --json`` as a user runs it, in a new process: with its three
-    plots (the default) and with ``--plots none``."""
+    plots (the default) and with ``--plots none``, each ``repeat`` times in turn."""
     import resource
 
     root = _compare_runs(tmp / "compare")
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     )
-    for plots in ("aggregates,profiles,curves", "none"):
+    for plots in ("aggregates,profiles,curves", "none") * repeat:
         command = [sys.executable, "-m", "robolab.cli", "compare", str(root), "--json"]
         command += ["--plots", plots]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -338,6 +341,7 @@ def main() -> None:
     parser.add_argument("--only", default="local,ray,resume,compare,stability")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--repeat", type=int, default=3, help="compare: runs of each variant")
     args = parser.parse_args()
     trials = 2 * args.seeds
     with tempfile.TemporaryDirectory(prefix="robolab-bench-sweep-") as tmp:
@@ -350,7 +354,7 @@ def main() -> None:
         if "resume" in parts:
             bench_resume(spec, Path(tmp), trials, args.episodes)
         if "compare" in parts:
-            bench_compare(Path(tmp))
+            bench_compare(Path(tmp), args.repeat)
         if "stability" in parts:
             bench_stability(Path(tmp))
 

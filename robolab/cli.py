@@ -20,6 +20,7 @@ of ``robolab`` that may import ``training`` and ``estimation``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -916,24 +917,34 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from training.stats import compare
 
     plots = _plots(args.plots)
-    result = compare(
-        args.dirs,
-        by=args.by or (),
-        score=args.score,
-        which="best" if args.best else "final",
-        target=args.target,
-        component=args.component,
-        reps=args.reps,
-        poi_reps=args.poi_reps,
-        seed=args.seed,
-        curves="curves" in plots,
-    )
     out = (
         Path(args.out)
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
-    return _print_written(result, result.write(out, plots), args.json)
+    with contextlib.ExitStack() as stack:
+        drawer = None
+        if plots and all(Path(d).is_dir() for d in args.dirs):
+            from training.compare_plots import Drawer
+
+            # draws each plot while the statistics after it are computed
+            drawer = stack.enter_context(Drawer(out, plots))
+        result = compare(
+            args.dirs,
+            by=args.by or (),
+            score=args.score,
+            which="best" if args.best else "final",
+            target=args.target,
+            component=args.component,
+            reps=args.reps,
+            poi_reps=args.poi_reps,
+            seed=args.seed,
+            curves="curves" in plots,
+            profiles="profiles" in plots,
+            ready=drawer.submit if drawer else None,
+        )
+        files = result.write(out, plots, drawer=drawer)
+    return _print_written(result, files, args.json)
 
 
 def cmd_report(args: argparse.Namespace) -> int:

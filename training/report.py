@@ -81,14 +81,6 @@ def _img(data: bytes, alt: str) -> str:
     return f'<img src="{_png_uri(data)}" alt="{html.escape(alt)}">'
 
 
-def _figure_png(fig: Any) -> bytes:
-    import io
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    return buffer.getvalue()
-
-
 def _cell(value: Any) -> str:
     if isinstance(value, float):
         if math.isnan(value):
@@ -424,8 +416,10 @@ def _sweep_sections(
         "profiles": "Performance profiles",
         "curves": "Learning curves",
     }
+    from training.compare_plots import png
+
     for name, fig in result.figures().items():
-        sections.append(f"<h2>{titles[name]}</h2>" + _img(_figure_png(fig), titles[name]))
+        sections.append(f"<h2>{titles[name]}</h2>" + _img(png(fig), titles[name]))
     trials = [(name, t) for name, g in result.groups.items() for t in g["trials"]]
     rows = [[Path(t["path"]).name, name, t["score"]] for name, t in trials]
     if result.kind == "estimator" and (folder / "trials.csv").is_file():

@@ -54,7 +54,7 @@ import io
 import json
 import math
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -475,6 +475,8 @@ class Comparison:
     which: str = "final"  # each run scored by its final or its best evaluation
     poi_reps: int = POI_REPS  # resamples of the probability of improvement's intervals
     curve_reps: int = CURVE_REPS  # of the learning curves' band
+    # performance profiles: thresholds, per group the fraction of runs above each and its band
+    profiles: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable(
@@ -494,6 +496,7 @@ class Comparison:
                 "groups": self.groups,
                 "probability_of_improvement": self.improvement,
                 "curves": self.curves,
+                "profiles": self.profiles,
                 "scores": self.scores,
             }
         )
@@ -561,145 +564,80 @@ class Comparison:
             lines += _columns(["X", "Y", "P"], rows)
         return "\n".join(lines)
 
-    def write(self, outdir: str | Path, plots: Sequence[str] = PLOTS) -> dict[str, Path]:
+    def write(
+        self, outdir: str | Path, plots: Sequence[str] = PLOTS, drawer: Any = None
+    ) -> dict[str, Path]:
         """``compare.json``, ``compare.csv`` and the plots named in ``plots`` into
-        ``outdir``, each atomically."""
+        ``outdir``, each atomically. With a :class:`training.compare_plots.Drawer` (that
+        :func:`compare` was handing figures to), the plots are the ones it drew."""
+        from training.compare_plots import png
+
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {"json": out / "compare.json", "csv": out / "compare.csv"}
         atomic_write_text(paths["json"], json.dumps(self.to_dict(), indent=1) + "\n")
         atomic_write_text(paths["csv"], _csv_text(self.csv_rows()))
+        if drawer is not None:
+            return paths | drawer.finish()
         for name, figure in self.figures(plots).items():
             paths[name] = out / f"compare_{name}.png"
-            atomic_write_bytes(paths[name], _png(figure))
+            atomic_write_bytes(paths[name], png(figure))
         return paths
 
-    # -- plots (matplotlib's Figure API; rliable's plot_utils draw on the axes given) ---------
+    # -- plots: drawn by training.compare_plots ----------------------------------------------
     def figures(self, plots: Sequence[str] = PLOTS) -> dict[str, Any]:
         """The figures named in ``plots`` (of :data:`PLOTS`) that this comparison has."""
-        unknown = [p for p in plots if p not in PLOTS]
-        if unknown:
-            raise ValueError(
-                f"unknown plot {unknown[0]!r}{_did_you_mean(unknown[0], PLOTS)}; the plots are "
-                f"{', '.join(PLOTS)}"
-            )
-        makers = {
-            "aggregates": self._plot_aggregates,
-            "profiles": self._plot_profiles,
-            "curves": self._plot_curves,
+        from training import compare_plots
+
+        check_plots(plots)
+        return {
+            p: compare_plots.figure(p, self)
+            for p in PLOTS
+            if p in plots and compare_plots.has(p, self)
         }
-        have_curves = any(c is not None for c in self.curves.values())
-        return {p: makers[p]() for p in PLOTS if p in plots and (p != "curves" or have_curves)}
 
-    def _colors(self) -> dict[str, Any]:
-        from matplotlib import colormaps
 
-        palette = colormaps["tab10"]
-        return {name: palette(i % 10) for i, name in enumerate(self.groups)}
-
-    def _plot_aggregates(self):
-        """rliable's ``plot_interval_estimates`` layout, drawn on a Figure (it uses pyplot)."""
-        from matplotlib.figure import Figure
-
-        shown = [a for a in AGGREGATES if not all(_nan(g[a]) for g in self.groups.values())]
-        names = list(self.groups)
-        colors = self._colors()
-        fig = Figure(figsize=(3.2 * len(shown), 0.9 + 0.45 * len(names)), dpi=110)
-        axes = fig.subplots(1, len(shown), squeeze=False)[0]
-        for ax, agg in zip(axes, shown, strict=True):
-            for i, name in enumerate(names):
-                g = self.groups[name]
-                low, high = g[f"{agg}_ci"]
-                if _nan(g[agg]):
-                    continue
-                ax.barh(i, high - low, height=0.6, left=low, color=colors[name], alpha=0.75)
-                ax.vlines(g[agg], i - 0.28, i + 0.22, color="k", alpha=0.6)
-            ax.set_yticks(range(len(names)))
-            ax.set_yticklabels(names if ax is axes[0] else [""] * len(names))
-            ax.set_title(AGGREGATE_TITLES[agg])
-            ax.invert_yaxis()  # the first group on top, as in the table
-            ax.grid(True, axis="x", alpha=0.25)
-            for side in ("top", "right", "left"):
-                ax.spines[side].set_visible(False)
-        what = "RMSE" if self.kind == "estimator" else self.score
-        fig.supxlabel(f"{what} ({100 * CONFIDENCE:.0f} % bootstrap intervals)", fontsize=9)
-        fig.set_layout_engine("constrained")
-        return fig
-
-    def _plot_profiles(self):
-        from matplotlib.figure import Figure
-        from rliable import plot_utils
-
-        library = _library()
-
-        score_dict = {k: np.asarray(v, dtype=float) for k, v in self.scores.items()}
-        everything = np.concatenate([s.ravel() for s in score_dict.values()])
-        low, high = float(everything.min()), float(everything.max())
-        if high <= low:
-            low, high = low - 1.0, high + 1.0
-        taus = np.linspace(low, high, 61)
-        # rliable's score distribution (the fraction of runs above tau), vectorised over
-        # tau: np.vectorize over thresholds costs a call per tau per resample.
-        lower = self.lower_is_better
-
-        def profile(scores: np.ndarray, tau_list: np.ndarray) -> np.ndarray:
-            flat = scores.ravel()[:, None]
-            return (flat <= tau_list if lower else flat > tau_list).mean(axis=0)
-
-        with global_seed(self.seed):
-            profiles, cis = library.create_performance_profile(
-                score_dict, taus, custom_profile_func=profile, reps=min(self.reps, PROFILE_REPS)
-            )
-        fig = Figure(figsize=(6.5, 4), dpi=110)
-        ax = fig.add_subplot()
-        what = "RMSE" if self.kind == "estimator" else self.score
-        relation = "$\\leq$" if self.lower_is_better else ">"
-        plot_utils.plot_performance_profiles(
-            profiles,
-            taus,
-            performance_profile_cis=cis,
-            colors=self._colors(),
-            ax=ax,
-            xlabel=f"{what} ($\\tau$)",
-            ylabel=f"fraction of runs with {what} {relation} $\\tau$",
-            labelsize="medium",
-            ticklabelsize="small",
+def check_plots(plots: Sequence[str]) -> None:
+    """Refuse a plot name that is not one of :data:`PLOTS`."""
+    unknown = [p for p in plots if p not in PLOTS]
+    if unknown:
+        raise ValueError(
+            f"unknown plot {unknown[0]!r}{_did_you_mean(unknown[0], PLOTS)}; the plots are "
+            f"{', '.join(PLOTS)}"
         )
-        ax.legend(loc="best", fontsize=8)
-        fig.set_layout_engine("constrained")
-        return fig
 
-    def _plot_curves(self):
-        from matplotlib.figure import Figure
-        from rliable import plot_utils
 
-        shown = {k: c for k, c in self.curves.items() if c is not None}
-        colors = self._colors()
-        fig = Figure(figsize=(6.5, 4), dpi=110)
-        ax = fig.add_subplot()
-        for name, c in shown.items():
-            plot_utils.plot_sample_efficiency_curve(
-                np.array(c["timesteps"]),
-                {name: np.array(c["iqm"])},
-                {name: np.array([c["low"], c["high"]])},
-                algorithms=[name],
-                colors=colors,
-                ax=ax,
-                xlabel="timesteps",
-                ylabel=f"IQM of evaluation {self.score}",
-                labelsize="medium",
-                ticklabelsize="small",
-                marker=".",
-                linewidth=1.5,
-            )
-        if self.target is not None:
-            ax.axhline(self.target, color="0.4", ls="--", lw=0.8, label="target")
-        ax.legend(loc="best", fontsize=8)
-        ax.set_title(
-            f"learning curves: IQM across seeds, {100 * CONFIDENCE:.0f} % band", fontsize=9
-        )
-        fig.set_layout_engine("constrained")
-        return fig
+def _profiles(score_dict: dict[str, np.ndarray], lower: bool, reps: int) -> dict[str, Any]:
+    """Performance profiles with their band: rliable's ``create_performance_profile``, on 61
+    thresholds across every score (its score distribution: the fraction of runs above tau,
+    at or below it for RMSE), vectorised over tau (``np.vectorize`` costs a call per tau per
+    resample)."""
+    library = _library()
+
+    everything = np.concatenate([s.ravel() for s in score_dict.values()])
+    low, high = float(everything.min()), float(everything.max())
+    if high <= low:
+        low, high = low - 1.0, high + 1.0
+    taus = np.linspace(low, high, 61)
+
+    def profile(scores: np.ndarray, tau_list: np.ndarray) -> np.ndarray:
+        flat = scores.ravel()[:, None]
+        return (flat <= tau_list if lower else flat > tau_list).mean(axis=0)
+
+    fractions, cis = library.create_performance_profile(
+        score_dict, taus, custom_profile_func=profile, reps=reps
+    )
+    return {
+        "taus": taus.tolist(),
+        "groups": {
+            name: {
+                "fraction": np.asarray(fractions[name]).tolist(),
+                "low": np.asarray(cis[name][0]).tolist(),
+                "high": np.asarray(cis[name][1]).tolist(),
+            }
+            for name in score_dict
+        },
+    }
 
 
 def _default_target(trials: list[Trial], score: str) -> float | None:
@@ -727,6 +665,8 @@ def compare(
     seed: int = 0,
     curves: bool = True,
     poi_reps: int | None = None,
+    profiles: bool = True,
+    ready: Callable[[str, Comparison], None] | None = None,
 ) -> Comparison:
     """Compare the trials under ``paths`` (see the module docstring).
 
@@ -735,9 +675,14 @@ def compare(
     resamples per aggregate interval, ``poi_reps`` per probability of improvement (default
     ``min(reps, POI_REPS)``), the learning curves' band at most :data:`CURVE_REPS`;
     ``seed`` makes the intervals reproducible (one seeding of NumPy's global generator, then
-    the aggregates, the probabilities of improvement and the curves in that order, as
-    rliable's functions called one after another would draw); ``curves=False`` leaves the
-    learning curves out.
+    the aggregates and the probabilities of improvement in that order, as rliable's
+    functions called one after another would draw; the performance profiles and the
+    learning curves seed it again for themselves); ``curves=False`` leaves the learning curves out,
+    ``profiles=False`` the performance profiles.
+
+    ``ready(name, comparison)`` is called with the comparison so far as soon as the numbers
+    of plot ``name`` are in it (``"aggregates"``, ``"profiles"``, ``"curves"``), so that a
+    :class:`training.compare_plots.Drawer` can draw it while the rest is computed.
     """
     library = _library()
 
@@ -758,6 +703,22 @@ def compare(
     groups = _group(trials, by)
     matrices = {name: _matrix(group) for name, group in groups.items()}
     score_dict = {name: m for name, (m, _) in matrices.items()}
+    result = Comparison(
+        kind=kind,
+        score="rmse" if lower else score,
+        lower_is_better=lower,
+        target=target,
+        reps=reps,
+        seed=seed,
+        groups={},
+        improvement=[],
+        curves={name: None for name in groups},
+        scores={name: m.tolist() for name, m in score_dict.items()},
+        which=which,
+        poi_reps=poi_reps,
+        curve_reps=curve_reps,
+    )
+    tell = ready or (lambda name, comparison: None)
     with global_seed(seed):
         points, intervals = library.get_interval_estimates(
             score_dict, aggregate_func(gamma), reps=reps, confidence_interval_size=CONFIDENCE
@@ -782,6 +743,18 @@ def compare(
                 }
             g["trials"] = [{"path": str(t.path), "task": t.task, "score": t.score} for t in group]
             results[name] = g
+        result.groups = results
+        tell("aggregates", result)
+        # the plots' numbers first, so that they are drawn while the rest is computed; each
+        # seeds the generator for itself, so the draws after them are as they were
+        if profiles:
+            with global_seed(seed):
+                result.profiles = _profiles(score_dict, lower, min(reps, PROFILE_REPS))
+            tell("profiles", result)
+        if curves and not lower:
+            with global_seed(seed):
+                result.curves = {name: _curve(group, curve_reps) for name, group in groups.items()}
+            tell("curves", result)
         names = list(groups)
         pairs = {
             (x, y): [score_dict[x], score_dict[y]]
@@ -809,25 +782,7 @@ def compare(
                         "high": float(np.ravel(p_intervals[key])[1]),
                     }
                 )
-        curves = {
-            name: None if lower or not curves else _curve(group, curve_reps)
-            for name, group in groups.items()
-        }
-    result = Comparison(
-        kind=kind,
-        score="rmse" if lower else score,
-        lower_is_better=lower,
-        target=target,
-        reps=reps,
-        seed=seed,
-        groups=results,
-        improvement=improvement,
-        curves=curves,
-        scores={name: m.tolist() for name, m in score_dict.items()},
-        which=which,
-        poi_reps=poi_reps,
-        curve_reps=curve_reps,
-    )
+        result.improvement = improvement
     result.seconds = round(time.perf_counter() - started, 3)
     return result
 
@@ -880,10 +835,4 @@ def _csv_text(rows: list[dict[str, Any]]) -> str:
     writer.writeheader()
     for row in rows:
         writer.writerow({k: "" if _nan(v) else v for k, v in row.items()})
-    return buffer.getvalue()
-
-
-def _png(fig: Any) -> bytes:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
     return buffer.getvalue()

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-import yaml
 
 from robolab.cli import main
 from training import stats
@@ -15,37 +14,7 @@ from training.stats import CURVE_REPS, POI_REPS, compare
 rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
 from rliable import library  # noqa: E402
 
-EVAL_HEAD = "episode,timesteps,mean_return,std_return,success_rate,mean_coverage,wall_time"
-
-
-def write_run(root, algo, seed, returns, *, env="robolab/CartPole-v0", every=1000, **config):
-    """A run directory as training.runs writes it, with ``returns`` as its evaluations."""
-    run = root / f"{env.split('/')[-1]}__{algo}__{seed}__x"
-    run.mkdir(parents=True)
-    settings = {"env": env, "algo": algo, "seed": seed, "target_return": 475.0} | config
-    (run / "config.yaml").write_text(yaml.safe_dump(settings))
-    lines = [EVAL_HEAD] + [
-        f"{25 * (k + 1)},{every * (k + 1)},{r},1.0,0.0,,0.1" for k, r in enumerate(returns)
-    ]
-    (run / "eval.csv").write_text("\n".join(lines) + "\n")
-    return run
-
-
-LEVELS = {"q-learning": 400.0, "sarsa": 300.0, "expected-sarsa": 450.0}
-
-
-@pytest.fixture
-def sweep(tmp_path):
-    """3 algorithms x 10 seeds; final returns drawn around each algorithm's level."""
-    rng = np.random.default_rng(0)
-    finals = {}
-    for g, (algo, level) in enumerate(LEVELS.items()):
-        finals[algo] = []
-        for seed in range(10):
-            curve = [min(500.0, level * k / 8 + rng.normal(0, 40)) for k in range(1, 9)]
-            write_run(tmp_path, algo, seed, curve, alpha=0.1 * (g + 1))
-            finals[algo].append(curve[-1])
-    return tmp_path, finals
+from .evaluated_runs import LEVELS, write_run  # noqa: E402
 
 
 @pytest.fixture
