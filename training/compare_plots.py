@@ -89,7 +89,7 @@ def aggregates(c: Any):
 
     shown = [a for a in TITLES if not all(_nan(g[a]) for g in c.groups.values())]
     names = list(c.groups)
-    colors = _colors(names)
+    colors = _colors(list(c.scores))
     fig = Figure(figsize=(3.2 * len(shown), 0.9 + 0.45 * len(names)), dpi=DPI)
     axes = fig.subplots(1, len(shown), squeeze=False)[0]
     for ax, agg in zip(axes, shown, strict=True):
@@ -117,7 +117,7 @@ def profiles(c: Any):
     from matplotlib.figure import Figure
 
     taus = np.asarray(c.profiles["taus"])
-    colors = _colors(list(c.groups))
+    colors = _colors(list(c.scores))  # the groups, in order, before their aggregates
     fig = Figure(figsize=(6.5, 4), dpi=DPI)
     ax = fig.add_subplot()
     for name, p in c.profiles["groups"].items():
@@ -140,7 +140,7 @@ def curves(c: Any):
     """rliable's ``plot_sample_efficiency_curve`` layout, of ``c.curves``."""
     from matplotlib.figure import Figure
 
-    colors = _colors(list(c.groups))
+    colors = _colors(list(c.scores))  # the groups, in order, before their aggregates
     fig = Figure(figsize=(6.5, 4), dpi=DPI)
     ax = fig.add_subplot()
     for name, curve in c.curves.items():

@@ -681,7 +681,7 @@ def compare(
     ``profiles=False`` the performance profiles.
 
     ``ready(name, comparison)`` is called with the comparison so far as soon as the numbers
-    of plot ``name`` are in it (``"aggregates"``, ``"profiles"``, ``"curves"``), so that a
+    of plot ``name`` are in it (``"profiles"``, ``"curves"``, then ``"aggregates"``), so that a
     :class:`training.compare_plots.Drawer` can draw it while the rest is computed.
     """
     library = _library()
@@ -719,6 +719,16 @@ def compare(
         curve_reps=curve_reps,
     )
     tell = ready or (lambda name, comparison: None)
+    # the plots' own numbers first, so that they are drawn while the rest is computed; each
+    # seeds the generator for itself, so the aggregates' and P(X > Y)'s draws are rliable's
+    if profiles:
+        with global_seed(seed):
+            result.profiles = _profiles(score_dict, lower, min(reps, PROFILE_REPS))
+        tell("profiles", result)
+    if curves and not lower:
+        with global_seed(seed):
+            result.curves = {name: _curve(group, curve_reps) for name, group in groups.items()}
+        tell("curves", result)
     with global_seed(seed):
         points, intervals = library.get_interval_estimates(
             score_dict, aggregate_func(gamma), reps=reps, confidence_interval_size=CONFIDENCE
@@ -745,16 +755,6 @@ def compare(
             results[name] = g
         result.groups = results
         tell("aggregates", result)
-        # the plots' numbers first, so that they are drawn while the rest is computed; each
-        # seeds the generator for itself, so the draws after them are as they were
-        if profiles:
-            with global_seed(seed):
-                result.profiles = _profiles(score_dict, lower, min(reps, PROFILE_REPS))
-            tell("profiles", result)
-        if curves and not lower:
-            with global_seed(seed):
-                result.curves = {name: _curve(group, curve_reps) for name, group in groups.items()}
-            tell("curves", result)
         names = list(groups)
         pairs = {
             (x, y): [score_dict[x], score_dict[y]]

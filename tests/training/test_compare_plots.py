@@ -25,12 +25,12 @@ def test_each_plot_is_handed_over_before_the_probability_of_improvement(sweep):
         if name == "aggregates":
             assert all("iqm_ci" in g for g in comparison.groups.values())
         if name == "profiles":
-            assert set(comparison.profiles["groups"]) == set(comparison.groups)
+            assert set(comparison.profiles["groups"]) == set(comparison.scores)
         if name == "curves":
             assert all(c is not None for c in comparison.curves.values())
 
     result = compare([root], reps=100, ready=ready)
-    assert seen == [("aggregates", 0), ("profiles", 0), ("curves", 0)]
+    assert seen == [("profiles", 0), ("curves", 0), ("aggregates", 0)]
     assert len(result.improvement) == 3
 
 
