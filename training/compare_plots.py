@@ -225,14 +225,19 @@ class Drawer:
     Use it as a context manager: leaving it early (an error, Ctrl-C) stops the process.
     """
 
-    def __init__(self, out: str | Path, plots: Sequence[str] = FIGURES):
+    def __init__(
+        self, out: str | Path, plots: Sequence[str] = FIGURES, start_method: str | None = None
+    ):
         import multiprocessing as mp
 
         self.out = Path(out)  # made when the first figure is written
         self.plots = tuple(plots)
         self._sent: list[str] = []
-        # forked on Linux (starts warm, in milliseconds), as the sweep's pool is
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        # forked on Linux (starts warm, in milliseconds), as the sweep's pool is; spawned
+        # elsewhere (a new interpreter: its imports are its own, still beside the statistics)
+        if start_method is None:
+            start_method = "fork" if sys.platform.startswith("linux") else "spawn"
+        ctx = mp.get_context(start_method)
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(
             target=_serve, args=(child, str(self.out)), name="robolab-compare-plots", daemon=True

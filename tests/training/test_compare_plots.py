@@ -66,6 +66,20 @@ def test_the_drawer_writes_the_same_pngs_as_drawing_here(sweep, tmp_path, capsys
         assert drawn == (here / f"compare_{name}.png").read_bytes(), name
 
 
+def test_a_spawned_drawer_draws_the_same(sweep, tmp_path):
+    # macOS and Windows start it with spawn: a new interpreter that unpickles the comparison
+    root, _ = sweep
+    result = compare([root], reps=100)
+    result.write(tmp_path / "here", PLOTS)
+    with Drawer(tmp_path / "spawned", PLOTS, start_method="spawn") as drawer:
+        for name in PLOTS:
+            drawer.submit(name, result)
+        files = drawer.finish()
+    assert list(files) == list(PLOTS)
+    for name, path in files.items():
+        assert path.read_bytes() == (tmp_path / "here" / f"compare_{name}.png").read_bytes()
+
+
 def test_a_failed_drawing_is_raised_with_its_error(sweep, tmp_path):
     root, _ = sweep
     result = compare([root], reps=100, profiles=False, curves=False)
