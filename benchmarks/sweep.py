@@ -29,8 +29,8 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   ``--repeat`` runs of each, in turn.
 * ``stability``: how much the printed interval ends move between bootstrap seeds at the
   resamples compare takes: rliable's ``StratifiedBootstrap`` (``StratifiedIndependentBootstrap``
-  for P(X > Y)) applies rliable's IQM of one group (the probability of improvement of the closest pair) to
-  4000 (1200) resamples,
+  for P(X > Y)) applies rliable's IQM of one group (the probability of improvement of the
+  closest pair) to 4000 resamples (4 x compare's ``POI_REPS``),
   cut into independent chunks of ``reps`` resamples; the standard deviation across chunks of
   the 95 % percentile interval's ends (what arch's ``conf_int`` computes from a chunk) is the
   spread between seeds at ``reps``, beside the printed resolution. One long bootstrap, so the
@@ -320,8 +320,8 @@ def bench_stability(tmp: Path) -> None:
         # the closest pair (400 against 450), the widest bootstrap distribution
         x, y = scores["expected-sarsa"], scores["q-learning"]
         boot = library.StratifiedIndependentBootstrap(x, y)
-        values = boot.apply(metrics.probability_of_improvement, 1200)
-        poi = {str(r): _chunk_spread(values, r) for r in (150, POI_REPS, 600)}
+        values = boot.apply(metrics.probability_of_improvement, 4 * POI_REPS)
+        poi = {str(r): _chunk_spread(values, r) for r in (300, 600, POI_REPS)}
     iqm = metrics.aggregate_iqm(scores["q-learning"])
     _emit(
         measurement="stability",
