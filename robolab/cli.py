@@ -924,7 +924,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     )
     with contextlib.ExitStack() as stack:
         drawer = None
-        if plots and all(Path(d).is_dir() for d in args.dirs):
+        if plots:
             from training.compare_plots import Drawer
 
             # draws each plot while the statistics after it are computed

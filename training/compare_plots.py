@@ -13,11 +13,11 @@ Three figures, drawn from a :class:`training.stats.Comparison` with matplotlib's
 The numbers are all computed in :mod:`training.stats`, by rliable; this module only draws.
 It draws the layouts of rliable's ``plot_utils`` itself rather than calling them, because
 importing ``plot_utils`` imports seaborn, pyplot, scipy.stats and pandas (4.1 s in a new
-process here), for lines and bands.
+process here, beside a sweep), for lines and bands.
 
 :class:`Drawer` is why this is a module of its own. Importing matplotlib and turning a figure
-into a PNG took 0.7 to 1.3 s and 0.25 to 0.6 s a figure here; rliable's import and the
-statistics 3.4 to 4.2 s. One after the other, that made ``robolab compare`` 6.0 to 8.3 s. A Drawer is
+into a PNG took 0.7 to 1.3 s and 0.23 to 0.67 s a figure here; rliable's import and the
+statistics 3.5 to 4.0 s. One after the other, that made ``robolab compare`` 6.0 to 8.3 s. A Drawer is
 a second process, started before rliable is imported: it imports matplotlib and warms its
 font and mathtext caches while this one computes, and draws each figure as soon as its
 numbers are ready (:func:`training.stats.compare`'s ``ready``), so the figures are mostly
@@ -36,12 +36,12 @@ from typing import Any
 import numpy as np
 
 from robolab.fileio import atomic_write_bytes
+from training.stats import AGGREGATE_TITLES as TITLES
+from training.stats import CONFIDENCE, _nan
+from training.stats import PLOTS as FIGURES
 
 __all__ = ["FIGURES", "Drawer", "figure", "png"]
 
-FIGURES = ("aggregates", "profiles", "curves")
-TITLES = {"iqm": "IQM", "mean": "Mean", "median": "Median", "optimality_gap": "Optimality gap"}
-CONFIDENCE = 0.95
 DPI = 110
 
 
@@ -50,10 +50,6 @@ def png(fig: Any) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     return buffer.getvalue()
-
-
-def _nan(value: Any) -> bool:
-    return value is None or (isinstance(value, float) and value != value)
 
 
 def _colors(names: Sequence[str]) -> dict[str, Any]:
