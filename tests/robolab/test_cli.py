@@ -248,8 +248,28 @@ def test_bugs_stay_loud(bug, monkeypatch) -> None:
         main(["envs"])
 
 
+def _assert_planned_walk(exact: dict, layout) -> None:
+    """``exact`` (plan --json's walk) covers ``layout`` from its entrance, and its proof
+    status agrees with its bound: optimal exactly when the moves meet the bound, else the
+    time limit ran out and the gap is the one proven."""
+    from robolab.planning import check_walk, covers, trivial_lower_bound
+
+    tiles = [tuple(t) for t in exact["tiles"]]
+    check_walk(layout, tiles)
+    assert covers(layout, tiles) and tiles[0] == tiles[-1] == layout.entrance
+    assert exact["moves"] == len(tiles) - 1 >= exact["lower_bound"]
+    assert exact["lower_bound"] >= trivial_lower_bound(layout)
+    assert exact["optimal"] == (exact["moves"] == exact["lower_bound"])
+    if not exact["optimal"]:
+        gap = exact["certificate"]["gap"]
+        assert exact["certificate"]["status"] == "time limit"
+        assert gap == pytest.approx(1 - exact["lower_bound"] / exact["moves"]) and gap > 0
+
+
 def test_plan_on_a_huge_room_keeps_its_time_limit(tmp_path, capsys) -> None:
     import time
+
+    from robolab.layouts import parse
 
     rows = ["#" * 150] + ["#" + "." * 148 + "#"] * 148 + ["#E" + "#" * 148]
     room = tmp_path / "huge.txt"
@@ -257,15 +277,30 @@ def test_plan_on_a_huge_room_keeps_its_time_limit(tmp_path, capsys) -> None:
     start = time.perf_counter()
     code = main(["plan", "--layout", str(room), "--time-limit", "2", "--json"])
     elapsed = time.perf_counter() - start
-    out, err = capsys.readouterr()
-    if code == 0:  # the best walk found, with its proven gap
-        result = json.loads(out)
-        assert result["exact"]["optimal"] is False and result["exact"]["certificate"]["gap"] >= 0
-    else:  # too loaded a machine for even the lawn-mower walk: one clear line
-        assert code == 2 and "no walk within the time limit" in err
-    assert (
-        elapsed < 5.0
-    )  # 2 s, plus reading and checking the 150 x 150 map (~0.1 s idle, ~1 s loaded)
+    # Whether a machine finds the optimum in the limit or not (the lawn-mower walk of this
+    # empty room is optimal when it is made in time), the walk is a covering walk and says
+    # which it is.
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    _assert_planned_walk(result["exact"], parse("\n".join(rows)))
+    # 2 s, plus reading the map and writing the walk (up to 43,811 tiles) as JSON: 1 s here,
+    # so about 3 s on a machine 3x slower; minutes would fail.
+    assert elapsed < 2 + 6.0
+
+
+def test_plan_out_of_time_gives_the_best_walk_and_its_gap(capsys) -> None:
+    # In 1 ms no machine runs a MILP round on seed-office: its bound stays the trivial 130,
+    # below its optimum of 144, so the walk cannot be proven optimal on any machine.
+    from robolab.layouts import get_layout
+
+    assert main(["plan", "--layout", "seed-office", "--time-limit", "0.001", "--json"]) == 0
+    exact = json.loads(capsys.readouterr().out)["exact"]
+    _assert_planned_walk(exact, get_layout("seed-office"))
+    assert not exact["optimal"] and exact["lower_bound"] == 130 and exact["moves"] >= 144
+    assert main(["plan", "--layout", "seed-office", "--time-limit", "0.001"]) == 0
+    out = capsys.readouterr().out
+    assert "not proven optimal (lower bound 130)" in out
+    assert "time limit: the exact solver ran out of time after 0.001 s; best walk" in out
 
 
 def test_render_on_a_full_disk_says_so_and_leaves_no_file(tmp_path, capsys, monkeypatch) -> None:

@@ -165,12 +165,27 @@ def test_push_tiles_are_refused_with_a_way_out() -> None:
 
 
 def test_tiny_time_limit_raises_instead_of_hanging() -> None:
+    # 1 ms: no machine proves seed-office (0.5 s here) in it, nor even starts its MILP.
     start = time.perf_counter()
     with pytest.raises(PlanningError, match="time limit"):
         exact_coverage("seed-office", time_limit=1e-3)
     assert time.perf_counter() - start < 2.0
     with pytest.raises(PlanningError, match="time_limit"):
         exact_coverage("seed-room-a", time_limit=0)
+
+
+def test_best_effort_out_of_time_returns_a_walk_with_its_gap() -> None:
+    # The time-limit branch on every machine: in 1 ms no MILP round runs, so the bound stays
+    # the trivial one (130 tiles), below seed-office's optimum of 144 and so below any walk.
+    layout = get_layout("seed-office")
+    walk = exact_coverage(layout, time_limit=1e-3, best_effort=True)
+    assert_coverage_walk(layout, walk)
+    assert not walk.optimal and walk.certificate["status"] == "time limit"
+    assert walk.method in ("spanning-tree", "boustrophedon")
+    assert walk.lower_bound == trivial_lower_bound(layout) == 130
+    assert walk.moves >= OPTIMUM["seed-office"]
+    assert walk.certificate["gap"] == pytest.approx(1 - walk.lower_bound / walk.moves)
+    assert walk.certificate["gap"] > 0
 
 
 def _unvalidated(rows: tuple[str, ...], entrance: tuple[int, int]) -> Layout:
@@ -258,28 +273,41 @@ def _huge_room(n: int = 150, seed: int = 0) -> Layout:
     return parse("\n".join("".join(row) for row in rows), "huge")
 
 
+# What a call on _huge_room may take beyond its limit: the work between two looks at the clock
+# (building the MILP's rows from half a million cut nonzeros: 0.2 s here) on a machine 3x
+# slower, with room to spare.
+HUGE_SLACK = 1.5
+
+
 def test_the_time_limit_holds_on_a_huge_room() -> None:
-    """150 x 150: the initial cuts alone once took minutes before any deadline check."""
+    """150 x 150, half a million cut nonzeros: the clock is read while the cuts are built.
+
+    Out of time (as on this machine) or proven optimal (as a fast enough machine might), the
+    call keeps its limit."""
     room = _huge_room()
     start = time.perf_counter()
-    with pytest.raises(PlanningError, match="time limit of 2 s ran out while"):
-        exact_coverage(room, time_limit=2)
-    assert time.perf_counter() - start < 3.5
+    try:
+        walk = exact_coverage(room, time_limit=2)
+    except PlanningError as err:
+        assert "time limit of 2 s ran out while" in str(err)
+    else:
+        assert walk.optimal and walk.moves == walk.lower_bound
+        assert_coverage_walk(room, walk)
+    assert time.perf_counter() - start < 2 + HUGE_SLACK
 
 
 def test_best_effort_returns_the_best_walk_with_its_gap_in_time() -> None:
     room = _huge_room(seed=1)
     start = time.perf_counter()
-    try:
-        walk = exact_coverage(room, time_limit=2, best_effort=True)
-    except PlanningError as err:  # a machine too loaded to make even the lawn-mower walk
-        assert "no walk within the time limit" in str(err)
-    else:
-        assert not walk.optimal and walk.certificate["status"] == "time limit"
-        assert walk.lower_bound >= trivial_lower_bound(room)
+    # The spanning-tree walk is made before the clock is first read: a walk on any machine.
+    walk = exact_coverage(room, time_limit=2, best_effort=True)
+    assert time.perf_counter() - start < 2 + HUGE_SLACK
+    assert_coverage_walk(room, walk)
+    assert walk.lower_bound >= trivial_lower_bound(room)
+    assert walk.optimal == (walk.moves == walk.lower_bound)
+    if not walk.optimal:  # out of time: the best walk with its proven gap
+        assert walk.certificate["status"] == "time limit"
         assert walk.certificate["gap"] == pytest.approx(1 - walk.lower_bound / walk.moves)
-        assert_coverage_walk(room, walk)
-    assert time.perf_counter() - start < 3.5
 
 
 def test_best_effort_on_a_small_room_is_still_the_proven_optimum() -> None:

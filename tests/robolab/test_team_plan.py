@@ -52,17 +52,38 @@ def test_a_fourth_robot_may_stay_home():
     assert plan.makespan == 6 and sorted(len(w) - 1 for w in plan.walks) == [0, 6, 6, 6]
 
 
-def test_team_plan_keeps_its_time_limit_and_reports_the_gap():
+def _check_bound(plan: TeamPlan, lay) -> None:
+    """The plan's bound and gap agree: optimal exactly when the makespan meets the bound."""
+    assert plan.lower_bound >= 2 * max(lay.distances_from(lay.entrance).values())
+    assert plan.lower_bound <= plan.makespan
+    assert plan.gap == pytest.approx((plan.makespan - plan.lower_bound) / plan.makespan)
+    assert plan.optimal == (plan.gap == 0.0)
+
+
+def test_team_plan_keeps_its_time_limit():
+    # Proven optimal or not when the second is up (here the gap is still 0.27 after 10 s),
+    # the plan is three covering walks with a valid bound, in about the limit (HiGHS may
+    # overrun it a little).
     start = time.perf_counter()
     plan = team_coverage("seed-office", 3, time_limit=1.0)
     assert time.perf_counter() - start < 10.0
     lay = get_layout("seed-office")
     _check(plan, lay, 3)
-    assert not plan.optimal and 0.0 < plan.gap < 1.0
-    assert plan.lower_bound >= 2 * max(lay.distances_from(lay.entrance).values())
-    assert plan.gap == pytest.approx((plan.makespan - plan.lower_bound) / plan.makespan)
+    _check_bound(plan, lay)
     out = plan.to_dict()
     assert json.loads(json.dumps(out))["moves"] == [len(w) - 1 for w in plan.walks]
+
+
+def test_team_plan_out_of_time_gives_the_split_tour_and_its_gap():
+    # In 1 ms no machine proves the single-robot walk or starts the team MILP: the walks are
+    # the split tour, above the bound (the farthest tile and the trivial bound over 3).
+    lay = get_layout("seed-office")
+    plan = team_coverage(lay, 3, time_limit=1e-3)
+    _check(plan, lay, 3)
+    _check_bound(plan, lay)
+    assert plan.method == "split-tour" and plan.certificate["status"] == "time limit"
+    assert not plan.optimal and 0.0 < plan.gap < 1.0
+    assert not plan.certificate["single_robot_optimal"]
 
 
 @pytest.mark.parametrize("robots", [0, 5, 1.5])
