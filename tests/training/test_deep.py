@@ -148,12 +148,12 @@ def test_save_and_load_give_the_same_deterministic_actions(tmp_path) -> None:
         np.testing.assert_array_equal(first(o), second(o))
 
 
-def _wait_for(predicate, seconds: float = 120.0) -> None:
+def _wait_for(predicate, seconds: float = 300.0) -> None:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         if predicate():
             return
-        time.sleep(0.2)
+        time.sleep(0.05)  # the run goes on meanwhile: look often
     raise AssertionError("timed out")
 
 

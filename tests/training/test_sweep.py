@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from robolab.cli import main
+from robolab.fileio import DirectoryLockedError
 from training import runs
 from training.config import resolve
 from training.sweep import (
@@ -27,6 +28,8 @@ from training.sweep import (
     run_sweep,
 )
 from training.train import train_tabular
+
+from .at_episode import at_episode, hold_for_ctrl_c
 
 ROOT = Path(__file__).resolve().parents[2]
 CARTPOLE = "robolab/CartPole-v0"
@@ -217,13 +220,18 @@ def test_a_failing_trial_is_its_row_not_the_sweeps_end(tmp_path, monkeypatch):
 
 
 # -- signals ---------------------------------------------------------------------------------------
-def _sweep_process(spec: Path, out: Path, workers: int = 2) -> subprocess.Popen:
+def _sweep_process(
+    spec: Path, out: Path, workers: int = 2, hold: tuple[int, Path] | None = None
+) -> subprocess.Popen:
+    """The sweep as a process; ``hold=(N, HELD)``: each worker holds its trial at episode N
+    until the sweep passes on a Ctrl-C (at_episode.hold_for_ctrl_c)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    robolab = [sys.executable, "-m", "robolab.cli"]
+    if hold is not None:
+        robolab = at_episode(hold[0], hold_for_ctrl_c(str(hold[1])))
     return subprocess.Popen(
         [
-            sys.executable,
-            "-m",
-            "robolab.cli",
+            *robolab,
             "sweep",
             str(spec),
             "--out",
@@ -246,15 +254,9 @@ def _wait_for(condition, timeout: float = 300.0) -> None:
         time.sleep(0.1)
 
 
-def _training(out: Path) -> list[Path]:
-    """Trial directories with a metrics.csv that has rows (a trial under way or done)."""
-    return [p.parent for p in out.glob("*/" + runs.METRICS) if len(p.read_text().splitlines()) > 2]
-
-
 @pytest.mark.slow
 def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path):
-    # many short episodes: a trial lasts seconds, and Ctrl-C finds it between two
-    episodes = 1000
+    episodes, held_at = 1000, 30
     spec = write_spec(
         tmp_path / "long.yaml",
         env=CARTPOLE,
@@ -262,30 +264,38 @@ def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path):
         seeds=4,
         overrides={"episodes": episodes, "eval_every": 0, "max_episode_steps": 20},
     )
-    out = tmp_path / "sweep"
-    proc = _sweep_process(spec, out)
-    _wait_for(lambda: len(_training(out)) >= 2)
-    proc.send_signal(signal.SIGINT)
+    out, held = tmp_path / "sweep", tmp_path / "held"
+    held.mkdir()
+    proc = _sweep_process(spec, out, hold=(held_at, held))
     try:
+        _wait_for(lambda: len(list(held.iterdir())) == 2 or proc.poll() is not None)
+        proc.send_signal(signal.SIGINT)  # two trials held under way, two not started
         _, err = proc.communicate(timeout=300)  # a busy machine: episodes can take seconds
     finally:
         proc.kill()
     assert proc.returncode == 130, err
     assert "interrupted" in err
     rows = read_trials(out)
-    statuses = [r["status"] for r in rows]
-    assert set(statuses) <= {"done", "interrupted", "pending"}
-    assert statuses.count("interrupted") >= 1 and statuses.count("pending") >= 1, statuses
-    for row in rows:
-        if row["status"] == "interrupted":  # stopped after an episode, its files kept
-            assert 0 < int(row["train_episodes"]) < episodes
-            assert not (out / row["trial"] / TRIAL_FILE).read_text().count('"done"')
-    done = statuses.count("done")
+    # The two trials stopped after the episode under way; the other two never started.
+    assert [r["status"] for r in rows] == ["interrupted"] * 2 + ["pending"] * 2, rows
+    for row in rows[:2]:  # stopped after an episode, its files kept
+        assert int(row["train_episodes"]) == held_at
+        assert len(runs.read_csv(out / row["trial"] / runs.METRICS)) == held_at
+        assert not (out / row["trial"] / TRIAL_FILE).read_text().count('"done"')
     result = run_sweep(load_spec(spec), out, workers=2, log=lambda m: None)
-    assert (result.kept, result.ran, result.done) == (done, 4 - done, 4)
+    assert (result.kept, result.ran, result.done) == (0, 4, 4)
     for row in read_trials(out):  # each trial ran once, from its first episode
         assert int(row["train_episodes"]) == episodes
         assert len(runs.read_csv(out / row["trial"] / runs.METRICS)) == episodes
+
+
+def _unlocked(run: Path) -> bool:
+    """Whether no process holds ``run``'s lock (taken and let go at once)."""
+    try:
+        with runs.lock(run):
+            return True
+    except DirectoryLockedError:
+        return False
 
 
 @pytest.mark.slow
@@ -304,12 +314,9 @@ def test_sigkill_half_way_loses_no_finished_trial(tmp_path):
     proc.communicate(timeout=60)
     done_before = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/" + TRIAL_FILE)}
     assert len(done_before) >= 2
-    # the workers died with the sweep (PR_SET_PDEATHSIG): no trial is still being written
-    time.sleep(1.0)
-    for run in out.iterdir():
-        if run.is_dir():
-            with runs.lock(run):
-                pass
+    # The workers die with the sweep (PR_SET_PDEATHSIG): soon no trial is being written. A
+    # worker that lived on would finish its trial, which the rerun would then keep.
+    _wait_for(lambda: all(_unlocked(run) for run in out.iterdir() if run.is_dir()), 60.0)
     result = run_sweep(load_spec(spec), out, workers=2, log=lambda m: None)
     assert result.done == 6 and result.kept == len(done_before)
     assert result.ran == 6 - len(done_before)

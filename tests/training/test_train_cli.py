@@ -18,6 +18,8 @@ from robolab.cli import main
 from training.config import ConfigError, parse_overrides, resolve
 from training.discretize import Bins, DiscretizeAction, DiscretizeObservation, tabular_env
 
+from .at_episode import KILL_9, at_episode
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -169,10 +171,17 @@ def test_evaluate_refuses_what_is_not_a_run(tmp_path, capsys) -> None:
     assert "is not a run directory" in capsys.readouterr().err
 
 
-def _start_training(runs: Path, cwd: Path, *extra: str) -> subprocess.Popen:
+def _start_training(
+    runs: Path, cwd: Path, *extra: str, kill_9_at: int | None = None
+) -> subprocess.Popen:
+    """``robolab train`` as a process; ``kill_9_at=N``: it SIGKILLs itself as episode N begins."""
+    robolab = [sys.executable, "-m", "robolab.cli"]
+    if kill_9_at is not None:
+        robolab = at_episode(kill_9_at, KILL_9)
     return subprocess.Popen(
         [
-            *(sys.executable, "-m", "robolab.cli", "train"),
+            *robolab,
+            "train",
             *_argv("CartPole-v0", "q-learning", "--runs", str(runs), *extra),
         ],
         cwd=cwd,
@@ -341,15 +350,15 @@ def test_kill_9_then_resume_writes_what_an_uninterrupted_run_writes(tmp_path) ->
     from training.train import resume_tabular, train_tabular
 
     runs = tmp_path / "runs"
-    proc = _start_training(runs, tmp_path, "--episodes", "200", "--seed", "5", *SMALL)
-    metrics = _wait_for_rows(proc, runs, 40)
-    proc.kill()
-    proc.communicate(timeout=30)
-    run = metrics.parent
-    assert len(_metrics(run)) < 200, "the run finished before it was killed"
+    argv = ["--episodes", "200", "--seed", "5", *SMALL]
+    proc = _start_training(runs, tmp_path, *argv, kill_9_at=41)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == -signal.SIGKILL, err
+    (run,) = runs.iterdir()
+    assert len(_metrics(run)) == 40  # every row whole and flushed as its episode ended
     again = resume_tabular(run, progress=False)
     whole = train_tabular(_small_config(episodes=200), tmp_path / "whole", progress=False)
-    assert again.resumed_from is not None and again.resumed_from % 7 == 0
+    assert again.resumed_from == 35  # the last checkpoint (every 7 episodes) before the kill
     assert _metrics(again.run) == _metrics(whole.run)
     assert _metrics(again.run, "eval.csv") == _metrics(whole.run, "eval.csv")
 
