@@ -283,9 +283,12 @@ def test_plan_on_a_huge_room_keeps_its_time_limit(tmp_path, capsys) -> None:
     assert code == 0
     result = json.loads(capsys.readouterr().out)
     _assert_planned_walk(result["exact"], parse("\n".join(rows)))
-    # 2 s, plus reading the map and writing the walk (up to 43,811 tiles) as JSON: 1 s here,
-    # so about 3 s on a machine 3x slower; minutes would fail.
-    assert elapsed < 2 + 6.0
+    # The solver's own clock: 2 s, plus what runs between two of its looks at the clock
+    # (0.2 s here; as in test_planning's HUGE_SLACK).
+    assert result["exact"]["seconds"] < 2 + 1.5
+    # The command also reads the map and writes the walk (up to 43,811 tiles) as JSON, which
+    # no limit bounds: 1 s here, 3 s with 10 processes on these 2 cores. Minutes would fail.
+    assert elapsed < 2 + 20.0
 
 
 def test_plan_out_of_time_gives_the_best_walk_and_its_gap(capsys) -> None:
