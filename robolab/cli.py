@@ -9,7 +9,12 @@ cleaner on a room: coverage, time to the goal, collisions per minute, against th
 minimum covering walk of a room, and boustrophedon), ``sweep`` (a grid of training trials on
 local workers or a Ray cluster), ``compare`` (statistics across seeds with rliable:
 :mod:`training.stats`), ``report`` (one self-contained HTML page: :mod:`training.report`),
-``demo`` (what ``make demo`` runs).
+``demo`` (what ``make demo`` runs), ``export`` (a deep run's code-free policy from its SB3
+files: :mod:`training.safe_policy`).
+
+A run directory may come from someone else: ``evaluate``, ``render``, ``report`` and
+``train``'s ``init_from`` read its policy from files that cannot carry code, and
+``--trust-pickles`` lets them read SB3's pickled files (which run the run's code).
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
@@ -173,6 +178,7 @@ def render_video(
     layout: str | None = None,
     max_steps: int | None = None,
     which: str = "best",
+    trust_pickles: bool = False,
 ) -> dict[str, Any]:
     from robolab.render import record_episodes
     from training.policies import load_policy
@@ -197,7 +203,9 @@ def render_video(
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(layout, seed=seed)
-    env, policy = load_policy(policy_name, env_id, which=which, **kwargs)
+    env, policy = load_policy(
+        policy_name, env_id, which=which, trust_pickles=trust_pickles, **kwargs
+    )
     label = policy_name
     if not _is_builtin(policy_name):
         # the algorithm, from the run directory's name (<env>__<algo>__<seed>__<time>)
@@ -311,7 +319,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.report:
         from training.report import write_report
 
-        page = write_report(result.run, progress=_log)
+        page = write_report(result.run, progress=_log, trust_pickles=args.trust_pickles)
         _log(f"train: wrote {page}")
     return 0
 
@@ -374,7 +382,12 @@ def _train(args: argparse.Namespace):
                 args.env, args.algo, n_timesteps=args.timesteps, **_config_sources(args)
             )
             make_env(config.env, **config.env_kwargs).close()
-            result = train_deep(config, runs_root=args.runs, progress=not args.json)
+            result = train_deep(
+                config,
+                runs_root=args.runs,
+                progress=not args.json,
+                trust_pickles=args.trust_pickles,
+            )
         except ConfigError as err:
             raise CLIError(str(err)) from err
         _report_deep(result, config.to_dict(), args.json)
@@ -433,7 +446,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 0
     if _is_deep_team(env_id) or args.overrides:
         result = evaluate_team(
-            env_id, args.policy, args.overrides, args.layout, args.episodes, args.seed, _which(args)
+            env_id,
+            args.policy,
+            args.overrides,
+            args.layout,
+            args.episodes,
+            args.seed,
+            _which(args),
+            trust_pickles=args.trust_pickles,
         )
         if args.json:
             print(json.dumps(result))
@@ -464,6 +484,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 args.seed,
                 env_id=env_id,
                 which=_which(args),
+                trust_pickles=args.trust_pickles,
             )
             print(json.dumps(result) if args.json else format_cleaning(result))
             return 0
@@ -477,9 +498,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         from robolab.generate import load_layout
 
         kwargs["layout"] = load_layout(args.layout, seed=args.seed)
-    env, policy = load_policy(args.policy, env_id, which=_which(args), **kwargs)
+    trust = args.trust_pickles
+    env, policy = load_policy(
+        args.policy, env_id, which=_which(args), trust_pickles=trust, **kwargs
+    )
     result = evaluate(env, policy, args.episodes, seed=args.seed)
-    source = policy_source(args.policy, _which(args))
+    source = policy_source(args.policy, _which(args), trust_pickles=trust)
     result = {
         "policy": args.policy,
         "env": env_id,
@@ -546,6 +570,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         layout=args.layout,
         max_steps=args.max_steps,
         which=_which(args),
+        trust_pickles=args.trust_pickles,
     )
     if args.json:
         print(json.dumps(stats))
@@ -570,6 +595,7 @@ def _team_setup(
     layout: str | None,
     seed: int,
     which: str,
+    trust_pickles: bool = False,
     **env_kwargs: Any,
 ):
     """The team env and its policy: a built-in (``exact``: the team follower on the team
@@ -623,7 +649,9 @@ def _team_setup(
     else:
         from training.policies import DeepPolicy
 
-        policy = TeamPolicy(DeepPolicy(run_of(policy_name), which=which, seed=seed))
+        policy = TeamPolicy(
+            DeepPolicy(run_of(policy_name), which=which, seed=seed, trust_pickles=trust_pickles)
+        )
     return env, policy
 
 
@@ -635,6 +663,8 @@ def evaluate_team(
     episodes: int,
     seed: int,
     which: str = "best",
+    *,
+    trust_pickles: bool = False,
 ) -> dict[str, Any]:
     """A team policy over ``episodes`` (seeds seed, seed + 1, ...): coverage, time to 95 %,
     robot-robot collisions."""
@@ -642,13 +672,13 @@ def evaluate_team(
 
     from robolab.team import team_episode
 
-    env, policy = _team_setup(env_id, policy_name, overrides, layout, seed, which)
+    env, policy = _team_setup(env_id, policy_name, overrides, layout, seed, which, trust_pickles)
     try:
         rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
     finally:
         env.close()
     times = [r["time_to_95"] for r in rows if r["time_to_95"] is not None]
-    # A run's model file (best_model.zip, or model.zip with --final or without a best).
+    # A run's policy file (best_policy.json, or policy.json with --final or without a best).
     source = getattr(getattr(policy, "policy", None), "path", None)
     return {
         "policy": policy_name,
@@ -679,6 +709,7 @@ def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[
         args.layout,
         args.seed,
         _which(args),
+        args.trust_pickles,
         render_mode="rgb_array",
         width=args.width,
         height=args.height,
@@ -712,7 +743,7 @@ def render_team_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     try:
         stats = record_team_video(
             env,
-            team_run_policy(run, env, _which(args)),
+            team_run_policy(run, env, _which(args), trust_pickles=args.trust_pickles),
             out,
             episodes=args.episodes,
             seed=args.seed,
@@ -950,8 +981,31 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from training.report import write_report
 
-    page = write_report(args.path, args.out, video=not args.no_video, progress=_log)
+    page = write_report(
+        args.path,
+        args.out,
+        video=not args.no_video,
+        progress=_log,
+        trust_pickles=args.trust_pickles,
+    )
     print(f"wrote {page}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from training.config import ConfigError
+    from training.deep import export_run
+
+    try:
+        written = export_run(args.run, args.which)
+    except ConfigError as err:
+        raise CLIError(str(err)) from err
+    if args.json:
+        print(json.dumps({"run": args.run, "written": [str(p) for p in written]}))
+        return 0
+    for path in written:
+        beside = ", ".join(json.loads(path.read_text())["files"].values())
+        print(f"wrote {path} ({beside})")
     return 0
 
 
@@ -1091,6 +1145,16 @@ def _add_episode_seed(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
 
 
+def _add_trust(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--trust-pickles",
+        action="store_true",
+        help="also read SB3's pickled files (best_model.zip, *.pkl) and any env_wrapper or "
+        "class a run names: loading them runs the run's code, so only for runs you trust "
+        "(by default a run is read from its code-free policy: training/safe_policy.py)",
+    )
+
+
 def _add_final(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--final",
@@ -1129,13 +1193,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume",
         default=None,
         metavar="RUN",
-        help="continue a run (tabular or deep) from its newest intact checkpoint",
+        help="continue a run (tabular or deep) from its newest intact checkpoint; a deep "
+        "run resumes from SB3's pickled files (model, replay buffer, statistics), which runs "
+        "the run's code: resume only your own runs or ones you trust",
     )
     p.add_argument("--seed", type=int, default=None, help="seed (default 0)")
     p.add_argument("--config", default=None, help="YAML file of settings")
     p.add_argument("--runs", default="runs", help="where run directories go")
     _add_json(p, "print one JSON object (no progress bar)")
     p.add_argument("--report", action="store_true", help="write the run's report.html at the end")
+    _add_trust(p)
     p.add_argument(
         "overrides",
         nargs="*",
@@ -1157,6 +1224,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_team_overrides(p)
     _add_episode_seed(p)
     _add_final(p)
+    _add_trust(p)
     _add_json(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -1181,6 +1249,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-overlay", action="store_true", help="no step/return text on frames")
     _add_team_overrides(p)
     _add_final(p)
+    _add_trust(p)
     _add_json(p)
     p.set_defaults(func=cmd_render)
 
@@ -1319,7 +1388,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-video", action="store_true", help="do not record a video if the run has none"
     )
+    _add_trust(p)
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser(
+        "export",
+        help="write a deep run's code-free policy from its SB3 files (runs their code: only "
+        "for runs you trust)",
+    )
+    p.add_argument("run", help="a deep run directory")
+    p.add_argument(
+        "--which",
+        default="all",
+        choices=("best", "final", "all"),
+        help="best_model.zip, model.zip, or both and every intact checkpoint (default)",
+    )
+    _add_json(p)
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser(
         "demo", help="what 'make demo' runs: videos, a Q-learning run and the bandit testbed"

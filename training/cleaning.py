@@ -271,6 +271,7 @@ def make_cleaning_env(
     env_id: str | None = None,
     which: str = "best",
     max_steps: int | None = None,
+    trust_pickles: bool = False,
     **make_kwargs: Any,
 ) -> tuple[gym.Env, Any, str]:
     """``(env, policy, env_id)`` for a policy on ``layout``.
@@ -294,7 +295,9 @@ def make_cleaning_env(
     check_layout_policy(spec, run_env)
     if max_steps is not None:
         make_kwargs["max_episode_steps"] = max_steps
-    env, policy = load_policy(spec, run_env, which=which, layout=layout, **make_kwargs)
+    env, policy = load_policy(
+        spec, run_env, which=which, trust_pickles=trust_pickles, layout=layout, **make_kwargs
+    )
     return env, policy, run_env
 
 
@@ -327,6 +330,7 @@ def evaluate_cleaning(
     followers: bool = True,
     keep_episodes: bool = False,
     max_seconds: float = BUILTIN_SECONDS,
+    trust_pickles: bool = False,
     **make_kwargs: Any,
 ) -> dict[str, Any]:
     """Mean cleaning metrics of ``policy`` on ``layout`` over episodes ``seed .. seed+N-1``,
@@ -343,7 +347,13 @@ def evaluate_cleaning(
     episodes = int(check_number("episodes", episodes, 1, integer=True))
     room = load_layout(layout, seed=seed)
     env, act, env_id = make_cleaning_env(
-        policy, room, env_id=env_id, which=which, max_steps=max_steps, **make_kwargs
+        policy,
+        room,
+        env_id=env_id,
+        which=which,
+        max_steps=max_steps,
+        trust_pickles=trust_pickles,
+        **make_kwargs,
     )
     limit = max_seconds if str(policy) in BUILTIN_POLICIES and max_steps is None else None
     stall = STALL_SECONDS if str(policy) in FOLLOWERS else None

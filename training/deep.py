@@ -9,7 +9,11 @@ TensorBoard events in ``tb_*/``, ``checkpoints/`` (model, replay buffer for off-
 algorithms, normalisation statistics, and a manifest with their SHA-256 written last: see
 :mod:`training.runs`), ``best_model.zip`` (+ ``best_vecnormalize.pkl``, the statistics it
 was evaluated with), the final ``model.zip`` and ``vecnormalize.pkl``, and
-``learning_curve.png``. Every file but the CSVs is written to a temporary name and renamed (:func:`robolab.fileio.atomic_path`), and a
+``learning_curve.png``. Beside each SB3 model (best, final, every checkpoint) the same policy
+is written in a format that cannot carry code (``best_policy.*``, ``policy.*``,
+``checkpoints/<step>_policy.*``: :mod:`training.safe_policy`), which is all that evaluate,
+render, report and ``init_from`` read by default; resuming reads SB3's pickled files, so a
+run is resumed only by whoever trusts it. Every file but the CSVs is written to a temporary name and renamed (:func:`robolab.fileio.atomic_path`), and a
 run directory is locked while a process writes it. Ctrl-C or SIGTERM stops at the next step,
 saves a checkpoint and exits normally; :func:`resume_deep` continues from the newest intact
 checkpoint with the same timestep count, replay buffer, statistics and torch threads.
@@ -39,11 +43,14 @@ from training.config import (
     deep_algo_class,
     resolve_deep,
 )
+from training.safe_policy import pickle_refusal
 from training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
     "DEEP_ALGOS",
     "DEEP_TEAM_ENVS",
+    "BEST_POLICY",
+    "POLICY",
     "DeepResult",
     "ModelFileError",
     "algo_class",
@@ -52,9 +59,11 @@ __all__ = [
     "check_env_fits",
     "check_pair",
     "check_model_file",
+    "export_run",
     "load_model",
     "load_vecnormalize",
     "make_vec",
+    "parse_policy_kwargs",
     "resolve_deep",
     "resume_deep",
     "save_checkpoint",
@@ -66,6 +75,8 @@ DISCRETE_ONLY, CONTINUOUS_ONLY = {"dqn"}, {"sac", "td3"}
 algo_class = deep_algo_class
 BEST_MODEL, BEST_VECNORMALIZE = "best_model.zip", "best_vecnormalize.pkl"
 MODEL, VECNORMALIZE = "model.zip", "vecnormalize.pkl"
+# The code-free policies (training.safe_policy): <name>.json, .safetensors, _normalize.npz.
+BEST_POLICY, POLICY = "best_policy", "policy"
 
 
 class ModelFileError(ValueError):
@@ -95,15 +106,77 @@ def _schedule(value: Any) -> Any:
     return value
 
 
+def parse_policy_kwargs(text: str) -> dict[str, Any]:
+    """RL Zoo's ``policy_kwargs`` string (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``)
+    as the mapping it spells, read as data: ``dict(...)`` calls with keywords, ``{...}``
+    literals with string keys, lists, tuples, numbers, strings, booleans, None and
+    ``nn.<Name>`` (a torch.nn module class). Nothing in it is evaluated, so a hostile
+    config cannot run code; anything else is a ConfigError."""
+    import ast
+
+    import torch.nn as nn
+
+    def bad(node: ast.AST, why: str) -> ConfigError:
+        return ConfigError(
+            f"policy_kwargs {text!r}: {ast.unparse(node)!r} {why}; policy_kwargs takes "
+            "dict(...), {...}, lists, numbers, strings, True/False/None and nn.<Module>"
+        )
+
+    def value(node: ast.AST) -> Any:
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id == "dict"
+        ):
+            if node.args or any(k.arg is None for k in node.keywords):
+                raise bad(node, "passes positional or ** arguments")
+            return {k.arg: value(k.value) for k in node.keywords}
+        if isinstance(node, ast.Dict):
+            keys = [k.value if isinstance(k, ast.Constant) else None for k in node.keys]
+            if not all(isinstance(k, str) for k in keys):
+                raise bad(node, "has a key that is not a string")
+            return {k: value(v) for k, v in zip(keys, node.values, strict=True)}
+        if isinstance(node, ast.List):
+            return [value(v) for v in node.elts]
+        if isinstance(node, ast.Tuple):
+            return tuple(value(v) for v in node.elts)
+        if isinstance(node, ast.Constant) and (
+            node.value is None or isinstance(node.value, (bool, int, float, str))
+        ):
+            return node.value
+        if (
+            isinstance(node, ast.UnaryOp)
+            and isinstance(node.op, (ast.USub, ast.UAdd))
+            and isinstance(node.operand, ast.Constant)
+            and type(node.operand.value) in (int, float)
+        ):
+            return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id == "nn"
+        ):
+            found = getattr(nn, node.attr, None)
+            if isinstance(found, type) and issubclass(found, nn.Module):
+                return found
+            raise bad(node, "is not a torch.nn module class")
+        raise bad(node, "is not allowed")
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as err:
+        raise ConfigError(
+            f"policy_kwargs {text!r} is not a dict(...) expression: {err.msg}"
+        ) from None
+    parsed = value(tree.body)
+    if not isinstance(parsed, dict):
+        raise ConfigError(f"policy_kwargs must be a mapping or 'dict(...)', got {text!r}")
+    return parsed
+
+
 def _policy_kwargs(value: Any) -> dict[str, Any] | None:
     if isinstance(value, str) and value.startswith("dict("):
-        import torch.nn as nn
-
-        # RL Zoo writes policy_kwargs as a Python expression; evaluate it with nothing but dict and nn.
-        try:
-            value = eval(value, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307
-        except Exception as err:  # a user's expression: any failure is a bad setting
-            raise ConfigError(f"policy_kwargs {value!r} does not evaluate: {err}") from err
+        value = parse_policy_kwargs(value)  # RL Zoo writes policy_kwargs as Python
     if value is None:
         return None
     if not isinstance(value, dict):
@@ -272,7 +345,7 @@ def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_tim
             }
             if mean > self.best:
                 self.best = mean
-                save_best(run, self.model)
+                save_best(run, self.model, config.deterministic)
             if config.target_return is not None and mean >= config.target_return:
                 self.reached_target_at = self.num_timesteps
                 return False
@@ -439,73 +512,121 @@ def load_vecnormalize(path: Path, venv=None):
 
 
 # -- starting from another run's policy (init_from) ----------------------------------------------
-def _init_source(source: str | Path) -> Path:
-    """The model file ``init_from`` names: a model zip, or a run directory's best model (else
-    its final one); a relative path that is not here is looked up beside robolab's models/."""
+def _init_source(source: str | Path, trusted: bool = False) -> Path:
+    """The policy file ``init_from`` names: a run directory's best policy (else its final
+    one), its code-free JSON (``best_policy.json``) or, trusted, SB3's zip; a relative path
+    that is not here is looked up beside robolab's models/."""
     path = Path(source)
     if not path.exists() and path.parts[:1] == ("models",):
         from robolab.assets import models_dir
 
         path = models_dir().joinpath(*path.parts[1:])
     if path.is_dir():
-        for name in (BEST_MODEL, MODEL):
-            if (path / name).is_file():
-                return path / name
-        raise ConfigError(f"init_from={source!r}: {path} has no {BEST_MODEL} or {MODEL}")
+        for safe, pickled in ((BEST_POLICY, BEST_MODEL), (POLICY, MODEL)):
+            if (path / f"{safe}.json").is_file():
+                return path / f"{safe}.json"
+            if (path / pickled).is_file():
+                if not trusted:
+                    raise pickle_refusal(path / pickled, path)
+                return path / pickled
+        raise ConfigError(
+            f"init_from={source!r}: {path} has no {BEST_POLICY}.json or {POLICY}.json (nor "
+            f"{BEST_MODEL} or {MODEL})"
+        )
     if not path.is_file():
         raise ConfigError(
-            f"init_from={source!r} is neither a run directory nor a model file; give a run "
-            "directory (e.g. models/pretrained/cleaner) or its model zip"
+            f"init_from={source!r} is neither a run directory nor a policy file; give a run "
+            "directory (e.g. models/pretrained/cleaner) or its best_policy.json"
         )
+    if path.suffix != ".json" and not trusted:
+        raise pickle_refusal(path, path.parent)
     return path
 
 
-def init_policy(model, source: str | Path) -> Path:
+def _check_init_spaces(source: str | Path, theirs: dict[str, Any], model) -> None:
+    for what in ("observation_space", "action_space"):
+        if theirs.get(what) != getattr(model, what):
+            raise ConfigError(
+                f"init_from={str(source)!r}: its {what.replace('_', ' ')} {theirs.get(what)} is "
+                f"not this env's {getattr(model, what)}; start from a model trained on the same "
+                "spaces"
+            )
+
+
+def _misfit(source: str | Path, err: BaseException) -> ConfigError:
+    return ConfigError(
+        f"init_from={str(source)!r}: its policy network does not fit this config's "
+        f"({_reason(err)[:300]}); use the same policy and policy_kwargs"
+    )
+
+
+def init_policy(model, source: str | Path, *, trust_pickles: bool = False) -> Path:
     """Load the policy parameters (not the optimiser's state, not any normalisation
-    statistics) of the model ``source`` names into ``model``, which must act in the same
-    observation and action spaces with the same network; returns the file loaded."""
+    statistics) of the policy ``source`` names into ``model``, which must act in the same
+    observation and action spaces with the same network; returns the file loaded.
+
+    ``source`` is read in the code-free format (:mod:`training.safe_policy`); SB3's model zip
+    (a pickle) only with ``trust_pickles``."""
+    path = _init_source(source, trust_pickles)
+    if path.suffix == ".json":
+        from safetensors.torch import load_model as load_weights
+
+        from training.safe_policy import read_info, space_from_json
+
+        info = read_info(path)
+        try:
+            spaces = {k: space_from_json(info[k]) for k in ("observation_space", "action_space")}
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelFileError(f"{path} is not a readable policy ({_reason(err)})") from err
+        _check_init_spaces(source, spaces, model)
+        try:
+            load_weights(model.policy, path.parent / info["files"]["weights"], strict=True)
+        except (RuntimeError, ValueError) as err:  # missing keys or mismatched shapes
+            raise _misfit(source, err) from err
+        return path
     from stable_baselines3.common.save_util import load_from_zip_file
 
-    path = _init_source(source)
     check_model_file(path, "model to start from")
     try:
         data, params, _ = load_from_zip_file(path, device="cpu")
     except _UNREADABLE as err:
         raise ModelFileError(f"{path} is not a readable model ({_reason(err)})") from err
-    for what in ("observation_space", "action_space"):
-        theirs, ours = (data or {}).get(what), getattr(model, what)
-        if theirs != ours:
-            raise ConfigError(
-                f"init_from={str(source)!r}: its {what.replace('_', ' ')} {theirs} is not this "
-                f"env's {ours}; start from a model trained on the same spaces"
-            )
+    _check_init_spaces(source, data or {}, model)
     if "policy" not in params:
         raise ModelFileError(f"{path} holds no policy parameters")
     try:
         model.set_parameters({"policy": params["policy"]}, exact_match=False, device="cpu")
     except (RuntimeError, ValueError) as err:  # torch: missing keys or mismatched shapes
-        raise ConfigError(
-            f"init_from={str(source)!r}: its policy network does not fit this config's "
-            f"({_reason(err)[:300]}); use the same policy and policy_kwargs"
-        ) from err
+        raise _misfit(source, err) from err
     return path
 
 
-# -- checkpoints ---------------------------------------------------------------------------------
-def save_best(run: Path, model: Any) -> None:
+# -- saving: SB3's files (for resuming) and the code-free policy (for everyone else) ------------
+def _write_safe(
+    folder: Path, name: str, model: Any, vecnorm: Any, deterministic: bool
+) -> dict[str, str]:
+    from training.safe_policy import write_policy
+
+    return write_policy(model, folder, name, vecnorm, deterministic=deterministic)
+
+
+def save_best(run: Path, model: Any, deterministic: bool = True) -> None:
     """A new best evaluation's model (``best_model.zip``) and the VecNormalize statistics
-    it was evaluated with, each atomically."""
+    it was evaluated with, each atomically, then its code-free policy (``best_policy.*``)."""
     vecnorm = model.get_vec_normalize_env()
-    # Statistics first: the model is what makes the new best count.
+    # Statistics first: the model is what makes the new best count (the JSON, for readers of
+    # the code-free policy).
     if vecnorm is not None:
         with atomic_path(run / BEST_VECNORMALIZE) as tmp:
             vecnorm.save(str(tmp))
     with atomic_path(run / BEST_MODEL) as tmp:
         model.save(tmp)
+    _write_safe(run, BEST_POLICY, model, vecnorm, deterministic)
 
 
-def save_checkpoint(run: Path, model, venv, keep: int) -> Path:
-    """Model (+ replay buffer, + normalisation) under checkpoints/, then a manifest with hashes."""
+def save_checkpoint(run: Path, model, venv, keep: int, deterministic: bool = True) -> Path:
+    """Model (+ replay buffer, + normalisation) and the code-free policy under checkpoints/,
+    then a manifest with hashes."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     folder = run / runs.CHECKPOINTS
@@ -519,13 +640,68 @@ def save_checkpoint(run: Path, model, venv, keep: int) -> Path:
         files["replay_buffer"] = f"{name}_replay.pkl"
         with atomic_path(folder / files["replay_buffer"]) as tmp:
             model.save_replay_buffer(tmp)
-    if isinstance(venv, VecNormalize):
+    vecnorm = venv if isinstance(venv, VecNormalize) else None
+    if vecnorm is not None:
         files["vecnormalize"] = f"{name}_vecnormalize.pkl"
         with atomic_path(folder / files["vecnormalize"]) as tmp:
             venv.save(str(tmp))
+    files |= _write_safe(folder, f"{name}_{POLICY}", model, vecnorm, deterministic)
     path = runs.write_manifest(folder, name, files, timesteps=step)
     runs.prune_checkpoints(folder.parent, keep)
     return path
+
+
+def export_run(run: str | Path, which: str = "all") -> list[Path]:
+    """Write the code-free policy of a run's SB3 files (``which``: ``best``, ``final`` or
+    ``all``, every intact checkpoint too): this loads the pickles, so only for a run one
+    trusts. Each file is written atomically; returns the JSON files written."""
+    if which not in ("best", "final", "all"):
+        raise ValueError(f"which must be 'best', 'final' or 'all', got {which!r}")
+    run = Path(run)
+    config = runs.load_config(run)
+    if config["algo"] not in DEEP_ALGOS:
+        raise ConfigError(
+            f"{run} is a {config['algo']} run: its tables (.npz without pickles) are already "
+            "code-free; export converts deep runs"
+        )
+    cls = algo_class(config["algo"])
+    deterministic = bool(config.get("deterministic", True))
+    pairs = []  # (folder, name, model file, statistics file or None)
+    if which in ("best", "all") and (run / BEST_MODEL).is_file():
+        norm = run / BEST_VECNORMALIZE
+        norm = norm if norm.is_file() else run / VECNORMALIZE  # runs whose best had none of its own
+        pairs.append((run, BEST_POLICY, run / BEST_MODEL, norm))
+    if which in ("final", "all") and (run / MODEL).is_file():
+        pairs.append((run, POLICY, run / MODEL, run / VECNORMALIZE))
+    checkpoints = []
+    if which == "all":
+        folder = run / runs.CHECKPOINTS
+        for manifest_path, manifest, problem in runs.intact_checkpoints(run):
+            if problem is None and "model" in manifest["files"]:
+                files = manifest["files"]
+                norm_file = folder / files["vecnormalize"] if "vecnormalize" in files else None
+                name = f"{manifest_path.stem}_{POLICY}"
+                pairs.append((folder, name, folder / files["model"], norm_file))
+                checkpoints.append((manifest_path, manifest, name))
+    if not pairs:
+        raise FileNotFoundError(
+            f"{run} has no {BEST_MODEL}, {MODEL} or intact checkpoint to export"
+            + ("" if which == "all" else f" for --which {which}")
+        )
+    written = []
+    for folder, name, model_path, norm_path in pairs:
+        model = load_model(cls, model_path)
+        vecnorm = load_vecnormalize(norm_path) if norm_path and norm_path.is_file() else None
+        _write_safe(folder, name, model, vecnorm, deterministic)
+        written.append(folder / f"{name}.json")
+    for manifest_path, manifest, name in checkpoints:  # list the new files in the manifest
+        files = {k: v for k, v in manifest["files"].items() if not k.startswith("policy")}
+        files |= {"policy": f"{name}.json", "policy_weights": f"{name}.safetensors"}
+        if (manifest_path.parent / f"{name}_normalize.npz").is_file():
+            files["policy_normalize"] = f"{name}_normalize.npz"
+        info = {k: v for k, v in manifest.items() if k not in ("files", "sha256")}
+        runs.write_manifest(manifest_path.parent, manifest_path.stem, files, **info)
+    return written
 
 
 # -- training --------------------------------------------------------------------------------------
@@ -613,7 +789,13 @@ def _callbacks(
                     mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
                 )
             if self.next_ckpt is not None and self.num_timesteps >= self.next_ckpt:
-                save_checkpoint(run, self.model, self.training_env, config.keep_checkpoints)
+                save_checkpoint(
+                    run,
+                    self.model,
+                    self.training_env,
+                    config.keep_checkpoints,
+                    config.deterministic,
+                )
                 self.next_ckpt += config.checkpoint_freq
             return stop.requested is None
 
@@ -628,7 +810,7 @@ def _callbacks(
         """On a new best evaluation: the model (and the statistics it was evaluated with)."""
 
         def _on_step(self) -> bool:
-            save_best(run, self.model)
+            save_best(run, self.model, config.deterministic)
             return True
 
     class WriteEval(BaseCallback):
@@ -768,13 +950,15 @@ def _learn(
             if write_eval is not None:
                 write_eval.close()
         interrupted = interrupted or stop.requested is not None
-        save_checkpoint(run, model, venv, config.keep_checkpoints)
+        save_checkpoint(run, model, venv, config.keep_checkpoints, config.deterministic)
         if not interrupted:
             with atomic_path(run / MODEL) as tmp:
                 model.save(tmp)
-            if isinstance(venv, VecNormalize):
+            vecnorm = venv if isinstance(venv, VecNormalize) else None
+            if vecnorm is not None:
                 with atomic_path(run / VECNORMALIZE) as tmp:
                     venv.save(str(tmp))
+            _write_safe(run, POLICY, model, vecnorm, config.deterministic)
         runs.plot_learning_curve(
             run, f"{config.algo} on {config.env} (seed {config.seed})", x="timesteps"
         )
@@ -825,12 +1009,14 @@ def train_deep(
     progress: bool = True,
     *,
     run_dir: str | Path | None = None,
+    trust_pickles: bool = False,
 ) -> DeepResult:
     """Train a new run of ``config`` (from :func:`resolve_deep`) in a new directory under
     ``runs_root``, or in ``run_dir`` itself when given (new or empty).
 
     Every setting is checked, and the model built, before the run directory is created: a
-    refused config leaves nothing behind.
+    refused config leaves nothing behind. ``init_from`` is read in the code-free format;
+    ``trust_pickles`` also lets it name SB3's pickled model zip (:func:`init_policy`).
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -843,7 +1029,7 @@ def train_deep(
             venv = VecNormalize(venv, **norm)
         model = build_model(config, venv)
         if config.init_from is not None:
-            init_policy(model, config.init_from)
+            init_policy(model, config.init_from, trust_pickles=trust_pickles)
     except BaseException:
         venv.close()
         raise
@@ -862,7 +1048,8 @@ def train_deep(
 
 
 def resume_deep(run: str | Path, progress: bool = True) -> DeepResult:
-    """Continue a run from its newest intact checkpoint."""
+    """Continue a run from its newest intact checkpoint: SB3's model zip, replay buffer and
+    VecNormalize, which are pickles, so this runs the run's code (resume your own runs)."""
     run = Path(run)
     raw = runs.load_config(run)
     algo = raw.get("algo") if isinstance(raw, dict) else None

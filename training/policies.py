@@ -7,11 +7,17 @@ env the policy expects (for a tabular run, the env wrapped the way it was traine
 action levels, env arguments) and the policy.
 
 A run directory hands back its best policy by periodic greedy evaluation by default
-(``which="best"``: ``q_table_best.npz`` or ``best_model.zip``), or the one training ended with
-(``which="final"``: ``q_table.npz`` or ``model.zip``). A run without the file asked for (no
-evaluation ran, or the run was killed) falls back to the other, then to its newest intact
-checkpoint; :func:`policy_source` says which file that is.
-A deep run's policy is :class:`DeepPolicy`.
+(``which="best"``: ``q_table_best.npz`` or ``best_policy.json``), or the one training ended
+with (``which="final"``: ``q_table.npz`` or ``policy.json``). A run without the file asked for
+(no evaluation ran, or the run was killed) falls back (a tabular run to the other, a deep
+run's best to its final one), then to its newest intact checkpoint; :func:`policy_source`
+says which file that is. A deep run's policy is :class:`DeepPolicy`.
+
+A run directory may come from someone else, so reading one runs none of its code: tables are
+``.npz`` read without pickles, a deep policy is read from its code-free files
+(:mod:`training.safe_policy`), and ``env_wrapper`` may name only robolab's and the libraries'
+wrappers. SB3's pickled files (``best_model.zip``, ``*.pkl``) are read only with
+``trust_pickles=True`` (``--trust-pickles``).
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from robolab.controllers import BUILTIN_POLICIES, builtin_policy
 from training import runs
 from training.config import DEEP_ALGOS, TABULAR_ALGOS, deep_algo_class
 from training.discretize import tabular_env
+from training.safe_policy import pickle_refusal, read_policy
 from training.tabular import TabularAgent
 from training.wrappers import resolve_wrapper
 
@@ -33,7 +40,9 @@ __all__ = [
     "BEST_TABLE",
     "FINAL_TABLE",
     "WHICH",
+    "DeepPolicy",
     "GreedyTabularPolicy",
+    "deep_policy_file",
     "episode_success",
     "evaluate",
     "load_policy",
@@ -57,72 +66,123 @@ class GreedyTabularPolicy:
         return self.agent.greedy(int(obs))
 
 
-class DeepPolicy:
-    """A deep run's policy as ``obs -> action``: normalised observations; the most likely
-    action, or with the run's ``deterministic: false`` a sample (torch's generator seeded with
-    ``seed``, so an evaluation is repeatable).
+class _Sb3Policy:
+    """SB3's own model and VecNormalize (pickles: read only for a trusted run), with the
+    interface of :class:`training.safe_policy.SafePolicy`."""
 
-    ``which="best"`` (the default) is the policy of the run's best evaluation,
-    ``best_model.zip`` with the normalisation statistics it was evaluated with;
-    ``"final"`` is ``model.zip``. Without either, the newest intact checkpoint.
-    """
+    def __init__(self, path: Path, algo: str, norm_path: Path | None) -> None:
+        from training.deep import load_model, load_vecnormalize
 
-    def __init__(self, run: str | Path, which: str = "best", seed: int = 0) -> None:
-        from training.deep import (
-            BEST_MODEL,
-            BEST_VECNORMALIZE,
-            MODEL,
-            VECNORMALIZE,
-            load_model,
-            load_vecnormalize,
-        )
-
-        if which not in ("best", "final"):
-            raise ValueError(f"which must be 'best' or 'final', got {which!r}")
-        run = Path(run)
-        config = runs.load_config(run)
-        cls = deep_algo_class(config["algo"])
-        norm_path: Path | None
-        if which == "best" and (run / BEST_MODEL).is_file():
-            path, norm_path = run / BEST_MODEL, run / BEST_VECNORMALIZE
-            if not norm_path.is_file():  # runs made before the best kept its own statistics
-                norm_path = run / VECNORMALIZE
-        elif (run / MODEL).is_file():
-            path, norm_path = run / MODEL, run / VECNORMALIZE
-        else:
-            intact = [m for _, m, problem in runs.intact_checkpoints(run) if problem is None]
-            if not intact:
-                raise FileNotFoundError(f"{run} has no model.zip and no intact checkpoint to load")
-            files = intact[0]["files"]
-            path = run / "checkpoints" / files["model"]
-            norm_path = (
-                run / "checkpoints" / files["vecnormalize"] if "vecnormalize" in files else None
-            )
         self.path = path
-        self.model = load_model(cls, path)
+        self.model = load_model(deep_algo_class(algo), path)
+        self.policy = self.model.policy
         self.vecnormalize = None
         if norm_path is not None and norm_path.is_file():
             self.vecnormalize = load_vecnormalize(norm_path)
+
+    def set_random_seed(self, seed: int) -> None:
+        self.model.set_random_seed(seed)
+
+    def normalize(self, obs: Any) -> Any:
+        return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
+
+    def predict(self, obs: Any, deterministic: bool) -> Any:
+        return self.model.predict(obs, deterministic=deterministic)[0]
+
+
+def deep_policy_file(
+    run: str | Path, which: str = "best", *, trust_pickles: bool = False
+) -> tuple[Path, Path | None]:
+    """The file a deep run's policy is read from for ``which``, and (SB3's files only) its
+    normalisation statistics: ``(file, statistics or None)``.
+
+    ``"best"`` is the best evaluation's policy, else the final one; ``"final"`` the final one;
+    without either, the newest intact checkpoint. Each is its code-free JSON
+    (``best_policy.json``, ``policy.json``, ``checkpoints/<step>_policy.json``:
+    :mod:`training.safe_policy`) when there is one; else SB3's model zip, which is a pickle:
+    with ``trust_pickles`` it is returned, without it :class:`PickleRefused` says so.
+    """
+    from training.deep import (
+        BEST_MODEL,
+        BEST_POLICY,
+        BEST_VECNORMALIZE,
+        MODEL,
+        POLICY,
+        VECNORMALIZE,
+    )
+
+    _check_which(which)
+    run = Path(run)
+    choices = [(BEST_POLICY, BEST_MODEL, BEST_VECNORMALIZE)] if which == "best" else []
+    for safe, pickled, norm in [*choices, (POLICY, MODEL, VECNORMALIZE)]:
+        if (run / f"{safe}.json").is_file():
+            return run / f"{safe}.json", None
+        if (run / pickled).is_file():
+            if not trust_pickles:
+                raise pickle_refusal(run / pickled, run)
+            if not (run / norm).is_file():  # runs made before the best kept its own statistics
+                norm = VECNORMALIZE
+            return run / pickled, run / norm
+    folder = run / runs.CHECKPOINTS
+    for _, manifest, problem in runs.intact_checkpoints(run):
+        files = manifest["files"]
+        if problem is not None:
+            continue
+        if "policy" in files:
+            return folder / files["policy"], None
+        if "model" in files:
+            if not trust_pickles:
+                raise pickle_refusal(folder / files["model"], run)
+            norm_path = folder / files["vecnormalize"] if "vecnormalize" in files else None
+            return folder / files["model"], norm_path
+    raise FileNotFoundError(
+        f"{run} has no {BEST_POLICY}.json, {POLICY}.json or intact checkpoint to load"
+    )
+
+
+class DeepPolicy:
+    """A deep run's policy as ``obs -> action``: normalised observations; the most likely
+    action, or with the run's ``deterministic: false`` a sample (the global generators seeded
+    with ``seed``, as SB3's ``model.set_random_seed``, so an evaluation is repeatable).
+
+    ``which="best"`` (the default) is the policy of the run's best evaluation with the
+    normalisation statistics it was evaluated with; ``"final"`` the one training ended
+    with; without either, the newest intact checkpoint (:func:`deep_policy_file`). It is
+    read from the code-free files (:mod:`training.safe_policy`); SB3's pickled files only
+    with ``trust_pickles``. ``policy`` is the SB3 policy network, ``path`` the file read.
+    """
+
+    def __init__(
+        self, run: str | Path, which: str = "best", seed: int = 0, *, trust_pickles: bool = False
+    ) -> None:
+        run = Path(run)
+        config = runs.load_config(run)
+        path, norm_path = deep_policy_file(run, which, trust_pickles=trust_pickles)
+        self.path = path
+        if path.suffix == ".json":
+            self.source: Any = read_policy(path, trusted=trust_pickles)
+        else:
+            self.source = _Sb3Policy(path, config["algo"], norm_path)
+        self.policy = self.source.policy
         self.config = config
         self.deterministic = bool(config.get("deterministic", True))
         if not self.deterministic:
-            self.model.set_random_seed(seed)
+            self.source.set_random_seed(seed)
 
     def normalize(self, obs: Any) -> Any:
         """``obs`` as the policy saw it in training (SB3's ``VecNormalize.normalize_obs``)."""
-        if self.vecnormalize is None:
-            return obs
-        return self.vecnormalize.normalize_obs(obs)
+        return self.source.normalize(obs)
 
     def __call__(self, obs: Any) -> Any:
         if not isinstance(obs, dict):
             obs = np.asarray(obs)
-        action, _ = self.model.predict(self.normalize(obs), deterministic=self.deterministic)
-        return action
+        return self.source.predict(self.normalize(obs), deterministic=self.deterministic)
 
 
-def make_run_env(config: dict[str, Any], **make_kwargs: Any) -> gym.Env:
-    """The env of a run's config: its ``env_wrapper`` (if any), then the tabular wrappers."""
+def make_run_env(config: dict[str, Any], *, trusted: bool = True, **make_kwargs: Any) -> gym.Env:
+    """The env of a run's config: its ``env_wrapper`` (if any), then the tabular wrappers.
+    Not ``trusted`` (a run from someone else), the wrappers must be robolab's or the
+    libraries' (:func:`training.wrappers.resolve_wrapper`)."""
     kwargs = dict(make_kwargs)
     if config.get("max_episode_steps"):
         kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
@@ -131,7 +191,7 @@ def make_run_env(config: dict[str, Any], **make_kwargs: Any) -> gym.Env:
         env_kwargs=config.get("env_kwargs") or {},
         bins=config.get("bins"),
         action_levels=config.get("action_levels"),
-        wrapper=resolve_wrapper(config.get("env_wrapper")),
+        wrapper=resolve_wrapper(config.get("env_wrapper"), trusted=trusted),
         **kwargs,
     )
 
@@ -141,11 +201,12 @@ def _check_which(which: str) -> None:
         raise ValueError(f"which must be 'best' or 'final', got {which!r}")
 
 
-def policy_source(spec: str | Path, which: str = "best") -> Path | None:
+def policy_source(
+    spec: str | Path, which: str = "best", *, trust_pickles: bool = False
+) -> Path | None:
     """The file a run directory (or policy file) hands back for ``which``; None for a built-in.
 
-    For a deep run whose file is absent this is the run directory (its newest intact
-    checkpoint is then loaded).
+    For a deep run this is the file :class:`DeepPolicy` reads (:func:`deep_policy_file`).
     """
     _check_which(which)
     name = str(spec)
@@ -168,10 +229,7 @@ def policy_source(spec: str | Path, which: str = "best") -> Path | None:
             f"{path} has no {BEST_TABLE}, {FINAL_TABLE} or intact checkpoint: the run did not "
             "save a policy"
         )
-    for choice in (which, "final" if which == "best" else "best"):
-        if (path / _DEEP_FILES[choice]).is_file():
-            return path / _DEEP_FILES[choice]
-    return path
+    return deep_policy_file(path, which, trust_pickles=trust_pickles)[0]
 
 
 def run_of(spec: str | Path) -> Path:
@@ -190,13 +248,19 @@ def run_of(spec: str | Path) -> Path:
 
 
 def load_policy(
-    spec: str | Path, env_id: str | None = None, which: str = "best", **make_kwargs: Any
+    spec: str | Path,
+    env_id: str | None = None,
+    which: str = "best",
+    *,
+    trust_pickles: bool = False,
+    **make_kwargs: Any,
 ) -> tuple[gym.Env, Any]:
     """``(env, policy)`` for a built-in name, a run directory, or a policy file.
 
     ``which`` picks a run's ``"best"`` policy (the default) or its ``"final"`` one (see the
     module docstring); ``make_kwargs`` go to ``gymnasium.make`` (e.g. ``render_mode``); a
-    built-in policy needs ``env_id``.
+    built-in policy needs ``env_id``. A run is read as one from someone else: nothing that
+    can carry code (see the module docstring) unless ``trust_pickles``.
     """
     _check_which(which)
     name = str(spec)
@@ -215,7 +279,7 @@ def load_policy(
     if config["algo"] in TABULAR_ALGOS:
         table = policy_source(path, which)
         assert table is not None
-        env = make_run_env(config, **make_kwargs)
+        env = make_run_env(config, trusted=trust_pickles, **make_kwargs)
         agent = TabularAgent.load(table)
         if agent.n_states != env.observation_space.n or agent.n_actions != env.action_space.n:
             raise ValueError(
@@ -227,9 +291,10 @@ def load_policy(
         kwargs = dict(config.get("env_kwargs") or {}) | make_kwargs
         if config.get("max_episode_steps"):
             kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
+        wrap = resolve_wrapper(config.get("env_wrapper"), trusted=trust_pickles)
+        policy = DeepPolicy(run, which=which, trust_pickles=trust_pickles)
         env = gym.make(config["env"], **kwargs)
-        wrap = resolve_wrapper(config.get("env_wrapper"))
-        return (env if wrap is None else wrap(env)), DeepPolicy(run, which=which)
+        return (env if wrap is None else wrap(env)), policy
     raise ValueError(f"{run} was trained with {config['algo']!r}, which this robolab cannot load")
 
 

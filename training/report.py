@@ -123,8 +123,11 @@ def _clean(value: Any) -> Any:
 
 
 # -- video ---------------------------------------------------------------------------------------
-def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
-    """One episode of ``run``'s best policy into ``out`` (``robolab render``'s recording)."""
+def record_best_video(
+    run: Path, out: Path, seed: int = 0, *, trust_pickles: bool = False
+) -> dict[str, Any]:
+    """One episode of ``run``'s best policy into ``out`` (``robolab render``'s recording),
+    read as ``load_policy`` reads it: code-free unless ``trust_pickles``."""
     from robolab.render import record_episodes
     from training.policies import load_policy
 
@@ -136,7 +139,7 @@ def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     from robolab.team import check_env_id
 
     if check_env_id(config["env"]) == "team":  # a PettingZoo team: training/team_runs.py
-        return _record_team_video(run, config, out, seed)
+        return _record_team_video(run, config, out, seed, trust_pickles)
     entry = gym.spec(config["env"]).entry_point
     if isinstance(entry, str):
         module, _, name = entry.partition(":")
@@ -146,7 +149,7 @@ def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     width, height = VIDEO_SIZE
     if "width" in accepted and "height" in accepted:
         kwargs |= {"width": width, "height": height}
-    env, policy = load_policy(run, which="best", **kwargs)
+    env, policy = load_policy(run, which="best", trust_pickles=trust_pickles, **kwargs)
     try:
         return record_episodes(
             env, policy, out, episodes=1, seed=seed, label=config["algo"], progress=False
@@ -155,7 +158,9 @@ def record_best_video(run: Path, out: Path, seed: int = 0) -> dict[str, Any]:
         env.close()
 
 
-def _record_team_video(run: Path, config: dict[str, Any], out: Path, seed: int) -> dict[str, Any]:
+def _record_team_video(
+    run: Path, config: dict[str, Any], out: Path, seed: int, trust_pickles: bool
+) -> dict[str, Any]:
     from robolab.team import team_env_id
     from training.team_runs import make_team_env, record_team_video, team_run_policy
 
@@ -164,7 +169,7 @@ def _record_team_video(run: Path, config: dict[str, Any], out: Path, seed: int) 
         kwargs["width"], kwargs["height"] = VIDEO_SIZE
     env = make_team_env(config, **kwargs)
     try:
-        policy = team_run_policy(run, env, "best", seed=seed)
+        policy = team_run_policy(run, env, "best", seed=seed, trust_pickles=trust_pickles)
         return record_team_video(env, policy, out, seed=seed, label=config["algo"])
     finally:
         env.close()
@@ -199,12 +204,14 @@ def _find_video(run: Path) -> Path | None:
     return found[0] if found else None
 
 
-def _ensure_video(run: Path, make: bool, log: Callable[[str], None]) -> Path | None:
+def _ensure_video(
+    run: Path, make: bool, log: Callable[[str], None], trust_pickles: bool = False
+) -> Path | None:
     video = _find_video(run)
     if video is None and make:
         log(f"report: recording an episode of {run}'s best policy into {run / VIDEO}")
         try:
-            record_best_video(run, run / VIDEO)
+            record_best_video(run, run / VIDEO, trust_pickles=trust_pickles)
         except RuntimeError as err:  # no GL backend here: the page without its video
             log(f"report: no video ({err})")
             return None
@@ -224,7 +231,9 @@ def _curve_png(run: Path, config: dict[str, Any]) -> bytes | None:
     return (run / runs.CURVE).read_bytes()
 
 
-def _run_sections(run: Path, page: Path, video: bool, log: Callable[[str], None]):
+def _run_sections(
+    run: Path, page: Path, video: bool, log: Callable[[str], None], trust_pickles: bool = False
+):
     config = runs.load_config(run)
     evals = runs.read_csv(run / runs.EVAL)
     metrics = runs.read_csv(run / runs.METRICS)
@@ -253,7 +262,7 @@ def _run_sections(run: Path, page: Path, video: bool, log: Callable[[str], None]
         sections.append(
             f"<h2>Evaluations ({len(evals)})</h2>" + _table(list(columns), rows, scroll=True)
         )
-    path = _ensure_video(run, video, log)
+    path = _ensure_video(run, video, log, trust_pickles)
     facts = None
     if path is not None:
         facts = video_facts(path)
@@ -362,7 +371,12 @@ def _num_text(text: str) -> Any:
 
 
 def _sweep_sections(
-    folder: Path, page: Path, video: bool, log: Callable[[str], None], reps: int | None = None
+    folder: Path,
+    page: Path,
+    video: bool,
+    log: Callable[[str], None],
+    reps: int | None = None,
+    trust_pickles: bool = False,
 ):
     from training.stats import AGGREGATE_TITLES, AGGREGATES, compare
 
@@ -432,7 +446,7 @@ def _sweep_sections(
     facts = None
     if result.kind == "run" and trials:
         best = max((t for _, t in trials), key=lambda t: t["score"])
-        path = _ensure_video(Path(best["path"]), video, log)
+        path = _ensure_video(Path(best["path"]), video, log, trust_pickles)
         facts = None if path is None else video_facts(path)
         if path is not None:
             sections.append(
@@ -453,11 +467,13 @@ def write_report(
     video: bool = True,
     progress: Callable[[str], None] | None = None,
     reps: int | None = None,
+    trust_pickles: bool = False,
 ) -> Path:
     """Write the report of ``path`` (a run, a sweep or an estimator comparison: see the
     module docstring) to ``out`` (default ``path/report.html``), atomically; returns it.
     ``reps``: bootstrap resamples of a sweep's comparison (``robolab compare --reps``; None:
-    compare's default)."""
+    compare's default). The video of a run's policy is recorded from its code-free files
+    unless ``trust_pickles`` (:func:`training.policies.load_policy`)."""
     folder = Path(path)
     if not folder.is_dir():
         raise FileNotFoundError(
@@ -470,13 +486,13 @@ def write_report(
     page.parent.mkdir(parents=True, exist_ok=True)
     log = progress or _log_none
     if (folder / runs.CONFIG).is_file():
-        sections, data, title = _run_sections(folder, page, video, log)
+        sections, data, title = _run_sections(folder, page, video, log, trust_pickles)
         subtitle = f"run {folder.name}"
     elif (folder / "comparison.json").is_file():
         sections, data, title = _estimate_sections(folder, page)
         subtitle = f"robolab estimate: {folder.name}"
     else:
-        sections, data, title = _sweep_sections(folder, page, video, log, reps)
+        sections, data, title = _sweep_sections(folder, page, video, log, reps, trust_pickles)
         subtitle = str(folder)
     atomic_write_text(page, _page(title, subtitle, sections, data))
     return page

@@ -173,6 +173,11 @@ def load_config(run: str | Path) -> dict[str, Any]:
             f"{path} does not hold a run's settings (a mapping with env and algo); "
             "restore the file or retrain"
         )
+    if ":" in config["env"]:  # gymnasium.make imports the module named before the ':'
+        raise ValueError(
+            f"{path}: env {config['env']!r} names a module to import; a run's env is a "
+            "registered id such as robolab/CartPole-v0"
+        )
     return config
 
 
@@ -294,17 +299,23 @@ def verify_manifest(path: Path) -> tuple[dict[str, Any], str | None]:
     return manifest, None
 
 
+def _manifests(folder: Path) -> list[Path]:
+    """A checkpoint folder's manifests, oldest first: ``<progress>.json``, digits only (the
+    other JSON files there are the checkpoints' code-free policies)."""
+    return sorted(p for p in folder.glob("*.json") if p.stem.isdigit())
+
+
 def intact_checkpoints(run: Path) -> list[tuple[Path, dict[str, Any], str | None]]:
-    """``run/checkpoints/*.json`` newest first (names sort by progress), each as
+    """``run/checkpoints/<progress>.json`` newest first (names sort by progress), each as
     ``(manifest path, manifest, None if intact else the reason)``."""
     folder = Path(run) / CHECKPOINTS
-    return [(p, *verify_manifest(p)) for p in sorted(folder.glob("*.json"), reverse=True)]
+    return [(p, *verify_manifest(p)) for p in reversed(_manifests(folder))]
 
 
 def prune_checkpoints(run: Path, keep: int) -> None:
     """Delete all but the newest ``keep`` checkpoints (manifest first, then its files)."""
     folder = Path(run) / CHECKPOINTS
-    for old in sorted(folder.glob("*.json"))[:-keep] if keep > 0 else []:
+    for old in _manifests(folder)[:-keep] if keep > 0 else []:
         manifest, _ = verify_manifest(old)
         old.unlink(missing_ok=True)
         for name in manifest.get("files", {}).values():

@@ -79,15 +79,20 @@ class GreedyTeam:
         return {a: self.agents[self.names.index(a)].greedy(int(o)) for a, o in observations.items()}
 
 
-def team_run_policy(run: str | Path, env: Any, which: str = "best", seed: int = 0):
+def team_run_policy(
+    run: str | Path, env: Any, which: str = "best", seed: int = 0, *, trust_pickles: bool = False
+):
     """The team policy of a team run acting in ``env`` (observations dict -> actions dict):
-    its tables' greedy actions (a tabular run) or its shared model for every robot (deep)."""
+    its tables' greedy actions (a tabular run) or its shared model for every robot (deep,
+    read as :class:`training.policies.DeepPolicy` reads it: code-free unless ``trust_pickles``)."""
     config = runs.load_config(run)
     if config.get("algo") in DEEP_ALGOS:
         from training.deep import TeamPolicy
         from training.policies import DeepPolicy
 
-        return TeamPolicy(DeepPolicy(Path(run), which=which, seed=seed))
+        return TeamPolicy(
+            DeepPolicy(Path(run), which=which, seed=seed, trust_pickles=trust_pickles)
+        )
     from training.team_tabular import load_team_agents
 
     return GreedyTeam(env, load_team_agents(run, which)[1])

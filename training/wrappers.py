@@ -23,19 +23,46 @@ env_wrapper=estimation.observe:KalmanObservation``, or in a config file::
 from __future__ import annotations
 
 import importlib
+import types
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 
-__all__ = ["import_named", "resolve_wrapper"]
+__all__ = ["TRUSTED_ROOTS", "UntrustedCode", "import_named", "resolve_wrapper"]
 
 Wrap = Callable[[gym.Env], gym.Env]
 
+# The packages whose code a run from someone else may name (env_wrapper,
+# features_extractor_class): robolab's own and the libraries it builds on.
+TRUSTED_ROOTS = ("robolab", "training", "estimation", "gymnasium", "stable_baselines3")
 
-def import_named(name: str, setting: str = "env_wrapper") -> Callable[..., Any]:
+
+class UntrustedCode(ValueError):
+    """A file or setting of a run not trusted by the reader would run code outside the
+    packages it may use (or unpickle a file)."""
+
+
+def _within(module: str, roots: tuple[str, ...]) -> bool:
+    return any(module == root or module.startswith(root + ".") for root in roots)
+
+
+def import_named(
+    name: str,
+    setting: str = "env_wrapper",
+    *,
+    trusted: bool = True,
+    roots: tuple[str, ...] = TRUSTED_ROOTS,
+    base: type | tuple[type, ...] | None = None,
+) -> Callable[..., Any]:
     """The class or function named ``"module:Class"`` or ``"module.Class"`` in a config;
-    ValueError naming ``setting`` if it cannot be imported."""
+    ValueError naming ``setting`` if it cannot be imported.
+
+    Not ``trusted`` (a run from someone else), the name must be a class or function defined
+    in one of ``roots`` (checked before anything is imported), reached without passing
+    through another module (``robolab.fileio:os.system`` is refused), and a subclass of
+    ``base`` if given; anything else is :class:`UntrustedCode`.
+    """
     if ":" in name:
         module_name, _, attr = name.partition(":")
     else:
@@ -45,6 +72,15 @@ def import_named(name: str, setting: str = "env_wrapper") -> Callable[..., Any]:
             f"{setting} {name!r} must name a class as 'module:Class' or 'module.Class', "
             "e.g. estimation.observe:KalmanObservation"
         )
+
+    def untrusted(why: str) -> UntrustedCode:
+        return UntrustedCode(
+            f"{setting} {name!r} {why}; a run from someone else may name only code of "
+            f"{', '.join(roots)}: pass --trust-pickles (trust_pickles=True) if you trust it"
+        )
+
+    if not trusted and not _within(module_name, roots):
+        raise untrusted("is outside those packages")
     try:
         module = importlib.import_module(module_name)
     except ImportError as err:
@@ -55,16 +91,26 @@ def import_named(name: str, setting: str = "env_wrapper") -> Callable[..., Any]:
             target = getattr(target, part)
         except AttributeError:
             raise ValueError(f"{setting} {name!r}: {module_name} has no {attr!r}") from None
+        if not trusted and isinstance(target, types.ModuleType):
+            raise untrusted("reaches into another module")
     if not callable(target):
         raise ValueError(f"{setting} {name!r} is not a class or function")
+    if not trusted:
+        if not _within(str(getattr(target, "__module__", "")), roots):
+            raise untrusted(f"is defined in {getattr(target, '__module__', '?')}")
+        if base is not None and not (isinstance(target, type) and issubclass(target, base)):
+            kinds = base if isinstance(base, tuple) else (base,)
+            raise untrusted(f"is not a {' or '.join(k.__name__ for k in kinds)}")
     return target
 
 
-def resolve_wrapper(spec: Any) -> Wrap | None:
+def resolve_wrapper(spec: Any, *, trusted: bool = True) -> Wrap | None:
     """The function ``env -> wrapped env`` of an ``env_wrapper`` spec (None for none).
 
     Every name is imported here, so a bad spec fails before anything trains, with a
-    ValueError naming it. Keyword arguments are checked when the wrapper is built.
+    ValueError naming it. Keyword arguments are checked when the wrapper is built. Not
+    ``trusted`` (reading a run from someone else), every wrapper must be a ``gym.Wrapper``
+    of :data:`TRUSTED_ROOTS` (:func:`import_named`).
     """
     if spec is None:
         return None
@@ -90,7 +136,8 @@ def resolve_wrapper(spec: Any) -> Wrap | None:
                 f"env_wrapper must be a 'module:Class' name, a {{name: kwargs}} mapping or a "
                 f"list of them, got {item!r}"
             )
-        steps.append((import_named(str(name)), dict(kwargs)))
+        base = None if trusted else gym.Wrapper
+        steps.append((import_named(str(name), trusted=trusted, base=base), dict(kwargs)))
 
     def wrap(env: gym.Env) -> gym.Env:
         for cls, kwargs in steps:
