@@ -11,9 +11,9 @@ The format, version 1, of a policy named ``<name>`` in a folder (``best_policy``
 ``best_model.zip``, ``policy`` beside ``model.zip``, ``<timesteps>_policy`` in a checkpoint):
 
 ``<name>.safetensors``
-    The SB3 policy's ``state_dict()`` (Hugging Face's safetensors, by
-    ``safetensors.torch.save_model``: tensors that share memory, such as a features
-    extractor shared by actor and critic, are stored once and tied again on load).
+    The SB3 policy's ``state_dict()`` (Hugging Face's safetensors; an entry that is the
+    same tensor as an earlier one, such as a features extractor shared by actor and critic,
+    is stored once, and ``safetensors.torch.load_model`` ties it again).
 ``<name>_normalize.npz`` (only when the run normalises observations)
     VecNormalize's observation statistics, plain arrays (read with ``allow_pickle=False``):
     ``mean_<i>`` and ``var_<i>`` for the i-th key of ``normalize.keys`` (``mean_0``,
@@ -54,7 +54,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from robolab.fileio import atomic_path
+from robolab.fileio import atomic_path, atomic_write_bytes
 from training import runs
 from training.config import DEEP_ALGOS, deep_algo_class
 from training.wrappers import UntrustedCode, import_named
@@ -290,6 +290,27 @@ def _normalizer_of(vecnorm: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]
 
 
 # -- writing -----------------------------------------------------------------------------------
+def _weights_bytes(policy: Any) -> bytes:
+    """The policy's ``state_dict()`` as safetensors, each tensor that another entry also
+    names (a shared features extractor) stored once under its first name; safetensors'
+    ``load_model`` ties them again."""
+    from safetensors.torch import save
+
+    kept: dict[str, Any] = {}
+    seen: set[tuple[int, int, tuple[int, ...], tuple[int, ...]]] = set()
+    for key, tensor in policy.state_dict().items():
+        view = (
+            tensor.untyped_storage().data_ptr(),
+            tensor.storage_offset(),
+            tuple(tensor.shape),
+            tuple(tensor.stride()),
+        )
+        if view not in seen or tensor.numel() == 0:
+            seen.add(view)
+            kept[key] = tensor.detach().contiguous()
+    return save(kept)
+
+
 def policy_alias(model: Any) -> str:
     """The algorithm's name for its policy class (MlpPolicy, MultiInputPolicy, ...)."""
     for alias, cls in type(model).policy_aliases.items():
@@ -314,8 +335,6 @@ def write_policy(
     """Write ``model``'s policy (with the statistics of ``vecnorm``, a VecNormalize, if it
     normalises observations) as ``folder/<name>.*``; the JSON last. Returns the files written
     (``policy``: the JSON, ``policy_weights``, ``policy_normalize``) by name in ``folder``."""
-    from safetensors.torch import save_model
-
     folder = Path(folder)
     where = f"{folder / name}.json"
     info: dict[str, Any] = {
@@ -332,8 +351,7 @@ def write_policy(
         "normalize": None,
     }
     files = {"weights": f"{name}.safetensors"}
-    with atomic_path(folder / files["weights"]) as tmp:
-        save_model(model.policy, str(tmp))
+    atomic_write_bytes(folder / files["weights"], _weights_bytes(model.policy))
     norm = _normalizer_of(vecnorm)
     if norm is not None:
         info["normalize"], arrays = norm
