@@ -15,8 +15,8 @@ def ctrl_c_after_first_checkpoint(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 
     real, saved = deep.save_checkpoint, []
 
-    def save_then_ctrl_c(run, model, venv, keep):
-        path = real(run, model, venv, keep)
+    def save_then_ctrl_c(run, model, venv, keep, *args, **kwargs):
+        path = real(run, model, venv, keep, *args, **kwargs)
         if not saved:
             os.kill(os.getpid(), signal.SIGINT)
         saved.append(int(model.num_timesteps))

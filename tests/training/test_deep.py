@@ -293,7 +293,7 @@ def _one_line_error(capsys, argv: list[str]) -> str:
         ("normalize=maybe", "normalize must be true, false or a mapping"),
         ("normalize.clip_obs=0", "normalize.clip_obs must be a number > 0, got 0"),
         ("policy=NoSuchPolicy", "PPO refused the settings"),
-        ("policy_kwargs=dict(net_arch=[", "policy_kwargs 'dict(net_arch=[' does not evaluate"),
+        ("policy_kwargs=dict(net_arch=[", "policy_kwargs 'dict(net_arch=[' is not a dict(...) expression"),
     ],
 )
 def test_bad_deep_settings_are_refused_before_anything_is_made(
@@ -403,15 +403,36 @@ def _trained(tmp_path, algo="ppo", **extra) -> Path:
 )
 def test_damaged_policy_files_give_one_line(damage, message, tmp_path, capsys) -> None:
     run = _trained(tmp_path)
+    for safe in run.glob("*policy*"):  # SB3's own files, read when trusted and alone
+        safe.unlink()
     target = run / damage
     if damage.endswith(".zip"):
         target.write_bytes(target.read_bytes()[: target.stat().st_size // 2])  # truncated
     else:
         target.write_bytes(b"garbage, not a pickle")
-    argv = ["evaluate", str(run), "--episodes", "1"]
+    argv = ["evaluate", str(run), "--episodes", "1", "--trust-pickles"]
     if damage in ("model.zip", "vecnormalize.pkl"):
         (run / "best_model.zip").unlink()  # the final model is what evaluate falls back to
         (run / "best_vecnormalize.pkl").unlink()
+    assert message in _one_line_error(capsys, argv)
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        ("best_policy.safetensors", "best_policy.safetensors does not match its SHA-256"),
+        ("best_policy_normalize.npz", "best_policy_normalize.npz does not match its SHA-256"),
+        ("best_policy.json", "best_policy.json is not a readable robolab policy"),
+        ("policy.safetensors", "policy.safetensors does not match its SHA-256"),
+    ],
+)
+def test_damaged_code_free_files_give_one_line(damage, message, tmp_path, capsys) -> None:
+    run = _trained(tmp_path)
+    target = run / damage
+    target.write_bytes(target.read_bytes()[: target.stat().st_size // 2])  # truncated
+    argv = ["evaluate", str(run), "--episodes", "1"]
+    if damage.startswith("policy"):
+        argv.append("--final")
     assert message in _one_line_error(capsys, argv)
 
 
@@ -473,7 +494,7 @@ def test_evaluations_best_model_and_their_schedule_across_a_resume(tmp_path) -> 
 
     at_best = PPO.load(run / "checkpoints" / checkpoints[best["timesteps"]]["files"]["model"])
     for name, value in at_best.policy.state_dict().items():
-        np.testing.assert_array_equal(DeepPolicy(run).model.policy.state_dict()[name], value)
+        np.testing.assert_array_equal(DeepPolicy(run).policy.state_dict()[name], value)
     # Resume from 96 (later checkpoints gone): evaluations go on at multiples of eval_freq.
     for step in (128, 160):
         (run / "checkpoints" / f"{step:010d}.json").unlink()
@@ -504,7 +525,7 @@ def test_cleaner_v1_trains_through_its_config(tmp_path, capsys) -> None:
     )
     result = train_deep(config, runs_root=tmp_path, progress=False)
     policy = DeepPolicy(result.run)
-    assert type(policy.model.policy.features_extractor).__name__ == "MapsExtractor"
+    assert type(policy.policy.features_extractor).__name__ == "MapsExtractor"
     assert main(["evaluate", str(result.run), "--episodes", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
 

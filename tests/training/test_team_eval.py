@@ -64,6 +64,8 @@ def test_a_team_run_writes_an_evaluation_every_eval_freq_timesteps(team_run):
         assert np.isfinite(r["mean_return"]) and r["std_return"] >= 0.0
     assert (team_run / "best_model.zip").is_file()
     assert (team_run / "best_vecnormalize.pkl").is_file()
+    assert (team_run / "best_policy.json").is_file()  # and its code-free twin
+    assert (team_run / "best_policy_normalize.npz").is_file()
 
 
 def test_best_model_is_the_policy_of_the_best_evaluation(team_run):
@@ -158,18 +160,18 @@ def test_evaluate_plays_best_model_and_final_plays_model(team_run, tmp_path, cap
     # robolab evaluate RUN on the run's own evaluation seeds: the best evaluation again.
     args = ["evaluate", str(team_run), "--episodes", "2", "--seed", str(EVAL_SEED_OFFSET)]
     out = run_json(*args)
-    assert out["which"] == "best" and out["policy_file"] == str(team_run / "best_model.zip")
+    assert out["which"] == "best" and out["policy_file"] == str(team_run / "best_policy.json")
     assert out["mean_team_return"] == pytest.approx(best["mean_return"], abs=1e-9)
     assert out["mean_coverage"] == pytest.approx(best["mean_coverage"], abs=1e-9)
     final = run_json(*args, "--final")
-    assert final["which"] == "final" and final["policy_file"] == str(team_run / "model.zip")
+    assert final["which"] == "final" and final["policy_file"] == str(team_run / "policy.json")
     replayed = _replay(team_run, "final", [EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + 1])
     assert final["mean_team_return"] == pytest.approx(replayed["mean_return"], abs=1e-9)
-    # Which file each reads: a damaged model.zip stops --final only, a damaged best_model.zip
+    # Which file each reads: damaged final weights stop --final only, damaged best weights
     # the default only.
     for damaged, fails, works in (
-        ("model.zip", ["--final"], []),
-        ("best_model.zip", [], ["--final"]),
+        ("policy.safetensors", ["--final"], []),
+        ("best_policy.safetensors", [], ["--final"]),
     ):
         copy = tmp_path / damaged
         shutil.copytree(team_run, copy, ignore=shutil.ignore_patterns(".lock"))

@@ -45,14 +45,14 @@ def test_init_policy_loads_the_policy_parameters_only():
         assert venv.num_envs == 2 and obs["maps"].shape == (2, 12, 16, 16)
         model = build_model(config, venv)
         path = init_policy(model, config.init_from)
-        assert path.resolve() == (PRETRAINED / "best_model.zip").resolve()
+        assert path.resolve() == (PRETRAINED / "best_policy.json").resolve()
         shipped = DeepPolicy(PRETRAINED)
         ours = model.policy.state_dict()
-        for name, value in shipped.model.policy.state_dict().items():
+        for name, value in shipped.policy.state_dict().items():
             assert torch.equal(ours[name], value), name
         # The same actions as the shipped policy on the team's observations.
         mode = model.predict(obs, deterministic=True)[0]
-        assert np.array_equal(mode, shipped.model.predict(obs, deterministic=True)[0])
+        assert np.array_equal(mode, shipped.source.predict(obs, deterministic=True))
         assert model.policy.optimizer.state_dict()["state"] == {}  # a fresh optimiser
     finally:
         venv.close()
@@ -69,9 +69,9 @@ def test_init_from_refuses_other_spaces_and_missing_models(tmp_path):
         model = build_model(config, venv)
         with pytest.raises(ConfigError, match="observation space"):
             init_policy(model, PRETRAINED)
-        with pytest.raises(ConfigError, match="neither a run directory nor a model file"):
+        with pytest.raises(ConfigError, match="neither a run directory nor a policy file"):
             init_policy(model, tmp_path / "nothing")
-        with pytest.raises(ConfigError, match="has no best_model.zip or model.zip"):
+        with pytest.raises(ConfigError, match="has no best_policy.json or policy.json"):
             init_policy(model, tmp_path)
     finally:
         venv.close()

@@ -487,11 +487,17 @@ def test_a_deep_run_hands_back_best_model_by_default_and_model_with_final(tmp_pa
     run = tmp_path / "CartPole-v0__ppo__0__x"
     run.mkdir()
     runs.save_config(run, {"env": "robolab/CartPole-v0", "algo": "ppo", "seed": 0})
-    (run / "model.zip").write_bytes(b"final")
-    assert policy_source(run) == run / "model.zip"  # no best yet: the final one
+    (run / "policy.json").write_text("{}")
+    assert policy_source(run) == run / "policy.json"  # no best yet: the final one
+    (run / "best_policy.json").write_text("{}")
+    assert policy_source(run) == run / "best_policy.json"
+    assert policy_source(run, "final") == run / "policy.json"
+    # SB3's pickled files only when trusted (a code-free file there comes first).
     (run / "best_model.zip").write_bytes(b"best")
-    assert policy_source(run) == run / "best_model.zip"
-    assert policy_source(run, "final") == run / "model.zip"
+    (run / "best_policy.json").unlink()
+    with pytest.raises(ValueError, match="best_model.zip is a pickle"):
+        policy_source(run)
+    assert policy_source(run, trust_pickles=True) == run / "best_model.zip"
     with pytest.raises(ValueError, match="which must be 'best' or 'final'"):
         policy_source(run, "last")
 
