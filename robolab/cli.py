@@ -441,7 +441,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if args.layout is not None:
             raise CLIError("a team run acts in the room it was trained on; drop --layout")
         _log("evaluate: solving the exact team plan to compare with (up to 60 s)")
-        result = evaluate_team_run(args.policy, _which(args), seed=args.seed)
+        result = evaluate_team_run(
+            args.policy, _which(args), seed=args.seed, trust_pickles=args.trust_pickles
+        )
         print(json.dumps(result) if args.json else format_team(result))
         return 0
     if _is_deep_team(env_id) or args.overrides:

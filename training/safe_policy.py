@@ -24,7 +24,8 @@ The format, version 1, of a policy named ``<name>`` in a folder (``best_policy``
     ``observation_space`` and ``action_space`` (SPACE below), ``policy_kwargs`` (what the
     algorithm passed to the policy's constructor besides the spaces and the learning-rate
     schedule: ``net_arch``, ``activation_fn``, ``features_extractor_class`` and its kwargs,
-    ``use_sde``, ``optimizer_class``, ...; a class is ``{"$class": "module:QualName"}``),
+    ``use_sde``, ``optimizer_class``, ...; a class is ``{"$class": "module:QualName"}``, an
+    infinite or NaN float ``{"$float": "inf"}``),
     ``deterministic`` (whether the run's evaluations take the most likely action),
     ``exploration_rate`` (DQN's epsilon, used when sampling), ``normalize`` (null, or
     ``keys``: the normalised keys of a Dict observation or null, ``clip_obs``, ``epsilon``),
@@ -188,7 +189,7 @@ def space_from_json(data: Any) -> gym.Space:
 
 
 # -- constructor arguments ---------------------------------------------------------------------
-_CLASS = "$class"
+_CLASS, _FLOAT = "$class", "$float"  # a class by name; a float JSON has no number for
 
 
 def _encode(value: Any, where: str) -> Any:
@@ -196,12 +197,14 @@ def _encode(value: Any, where: str) -> Any:
         return {_CLASS: f"{value.__module__}:{value.__qualname__}"}
     if isinstance(value, np.generic):
         value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return {_FLOAT: _numbers(value)}
     if value is None or isinstance(value, (bool, int, float, str)):
-        return _numbers(value)
+        return value
     if isinstance(value, (list, tuple)):
         return [_encode(v, where) for v in value]
     if isinstance(value, dict):
-        if not all(isinstance(k, str) for k in value) or _CLASS in value:
+        if not all(isinstance(k, str) for k in value) or {_CLASS, _FLOAT} & set(value):
             raise ValueError(f"{where}: {value!r} has keys the policy format cannot write")
         return {k: _encode(v, where) for k, v in value.items()}
     raise ValueError(
@@ -216,9 +219,9 @@ def _decode(value: Any, trusted: bool, where: str) -> Any:
     if isinstance(value, dict):
         if set(value) == {_CLASS}:
             return _policy_class(str(value[_CLASS]), trusted, where)
+        if set(value) == {_FLOAT}:
+            return float(_unnumbers(value[_FLOAT]))
         return {str(k): _decode(v, trusted, where) for k, v in value.items()}
-    if value in ("inf", "-inf", "nan"):
-        return float(value)
     return value
 
 

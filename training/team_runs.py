@@ -95,7 +95,7 @@ def team_run_policy(
         )
     from training.team_tabular import load_team_agents
 
-    return GreedyTeam(env, load_team_agents(run, which)[1])
+    return GreedyTeam(env, load_team_agents(run, which, trust_pickles=trust_pickles)[1])
 
 
 def record_team_video(

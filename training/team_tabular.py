@@ -27,6 +27,7 @@ from training.config import ConfigError, TabularConfig
 from training.tabular import TabularAgent
 from training.team_runs import make_team_env
 from training.train import TrainResult, make_explorer, make_tabular_agent
+from training.wrappers import resolve_wrapper
 
 __all__ = [
     "BEST_PREFIX",
@@ -200,10 +201,18 @@ def _train(config: TabularConfig, run: Path, env, eval_env, agents, progress: bo
     )
 
 
-def load_team_agents(run: str | Path, which: str = "best") -> tuple[dict[str, Any], list]:
-    """``(config, agents)`` of a team run; ``which`` is "best" or "final" (the other if absent)."""
+def load_team_agents(
+    run: str | Path, which: str = "best", *, trust_pickles: bool = False
+) -> tuple[dict[str, Any], list]:
+    """``(config, agents)`` of a team run; ``which`` is "best" or "final" (the other if absent).
+
+    The run may come from someone else: unless ``trust_pickles``, an ``env_wrapper`` in its
+    config must be robolab's or the libraries' before the config is checked (checking imports
+    it)."""
     run = Path(run)
     config = runs.load_config(run)
+    if not trust_pickles:
+        resolve_wrapper(config.get("env_wrapper"), trusted=False)
     env = make_team_env(config)
     k = len(env.possible_agents)
     order = (BEST_PREFIX, FINAL_PREFIX) if which == "best" else (FINAL_PREFIX, BEST_PREFIX)
@@ -226,7 +235,12 @@ def _cfg(config: dict[str, Any]) -> TabularConfig:
 
 
 def evaluate_team_run(
-    run: str | Path, which: str = "best", seed: int = 0, time_limit: float = 60.0
+    run: str | Path,
+    which: str = "best",
+    seed: int = 0,
+    time_limit: float = 60.0,
+    *,
+    trust_pickles: bool = False,
 ) -> dict[str, Any]:
     """The greedy team's walk against the exact team plan (:func:`robolab.planning.team_coverage`).
 
@@ -236,7 +250,7 @@ def evaluate_team_run(
     """
     from robolab.planning import team_coverage
 
-    config, agents = load_team_agents(run, which)
+    config, agents = load_team_agents(run, which, trust_pickles=trust_pickles)
     env = make_team_env(config)
     out = greedy_team_episode(env, agents, seed=seed)
     plan = team_coverage(env.layout, env.robots, time_limit=time_limit)

@@ -570,3 +570,24 @@ def test_export_refuses_a_tabular_run(tmp_path):
     runs.save_config(run, {"env": "robolab/CartPole-v0", "algo": "q-learning"})
     with pytest.raises(ConfigError, match="already code-free"):
         export_run(run)
+
+
+def test_a_tabular_team_run_checks_its_wrappers_before_its_config(tmp_path, monkeypatch, capsys):
+    from training.config import resolve
+    from training.team_tabular import train_team_tabular
+
+    module, marker = _hostile_module(tmp_path, monkeypatch)
+    config = resolve("robolab/TeamGrid-v0", "q-learning", episodes=2)
+    run = train_team_tabular(config, runs_root=tmp_path, progress=False).run
+    saved = runs.load_config(run) | {"env_wrapper": f"{module}:Anything"}
+    (run / "config.yaml").write_text(yaml.safe_dump(saved))
+    assert "outside those packages" in _one_line(capsys, ["evaluate", str(run)])
+    assert not marker.exists()
+
+
+def test_policy_kwargs_keep_infinite_floats_and_strings_apart():
+    from training.safe_policy import _decode, _encode
+
+    kwargs = {"a": float("inf"), "b": "inf", "c": [float("-inf"), 1.5], "d": {"e": None}}
+    text = json.dumps(_encode(kwargs, "test"), allow_nan=False)
+    assert _decode(json.loads(text), False, "test") == kwargs
