@@ -689,18 +689,19 @@ def export_run(run: str | Path, which: str = "all") -> list[Path]:
             + ("" if which == "all" else f" for --which {which}")
         )
     written = []
-    for folder, name, model_path, norm_path in pairs:
-        model = load_model(cls, model_path)
-        vecnorm = load_vecnormalize(norm_path) if norm_path and norm_path.is_file() else None
-        _write_safe(folder, name, model, vecnorm, deterministic)
-        written.append(folder / f"{name}.json")
-    for manifest_path, manifest, name in checkpoints:  # list the new files in the manifest
-        files = {k: v for k, v in manifest["files"].items() if not k.startswith("policy")}
-        files |= {"policy": f"{name}.json", "policy_weights": f"{name}.safetensors"}
-        if (manifest_path.parent / f"{name}_normalize.npz").is_file():
-            files["policy_normalize"] = f"{name}_normalize.npz"
-        info = {k: v for k, v in manifest.items() if k not in ("files", "sha256")}
-        runs.write_manifest(manifest_path.parent, manifest_path.stem, files, **info)
+    with runs.lock(run):  # not while a training writes the run
+        for folder, name, model_path, norm_path in pairs:
+            model = load_model(cls, model_path)
+            vecnorm = load_vecnormalize(norm_path) if norm_path and norm_path.is_file() else None
+            _write_safe(folder, name, model, vecnorm, deterministic)
+            written.append(folder / f"{name}.json")
+        for manifest_path, manifest, name in checkpoints:  # the manifest lists the new files
+            files = {k: v for k, v in manifest["files"].items() if not k.startswith("policy")}
+            files |= {"policy": f"{name}.json", "policy_weights": f"{name}.safetensors"}
+            if (manifest_path.parent / f"{name}_normalize.npz").is_file():
+                files["policy_normalize"] = f"{name}_normalize.npz"
+            info = {k: v for k, v in manifest.items() if k not in ("files", "sha256")}
+            runs.write_manifest(manifest_path.parent, manifest_path.stem, files, **info)
     return written
 
 
