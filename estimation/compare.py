@@ -67,7 +67,6 @@ string each), never to stdout.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -87,7 +86,7 @@ from estimation.models import (
     simulate,
 )
 from estimation.report import ComparisonResult
-from robolab.checks import check_number
+from robolab.checks import check_number, format_bytes, memory_limit
 from robolab.envs.cartpole import CartPoleEnv
 from robolab.sensors import SensorModel
 
@@ -240,11 +239,6 @@ def run_estimator(
     )
 
 
-def memory_limit() -> int:
-    """The machine's physical memory in bytes: the most a comparison may record."""
-    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-
-
 def check_memory(runs: Any, steps: Any, floats_per_step: int) -> tuple[int, int]:
     """``(runs, steps)`` checked (integers >= 1), and refused with a ValueError naming the
     size and the limit if ``runs x (steps + 1) x floats_per_step`` float64 numbers would not
@@ -255,19 +249,11 @@ def check_memory(runs: Any, steps: Any, floats_per_step: int) -> tuple[int, int]
     limit = memory_limit()
     if size > limit:
         raise ValueError(
-            f"{runs} runs x {steps} steps need about {_bytes(size)} for the trajectories and "
-            f"estimates, more than this machine's {_bytes(limit)} of memory: choose fewer runs "
+            f"{runs} runs x {steps} steps need about {format_bytes(size)} for the trajectories and "
+            f"estimates, more than this machine's {format_bytes(limit)} of memory: choose fewer runs "
             "or steps"
         )
     return runs, steps
-
-
-def _bytes(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
-        if n < 1024 or unit == "TiB":
-            return f"{n:.3g} {unit}"
-        n /= 1024
-    return f"{n:.3g} TiB"
 
 
 # -- the comparison ---------------------------------------------------------------------------

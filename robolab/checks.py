@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
 
-__all__ = ["check_number", "check_rewards", "is_real"]
+__all__ = [
+    "check_in_memory",
+    "check_number",
+    "check_rewards",
+    "format_bytes",
+    "is_real",
+    "memory_limit",
+]
 
 
 def is_real(value: Any) -> bool:
@@ -83,3 +91,50 @@ def check_rewards(rewards: Any, defaults: dict[str, float]) -> dict[str, float]:
     for name, value in (rewards or {}).items():
         weights[name] = check_number(f"rewards[{name!r}]", value)
     return weights
+
+
+def memory_limit() -> int:
+    """The machine's physical memory in bytes: the most one computation may hold."""
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def format_bytes(n: float) -> str:
+    """A size in bytes with a binary unit, three significant digits (``29.8 GiB``)."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} TiB"
+
+
+def check_in_memory(
+    name: str,
+    value: Any,
+    low: int,
+    bytes_each: int,
+    fixed: int = 0,
+    what: str = "its arrays",
+    per: str = "each",
+) -> int:
+    """``value`` checked as an integer count from ``low`` up to the largest whose arrays fit in
+    :func:`memory_limit` (``fixed + value * bytes_each`` bytes; ``what`` names them), before
+    anything is allocated. The ValueError gives the largest allowed value and why::
+
+        check_in_memory("reps", 10**9, 100, 72, what="the bootstrap's results", per="a resample")
+        # ValueError: reps must be an integer from 100 to 351021283, got 1000000000 (the
+        # bootstrap's results take 72 bytes a resample: 1000000000 would need 67.1 GiB, more
+        # than this machine's 23.5 GiB of memory)
+    """
+    limit = memory_limit()
+    high = max(low, (limit - fixed) // bytes_each)
+    try:
+        return int(check_number(name, value, low, high, integer=True))
+    except ValueError:
+        message = f"{name} must be an integer from {low} to {high}, got {value!r}"
+        if is_real(value) and float(value) > high:
+            need = format_bytes(fixed + float(value) * bytes_each)
+            message += (
+                f" ({what} take {bytes_each} bytes {per}: {value} would need {need}, more than "
+                f"this machine's {format_bytes(limit)} of memory)"
+            )
+        raise ValueError(message) from None

@@ -913,10 +913,44 @@ def _plots(text: str) -> tuple[str, ...]:
     return chosen
 
 
+def _normalize_ranges(words: list[str] | None) -> dict[str, tuple[float, float]]:
+    """``--normalize-range ENV=LOW:HIGH`` words as ``{env: (low, high)}``."""
+    ranges: dict[str, tuple[float, float]] = {}
+    for word in words or []:
+        env, _, span = word.rpartition("=")
+        low, _, high = span.partition(":")
+        try:
+            pair = (float(low), float(high))
+        except ValueError:
+            pair = None
+        if not env or pair is None:
+            raise CLIError(f"--normalize-range {word!r}: give ENV=LOW:HIGH, e.g. CartPole-v0=0:500")
+        ranges[env] = pair
+    return ranges
+
+
+def _tell_left_out(result: Any) -> None:
+    """Every trial a comparison left out, with its reason, on stderr."""
+    bad = [item for item in result.left_out if item["kind"] == "cannot be scored"]
+    unfinished = [item for item in result.left_out if item["kind"] != "cannot be scored"]
+    for items, what in ((bad, "warning: left out"), (unfinished, "note: left out")):
+        if items:
+            kind = "that cannot be scored" if items is bad else "that did not finish"
+            _log(f"robolab compare: {what} {len(items)} trials {kind}:")
+            for item in items:
+                _log(f"  {item['reason']}")
+    for folder in result.unscored_dirs:
+        _log(f"robolab compare: warning: {folder} yields no trial that could be scored")
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
+    from training.compare_inputs import Unscorable
     from training.stats import compare
 
     plots = _plots(args.plots)
+    ranges = _normalize_ranges(args.normalize_range)
+    if ranges and args.normalize is None:
+        raise CLIError("--normalize-range needs --normalize min-max")
     out = (
         Path(args.out)
         if args.out
@@ -929,20 +963,29 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
             # draws each plot while the statistics after it are computed
             drawer = stack.enter_context(Drawer(out, plots))
-        result = compare(
-            args.dirs,
-            by=args.by or (),
-            score=args.score,
-            which="best" if args.best else "final",
-            target=args.target,
-            component=args.component,
-            reps=args.reps,
-            poi_reps=args.poi_reps,
-            seed=args.seed,
-            curves="curves" in plots,
-            profiles="profiles" in plots,
-            ready=drawer.submit if drawer else None,
-        )
+        try:
+            result = compare(
+                args.dirs,
+                by=args.by or (),
+                score=args.score,
+                which="best" if args.best else "final",
+                target=args.target,
+                component=args.component,
+                reps=args.reps,
+                poi_reps=args.poi_reps,
+                seed=args.seed,
+                curves="curves" in plots,
+                profiles="profiles" in plots,
+                ready=drawer.submit if drawer else None,
+                skip_bad=args.skip_bad,
+                normalize=args.normalize,
+                ranges=ranges,
+                progress=lambda message: _log(f"compare: {message}"),
+            )
+        except Unscorable as err:
+            hint = "or give --skip-bad to leave out the runs that cannot be scored"
+            raise CLIError(str(Unscorable(err.left_out, hint))) from None
+        _tell_left_out(result)
         files = result.write(out, plots, drawer=drawer)
     return _print_written(result, files, args.json)
 
@@ -1290,15 +1333,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     # training.stats.REPS and POI_REPS, spelt out so that building the parser imports no rliable
     p.add_argument(
-        "--reps", type=int, default=1000, help="bootstrap resamples per aggregate interval"
+        "--reps",
+        type=int,
+        default=1000,
+        help="bootstrap resamples per aggregate interval (100 up to what memory holds)",
     )
     p.add_argument(
         "--poi-reps",
         type=int,
         default=None,
-        help="bootstrap resamples per probability of improvement (default: reps)",
+        help="bootstrap resamples per probability of improvement (default: reps, at most 1000)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument(
+        "--skip-bad",
+        action="store_true",
+        help="leave out the runs that cannot be scored (a damaged or missing eval.csv or "
+        "config.yaml, a copy of another run...), each listed on stderr, instead of stopping",
+    )
+    p.add_argument(
+        "--normalize",
+        choices=("min-max",),
+        default=None,
+        help="pool envs as rliable's tasks, each env's scores mapped to (x - low) / (high - "
+        "low), low and high its runs' lowest and highest (without it a group never mixes "
+        "envs); --target is then on that scale",
+    )
+    p.add_argument(
+        "--normalize-range",
+        action="append",
+        metavar="ENV=LOW:HIGH",
+        help="with --normalize: this env's low and high (e.g. a random policy's score and "
+        "the best possible) instead of its runs' (repeatable)",
+    )
     p.add_argument(
         "--plots",
         default="aggregates,profiles,curves",

@@ -76,7 +76,10 @@ def _decorate(ax: Any, xlabel: str, ylabel: str, yticks: Sequence[float] | None 
 
 
 def _what(c: Any) -> str:
-    return "RMSE" if c.kind == "estimator" else c.score
+    what = "RMSE" if c.kind == "estimator" else c.score
+    if c.normalization is not None:  # the scale the numbers are on
+        what = f"{c.normalization['method']} normalised {what}"
+    return what
 
 
 def aggregates(c: Any):
@@ -147,7 +150,7 @@ def curves(c: Any):
         ax.fill_between(x, curve["low"], curve["high"], color=colors[name], alpha=0.2)
     if c.target is not None:
         ax.axhline(c.target, color="0.4", ls="--", lw=0.8, label="target")
-    _decorate(ax, "timesteps", f"IQM of evaluation {c.score}")
+    _decorate(ax, "timesteps", f"IQM of evaluation {_what(c)}")
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"learning curves: IQM across seeds, {100 * CONFIDENCE:.0f} % band", fontsize=9)
     fig.set_layout_engine("constrained")

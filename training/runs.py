@@ -18,9 +18,10 @@ import hashlib
 import io
 import json
 import os
+import re
 import shutil
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ __all__ = [
     "EVAL_COLUMNS",
     "METRICS",
     "METRIC_COLUMNS",
+    "CsvDamage",
     "CsvLog",
     "StopSignals",
     "intact_checkpoints",
@@ -52,7 +54,9 @@ __all__ = [
     "new_run_dir",
     "plot_learning_curve",
     "prune_checkpoints",
+    "csv_number",
     "read_csv",
+    "read_csv_table",
     "rewrite_csv",
     "truncate_csv_after",
     "run_name",
@@ -228,6 +232,100 @@ def read_csv(path: Path) -> list[dict[str, float]]:
             {k: float(v) if v not in ("", None) else float("nan") for k, v in row.items()}
             for row in csv.DictReader(f)
         ]
+
+
+class CsvDamage(ValueError):
+    """A CSV file that is not as :class:`CsvLog` or :func:`rewrite_csv` leave one: ``path``,
+    the 1-based ``line`` that is wrong (None: the whole file) and ``what`` is wrong with it."""
+
+    def __init__(self, path: Path, line: int | None, what: str) -> None:
+        self.path, self.line, self.what = Path(path), line, what
+        super().__init__(f"{path}{'' if line is None else f' line {line}'} {what}")
+
+
+def _snippet(text: str, limit: int = 40) -> str:
+    return repr(text if len(text) <= limit else text[:limit] + "...")
+
+
+def read_csv_table(
+    path: Path, required: Sequence[str] = ()
+) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """The header and the rows of a CSV file, each row ``(line, fields)``, read strictly; for
+    a reader that must not take a damaged file for a shorter or different one (:func:`read_csv`
+    stays lenient, for runs being written).
+
+    The file must be UTF-8 text (a byte-order mark is allowed), start with a header naming
+    every column of ``required``, end every line with its line ending (the writers here write
+    each row with its newline in one write, so a last line without one is a row cut short),
+    hold no blank line, and give every row as many fields as the header. Anything else is a
+    :class:`CsvDamage` naming the first line that is wrong.
+    """
+    path = Path(path)
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        raise CsvDamage(
+            path, line, f"is not UTF-8 text (byte {err.start}): damaged, or not a CSV file"
+        ) from err
+    if not text:
+        raise CsvDamage(path, None, "is empty (not even a header)")
+    if "\0" in text:  # what a crash can leave in place of the blocks it never wrote
+        line = text.count("\n", 0, text.index("\0")) + 1
+        raise CsvDamage(path, line, "holds NUL bytes: damaged")
+    reader = csv.reader(io.StringIO(text, newline=""))
+    records: list[tuple[int, list[str]]] = []
+    try:
+        for fields in reader:
+            records.append((reader.line_num, fields))
+    except csv.Error as err:
+        raise CsvDamage(path, reader.line_num + 1, f"is not CSV ({err})") from err
+    ended = text.endswith(("\n", "\r"))
+    header: list[str] = []
+    rows: list[tuple[int, list[str]]] = []
+    for k, (line, fields) in enumerate(records):
+        if k == len(records) - 1 and not ended:
+            last = text.splitlines()[-1]
+            raise CsvDamage(
+                path,
+                line,
+                f"is cut short ({_snippet(last)} has no line ending: the file ends inside "
+                "that row; its writer was stopped, or is still writing it)",
+            )
+        if not fields:
+            raise CsvDamage(path, line, "is blank (the writers never write an empty line)")
+        if k == 0:
+            header = fields
+            missing = [c for c in required if c not in header]
+            if missing or len(set(header)) != len(header):
+                what = f"lacks {', '.join(missing)}" if missing else "repeats a column"
+                first = _snippet(",".join(fields))
+                raise CsvDamage(
+                    path,
+                    line,
+                    f"is not the header of a {path.name} robolab writes ({first} {what}): "
+                    "unrelated text, or another file",
+                )
+        elif len(fields) != len(header):
+            raise CsvDamage(
+                path, line, f"has {len(fields)} fields where the header has {len(header)}"
+            )
+        else:
+            rows.append((line, fields))
+    return header, rows
+
+
+# A decimal number as Python writes an int or a float (nan and inf included): no spaces,
+# no underscores, no thousands separators.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.I)
+
+
+def csv_number(text: str) -> float:
+    """A CSV field as a number, strictly (see :data:`_NUMBER`); ValueError for anything else."""
+    if not _NUMBER.fullmatch(text):
+        raise ValueError(f"{_snippet(text)} is not a number")
+    return float(text)
 
 
 def rewrite_csv(path: Path, keep: Any) -> int:

@@ -16,24 +16,27 @@ of a comparison's time. The interval of every statistic is rliable's: ``benchmar
 Resamples. The aggregates and the probability of improvement take :data:`REPS` (``reps``;
 ``poi_reps`` for the second), the drawn-only learning curves' band :data:`CURVE_REPS` and the
 performance profiles' band :data:`PROFILE_REPS`; ``benchmarks/sweep.py --only stability``
-measures how much the printed digits move between bootstrap seeds at those counts.
+measures how much the printed digits move between bootstrap seeds at those counts. ``reps``
+and ``poi_reps`` are bounded by this machine's memory (:func:`bootstrap_bytes`: rliable keeps
+every resample's statistics), and a long bootstrap reports its progress.
 
-What is compared. :func:`find_trials` walks the given directories for
+What is compared (:mod:`training.compare_inputs`, which reads it strictly): run directories,
+each scored by its final evaluation (the last row of ``eval.csv``: ``mean_return``,
+``mean_coverage`` or ``success_rate``) or its best; estimator comparisons (``comparison.json``,
+as ``robolab estimate`` writes it, or each trial of an estimator sweep), one trial per estimator
+scored by its RMSE of one state component (lower is better; the probability of improvement is
+then P(X < Y)); the columns of a sweep's ``trials.csv`` as settings. A trial that cannot be
+scored (a damaged, header-only or missing ``eval.csv``, a ``nan`` score, a copy of another
+run...) stops the comparison with the file and line, or with ``skip_bad`` is left out and
+listed; a sweep trial that did not finish is left out and listed.
 
-* run directories (``config.yaml`` with ``env`` and ``algo``, as :mod:`training.runs`
-  writes them): one trial each, scored by its final evaluation (the last row of
-  ``eval.csv``: ``mean_return``, ``mean_coverage`` or ``success_rate``), or its best;
-* estimator comparisons (``comparison.json``, as ``robolab estimate`` writes it, or each
-  trial of an estimator sweep): one trial per estimator, scored by its RMSE of one state
-  component (lower is better; the probability of improvement is then P(X < Y)).
-
-A ``trials.csv`` (written by ``robolab sweep``) beside run directories adds its columns as
-settings that ``--by`` can group on; rows whose ``status`` is not a finished one are left out.
-
-Groups. By default runs are grouped by env and algo (estimators by estimator). ``by`` names
-settings (dotted keys of ``config.yaml`` such as ``algo_kwargs.learning_rate`` or
-``env_kwargs.layout``, or columns of ``trials.csv``): runs are grouped by those values and
-the envs inside a group are rliable's tasks (a score matrix runs x tasks).
+Groups (:mod:`training.compare_groups`). By default runs are grouped by env and algo
+(estimators by estimator). ``by`` names settings (dotted keys of ``config.yaml`` such as
+``algo_kwargs.learning_rate`` or ``env_kwargs.layout``, or columns of ``trials.csv``): runs are
+grouped by those values, and by env as well, since raw scores of different envs are not on one
+scale. ``normalize="min-max"`` pools envs instead: each env's scores normalised per env, the
+envs of a group rliable's tasks (a score matrix runs x tasks). Each group says how many trials
+it found and how many it scored.
 
 Per group: IQM, mean, median and optimality gap (``gamma`` the target) with 95 % intervals;
 between groups the probability of improvement P(X > Y) with its interval; the timesteps and
@@ -61,13 +64,18 @@ from typing import Any
 
 import numpy as np
 
-from robolab.checks import check_number
+from robolab.checks import check_in_memory, check_number
 from robolab.fileio import atomic_write_bytes, atomic_write_text
+from training import compare_groups as grouping
+from training.compare_groups import NORMALIZATIONS
+from training.compare_inputs import SCORES, LeftOut, Trial, collect, find_trials
 
 __all__ = [
     "AGGREGATES",
+    "NORMALIZATIONS",
     "SCORES",
     "Comparison",
+    "LeftOut",
     "Trial",
     "CURVE_POINTS",
     "PLOTS",
@@ -91,12 +99,6 @@ AGGREGATE_TITLES = {
     "median": "Median",
     "optimality_gap": "Optimality gap",
 }
-# What a run is scored by: the eval.csv column.
-SCORES = {"return": "mean_return", "coverage": "mean_coverage", "success": "success_rate"}
-# trials.csv statuses of a trial that finished (others are left out of a comparison).
-_FINISHED = {"", "done", "finished", "ok", "success", "succeeded", "complete", "completed"}
-# "trial" is the column robolab sweep writes (training/sweep.py); the others for hand-made files.
-_RUN_COLUMNS = ("trial", "run", "run_dir", "dir", "path", "directory")
 CONFIDENCE = 0.95
 # The plots compare writes (compare_<name>.png).
 PLOTS = ("aggregates", "profiles", "curves")
@@ -107,168 +109,6 @@ REPS = 1000
 POI_REPS = 1000
 CURVE_REPS, CURVE_POINTS = 200, 20
 PROFILE_REPS = 200
-
-
-@dataclass
-class Trial:
-    """One scored trial: a run directory, or one estimator of an estimator comparison."""
-
-    path: Path
-    kind: str  # "run" or "estimator"
-    settings: dict[str, Any]  # flattened (dotted keys) config and trials.csv columns
-    score: float  # final (or best) evaluation; an estimator's RMSE
-    task: str  # rliable's task: the env id
-    # (timesteps, episodes, score) of every evaluation, for learning curves and targets
-    curve: list[tuple[float, float, float]] = field(default_factory=list)
-
-
-def _flatten(mapping: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in mapping.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict) and value:
-            out |= _flatten(value, f"{name}.")
-        else:
-            out[name] = value
-    return out
-
-
-def _read_trials_csv(folder: Path) -> dict[Path, dict[str, str]]:
-    """``trials.csv`` of a sweep directory, keyed by each row's run directory (resolved)."""
-    path = folder / "trials.csv"
-    if not path.is_file():
-        return {}
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        column = next((c for c in _RUN_COLUMNS if c in (reader.fieldnames or [])), None)
-        if column is None:
-            return {}
-        rows = {}
-        for row in reader:
-            if row.get(column):
-                run = Path(row[column])
-                run = run if run.is_absolute() else folder / run
-                rows[run.resolve()] = {k: v for k, v in row.items() if k != column}
-    return rows
-
-
-def _walk(root: Path) -> Iterator[Path]:
-    """Directories under ``root`` (itself included) that hold a run or an estimator
-    comparison; a run's own subdirectories (checkpoints, TensorBoard) are not entered."""
-    if (root / "config.yaml").is_file():
-        yield root
-        return
-    if (root / "comparison.json").is_file():
-        yield root
-    for child in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        yield from _walk(child)
-
-
-def _run_trial(run: Path, sweep_row: dict[str, str] | None, score: str, which: str) -> Trial | None:
-    from training import runs
-
-    config = runs.load_config(run)
-    evals = runs.read_csv(run / runs.EVAL)
-    column = SCORES[score]
-    curve = [
-        (row.get("timesteps", math.nan), row.get("episode", math.nan), row.get(column, math.nan))
-        for row in evals
-    ]
-    curve = [point for point in curve if math.isfinite(point[2])]
-    if not curve:
-        return None
-    values = [point[2] for point in curve]
-    value = values[-1] if which == "final" else max(values)
-    settings = _flatten(config) | dict(sweep_row or {})
-    return Trial(run, "run", settings, float(value), str(config["env"]), curve)
-
-
-def _estimator_trials(
-    folder: Path, component: str | None, sweep_row: dict[str, str] | None = None
-) -> list[Trial]:
-    data = json.loads((folder / "comparison.json").read_text())
-    names = data.get("state_names") or []
-    chosen = component or (names[0] if names else None)
-    trials = []
-    settings = {k: v for k, v in data.items() if not isinstance(v, (dict, list))}
-    settings |= dict(sweep_row or {})
-    for name, result in (data.get("estimators") or {}).items():
-        rmse = result.get("rmse") or {}
-        if chosen not in rmse:
-            raise ValueError(
-                f"{folder}/comparison.json has no RMSE of {chosen!r}; its components are "
-                f"{', '.join(rmse)} (choose one with --component)"
-            )
-        value = rmse[chosen]
-        if value is None:
-            continue
-        trials.append(
-            Trial(
-                folder,
-                "estimator",
-                settings | {"estimator": name, "component": chosen},
-                float(value),
-                str(data.get("env", "")),
-            )
-        )
-    return trials
-
-
-def find_trials(
-    paths: Sequence[str | Path],
-    *,
-    score: str = "return",
-    which: str = "final",
-    component: str | None = None,
-) -> list[Trial]:
-    """Every trial under ``paths`` (see the module docstring); a run without an evaluation
-    is left out, and so is a row of ``trials.csv`` that did not finish."""
-    if score not in SCORES:
-        raise ValueError(f"score must be one of {', '.join(SCORES)}, got {score!r}")
-    if which not in ("final", "best"):
-        raise ValueError(f"which must be 'final' or 'best', got {which!r}")
-    trials: list[Trial] = []
-    seen: set[Path] = set()
-    for given in paths:
-        root = Path(given)
-        if not root.is_dir():
-            raise FileNotFoundError(
-                f"{root} is not a directory; give run directories, sweep directories or "
-                "'robolab estimate' output directories"
-            )
-        sweep_rows: dict[Path, dict[str, str]] = {}
-        read = {root, root.parent}
-        for folder in read:
-            sweep_rows |= _read_trials_csv(folder)
-        for folder in _walk(root):
-            key = folder.resolve()
-            if key in seen:
-                continue
-            seen.add(key)
-            if folder.parent not in read:  # once per sweep directory, not once per trial
-                read.add(folder.parent)
-                sweep_rows |= _read_trials_csv(folder.parent)
-            row = sweep_rows.get(key)
-            if row is not None and str(row.get("status", "")).lower() not in _FINISHED:
-                continue
-            if (folder / "config.yaml").is_file():
-                trial = _run_trial(folder, row, score, which)
-                if trial is not None:
-                    trials.append(trial)
-            else:
-                trials.extend(_estimator_trials(folder, component, row))
-    if not trials:
-        raise ValueError(
-            f"found no evaluated runs or estimator comparisons under {', '.join(map(str, paths))}; "
-            "give directories that 'robolab train' (with eval.csv), 'robolab sweep' or "
-            "'robolab estimate' wrote"
-        )
-    kinds = {t.kind for t in trials}
-    if len(kinds) > 1:
-        raise ValueError(
-            "found both training runs and estimator comparisons; compare one kind at a time"
-        )
-    return trials
 
 
 @contextlib.contextmanager
@@ -363,44 +203,6 @@ def _did_you_mean(key: str, known: Sequence[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _group_label(values: tuple[Any, ...], keys: Sequence[str], default: bool) -> str:
-    if default:
-        return " ".join(str(v).split("/")[-1] for v in values)
-    return ", ".join(f"{k}={v}" for k, v in zip(keys, values, strict=True))
-
-
-def _group(trials: list[Trial], by: Sequence[str]) -> dict[str, list[Trial]]:
-    kind = trials[0].kind
-    default = not by
-    keys = list(by) or (["estimator"] if kind == "estimator" else ["env", "algo"])
-    if kind == "estimator" and "estimator" not in keys:
-        keys = ["estimator", *keys]
-    known = sorted({k for t in trials for k in t.settings})
-    for key in keys:
-        if not any(key in t.settings for t in trials):
-            close = difflib.get_close_matches(key, known, n=3)
-            hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
-            raise ValueError(
-                f"--by {key}: no trial has that setting{hint}; settings are dotted keys of "
-                "config.yaml (e.g. algo, alpha, env_kwargs.layout) or columns of trials.csv"
-            )
-    groups: dict[str, list[Trial]] = {}
-    for trial in trials:
-        values = tuple(trial.settings.get(k, "-") for k in keys)
-        groups.setdefault(_group_label(values, keys, default), []).append(trial)
-    return dict(sorted(groups.items()))
-
-
-def _matrix(group: list[Trial]) -> tuple[np.ndarray, list[str]]:
-    """The group's (runs x tasks) matrix; with unequal runs per task, the first ``min``."""
-    tasks: dict[str, list[float]] = {}
-    for trial in sorted(group, key=lambda t: str(t.path)):
-        tasks.setdefault(trial.task, []).append(trial.score)
-    n = min(len(v) for v in tasks.values())
-    names = sorted(tasks)
-    return np.array([tasks[name][:n] for name in names], dtype=float).T, names
-
-
 def _reached(trial: Trial, target: float, lower: bool) -> tuple[float, float] | None:
     for timesteps, episodes, value in trial.curve:
         if (value <= target) if lower else (value >= target):
@@ -477,6 +279,23 @@ class Comparison:
     curve_reps: int = CURVE_REPS  # of the learning curves' band
     # performance profiles: thresholds, per group the fraction of runs above each and its band
     profiles: dict[str, Any] | None = None
+    # {"method", "ranges": {env: {"low", "high", "from"}}} when scores are normalised per env
+    normalization: dict[str, Any] | None = None
+    split_by_env: bool = False  # env added to the grouping keys (the trials span envs)
+    found: dict[str, int] = field(default_factory=dict)  # per group trials found (scored or not)
+    left_out: list[dict[str, Any]] = field(default_factory=list)  # LeftOut.to_dict() of each
+    unscored_dirs: list[str] = field(default_factory=list)  # given directories with no trial
+
+    def what(self) -> str:
+        """What the numbers are: ``RMSE x``, ``final evaluation return`` (normalised or not)."""
+        if self.kind == "estimator":
+            first = next(iter(self.groups.values()), {})
+            what = f"RMSE {first.get('component', '')}".strip()
+        else:
+            what = f"{self.which} evaluation {self.score}"
+        if self.normalization is not None:
+            what += f", {self.normalization['method']} normalised per env"
+        return what
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable(
@@ -485,6 +304,8 @@ class Comparison:
                 "score": self.score,
                 "which": self.which,
                 "lower_is_better": self.lower_is_better,
+                "normalization": self.normalization,
+                "split_by_env": self.split_by_env,
                 "target": self.target,
                 "confidence": CONFIDENCE,
                 "reps": self.reps,
@@ -494,6 +315,9 @@ class Comparison:
                 "seed": self.seed,
                 "seconds": self.seconds,
                 "groups": self.groups,
+                "found": self.found,
+                "left_out": self.left_out,
+                "unscored_dirs": self.unscored_dirs,
                 "probability_of_improvement": self.improvement,
                 "curves": self.curves,
                 "profiles": self.profiles,
@@ -516,24 +340,46 @@ class Comparison:
                     for stat in ("median", "q25", "q75"):
                         row[f"{what}_to_target_{stat}"] = reach[what][stat]
             rows.append(row)
+        rows += [{"group": name, "runs": 0} for name in self._unscored_groups()]
+        method = (self.normalization or {}).get("method", "")
+        for row in rows:
+            row["found"] = self.found.get(row["group"], row["runs"])
+            row["normalization"] = method
         return rows
+
+    def _unscored_groups(self) -> list[str]:
+        """Groups whose every trial was left out."""
+        return sorted(name for name in self.found if name not in self.groups)
 
     def table(self) -> str:
         """The terminal table: aggregates with intervals, steps to target, P(X > Y)."""
-        what = f"RMSE {self.groups and next(iter(self.groups.values())).get('component', '')}"
-        what = what.strip() if self.kind == "estimator" else f"{self.which} evaluation {self.score}"
         lines = [
-            f"{what}; {100 * CONFIDENCE:.0f} % stratified bootstrap intervals "
+            f"{self.what()}; {100 * CONFIDENCE:.0f} % stratified bootstrap intervals "
             f"(rliable, {self.reps} resamples, seed {self.seed})"
             + ("" if self.target is None else f"; target {self.target:g}")
         ]
-        heads = ["group", "runs", *[AGGREGATE_TITLES[a] for a in AGGREGATES]]
+        if self.normalization is not None:
+            spans = ", ".join(
+                f"{env.split('/')[-1]} {_fmt(r['low'])} to {_fmt(r['high'])}"
+                + (" (given)" if r["from"] == "given" else "")
+                for env, r in self.normalization["ranges"].items()
+            )
+            lines.append(
+                "each env's scores mapped by (x - low) / (high - low), low and high its "
+                f"runs' lowest and highest unless given: {spans}"
+            )
+        show_found = any(self.found.get(n, g["runs"]) != g["runs"] for n, g in self.groups.items())
+        show_found = show_found or bool(self._unscored_groups())
+        heads = ["group", "runs", *(["found"] if show_found else [])]
+        heads += [AGGREGATE_TITLES[a] for a in AGGREGATES]
         show_reach = self.kind == "run" and self.target is not None
         if show_reach:
             heads += ["reached", "timesteps to target (median [q25, q75])"]
         table = []
         for name, g in self.groups.items():
             row = [name, str(g["runs"])]
+            if show_found:
+                row.append(str(self.found.get(name, g["runs"])))
             for agg in AGGREGATES:
                 value, (low, high) = g[agg], g[f"{agg}_ci"]
                 row.append("-" if _nan(value) else f"{_fmt(value)} [{_fmt(low)}, {_fmt(high)}]")
@@ -547,9 +393,23 @@ class Comparison:
                     else f"{_fmt(ts['median'])} [{_fmt(ts['q25'])}, {_fmt(ts['q75'])}]"
                 )
             table.append(row)
+        for name in self._unscored_groups():
+            table.append([name, "0", str(self.found[name]), *["-"] * (len(heads) - 3)])
         lines += ["", *_columns(heads, table)]
         if self.kind == "run" and self.target is None:
             lines.append("(no target: give --target for the optimality gap and steps to target)")
+        if self.split_by_env:
+            lines.append(
+                "(grouped by env too: scores of different envs are not on one scale; "
+                "--normalize min-max pools envs as rliable's tasks)"
+            )
+        if self.left_out:
+            unknown = sum(1 for item in self.left_out if item["group"] is None)
+            lines.append(
+                f"({len(self.left_out)} trials left out, each with its reason in compare.json"
+                + (f"; {unknown} of them in no group (settings unreadable)" if unknown else "")
+                + ")"
+            )
         if self.improvement:
             sign = "<" if self.lower_is_better else ">"
             lines += [
@@ -667,42 +527,65 @@ def compare(
     poi_reps: int | None = None,
     profiles: bool = True,
     ready: Callable[[str, Comparison], None] | None = None,
+    skip_bad: bool = False,
+    normalize: str | None = None,
+    ranges: dict[str, tuple[float, float]] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> Comparison:
     """Compare the trials under ``paths`` (see the module docstring).
 
     ``target`` is the optimality gap's ``gamma`` and the level for steps to target (default:
-    the runs' ``target_return``, or 1 for coverage and success); ``reps`` bootstrap
+    the runs' ``target_return``, or 1 for coverage and success; none on normalised scores,
+    where a given target is on the normalised scale); ``reps`` bootstrap
     resamples per aggregate interval, ``poi_reps`` per probability of improvement (default
-    ``min(reps, POI_REPS)``), the learning curves' band at most :data:`CURVE_REPS`;
+    ``min(reps, POI_REPS)``), each at most what this machine's memory holds
+    (:func:`bootstrap_bytes`), the learning curves' band at most :data:`CURVE_REPS`;
     ``seed`` makes the intervals reproducible (one seeding of NumPy's global generator, then
     the aggregates and the probabilities of improvement in that order, as rliable's
     functions called one after another would draw; the performance profiles and the
     learning curves seed it again for themselves); ``curves=False`` leaves the learning curves out,
     ``profiles=False`` the performance profiles.
 
+    A trial that cannot be scored is an error (:class:`training.compare_inputs.Unscorable`)
+    unless ``skip_bad``, which leaves it out: :attr:`Comparison.left_out` lists each with its
+    reason, and each group says how many trials it found. ``normalize`` (one of
+    :data:`NORMALIZATIONS`) pools envs as rliable's tasks on scores normalised per env,
+    ``ranges`` giving an env's ``(low, high)`` (:mod:`training.compare_groups`); without it a
+    group never mixes envs.
+
     ``ready(name, comparison)`` is called with the comparison so far as soon as the numbers
     of plot ``name`` are in it (``"profiles"``, ``"curves"``, then ``"aggregates"``), so that a
     :class:`training.compare_plots.Drawer` can draw it while the rest is computed.
+    ``progress(message)`` hears how far a long bootstrap is (every :data:`PROGRESS_SECONDS`).
     """
-    library = _library()
-
     started = time.perf_counter()
-    reps = int(check_number("reps", reps, 100, None, integer=True))
-    poi_reps = min(reps, POI_REPS) if poi_reps is None else poi_reps
-    poi_reps = int(check_number("poi_reps", poi_reps, 100, None, integer=True))
-    curve_reps = min(reps, CURVE_REPS)
+    check_number("reps", reps, 100, integer=True)
+    if poi_reps is not None:
+        check_number("poi_reps", poi_reps, 100, integer=True)
     seed = int(check_number("seed", seed, 0, 2**32 - 1, integer=True))
     if target is not None:
         target = check_number("target", target)
-    trials = find_trials(paths, score=score, which=which, component=component)
+    if ranges and normalize is None:
+        raise ValueError("normalisation ranges need normalize='min-max' (--normalize min-max)")
+    found = collect(paths, score=score, which=which, component=component, skip_bad=skip_bad)
+    trials, left = found.trials, list(found.left_out)
     kind = trials[0].kind
     lower = kind == "estimator"
-    if target is None and kind == "run":
+    normalization = None
+    if normalize is not None:
+        trials, normalization = grouping.normalize(trials, normalize, ranges)
+    if target is None and kind == "run" and normalize is None:
         target = _default_target(trials, score)
     gamma = None if lower else target
-    groups = _group(trials, by)
-    matrices = {name: _matrix(group) for name, group in groups.items()}
+    groups, found_in, split = grouping.group(trials, left, by, normalize is not None)
+    if normalize is not None:
+        groups, beyond = grouping.equal_runs(groups, skip_bad)
+        left += beyond
+    matrices = {name: grouping.matrix(group) for name, group in groups.items()}
     score_dict = {name: m for name, (m, _) in matrices.items()}
+    reps, poi_reps = _check_reps(reps, poi_reps, matrices)
+    curve_reps = min(reps, CURVE_REPS)
+    library = _library()
     result = Comparison(
         kind=kind,
         score="rmse" if lower else score,
@@ -717,6 +600,11 @@ def compare(
         which=which,
         poi_reps=poi_reps,
         curve_reps=curve_reps,
+        normalization=normalization,
+        split_by_env=split,
+        found=found_in,
+        left_out=[item.to_dict() for item in left],
+        unscored_dirs=[str(p) for p in found.empty],
     )
     tell = ready or (lambda name, comparison: None)
     # the plots' own numbers first, so that they are drawn while the rest is computed; each
@@ -730,13 +618,16 @@ def compare(
             result.curves = {name: _curve(group, curve_reps) for name, group in groups.items()}
         tell("curves", result)
     with global_seed(seed):
+        func = _reporting(
+            aggregate_func(gamma), len(score_dict) * (reps + 2), "the aggregates", progress
+        )
         points, intervals = library.get_interval_estimates(
-            score_dict, aggregate_func(gamma), reps=reps, confidence_interval_size=CONFIDENCE
+            score_dict, func, reps=reps, confidence_interval_size=CONFIDENCE
         )
         results: dict[str, dict[str, Any]] = {}
         for name, group in groups.items():
             m, tasks = matrices[name]
-            g: dict[str, Any] = {"runs": int(m.shape[0]), "tasks": tasks}
+            g: dict[str, Any] = {"runs": len(group), "found": found_in[name], "tasks": tasks}
             for i, agg in enumerate(AGGREGATES):
                 g[agg] = float(points[name][i])
                 g[f"{agg}_ci"] = [float(intervals[name][0, i]), float(intervals[name][1, i])]
@@ -751,24 +642,23 @@ def compare(
                     "timesteps": _spread([r[0] for r in reached]),
                     "episodes": _spread([r[1] for r in reached]),
                 }
-            g["trials"] = [{"path": str(t.path), "task": t.task, "score": t.score} for t in group]
+            g["trials"] = [
+                {"path": str(t.path), "task": t.task, "score": t.score}
+                | ({} if t.raw_score is None else {"raw_score": t.raw_score})
+                for t in group
+            ]
             results[name] = g
         result.groups = results
         tell("aggregates", result)
-        names = list(groups)
-        pairs = {
-            (x, y): [score_dict[x], score_dict[y]]
-            for i, x in enumerate(names)
-            for y in names[i + 1 :]
-            if matrices[x][1] == matrices[y][1]  # the same tasks
-        }
+        pairs = _pairs(matrices)
         improvement = []
         if pairs:
             sign = -1.0 if lower else 1.0  # lower RMSE is the improvement
             pair_dict = {f"{x}|{y}": [sign * a, sign * b] for (x, y), (a, b) in pairs.items()}
+            total = len(pairs) * (poi_reps + 2)
             p_points, p_intervals = library.get_interval_estimates(
                 pair_dict,
-                probability_of_improvement,
+                _reporting(probability_of_improvement, total, "P(X > Y)", progress),
                 reps=poi_reps,
                 confidence_interval_size=CONFIDENCE,
             )
@@ -785,6 +675,88 @@ def compare(
         result.improvement = improvement
     result.seconds = round(time.perf_counter() - started, 3)
     return result
+
+
+def _pairs(
+    matrices: dict[str, tuple[np.ndarray, list[str]]],
+) -> dict[tuple[str, str], list[np.ndarray]]:
+    """The pairs of groups with the same tasks, each with its two score matrices."""
+    names = list(matrices)
+    return {
+        (x, y): [matrices[x][0], matrices[y][0]]
+        for i, x in enumerate(names)
+        for y in names[i + 1 :]
+        if matrices[x][1] == matrices[y][1]
+    }
+
+
+def bootstrap_bytes(reps: int, statistics: int) -> int:
+    """Bytes that rliable's ``get_interval_estimates`` holds for ``reps`` resamples of a
+    function of ``statistics`` numbers: arch's ``_construct_bootstrap_estimates`` keeps a
+    ``(reps, statistics)`` float64 array of results and one as large for studentized results,
+    and the percentile interval copies one column (tracemalloc's peak: 72 bytes a resample for
+    the four aggregates, 24 for P(X > Y)). The resamples themselves (runs x tasks) are drawn
+    one at a time."""
+    return 8 * reps * (2 * statistics + 1)
+
+
+def _check_reps(
+    reps: Any, poi_reps: Any, matrices: dict[str, tuple[np.ndarray, list[str]]]
+) -> tuple[int, int]:
+    """``reps`` and ``poi_reps`` (default ``min(reps, POI_REPS)``) within what this machine's
+    memory holds: :func:`bootstrap_bytes`, plus per resample a few copies of the largest
+    group's scores (the draw, the IQM's sort) and, for P(X > Y), two booleans per pair of
+    runs (its ``x > y`` and ``x == y``)."""
+    largest = max(m.size for m, _ in matrices.values())
+    reps = check_in_memory(
+        "reps",
+        reps,
+        100,
+        bootstrap_bytes(1, len(AGGREGATES)),
+        fixed=4 * 8 * largest,
+        what="rliable's bootstrap arrays",
+        per="a resample",
+    )
+    poi_reps = min(reps, POI_REPS) if poi_reps is None else poi_reps
+    pair_bytes = [
+        2 * a.shape[0] * b.shape[0] * a.shape[1] + 4 * 8 * (a.size + b.size)
+        for a, b in _pairs(matrices).values()
+    ]
+    poi_reps = check_in_memory(
+        "poi_reps",
+        poi_reps,
+        100,
+        bootstrap_bytes(1, 1),
+        fixed=max(pair_bytes, default=0),
+        what="rliable's bootstrap arrays of P(X > Y)",
+        per="a resample",
+    )
+    return reps, poi_reps
+
+
+# Seconds between two reports of a long bootstrap's progress.
+PROGRESS_SECONDS = 5.0
+
+
+def _reporting(
+    func: Callable[..., Any], total: int, what: str, progress: Callable[[str], None] | None
+) -> Callable[..., Any]:
+    """``func``, telling ``progress`` how many of ``total`` calls are done every
+    :data:`PROGRESS_SECONDS` (rliable calls it once a resample)."""
+    if progress is None:
+        return func
+    done, last = 0, time.monotonic()
+
+    def counted(*args: Any) -> Any:
+        nonlocal done, last
+        done += 1
+        now = time.monotonic()
+        if now - last >= PROGRESS_SECONDS:
+            last = now
+            progress(f"bootstrap of {what}: {done} of {total} resamples ({100 * done // total} %)")
+        return func(*args)
+
+    return counted
 
 
 # -- formatting ------------------------------------------------------------------------------
