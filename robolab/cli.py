@@ -935,8 +935,9 @@ def _tell_left_out(result: Any) -> None:
     unfinished = [item for item in result.left_out if item["kind"] != "cannot be scored"]
     for items, what in ((bad, "warning: left out"), (unfinished, "note: left out")):
         if items:
-            kind = "that cannot be scored" if items is bad else "that did not finish"
-            _log(f"robolab compare: {what} {len(items)} trials {kind}:")
+            kind = "cannot be scored" if items is bad else "did not finish"
+            trials = "trial that" if len(items) == 1 else "trials that"
+            _log(f"robolab compare: {what} {len(items)} {trials} {kind}:")
             for item in items:
                 _log(f"  {item['reason']}")
     for folder in result.unscored_dirs:

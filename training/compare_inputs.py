@@ -210,7 +210,7 @@ def _evaluations(path: Path, column: str) -> list[tuple[float, float, float]]:
     try:
         header, rows = runs.read_csv_table(path, required=("episode", "timesteps"))
     except runs.CsvDamage as err:
-        raise _Bad(f"{err}; it holds no evaluations that can be read") from err
+        raise _Bad(str(err)) from err
     except OSError as err:
         raise _Bad(f"{path} cannot be read ({err.strerror or err})") from err
     if not rows:
@@ -345,10 +345,11 @@ def _estimator_trials(
 
 
 def _duplicates(trials: list[Trial]) -> tuple[list[Trial], list[LeftOut]]:
-    """The first trial (by path) of each identity; the others as left out."""
+    """The first trial found (in the order of the directories given) of each identity; the
+    others as left out."""
     first: dict[tuple[Any, ...], Trial] = {}
     kept, left = [], []
-    for trial in sorted(trials, key=lambda t: str(t.path)):
+    for trial in trials:
         seen = first.setdefault((trial.kind, trial.identity), trial)
         if seen is trial:
             kept.append(trial)
@@ -364,8 +365,7 @@ def _duplicates(trials: list[Trial]) -> tuple[list[Trial], list[LeftOut]]:
                 task=trial.task,
             )
         )
-    order = {id(t): i for i, t in enumerate(trials)}
-    return sorted(kept, key=lambda t: order[id(t)]), left
+    return kept, left
 
 
 def collect(
@@ -411,7 +411,9 @@ def collect(
             damage = sweeps.damaged.get(folder.parent.resolve())
             row = sweeps.rows.get(key)
             if damage is not None:
-                left.append(LeftOut(folder, f"its sweep's {damage.reason}", damage.remedy))
+                left.append(
+                    LeftOut(folder, f"{folder}: its sweep's {damage.reason}", damage.remedy)
+                )
             elif row is not None and not row.finished:
                 left.append(_unfinished(folder, row))
             else:
@@ -509,8 +511,8 @@ def _not_walked(key: Path, row: _SweepRow) -> LeftOut:
 def _unfinished(folder: Path, row: _SweepRow) -> LeftOut:
     return LeftOut(
         folder,
-        f"{row.csv} line {row.line}: status {row.values.get('status')!r} (the trial did "
-        "not finish)",
+        f"{folder}: the trial did not finish ({row.csv} line {row.line}: status "
+        f"{row.values.get('status')!r})",
         "rerun the sweep",
         bad=False,
         settings=dict(row.values),

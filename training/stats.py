@@ -406,7 +406,8 @@ class Comparison:
         if self.left_out:
             unknown = sum(1 for item in self.left_out if item["group"] is None)
             lines.append(
-                f"({len(self.left_out)} trials left out, each with its reason in compare.json"
+                f"({len(self.left_out)} trial{'s' * (len(self.left_out) != 1)} left out, "
+                "each with its reason in compare.json"
                 + (f"; {unknown} of them in no group (settings unreadable)" if unknown else "")
                 + ")"
             )
@@ -559,9 +560,7 @@ def compare(
     ``progress(message)`` hears how far a long bootstrap is (every :data:`PROGRESS_SECONDS`).
     """
     started = time.perf_counter()
-    check_number("reps", reps, 100, integer=True)
-    if poi_reps is not None:
-        check_number("poi_reps", poi_reps, 100, integer=True)
+    _check_reps(reps, poi_reps, {})  # the resamples' own arrays, before reading anything
     seed = int(check_number("seed", seed, 0, 2**32 - 1, integer=True))
     if target is not None:
         target = check_number("target", target)
@@ -706,8 +705,8 @@ def _check_reps(
     """``reps`` and ``poi_reps`` (default ``min(reps, POI_REPS)``) within what this machine's
     memory holds: :func:`bootstrap_bytes`, plus per resample a few copies of the largest
     group's scores (the draw, the IQM's sort) and, for P(X > Y), two booleans per pair of
-    runs (its ``x > y`` and ``x == y``)."""
-    largest = max(m.size for m, _ in matrices.values())
+    runs (its ``x > y`` and ``x == y``) of the groups' ``matrices``."""
+    largest = max((m.size for m, _ in matrices.values()), default=0)
     reps = check_in_memory(
         "reps",
         reps,
@@ -745,7 +744,8 @@ def _reporting(
     :data:`PROGRESS_SECONDS` (rliable calls it once a resample)."""
     if progress is None:
         return func
-    done, last = 0, time.monotonic()
+    done, start = 0, time.monotonic()
+    last = start
 
     def counted(*args: Any) -> Any:
         nonlocal done, last
@@ -753,7 +753,11 @@ def _reporting(
         now = time.monotonic()
         if now - last >= PROGRESS_SECONDS:
             last = now
-            progress(f"bootstrap of {what}: {done} of {total} resamples ({100 * done // total} %)")
+            left = (now - start) / done * (total - done)
+            progress(
+                f"bootstrap of {what}: {done} of {total} resamples ({100 * done // total} %, "
+                f"about {left:.0f} s left)"
+            )
         return func(*args)
 
     return counted

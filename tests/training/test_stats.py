@@ -284,3 +284,62 @@ def test_rliable_comes_without_archs_volatility_models_and_arch_stays_whole():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert done.stdout.split("\n")[:3] == ["False", "True True", "AttributeError"]
+
+
+def test_reps_are_bounded_by_memory_and_the_error_gives_the_largest(sweep, monkeypatch, capsys):
+    from robolab import checks
+
+    root, _ = sweep
+    argv = ["compare", str(root), "--plots", "none"]
+    # a trillion resamples: refused before anything is allocated (rliable keeps them all)
+    assert main([*argv, "--reps", str(10**12)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("robolab compare: error: reps must be an integer from 100 to ")
+    assert "72 bytes a resample: 1000000000000 would need 65.5 TiB" in err and "of memory" in err
+    assert main([*argv, "--poi-reps", str(10**12)]) == 2
+    assert "poi_reps must be an integer from 100 to" in capsys.readouterr().err
+    for value in ("0", "-5", "99"):
+        for flag in ("--reps", "--poi-reps"):
+            assert main([*argv, flag, value]) == 2
+            assert "_reps must be" in capsys.readouterr().err.replace("reps must", "_reps must")
+    # the bound is the memory over the real arrays: 72 bytes a resample plus 4 copies of a
+    # group's 10 scores
+    monkeypatch.setattr(checks, "memory_limit", lambda: 100_000)
+    largest = (100_000 - 4 * 8 * 10) // 72
+    with pytest.raises(ValueError, match=f"from 100 to {largest}, got {largest + 1} "):
+        compare([root], reps=largest + 1, curves=False, profiles=False)
+    assert compare([root], reps=largest, curves=False, profiles=False).reps == largest
+
+
+def test_the_memory_bound_is_what_rliable_holds():
+    # tracemalloc's peak of rliable's get_interval_estimates grows by bootstrap_bytes a resample
+    import tracemalloc
+
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=(10, 2)), rng.normal(size=(8, 2))
+    stats._library()
+    for func, count, data in (
+        (stats.aggregate_func(475.0), 4, {"a": x}),
+        (stats.probability_of_improvement, 1, {"a|b": [x, y]}),
+    ):
+        library.get_interval_estimates(data, func, reps=100)  # imports and caches, untraced
+        peaks = []
+        for reps in (1000, 3000):
+            tracemalloc.start()
+            library.get_interval_estimates(data, func, reps=reps)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+            tracemalloc.stop()
+        per_resample = (peaks[1] - peaks[0]) / 2000
+        assert per_resample == pytest.approx(stats.bootstrap_bytes(1, count), rel=0.1)
+        assert peaks[1] >= stats.bootstrap_bytes(3000, count)
+
+
+def test_a_long_bootstrap_reports_its_progress(sweep, monkeypatch):
+    root, _ = sweep
+    heard: list[str] = []
+    monkeypatch.setattr(stats, "PROGRESS_SECONDS", 0.0)  # every resample
+    compare([root], reps=100, curves=False, profiles=False, progress=heard.append)
+    aggregates = [m for m in heard if m.startswith("bootstrap of the aggregates: ")]
+    assert len(aggregates) == 3 * 102  # 3 groups x (100 resamples + 2 point estimates)
+    assert aggregates[-1].startswith("bootstrap of the aggregates: 306 of 306 resamples (100 %")
+    assert sum(m.startswith("bootstrap of P(X > Y): ") for m in heard) == 3 * 102
