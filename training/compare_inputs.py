@@ -53,7 +53,7 @@ _RUN_COLUMNS = ("trial", "run", "run_dir", "dir", "path", "directory")
 # Files that make a directory a run (a run directory without its config.yaml is a damaged one).
 _RUN_FILES = (runs.CONFIG, runs.EVAL, runs.METRICS)
 _RESUME = "resume the run (robolab train --resume RUN) or rerun it"
-SKIP_HINT = "or give --skip-bad to leave out the runs that cannot be scored"
+SKIP_HINT = "or leave out the runs that cannot be scored (robolab compare --skip-bad)"
 
 
 @dataclass
