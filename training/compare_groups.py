@@ -93,7 +93,7 @@ def normalize(
 
 
 def _keys(
-    kind: str, by: Sequence[str], trials: list[Trial], normalized: bool
+    kind: str, by: Sequence[str], tasks: set[str], normalized: bool
 ) -> tuple[list[str], bool]:
     """The grouping keys, and whether ``env`` was added to keep envs apart."""
     if by:
@@ -104,7 +104,7 @@ def _keys(
         keys = ["algo"] if normalized else ["env", "algo"]
     if kind == "estimator" and "estimator" not in keys:
         keys = ["estimator", *keys]
-    split = not normalized and "env" not in keys and len({t.task for t in trials}) > 1
+    split = not normalized and "env" not in keys and len(tasks) > 1
     return (["env", *keys] if split else keys), split
 
 
@@ -124,7 +124,8 @@ def group(
     left-out trial whose settings are known gets its ``group``), and whether ``env`` was
     added to the keys."""
     kind = trials[0].kind
-    keys, split = _keys(kind, by, trials, normalized)
+    tasks = {t.task for t in trials} | {i.task for i in left_out if i.task is not None}
+    keys, split = _keys(kind, by, tasks, normalized)
     known = sorted({k for t in trials for k in t.settings})
     for key in by:
         if not any(key in t.settings for t in trials):

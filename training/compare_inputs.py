@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from robolab.checks import is_real
 from training import runs
 
 __all__ = ["SCORES", "Found", "LeftOut", "Trial", "Unscorable", "collect", "find_trials"]
@@ -326,7 +327,7 @@ def _estimator_trials(
             )
         value = rmse[chosen]
         mine = settings | {"estimator": name, "component": chosen}
-        if value is None or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not (is_real(value) and math.isfinite(value)):
             what = "missing (NaN: the estimator diverged?)" if value is None else repr(value)
             left.append(
                 LeftOut(

@@ -148,3 +148,23 @@ def test_a_normalised_group_needs_as_many_runs_of_each_env(two_envs, capsys):
     assert (
         item["path"].endswith("CartPole-v0__sarsa__7__x") and "beyond the 3 runs" in item["reason"]
     )
+
+
+def test_a_run_left_out_is_counted_in_its_own_envs_group(tmp_path, capsys):
+    # --by algo: the cart-pole runs scored, the grid room's one run damaged; its env is known
+    # from its config, so it counts in a group of its own env, not in the cart-pole's
+    for seed in range(3):
+        write_run(tmp_path, "q-learning", seed, [100.0 + seed])
+    run = write_run(tmp_path, "q-learning", 0, [0.1], env="robolab/GridRoom-v0")
+    (run / "eval.csv").write_text("episode,timesteps,mean_return\n")
+    argv = ["compare", str(tmp_path), "--by", "algo", "--reps", "100", "--plots", "none"]
+    assert main([*argv, "--skip-bad", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["found"] == {
+        "env=CartPole-v0, algo=q-learning": 3,
+        "env=GridRoom-v0, algo=q-learning": 1,
+    }
+    assert list(out["groups"]) == ["env=CartPole-v0, algo=q-learning"]
+    assert main([*argv, "--skip-bad"]) == 0
+    table = capsys.readouterr().out
+    assert "env=GridRoom-v0, algo=q-learning     0      1" in table

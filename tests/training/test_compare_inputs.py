@@ -181,7 +181,7 @@ def test_a_run_whose_config_is_missing_or_damaged_is_an_error(three, capsys, con
     else:
         (run / "config.yaml").write_bytes(config.encode() if isinstance(config, str) else config)
     code, _, err = _compare(capsys, str(root))
-    assert code == 2 and str(run) in err and words in err, err
+    assert code == 2 and str(run) in err and words in err and err.count("\n") == 1, err
     code, out, err = _compare(capsys, str(root), "--skip-bad")
     assert code == 0 and out["groups"]["CartPole-v0 q-learning"]["runs"] == 2
     (item,) = out["left_out"]
@@ -310,7 +310,7 @@ def test_a_damaged_trials_csv_is_an_error(tmp_path, capsys, damage, words):
     path = tmp_path / "sweep" / "trials.csv"
     path.write_text(damage(path.read_text()))
     code, _, err = _compare(capsys, str(tmp_path / "sweep"))
-    assert code == 2 and str(path) in err and words in err, err
+    assert code == 2 and str(path) in err and words in err and err.count("\n") == 1, err
     code, out, err = _compare(capsys, str(tmp_path / "sweep"), "--skip-bad")
     # no run of a sweep whose index is damaged is used
     assert code == 2 and "found no evaluated runs" in err and f"{made[0]}: its sweep's" in err
@@ -340,7 +340,7 @@ def test_a_damaged_comparison_json_is_an_error(tmp_path, capsys, text, words):
     path = tmp_path / "e2" / "comparison.json"
     path.write_bytes(text.encode() if isinstance(text, str) else text)
     code, _, err = _compare(capsys, str(tmp_path))
-    assert code == 2 and str(path) in err and words in err, err
+    assert code == 2 and str(path) in err and words in err and err.count("\n") == 1, err
     code, out, _ = _compare(capsys, str(tmp_path), "--skip-bad")
     assert code == 0 and out["groups"]["kf"]["runs"] == 2
 
