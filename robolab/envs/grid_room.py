@@ -27,6 +27,7 @@ __all__ = [
     "TASKS",
     "DecodedState",
     "GridRoomEnv",
+    "Outcome",
     "TileCodec",
     "check_rewards",
     "draw_disc",
@@ -53,6 +54,16 @@ class DecodedState(NamedTuple):
     tile: Tile
     cleaned: np.ndarray | None  # "visited": the bool mask over free tiles, else None
     neighbours: tuple[int, int, int, int] | None  # codes up, down, left, right; not "position"
+
+
+class Outcome(NamedTuple):
+    """One outcome of an action in :meth:`GridRoomEnv.model_outcomes`."""
+
+    prob: float
+    p: int  # the robot's free-tile index after the step
+    mask: int  # the cleaned mask after the step
+    reward: float
+    terminated: bool
 
 
 def check_rewards(**rewards: float) -> dict[str, float]:
@@ -471,12 +482,59 @@ class GridRoomEnv(gym.Env):
         return self._encode(self._pos, self._mask), sum(terms), terminated, False, info
 
     # -- exact model ---------------------------------------------------------------------
+    # The state behind every observation is (p, mask): the robot's free-tile index and the
+    # cleaned mask (bit i: free tile i). The methods below expose the dynamics on it exactly;
+    # transition_model() tabulates them over the observations where those are the state.
+    @property
+    def task(self) -> str:
+        """The ``task`` argument: ``"coverage"`` or ``"goal"``."""
+        return self._task
+
+    def model_start(self) -> tuple[int, int]:
+        """The state ``(p, mask)`` every episode starts from (the entrance, cleaned)."""
+        return self._start, 1 << self._start
+
+    def model_observation(self, p: int, mask: int) -> int:
+        """The observation of state ``(p, mask)`` in this env's observation mode."""
+        return self._encode(p, mask)
+
+    def model_terminal(self, p: int, mask: int) -> bool:
+        """Whether state ``(p, mask)`` ends the episode (the task is complete)."""
+        return p == self._goal and (self._task == "goal" or mask == self._full)
+
+    def model_outcomes(self, p: int, mask: int, action: int) -> list[Outcome]:
+        """Every outcome of ``action`` in the non-terminal state ``(p, mask)``, as ``step``
+        draws them: a sensing error (with probability e by a wall) or a bump stays, a move onto
+        a push tile is pushed on with ``push_prob``. Outcomes ending in the same state are
+        listed apart. The probabilities, next tile and termination depend on ``mask`` only
+        in the coverage task; the reward also through the revisit penalty."""
+        waste = self._sensing_error if self._by_wall[p] else 0.0
+        dest = self._next[p][action]
+        if dest < 0:
+            return [Outcome(1.0, p, mask, self._reward_bump, False)]
+        moves = [(1.0 - waste, dest)]
+        to = self._push_to[dest]
+        if to >= 0:
+            q = self._push_prob
+            moves = [((1.0 - waste) * q, to), ((1.0 - waste) * (1.0 - q), dest)]
+        out = [Outcome(waste, p, mask, self._reward_bump, False)] if waste > 0.0 else []
+        for prob, d in moves:
+            if prob == 0.0:
+                continue
+            new = mask | (1 << d)
+            done = self.model_terminal(d, new)
+            cost = self._reward_revisit if (mask >> d) & 1 else self._reward_move
+            out.append(Outcome(prob, d, new, self._reward_complete if done else cost, done))
+        return out
+
     def transition_model(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(P, R, terminal)``: ``P[s, a, s']``, expected ``R[s, a]`` and a bool mask of
         terminal states, over this env's observations; terminal states are absorbing with
         reward 0. Exact for ``"visited"`` (rooms of <= 2048 states, i.e. <= 8 free tiles);
         for ``"position"`` only with the goal task, where a move costs ``reward_move`` whether
-        or not the tile was visited before (the revisit penalty needs the visited mask)."""
+        or not the tile was visited before (the revisit penalty needs the visited mask).
+        :mod:`training.markov` builds the chain of a policy on :meth:`model_outcomes` instead,
+        over the states it reaches, for any observation and room size."""
         if self._observation in ("neighbours", "frontier") or (
             self._observation == "position" and self._task != "goal"
         ):
@@ -491,37 +549,18 @@ class GridRoomEnv(gym.Env):
         terminal = np.zeros(n_s, dtype=bool)
         visited = self._observation == "visited"
         for s in range(n_s):
+            # "position" (goal task): the mask is kept empty, so every move costs reward_move.
             p, mask = divmod(s, self._k) if visited else (s, 0)
             if visited and not (mask >> p) & 1:
                 P[s, :, s] = 1.0  # the robot's tile is always cleaned: unreachable, absorbing
                 continue
-            if p == self._goal and (self._task == "goal" or mask == self._full):
+            if self.model_terminal(p, mask):
                 terminal[s], P[s, :, s] = True, 1.0
                 continue
-            waste = self._sensing_error if self._by_wall[p] else 0.0
-            for a, dest in enumerate(self._next[p]):
-                if dest < 0:
-                    outcomes = [(1.0, -1)]
-                elif self._push_to[dest] < 0:
-                    outcomes = [(waste, -1), (1.0 - waste, dest)]
-                else:
-                    q = self._push_prob
-                    outcomes = [(waste, -1), ((1.0 - waste) * q, self._push_to[dest])]
-                    outcomes.append(((1.0 - waste) * (1.0 - q), dest))
-                for prob, d in outcomes:
-                    if prob == 0.0:
-                        continue
-                    if d < 0:
-                        P[s, a, s] += prob
-                        R[s, a] += prob * self._reward_bump
-                        continue
-                    new = mask | (1 << d) if visited else 0
-                    done = d == self._goal and (self._task == "goal" or new == self._full)
-                    cost = (
-                        self._reward_revisit if visited and (mask >> d) & 1 else self._reward_move
-                    )
+            for a in range(4):
+                for prob, d, new, reward, _ in self.model_outcomes(p, mask, a):
                     P[s, a, d * self._k + new if visited else d] += prob
-                    R[s, a] += prob * (self._reward_complete if done else cost)
+                    R[s, a] += prob * reward
         return P, R, terminal
 
     # -- rendering -----------------------------------------------------------------------
