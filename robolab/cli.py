@@ -6,7 +6,8 @@ for deep runs), ``evaluate`` (a run, a policy file or a built-in policy; ``--lay
 cleaner on a room: coverage, time to the goal, collisions per minute, against the followers:
 :mod:`training.cleaning`), ``render`` (episodes of a policy to an MP4 or GIF), ``estimate``
 (state estimators compared by Monte Carlo on the cart-pole or the cleaner), ``plan`` (the exact
-minimum covering walk of a room, and boustrophedon), ``sweep`` (a grid of training trials on
+minimum covering walk of a room, and boustrophedon), ``analyze`` (the Markov chain of a
+policy on GridRoom: :mod:`training.markov`), ``sweep`` (a grid of training trials on
 local workers or a Ray cluster), ``compare`` (statistics across seeds with rliable:
 :mod:`training.stats`), ``report`` (one self-contained HTML page: :mod:`training.report`),
 ``demo`` (what ``make demo`` runs).
@@ -894,6 +895,43 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    import time
+
+    from training.markov import analyze_policy
+    from training.policies import load_policy, policy_source
+
+    room = {"layout": args.layout, "task": args.task}
+    room |= {"push_prob": args.push_prob, "sensing_error": args.sensing_error}
+    room = {k: v for k, v in room.items() if v is not None}
+    limit = {}
+    if args.max_episode_steps is not None:
+        if args.max_episode_steps < 1:
+            raise CLIError(f"--max-episode-steps must be >= 1, got {args.max_episode_steps}")
+        limit["max_episode_steps"] = args.max_episode_steps
+    if _is_builtin(args.policy):
+        env, policy = load_policy(args.policy, "robolab/GridRoom-v0", **room, **limit)
+    elif room:
+        flags = ", ".join("--" + k.replace("_", "-") for k in room)
+        raise CLIError(f"a run acts in the room it was trained in; drop {flags}")
+    else:
+        env, policy = load_policy(args.policy, which=_which(args), **limit)
+    options = {"horizon": args.horizon, "progress": _log}
+    if args.max_states is not None:
+        options["max_states"] = args.max_states
+    start = time.perf_counter()
+    analysis = analyze_policy(env, policy, **options)
+    source = policy_source(args.policy, _which(args))
+    result = {
+        "policy": args.policy,
+        "policy_file": None if source is None else str(source),
+        **analysis.to_dict(),
+        "seconds": round(time.perf_counter() - start, 3),
+    }
+    print(json.dumps(result) if args.json else analysis.summary())
+    return 0
+
+
 def _plots(text: str) -> tuple[str, ...]:
     """``--plots``: comma-separated names of training.stats.PLOTS, or none."""
     from training.stats import PLOTS
@@ -1234,6 +1272,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_json(p)
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "analyze", help="the Markov chain of a policy on GridRoom: moves to finish, steady state"
+    )
+    p.add_argument(
+        "--policy", required=True, help="a GridRoom tabular run (or its .npz) or 'random'"
+    )
+    p.add_argument(
+        "--layout", default=None, help="the room of a built-in policy (default seed-room-a)"
+    )
+    p.add_argument("--task", default=None, choices=("coverage", "goal"), help="built-in policy")
+    p.add_argument("--push-prob", type=float, default=None, help="built-in policy (default 0.5)")
+    p.add_argument("--sensing-error", type=float, default=None, help="built-in policy (default 0)")
+    p.add_argument(
+        "--max-episode-steps", type=int, default=None, help="the time limit (default: the env's)"
+    )
+    p.add_argument(
+        "--max-states", type=int, default=None, help="refuse larger chains (default 500000)"
+    )
+    p.add_argument(
+        "--horizon", type=int, default=None, help="P(T = k) up to k = this (default 1000)"
+    )
+    _add_final(p)
+    _add_json(p)
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser(
         "sweep", help="train the product of envs, algos, seeds and settings (local or Ray)"

@@ -108,6 +108,12 @@ class RandomPolicy:
     def __call__(self, obs: np.ndarray) -> Any:
         return self.space.sample()
 
+    def action_probabilities(self, obs: Any) -> np.ndarray:
+        """``pi(a | obs)``: uniform over a ``Discrete`` action space (exact analyses use it)."""
+        if not isinstance(self.space, gym.spaces.Discrete):
+            raise ValueError(f"action probabilities need a Discrete action space, got {self.space}")
+        return np.full(int(self.space.n), 1.0 / int(self.space.n))
+
 
 def builtin_policy(name: str, env: gym.Env, seed: int | None = None) -> Callable[[np.ndarray], Any]:
     """A built-in policy by name.

@@ -16,8 +16,9 @@ A deep run's policy is :class:`DeepPolicy`.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -33,11 +34,13 @@ __all__ = [
     "BEST_TABLE",
     "FINAL_TABLE",
     "WHICH",
+    "Episode",
     "GreedyTabularPolicy",
     "episode_success",
     "evaluate",
     "load_policy",
     "make_run_env",
+    "play",
     "policy_source",
     "run_of",
 ]
@@ -242,12 +245,19 @@ def episode_success(env: gym.Env, terminated: bool, truncated: bool) -> bool | N
     return bool(terminated)
 
 
-def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[str, Any]:
-    """Run ``episodes`` episodes; mean and standard deviation of the return, success rate,
-    and, for the cleaner, mean coverage."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    returns, lengths, successes, coverage = [], [], [], []
+class Episode(NamedTuple):
+    """One episode of :func:`play`: its return, its steps and how it ended."""
+
+    total: float
+    steps: int
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any]  # of the last step
+
+
+def play(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> Iterator[Episode]:
+    """``episodes`` episodes of ``policy`` in ``env``, the i-th from ``env.reset(seed=seed + i)``
+    (a policy with a ``reset`` method is reset before each)."""
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
         if hasattr(policy, "reset"):
@@ -258,11 +268,21 @@ def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[st
             total += float(reward)
             steps += 1
             done = terminated or truncated
-        returns.append(total)
-        lengths.append(steps)
-        successes.append(episode_success(env, terminated, truncated))
-        if "coverage" in info:
-            coverage.append(float(info["coverage"]))
+        yield Episode(total, steps, bool(terminated), bool(truncated), info)
+
+
+def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[str, Any]:
+    """Run ``episodes`` episodes (:func:`play`); mean and standard deviation of the return,
+    success rate, and, for the cleaner, mean coverage."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    returns, lengths, successes, coverage = [], [], [], []
+    for episode in play(env, policy, episodes, seed):
+        returns.append(episode.total)
+        lengths.append(episode.steps)
+        successes.append(episode_success(env, episode.terminated, episode.truncated))
+        if "coverage" in episode.info:
+            coverage.append(float(episode.info["coverage"]))
     out: dict[str, Any] = {
         "episodes": episodes,
         "mean_return": float(np.mean(returns)),
