@@ -69,6 +69,7 @@ __all__ = [
     "analyze_chain",
     "analyze_policy",
     "communicating_classes",
+    "compare_episodes",
     "period",
     "policy_chain",
     "stationary_distribution",
@@ -433,6 +434,52 @@ def analyze_chain(
             max(float(((2 * k + 1) * survive).sum()) - out.expected_length**2, 0.0)
         )
     return out
+
+
+def compare_episodes(result: ChainAnalysis, lengths: Any, terminated: Any) -> dict[str, Any]:
+    """``result`` against episodes played under its time limit: their mean length, its standard
+    error and ``z = (mean - E min(T, L)) / se``, the fraction terminated, and a chi-square test
+    of the counts of (finished at k, truncated) against the chain's, neighbouring outcomes merged
+    until each bin expects at least 5 (``chi2_pvalue`` None with fewer than two bins)."""
+    if result.time_limit is None:
+        raise ValueError("compare_episodes needs the time limit the episodes were played under")
+    lengths = np.asarray(lengths, dtype=np.int64)
+    terminated = np.asarray(terminated, dtype=bool)
+    n, limit = lengths.size, result.time_limit
+    if n < 2 or terminated.shape != lengths.shape or np.any((lengths < 1) | (lengths > limit)):
+        raise ValueError(f"need at least 2 episodes with lengths in [1, {limit}]")
+    mean, se = float(lengths.mean()), float(lengths.std(ddof=1) / math.sqrt(n))
+    assert result.expected_length is not None
+    pmf = result.length_pmf[:limit]
+    expected = np.append(pmf, max(0.0, 1.0 - pmf.sum())) * n
+    observed = np.bincount(np.where(terminated, lengths, limit + 1) - 1, minlength=limit + 1)
+    f_obs, f_exp, o, e = [], [], 0.0, 0.0
+    for ob, ex in zip(observed, expected, strict=True):
+        o, e = o + ob, e + ex
+        if e >= 5:
+            f_obs.append(o)
+            f_exp.append(e)
+            o = e = 0.0
+    if f_obs:
+        f_obs[-1] += o
+        f_exp[-1] += e
+    pvalue = None
+    if len(f_obs) >= 2:
+        from scipy.stats import chisquare
+
+        scaled = np.array(f_exp) * (sum(f_obs) / sum(f_exp))  # the sums differ by rounding
+        pvalue = float(chisquare(f_obs, scaled).pvalue)
+    diff = mean - result.expected_length
+    return {
+        "episodes": n,
+        "mean_length": mean,
+        "se_length": se,
+        "z": diff / se if se > 0 else (0.0 if diff == 0 else math.copysign(math.inf, diff)),
+        "terminated": float(terminated.mean()),
+        "impossible": int(observed[expected < 1e-12 * n].sum()),  # outcomes the chain rules out
+        "chi2_bins": len(f_obs),
+        "chi2_pvalue": pvalue,
+    }
 
 
 # -- a policy on GridRoom ------------------------------------------------------------------

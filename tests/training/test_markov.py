@@ -14,7 +14,6 @@ import re
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy import stats
 
 import robolab  # noqa: F401  (registers robolab/GridRoom-v0)
 from robolab.cli import main
@@ -26,6 +25,7 @@ from training.markov import (
     analyze_chain,
     analyze_policy,
     communicating_classes,
+    compare_episodes,
     period,
     policy_chain,
     stationary_distribution,
@@ -79,27 +79,13 @@ def _agrees(analysis, lengths: np.ndarray, terminated: np.ndarray) -> None:
     """Mean length within 3 standard errors; P(terminated) within 3 binomial standard errors;
     the distribution of (length, terminated) by chi-square, bins merged to >= 5 expected."""
     r = analysis.result
-    n, limit = len(lengths), r.time_limit
-    mean = r.expected_length
-    assert abs(lengths.mean() - mean) < 3 * lengths.std(ddof=1) / math.sqrt(n)
+    n = len(lengths)
+    assert abs(lengths.mean() - r.expected_length) < 3 * lengths.std(ddof=1) / math.sqrt(n)
     p = r.p_terminated
     assert abs(terminated.mean() - p) <= 3 * math.sqrt(p * (1 - p) / n) + 1e-12
-    # Categories: finished at k = 1 .. limit, and truncated at the limit.
-    expected = np.append(r.length_pmf[:limit], 1.0 - r.length_pmf[:limit].sum()) * n
-    observed = np.bincount(np.where(terminated, lengths, limit + 1) - 1, minlength=limit + 1)
-    assert not np.any((observed > 0) & (expected < 1e-9)), "an outcome the chain rules out"
-    f_obs, f_exp, o, e = [], [], 0.0, 0.0
-    for ob, ex in zip(observed, expected, strict=True):
-        o, e = o + ob, e + ex
-        if e >= 5:
-            f_obs.append(o)
-            f_exp.append(e)
-            o = e = 0.0
-    f_obs[-1] += o
-    f_exp[-1] += e
-    assert len(f_obs) >= 5
-    f_exp = np.array(f_exp) * (sum(f_obs) / sum(f_exp))  # rounding of the tail
-    assert stats.chisquare(f_obs, f_exp).pvalue > 1e-3
+    check = compare_episodes(r, lengths, terminated)
+    assert check["impossible"] == 0 and abs(check["z"]) < 3
+    assert check["chi2_bins"] >= 5 and check["chi2_pvalue"] > 1e-3
 
 
 # -- the textbook's chains -------------------------------------------------------------------
@@ -207,6 +193,11 @@ def test_random_policy_on_a_windy_room_against_the_env() -> None:
     lengths, terminated = _monte_carlo(env, RandomPolicy(env, seed=0))
     _agrees(analysis, lengths, terminated)
     assert abs(lengths.mean() - r.expected_moves) < 3 * r.std_moves / math.sqrt(EPISODES)
+    # The same checks tell the chain of another room apart: pushes at 0.2 instead of 0.5.
+    other = _grid(TINY, sensing_error=0.2, push_prob=0.2)
+    lengths, terminated = _monte_carlo(other, RandomPolicy(other, seed=0), 2000)
+    check = compare_episodes(r, lengths, terminated)
+    assert check["z"] < -3 and check["chi2_pvalue"] < 1e-3
 
 
 def _greedy_visited(env: gym.Env) -> np.ndarray:
