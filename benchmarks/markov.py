@@ -13,6 +13,8 @@ standard errors of the chain's ``E min(T, L)`` (``L`` the time limit).
   before.
 * ``random_generated_wind``: the built-in ``random`` policy on ``random-4x4@13`` (13 free
   tiles, 4 push tiles).
+* ``random_maze``: ``random`` on ``seed-maze``'s goal task with sensing errors (0.1): the
+  tile is the state, and the registered limit of 1000 moves cuts 40 % of the walks short.
 * ``random_seed_room_wind``: ``random`` on ``seed-room-wind``: its chain passes
   ``--max-states`` and the analysis refuses it (the time that takes); the episodes with the
   registered limit of 1000 moves and without a limit.
@@ -48,7 +50,7 @@ TRAIN = (
     "epsilon_schedule=exponential epsilon_decay=0.999 max_episode_steps=300 eval_every=250 "
     "eval_episodes=20"
 ).split()
-PARTS = ("greedy", "generated", "random", "table")
+PARTS = ("greedy", "generated", "maze", "random", "table")
 
 
 def _episodes(env: gym.Env, policy, episodes: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -123,6 +125,18 @@ def bench_generated(episodes: int) -> None:
         RandomPolicy(env, seed=0),
         episodes,
         analyze_command="robolab analyze --policy random --layout random-4x4@13 --json",
+    )
+
+
+def bench_maze(episodes: int) -> None:
+    env = gym.make("robolab/GridRoom-v0", layout="seed-maze", task="goal", sensing_error=0.1)
+    _exact_and_monte_carlo(
+        "random_maze",
+        env,
+        RandomPolicy(env, seed=0),
+        episodes,
+        analyze_command="robolab analyze --policy random --layout seed-maze --task goal "
+        "--sensing-error 0.1 --json",
     )
 
 
@@ -238,6 +252,8 @@ def main() -> None:
         bench_greedy(args.episodes, args.run)
     if args.only in (None, "generated"):
         bench_generated(args.episodes)
+    if args.only in (None, "maze"):
+        bench_maze(args.episodes)
     if args.only in (None, "random"):
         bench_random(args.episodes)
     if args.only in (None, "table"):

@@ -96,6 +96,7 @@ class PolicyChain:
     masks: list[int]  # cleaned mask per state (Python ints: rooms may exceed 64 tiles)
     env: GridRoomEnv
     time_limit: int | None  # the env's max_episode_steps
+    tracks_mask: bool = True  # False: goal task under "position", the tile is the state
 
     @property
     def n_states(self) -> int:
@@ -239,6 +240,7 @@ def policy_chain(
         masks=[s[1] for s in states],
         env=raw,
         time_limit=time_limit,
+        tracks_mask=tracks,
     )
 
 
@@ -511,7 +513,9 @@ class PolicyAnalysis:
                     "states": int(loop.states.size),
                     "probability": loop.probability,
                     "period": loop.period,
-                    "cleaned": chain.masks[int(loop.states[0])].bit_count(),
+                    "cleaned": chain.masks[int(loop.states[0])].bit_count()
+                    if chain.tracks_mask
+                    else None,
                     "stationary_by_tile": self.tile_distribution(loop.states, loop.stationary),
                 }
             )
@@ -557,9 +561,14 @@ class PolicyAnalysis:
             lines.append(f"{what}: {r.expected_moves_given_finish:.3f}{sd}")
         cdf = np.cumsum(r.length_pmf)
         if r.p_finish > 0:
-            q = [int(np.searchsorted(cdf, x * r.p_finish)) + 1 for x in (0.1, 0.5, 0.9)]
+            by = [
+                str(int(np.searchsorted(cdf, x * r.p_finish)) + 1)
+                if cdf[-1] >= x * r.p_finish
+                else f"more than {r.horizon}"
+                for x in (0.1, 0.5, 0.9)
+            ]
             lines.append(
-                f"moves to finish: 10% by {q[0]}, half by {q[1]}, 90% by {q[2]}; "
+                f"moves to finish: 10% by {by[0]}, half by {by[1]}, 90% by {by[2]}; "
                 f"P(T > {r.horizon}) = {r.tail:.3g}"
             )
         if r.time_limit is not None:
