@@ -348,8 +348,10 @@ def test_analyze_command_prints_one_json_object(capsys) -> None:
     assert out["expected_length"] == pytest.approx(r.expected_length)
     assert r.expected_length < r.expected_moves
     assert out["time_limit"] == 30 and len(out["length_pmf"]) == 1000 and out["loops"] == 0
-    assert main(argv) == 0
-    assert "expected moves to finish" in capsys.readouterr().out
+    assert main([*argv, "--max-episode-steps", "5", "--horizon", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "expected moves to finish" in text and "90% by more than 10" in text
+    assert "with the time limit of 5 moves: P(terminated) = " in text
 
 
 @pytest.mark.parametrize(
