@@ -231,13 +231,18 @@ def policy_chain(
         if progress is not None and i % 100_000 == 0:
             progress(f"analyze: {i} states expanded, {len(states)} reached")
     n = len(states)
-    P = sparse.csr_array((vals, (rows, cols)), shape=(n, n))
+    # Ordered by cleaned tiles: a move never uncleans one, so Q is block upper triangular in
+    # this order, and analyze_chain's LU in it fills in little (COLAMD's order took 100x longer).
+    order = sorted(range(n), key=lambda k: (states[k][1].bit_count(), states[k][1], states[k][0]))
+    rank = np.empty(n, dtype=np.intp)
+    rank[order] = np.arange(n)
+    P = sparse.csr_array((vals, (rank[rows], rank[cols])), shape=(n, n))
     return PolicyChain(
         P=P,
-        start=0,
-        terminal=np.array(terminal, dtype=bool),
-        p=np.array([s[0] for s in states], dtype=np.intp),
-        masks=[s[1] for s in states],
+        start=int(rank[0]),
+        terminal=np.array(terminal, dtype=bool)[order],
+        p=np.array([states[k][0] for k in order], dtype=np.intp),
+        masks=[states[k][1] for k in order],
         env=raw,
         time_limit=time_limit,
         tracks_mask=tracks,
@@ -384,7 +389,10 @@ def analyze_chain(
         s = int(pos[start])
         PT = P[T]  # rows of the transient states
         Q = PT[:, T]
-        lu = splu(sparse.csc_array(sparse.eye_array(T.size) - Q))
+        # I - Q is a nonsingular M-matrix: LU needs no pivoting, and the states' own order is
+        # kept (callers order them so that transitions mostly go forward, as policy_chain does).
+        A = sparse.csc_array(sparse.eye_array(T.size) - Q)
+        lu = splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0)
         e = np.zeros(T.size)
         e[s] = 1.0
         y = lu.solve(e, trans="T")  # N^T e_start: expected visits to each transient state
@@ -397,19 +405,27 @@ def analyze_chain(
         var = 2.0 * float(y @ t) - t_start - t_start**2  # ((2N - I) t - t^2) at the start
         given = float(y @ h) / h[s] if h[s] > 0 else None  # E[T 1{finish}] = sum_j N_sj h_j
         x, Qt = e, sparse.csr_array(Q.T)
+        near = np.flatnonzero(r_finish)  # the few states one move from finishing
+        r_near = r_finish[near]
         for k in range(horizon):
-            pmf[k] = x @ r_finish
+            pmf[k] = x[near] @ r_near
             x = Qt @ x
+            # Mass below 1e-250 adds nothing to any figure, and arithmetic on the subnormal
+            # numbers it decays into is 100x slower.
+            x[x < 1e-250] = 0.0
     p_finish = min(float(enter[terminal].sum()), 1.0)  # rounding can add 1e-15
+    # The loops: closed classes without a terminal state (each of those is a class of its
+    # own) that the start leads to; states grouped by class once, as there may be thousands.
+    entered = np.bincount(labels, weights=enter, minlength=closed.size)
+    loop_class = closed & (entered > 0)
+    loop_class[labels[terminal]] = False
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(closed.size + 1))
     loops = []
-    for c in np.flatnonzero(closed):
-        states = np.flatnonzero(labels == c)
-        if terminal[states[0]] or enter[states].sum() <= 0.0:
-            continue
+    for c in np.flatnonzero(loop_class):
+        states = order[bounds[c] : bounds[c + 1]]
         sub = P[states][:, states]
-        loops.append(
-            Loop(states, float(enter[states].sum()), period(sub), stationary_distribution(sub))
-        )
+        loops.append(Loop(states, float(entered[c]), period(sub), stationary_distribution(sub)))
     loops.sort(key=lambda loop: -loop.probability)
     p_never = float(sum(loop.probability for loop in loops))
     finite = not loops
