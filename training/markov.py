@@ -27,8 +27,9 @@ Absorption. With the transient states first, the canonical form is ::
 ``N_ij`` is the expected number of visits to ``j`` from ``i`` before a closed class is
 entered, ``t = N 1`` the expected moves until then, ``B = N R`` the probabilities of entering
 each closed class, and ``Var T = (2N - I) t - t^2``. ``N`` is never formed: ``I - Q`` is
-factorised once (sparse LU) and each of these is a solve, from the start state's row
-(``N^T e_start``) or against a column.
+factorised once (sparse LU, in an order where moves never unclean a tile, so that it fills in
+little) and each of these is a solve, from the start state's row (``N^T e_start``) or
+against a column.
 
 Steady state. In a closed class ``C`` the stationary distribution solves ``pi_C P_C = pi_C``
 with ``sum pi_C = 1`` (the textbook's (4.84) and (4.85)). It is the long-run fraction of time
@@ -371,7 +372,9 @@ def analyze_chain(
     """Absorption, the fundamental matrix's moments, the episode-length distribution up to
     ``horizon`` (default :data:`DEFAULT_HORIZON`, at least ``time_limit``) and the stationary
     distribution of every loop, for the chain ``P`` (dense or sparse, rows summing to 1)
-    started in ``start``, finishing in the absorbing states of the bool mask ``terminal``."""
+    started in ``start``, finishing in the absorbing states of the bool mask ``terminal``.
+    ``I - Q`` is factorised in the states' own order: one in which transitions mostly go
+    forward (as :func:`policy_chain` orders them) keeps the factors sparse."""
     P, start, terminal = _check_chain(P, start, terminal)
     horizon, time_limit = _check_horizon(horizon, time_limit)
     n = P.shape[0]
