@@ -1282,9 +1282,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--layout", default=None, help="the room of a built-in policy (default seed-room-a)"
     )
-    p.add_argument("--task", default=None, choices=("coverage", "goal"), help="built-in policy")
-    p.add_argument("--push-prob", type=float, default=None, help="built-in policy (default 0.5)")
-    p.add_argument("--sensing-error", type=float, default=None, help="built-in policy (default 0)")
+    p.add_argument(
+        "--task", default=None, choices=("coverage", "goal"), help="of that room (default coverage)"
+    )
+    p.add_argument("--push-prob", type=float, default=None, help="of that room (default 0.5)")
+    p.add_argument("--sensing-error", type=float, default=None, help="of that room (default 0)")
     p.add_argument(
         "--max-episode-steps", type=int, default=None, help="the time limit (default: the env's)"
     )
