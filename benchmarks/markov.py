@@ -94,15 +94,19 @@ def _exact_and_monte_carlo(name: str, env: gym.Env, policy, episodes: int, **ext
 
 
 def bench_greedy(episodes: int, run: str | None) -> None:
-    train_seconds = None
-    if run is None:
+    if run is not None:
+        _greedy(episodes, run, None)
+        return
+    with tempfile.TemporaryDirectory(prefix="markov-") as root:
         start = time.perf_counter()
-        root = tempfile.mkdtemp(prefix="markov-")
         out = run_json(
             "train", "--env", "robolab/GridRoom-v0", "--algo", "q-learning", *TRAIN,
             "--seed", "0", "--runs", root,
         )  # fmt: skip
-        run, train_seconds = out["run"], round(time.perf_counter() - start, 1)
+        _greedy(episodes, out["run"], round(time.perf_counter() - start, 1))
+
+
+def _greedy(episodes: int, run: str, train_seconds: float | None) -> None:
     env, policy = load_policy(run)
     _exact_and_monte_carlo(
         "greedy_q_learning",
