@@ -22,8 +22,9 @@ wrappers. SB3's pickled files (``best_model.zip``, ``*.pkl``) are read only with
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -41,12 +42,14 @@ __all__ = [
     "FINAL_TABLE",
     "WHICH",
     "DeepPolicy",
+    "Episode",
     "GreedyTabularPolicy",
     "deep_policy_file",
     "episode_success",
     "evaluate",
     "load_policy",
     "make_run_env",
+    "play",
     "policy_source",
     "run_of",
 ]
@@ -307,12 +310,19 @@ def episode_success(env: gym.Env, terminated: bool, truncated: bool) -> bool | N
     return bool(terminated)
 
 
-def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[str, Any]:
-    """Run ``episodes`` episodes; mean and standard deviation of the return, success rate,
-    and, for the cleaner, mean coverage."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    returns, lengths, successes, coverage = [], [], [], []
+class Episode(NamedTuple):
+    """One episode of :func:`play`: its return, its steps and how it ended."""
+
+    total: float
+    steps: int
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any]  # of the last step
+
+
+def play(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> Iterator[Episode]:
+    """``episodes`` episodes of ``policy`` in ``env``, the i-th from ``env.reset(seed=seed + i)``
+    (a policy with a ``reset`` method is reset before each)."""
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
         if hasattr(policy, "reset"):
@@ -323,11 +333,21 @@ def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[st
             total += float(reward)
             steps += 1
             done = terminated or truncated
-        returns.append(total)
-        lengths.append(steps)
-        successes.append(episode_success(env, terminated, truncated))
-        if "coverage" in info:
-            coverage.append(float(info["coverage"]))
+        yield Episode(total, steps, bool(terminated), bool(truncated), info)
+
+
+def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[str, Any]:
+    """Run ``episodes`` episodes (:func:`play`); mean and standard deviation of the return,
+    success rate, and, for the cleaner, mean coverage."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    returns, lengths, successes, coverage = [], [], [], []
+    for episode in play(env, policy, episodes, seed):
+        returns.append(episode.total)
+        lengths.append(episode.steps)
+        successes.append(episode_success(env, episode.terminated, episode.truncated))
+        if "coverage" in episode.info:
+            coverage.append(float(episode.info["coverage"]))
     out: dict[str, Any] = {
         "episodes": episodes,
         "mean_return": float(np.mean(returns)),
