@@ -28,7 +28,14 @@ import numpy as np
 
 from robolab import render as _render
 
-__all__ = ["MujocoEnv", "ResetNeeded", "RENDER_MODES", "WARNING_NAMES"]
+__all__ = [
+    "RENDER_MODES",
+    "WARNING_NAMES",
+    "MujocoEnv",
+    "ResetNeeded",
+    "physics_state",
+    "restore_physics",
+]
 
 RENDER_MODES = ("human", "rgb_array", "depth_array")
 _NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
@@ -77,6 +84,31 @@ def warn_no_render_mode() -> None:
         "render() was called without a render_mode; pass render_mode='rgb_array' when you "
         "make the env to get frames."
     )
+
+
+_MJ_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def physics_state(model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
+    """What a copy of ``data`` needs to go on exactly: MuJoCo's integration state (time,
+    positions, velocities, controls, applied forces, warm start) and its warning counters."""
+    physics = np.empty(mujoco.mj_stateSize(model, _MJ_STATE))
+    mujoco.mj_getState(model, data, physics, _MJ_STATE)
+    return {
+        "integration": physics,
+        "warnings": data.warning.number.copy(),
+        "warning_info": data.warning.lastinfo.copy(),
+    }
+
+
+def restore_physics(model: mujoco.MjModel, data: mujoco.MjData, state: dict[str, Any]) -> None:
+    """Put :func:`physics_state`'s ``state`` into ``data`` (of the same model). mj_forward
+    recomputes the derived quantities (positions, contacts, sensors) for readers and frames;
+    it changes no state."""
+    mujoco.mj_setState(model, data, state["integration"], _MJ_STATE)
+    data.warning.number[:] = state["warnings"]
+    data.warning.lastinfo[:] = state["warning_info"]
+    mujoco.mj_forward(model, data)
 
 
 class MujocoEnv(gym.Env):
@@ -155,7 +187,6 @@ class MujocoEnv(gym.Env):
     # original: views into MjData (a subclass adds its own) and the GL objects.
     _DATA_VIEWS: tuple[str, ...] = ("_qpos", "_qvel", "_ctrl", "_warnings", "_opt")
     _NOT_COPIED = ("model", "data", "_no_warnings", "_renderer", "_viewer")
-    _MJ_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
     # -- copies and pickles -------------------------------------------------------------
     def __getstate__(self) -> dict[str, Any]:
@@ -163,32 +194,20 @@ class MujocoEnv(gym.Env):
             raise TypeError(f"{type(self).__name__} does not record its _init_kwargs")
         skip = set(self._NOT_COPIED) | set(self._DATA_VIEWS)
         state = {k: v for k, v in self.__dict__.items() if k not in skip}
-        size = mujoco.mj_stateSize(self.model, self._MJ_STATE)
-        physics = np.empty(size)
-        mujoco.mj_getState(self.model, self.data, physics, self._MJ_STATE)
-        state["_mj_state"] = physics
-        state["_mj_warnings"] = (
-            self.data.warning.number.copy(),
-            self.data.warning.lastinfo.copy(),
-        )
+        state["_mj_state"] = physics_state(self.model, self.data)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         state = dict(state)
         physics = state.pop("_mj_state")
-        number, lastinfo = state.pop("_mj_warnings")
         # Rebuild the model, data and views exactly as the original was built ...
         type(self).__init__(self, **state["_init_kwargs"])
         # ... with the model the state belongs to (an env that changes rooms) ...
         self._restore_model(state)
         # ... then take over its Python state (RNGs, spaces, episode counters, coverage) ...
         self.__dict__.update(state)
-        # ... and its simulation state. mj_forward recomputes the derived quantities
-        # (positions, contacts, sensors) for readers and frames; it changes no state.
-        mujoco.mj_setState(self.model, self.data, physics, self._MJ_STATE)
-        self.data.warning.number[:] = number
-        self.data.warning.lastinfo[:] = lastinfo
-        mujoco.mj_forward(self.model, self.data)
+        # ... and its simulation state.
+        restore_physics(self.model, self.data, physics)
 
     def _restore_model(self, state: dict[str, Any]) -> None:
         """Hook for ``__setstate__``: swap in the model the copied state was taken on, where

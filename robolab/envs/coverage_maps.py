@@ -303,6 +303,14 @@ class TotalVariation:
         self.value = 0
         self.reset()
 
+    def __getstate__(self) -> dict[str, Any]:
+        # ``grid`` is a view into ``_state``, which a pickle or deepcopy would split from it.
+        return {k: v for k, v in self.__dict__.items() if k != "grid"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.grid = self._state[1:-1, 1:-1]
+
     def reset(self) -> None:
         self._state[:] = 1
         self._state[1:-1, 1:-1] = ~self.free

@@ -20,6 +20,8 @@ from robolab.envs.base import (
     MujocoEnv,
     ResetNeeded,
     init_kwargs,
+    physics_state,
+    restore_physics,
     warn_no_render_mode,
 )
 from robolab.envs.cleaner import (
@@ -116,8 +118,8 @@ class TeamCleanerEnv(ParallelEnv):
     ``infos[agent]`` also has ``coverage`` (the team's), ``collisions`` (its contacts begun,
     walls and teammates), ``robot_collisions`` (its contacts begun with teammates),
     ``touching`` (the teammates its bumper touches now), ``distance``, ``tile``,
-    ``in_room`` and ``layout``. ``pickle`` copies the constructor's arguments only (a copy
-    is a fresh env that must be reset), which is what SuperSuit's vector envs take.
+    ``in_room`` and ``layout``. ``pickle`` and ``copy.deepcopy`` give an independent env in
+    the same state (simulation, coverage, contacts, RNGs) that steps exactly as the original.
 
     ## Version History
     * v0: initial version.
@@ -260,12 +262,25 @@ class TeamCleanerEnv(ParallelEnv):
             raise ValueError(f"starts must be {k} different tiles, got {list(tiles)}")
         return tiles
 
-    # -- copies: the constructor's arguments (SuperSuit's vector envs pickle the env) -------
+    # -- copies (pickle, deepcopy; SuperSuit's vector envs pickle the env) ------------------
+    # As MujocoEnv's copies: the constructor's arguments rebuild the model, then the Python
+    # state and MuJoCo's state are taken over. Not copied: the model and data, the robots'
+    # ids and views into the data, and the GL renderer (a copy opens its own).
+    _NOT_COPIED = ("model", "data", "_robots", "_renderer")
+
     def __getstate__(self) -> dict[str, Any]:
-        return {"_init_kwargs": self._init_kwargs}
+        state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_COPIED}
+        state["_mj_state"] = physics_state(self.model, self.data)
+        return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        physics = state.pop("_mj_state")
         type(self).__init__(self, **state["_init_kwargs"])
+        if state["layout"] != self.layout:  # a generated room drawn at a reset
+            self._build_room(state["layout"])
+        self.__dict__.update(state)
+        restore_physics(self.model, self.data, physics)
 
     # -- PettingZoo ---------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:

@@ -148,6 +148,22 @@ def test_total_variation_counts_boundary_edges() -> None:
     assert tv.value == tv.recompute() == 0
 
 
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_total_variation_counts_as_the_original_after_a_reset(how: str) -> None:
+    import copy
+    import pickle
+
+    tv = TotalVariation(_room())
+    tv.add(np.array([1, 1, 2]), np.array([1, 2, 2]))
+    twin = pickle.loads(pickle.dumps(tv)) if how == "pickle" else copy.deepcopy(tv)
+    for t in (tv, twin):
+        t.reset()
+        # ``grid`` reads the copy's own state: after the reset nothing is done.
+        assert not t.grid[_room()].any()
+        assert t.add(np.array([1, 5]), np.array([1, 5])) == 4
+    assert twin.value == tv.value == twin.recompute()
+
+
 def test_bad_arguments_say_what_to_change() -> None:
     with pytest.raises(ValueError, match="obstacles must be one of"):
         CoverageMaps(_room(), 1.0, obstacles="guess")

@@ -237,6 +237,12 @@ def test_a_copy_steps_exactly_as_the_original(env_id: str, how: str) -> None:
     actions = [env.action_space.sample() for _ in range(n)]
     # The copy's RNGs are copies too: the same resets and sensor noise follow.
     assert _steps(twin, actions) == _steps(env, actions)
+    # And a new episode from a seeded reset of both (state a reset rebuilds, such as the
+    # total variation's grid, must be the copy's own).
+    space = env.observation_space
+    first = gym.spaces.flatten(space, env.reset(seed=11)[0]).tolist()
+    assert gym.spaces.flatten(space, twin.reset(seed=11)[0]).tolist() == first
+    assert _steps(twin, actions[: n // 2]) == _steps(env, actions[: n // 2])
     raw, twin_raw = env.unwrapped, twin.unwrapped
     if isinstance(raw, MujocoEnv):
         assert twin_raw.data is not raw.data
