@@ -176,9 +176,11 @@ class VideoWriter:
 
     Frames go to an ffmpeg process (imageio-ffmpeg's binary) as they come. The file is written
     under a temporary name (:func:`robolab.fileio.atomic_path`) and renamed when the writer
-    closes and ffmpeg has succeeded, so an interrupted recording leaves a complete, shorter
-    video, and a failed one nothing, never a half-written file under the final name. A full
-    disk raises :class:`robolab.fileio.DiskFullError` naming the directory.
+    closes and ffmpeg has succeeded, so an interrupted recording (KeyboardInterrupt: Ctrl-C,
+    or SIGTERM in the ``robolab`` command) leaves a complete, shorter video, and a failed one
+    (any other exception) nothing, never a half-written file under the final name. Either
+    way ffmpeg has ended when the writer has. A full disk raises
+    :class:`robolab.fileio.DiskFullError` naming the directory.
     """
 
     def __init__(self, path: str | Path, fps: float) -> None:
@@ -275,12 +277,23 @@ class VideoWriter:
 
     def _fail(self, error: BaseException, cause: BaseException | None) -> None:
         """Remove the temporary file and raise ``error``."""
-        atomic, self._atomic, self._proc = self._atomic, None, None
+        self._discard(error)
+        raise error from cause
+
+    def _discard(self, error: BaseException) -> None:
+        """Stop ffmpeg if it still runs and remove the temporary file."""
+        atomic, proc, self._atomic, self._proc = self._atomic, self._proc, None, None
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
         if atomic is not None:
             with contextlib.suppress(BaseException):
                 atomic.__exit__(type(error), error, None)  # removes the temporary file
         self._close_log()
-        raise error from cause
+
+    def abort(self) -> None:
+        """Stop ffmpeg and keep nothing: no video, no temporary file."""
+        self._discard(RuntimeError(f"the recording of {self.path} was abandoned"))
 
     def _close_log(self) -> None:
         if self._log is not None:
@@ -295,11 +308,14 @@ class VideoWriter:
         assert proc.stdin is not None
         try:
             proc.stdin.close()  # ffmpeg finishes the file
+            code = proc.wait()
         except OSError as err:
             proc.kill()
             proc.wait()
             self._fail(self._ffmpeg_error(err), err)
-        if proc.wait() != 0:
+        except BaseException as err:  # a second Ctrl-C while ffmpeg finished: keep nothing
+            self._fail(err, None)
+        if code != 0:
             self._fail(self._ffmpeg_error(None), None)
         atomic, self._atomic, self._proc = self._atomic, None, None
         self._close_log()
@@ -309,8 +325,11 @@ class VideoWriter:
     def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        if kind is None or issubclass(kind, KeyboardInterrupt):
+            self.close()  # done, or stopped (Ctrl-C, SIGTERM): the video so far, whole
+        else:
+            self.abort()  # failed: nothing under the final name, nor beside it
 
 
 def depth_to_rgb(depth: np.ndarray) -> np.ndarray:

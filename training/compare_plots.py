@@ -191,10 +191,19 @@ def _warm_up() -> None:
 
 def _serve(conn: Any, out: str) -> None:
     """The drawing process: ``(name, comparison)`` messages in, ``("ok", name, path)`` or
-    ``("error", name, text)`` out; ``None`` ends it."""
+    ``("error", name, text)`` out; ``None`` ends it, and so does the parent's end, however it
+    ends (a forked child holds the parent's end of the pipe too, so it would never read EOF:
+    it waits on the parent's sentinel as well)."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    parent = mp.parent_process()
+    watched = [conn] if parent is None else [conn, parent.sentinel]
     try:
         _warm_up()
         while True:
+            if conn not in wait(watched):
+                break  # the parent has gone (kill -9): nothing more will come
             message = conn.recv()
             if message is None:
                 break

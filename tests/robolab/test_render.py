@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import os
+import signal
 
 import gymnasium as gym
 import imageio_ffmpeg
@@ -10,6 +11,7 @@ import pytest
 from robolab import _gl, render
 from robolab.controllers import LQRController, RandomPolicy
 from robolab.render import VideoWriter, overlay_text, record_episodes
+from tests.processes import alive, command_line, descendants, start_robolab, wait_until
 
 
 def _count_frames(path) -> int:
@@ -96,6 +98,40 @@ def test_interrupted_recording_keeps_a_complete_shorter_video(tmp_path) -> None:
                     raise KeyboardInterrupt
                 video.write(frame)
     assert _count_frames(path) == 12
+
+
+def test_a_failed_recording_ends_ffmpeg_and_leaves_no_file(tmp_path) -> None:
+    path = tmp_path / "failed.mp4"
+    with pytest.raises(ValueError, match="the policy broke"):
+        with VideoWriter(path, fps=25) as video:
+            for i, frame in enumerate(_frames(30)):
+                if i == 12:
+                    proc = video._proc
+                    raise ValueError("the policy broke")
+                video.write(frame)
+    assert proc.poll() is not None  # ffmpeg has ended
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_second_interrupt_while_ffmpeg_finishes_ends_it_and_leaves_no_file(tmp_path) -> None:
+    video = VideoWriter(tmp_path / "cut.mp4", fps=25)
+    for frame in _frames(5):
+        video.write(frame)
+    proc = video._proc
+    real_wait = proc.wait
+    calls = []
+
+    def wait(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:  # Ctrl-C again while ffmpeg writes the file's end
+            raise KeyboardInterrupt
+        return real_wait(*args, **kwargs)
+
+    proc.wait = wait
+    with pytest.raises(KeyboardInterrupt):
+        video.close()
+    assert proc.poll() is not None
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_dead_ffmpeg_leaves_no_file(tmp_path) -> None:
@@ -235,3 +271,32 @@ def test_a_failing_ffmpeg_is_a_runtime_error_with_its_words(tmp_path, monkeypatc
         with VideoWriter(tmp_path / "clip.mp4", fps=25) as video:
             video.write(_frames(1)[0])
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_stopped_render_ends_its_ffmpeg_and_keeps_a_shorter_valid_video(
+    tmp_path, sig: int, code: int
+) -> None:
+    out = tmp_path / "long.mp4"
+    proc = start_robolab(
+        *("render", "--env", "robolab/CartPoleSwingup-v0", "--episodes", "1000"),
+        *("--width", "64", "--height", "64", "--out", str(out)),
+        cwd=tmp_path,
+    )
+    part = tmp_path / ".long.part.mp4"  # robolab.fileio.atomic_path's temporary name
+
+    def ffmpeg() -> list[int]:
+        return [p for p in descendants(proc.pid) if "ffmpeg" in command_line(p)]
+
+    # Frames are being written: ffmpeg runs and has put bytes in the temporary file.
+    wait_until(proc, lambda: part.is_file() and part.stat().st_size > 0 and ffmpeg(), "frames")
+    children = ffmpeg()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == code, err
+    assert "files written so far are kept" in err and "Traceback" not in err
+    # ffmpeg ended before robolab did (robolab waited for it to finish the file) ...
+    assert not any(alive(p) for p in children)
+    # ... and the video is under its final name, whole, with no temporary file beside it.
+    assert [p.name for p in tmp_path.iterdir()] == ["long.mp4"]
+    assert _count_frames(out) > 0

@@ -127,3 +127,37 @@ def test_plots_are_drawn_without_rliables_plot_utils(sweep, tmp_path):
     assert out.stdout.strip() == "[]"
     assert {p.name for p in tmp_path.glob("*.png")} == {f"compare_{n}.png" for n in PLOTS}
     assert compare_plots.FIGURES == PLOTS
+
+
+def test_sigterm_of_compare_ends_its_drawing_process(sweep, tmp_path_factory):
+    import signal
+
+    from tests.processes import alive, descendants, start_robolab, wait_until
+
+    root, _ = sweep
+    out = tmp_path_factory.mktemp("compare")
+    # Enough resamples that the statistics are still being computed when SIGTERM comes.
+    proc = start_robolab("compare", str(root), "--out", str(out), "--reps", "200000", cwd=out)
+    wait_until(proc, lambda: bool(descendants(proc.pid)), "the drawing process")
+    drawer = descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err
+    assert "terminated; files written so far are kept" in err and "Traceback" not in err
+    assert not any(alive(p) for p in drawer)
+    assert not [p for p in out.rglob("*") if ".part" in p.name]  # nothing half-written
+
+
+def test_the_drawing_process_ends_when_compare_is_killed(sweep, tmp_path_factory):
+    from tests.processes import alive, descendants, eventually, start_robolab, wait_until
+
+    root, _ = sweep
+    out = tmp_path_factory.mktemp("compare")
+    proc = start_robolab("compare", str(root), "--out", str(out), "--reps", "200000", cwd=out)
+    wait_until(proc, lambda: bool(descendants(proc.pid)), "the drawing process")
+    drawer = descendants(proc.pid)
+    proc.kill()  # kill -9: nothing of compare's own runs after this
+    proc.wait()
+    proc.stdout.close()
+    proc.stderr.close()
+    eventually(lambda: not any(alive(p) for p in drawer), "the drawing process's end")
