@@ -1,13 +1,93 @@
-"""Argument checks shared by every package: one message shape for a number out of range."""
+"""Argument checks shared by every package: one message shape for a number out of range,
+and one for a name that does not exist (with the nearest, "did you mean ...?")."""
 
 from __future__ import annotations
 
+import difflib
+import inspect
 import math
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
 
-__all__ = ["check_number", "check_rewards", "is_real"]
+__all__ = [
+    "accepted_arguments",
+    "check_kwargs",
+    "check_names",
+    "check_number",
+    "check_rewards",
+    "did_you_mean",
+    "is_real",
+]
+
+
+def did_you_mean(name: Any, known: Iterable[Any]) -> str:
+    """`` (did you mean 'x'?)`` for the nearest of ``known`` to ``name``, or ``""``."""
+    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def check_names(given: Iterable[Any], known: Iterable[Any], owner: str, noun: str = "key") -> None:
+    """A ValueError for the first of ``given`` that is not in ``known``, with the nearest
+    and the full list::
+
+        check_names({"bin": 3}, ["low", "high", "bins", "edges"], "bins")
+        # ValueError: bins has no key 'bin' (did you mean 'bins'?); it takes low, high, bins, edges
+    """
+    known = list(known)
+    for name in given:
+        if name not in known:
+            raise ValueError(
+                f"{owner} has no {noun} {name!r}{did_you_mean(name, known)}; it takes "
+                f"{', '.join(str(k) for k in known) or 'none'}"
+            )
+
+
+def accepted_arguments(target: Callable[..., Any]) -> list[str] | None:
+    """The keyword arguments a class or function takes, in order; None when it takes any.
+
+    A class whose ``__init__`` passes ``**kwargs`` on to its base's is followed up its bases
+    (an env that forwards to the env it refines takes that one's arguments too).
+    """
+    chain: list[Any] = [target]
+    if inspect.isclass(target):
+        chain = [c.__init__ for c in target.__mro__ if "__init__" in vars(c)]
+    names: list[str] = []
+    for function in chain:
+        try:
+            parameters = inspect.signature(function).parameters.values()
+        except (TypeError, ValueError):  # a builtin without a signature
+            return None
+        more = False
+        for p in parameters:
+            if p.kind is p.VAR_KEYWORD:
+                more = True
+            elif p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self":
+                if p.name not in names:
+                    names.append(p.name)
+        if not more:
+            return names
+        if function is object.__init__:
+            break
+    return None
+
+
+def check_kwargs(
+    target: Callable[..., Any],
+    kwargs: Any,
+    owner: str,
+    supplied: Iterable[str] = (),
+) -> None:
+    """A ValueError unless ``kwargs`` is a mapping of arguments that ``target`` takes, besides
+    the ``supplied`` ones its caller passes itself; ``owner`` names the setting."""
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{owner} must be a mapping of keyword arguments, got {kwargs!r}")
+    names = accepted_arguments(target)
+    if names is None:
+        return
+    taken = set(supplied)
+    check_names(kwargs, [n for n in names if n not in taken], owner, "argument")
 
 
 def is_real(value: Any) -> bool:
@@ -74,10 +154,11 @@ def check_rewards(rewards: Any, defaults: dict[str, float]) -> dict[str, float]:
     number; a name not in ``defaults`` is refused with the names there are."""
     if rewards is not None and not isinstance(rewards, dict):
         raise ValueError(f"rewards must be a dict of reward weights, got {rewards!r}")
-    unknown = set(rewards or {}) - set(defaults)
+    unknown = sorted(set(rewards or {}) - set(defaults), key=str)
     if unknown:
         raise ValueError(
-            f"unknown reward weight(s) {sorted(unknown)}; the weights are {sorted(defaults)}"
+            f"unknown reward weight {unknown[0]!r}{did_you_mean(unknown[0], defaults)}; the "
+            f"weights are {', '.join(sorted(defaults))}"
         )
     weights = dict(defaults)
     for name, value in (rewards or {}).items():

@@ -13,8 +13,10 @@ local workers or a Ray cluster), ``compare`` (statistics across seeds with rliab
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
-status 2, never a traceback; Ctrl-C exits 130 keeping what was written. This is the one module
-of ``robolab`` that may import ``training`` and ``estimation``.
+status 2, never a traceback; Ctrl-C exits 130 keeping what was written, and SIGTERM stops a
+command the same way (exit 143): the processes it started (ffmpeg, the plot drawer, worker
+pools) end with it. This is the one module of ``robolab`` that may import ``training`` and
+``estimation``.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import argparse
 import contextlib
 import json
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +38,38 @@ class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as Ctrl-C's KeyboardInterrupt is, so that a command
+    stops as it does on Ctrl-C: its context managers end its child processes and keep what
+    was written (without a handler, SIGTERM ends Python at once, cleaning nothing up)."""
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    import os
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    owner = os.getpid()
+
+    def handler(signum: int, frame: Any) -> None:
+        if os.getpid() != owner:  # a forked child inherited the handler: die as by default
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        signal.signal(signum, signal.SIG_IGN)  # once: the clean-up is not cut short
+        raise Terminated
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -44,10 +79,11 @@ def make_env(env_id: str, **kwargs: Any):
     team id (``robolab/TeamCleaner-v0``) gives its PettingZoo ParallelEnv."""
     import gymnasium as gym
 
-    from robolab.team import check_env_id, make_team
+    from robolab.team import check_env_id, check_env_kwargs, make_team
 
     try:
         kind = check_env_id(env_id)
+        check_env_kwargs(env_id, kwargs)
     except ValueError as err:
         raise CLIError(str(err)) from None
     try:
@@ -117,21 +153,12 @@ def cmd_envs(args: argparse.Namespace) -> int:
 
 def _constructor_arguments(env_id: str) -> set[str]:
     """The keyword arguments an env id's class takes."""
-    import inspect
-
-    import gymnasium as gym
-
-    from robolab.team import TEAM_ENVS, check_env_id, team_env_id
+    from robolab.team import env_arguments
 
     try:
-        kind = check_env_id(env_id)
+        return set(env_arguments(env_id) or ())
     except ValueError as err:
         raise CLIError(str(err)) from None
-    entry = TEAM_ENVS[team_env_id(env_id)] if kind == "team" else gym.registry[env_id].entry_point
-    if isinstance(entry, str):
-        module, _, name = entry.partition(":")
-        entry = getattr(__import__(module, fromlist=[name]), name)
-    return set(inspect.signature(entry).parameters)
 
 
 def _is_builtin(policy: str) -> bool:
@@ -1381,7 +1408,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     library = _library_errors()
     try:
-        return int(args.func(args) or 0)
+        with _sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except CLIError as err:
         print(f"robolab {args.command}: error: {err}", file=sys.stderr)
         return 2
@@ -1392,11 +1420,10 @@ def main(argv: list[str] | None = None) -> int:
         text = err.strerror if isinstance(err, DiskFullError) and err.strerror else err
         print(f"robolab {args.command}: error: {text}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(
-            f"robolab {args.command}: interrupted; files written so far are kept", file=sys.stderr
-        )
-        return 130
+    except KeyboardInterrupt as err:
+        how = "terminated" if isinstance(err, Terminated) else "interrupted"
+        print(f"robolab {args.command}: {how}; files written so far are kept", file=sys.stderr)
+        return 143 if isinstance(err, Terminated) else 130
     except tuple(kind for kind, _ in library) as err:
         what = next(words for kind, words in library if isinstance(err, kind))
         print(f"robolab {args.command}: error: {what}{_one_line(err)}", file=sys.stderr)

@@ -16,6 +16,9 @@ __all__ = [
     "TEAM_ENVS",
     "aec",
     "check_env_id",
+    "check_env_kwargs",
+    "env_arguments",
+    "env_class",
     "make_team",
     "single_robot_env",
     "team_env_id",
@@ -83,6 +86,38 @@ def check_env_id(env_id: Any) -> str:
         if env_id in gym.registry:
             return "gym"
     raise ValueError(unknown_env_message(env_id))
+
+
+def env_class(env_id: str) -> Any:
+    """The class (or factory) that makes ``env_id``, a Gymnasium or a team id."""
+    if check_env_id(env_id) == "team":
+        entry: Any = TEAM_ENVS[team_env_id(env_id)]  # type: ignore[index]
+    else:
+        import gymnasium as gym
+
+        entry = gym.registry[env_id].entry_point
+    if isinstance(entry, str):
+        module, _, name = entry.partition(":")
+        entry = getattr(importlib.import_module(module), name)
+    return entry
+
+
+def env_arguments(env_id: str) -> list[str] | None:
+    """The keyword arguments env ``env_id`` takes (None: any)."""
+    from robolab.checks import accepted_arguments
+
+    return accepted_arguments(env_class(env_id))
+
+
+def check_env_kwargs(env_id: str, kwargs: Any, setting: str = "env_kwargs") -> None:
+    """A ValueError naming ``setting`` unless ``kwargs`` are arguments that ``env_id``'s
+    constructor takes (the nearest name for one that is not)."""
+    from robolab.checks import check_kwargs
+
+    try:
+        check_kwargs(env_class(env_id), kwargs, env_id)
+    except ValueError as err:
+        raise ValueError(f"{setting}: {err}") from None
 
 
 def make_team(env_id: str, **kwargs: Any):

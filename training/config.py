@@ -8,8 +8,8 @@ the run.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,9 +17,10 @@ from typing import Any
 
 import yaml
 
-from robolab.checks import check_number
+from robolab.checks import check_kwargs, check_names, check_number, did_you_mean
+from robolab.team import check_env_kwargs, team_env_id
 from training.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
-from training.wrappers import resolve_wrapper
+from training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
     "CONFIG_DIR",
@@ -116,39 +117,113 @@ class TabularConfig:
         if self.target_return is not None:
             number("target_return")
         if self.bins is not None:
-            check(
-                "bins", isinstance(self.bins, dict), "a mapping with low, high and bins (or edges)"
-            )
-            if "edges" not in self.bins:
-                missing = {"low", "high", "bins"} - set(self.bins)
-                check(
-                    "bins",
-                    not missing,
-                    f"a mapping with low, high and bins (missing {sorted(missing)})",
-                )
-                counts = self.bins["bins"]
-                if not isinstance(counts, list) or not all(
-                    isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in counts
-                ):
-                    raise ConfigError(
-                        f"bins.bins must be integers >= 1 per dimension, got {counts!r}"
-                    )
+            check_bins(self.bins)
+            if team_env_id(self.env) is not None:
+                raise ConfigError(f"bins: {self.env} observes tiles and needs no bins; drop bins")
+        try:
+            check_env_kwargs(self.env, self.env_kwargs)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
 FIELDS = {f.name: f for f in dataclasses.fields(TabularConfig)}
+# The two forms of ``bins`` (training.discretize.tabular_env): uniform bins, or inner edges.
+BINS_UNIFORM, BINS_EDGES = ("low", "high", "bins"), ("edges",)
+
+
+def check_bins(bins: Any) -> None:
+    """``bins`` as :func:`training.discretize.tabular_env` takes it: ``{low, high, bins}`` (one
+    entry per observation dimension) or ``{edges}`` (a strictly increasing list of inner
+    edges per dimension); anything else is a ConfigError that names the key."""
+    if not isinstance(bins, dict):
+        raise ConfigError(
+            f"bins must be a mapping with low, high and bins (or edges), got {bins!r}"
+        )
+    for key in bins:
+        if key not in BINS_UNIFORM + BINS_EDGES:
+            raise ConfigError(
+                f"bins has no key {key!r}{did_you_mean(key, BINS_UNIFORM + BINS_EDGES)}; it "
+                "takes low, high and bins (uniform bins), or edges"
+            )
+    if "edges" in bins:
+        if set(bins) != {"edges"}:
+            raise ConfigError(
+                "bins takes edges, or low, high and bins, not both: drop "
+                f"{', '.join(k for k in BINS_UNIFORM if k in bins)} or edges"
+            )
+        edges = bins["edges"]
+        if not isinstance(edges, list) or not edges or not all(isinstance(e, list) for e in edges):
+            raise ConfigError(
+                f"bins.edges must be a list of edge lists, one per dimension, got {edges!r}"
+            )
+        for i, row in enumerate(edges):
+            for value in row:
+                _config_number(f"bins.edges[{i}]", value)
+            if any(b <= a for a, b in zip(row, row[1:], strict=False)):
+                raise ConfigError(f"bins.edges[{i}] must be strictly increasing, got {row!r}")
+        return
+    missing = [k for k in BINS_UNIFORM if k not in bins]
+    if missing:
+        raise ConfigError(
+            f"bins needs low, high and bins (or edges alone); missing {', '.join(missing)}"
+        )
+    counts, low, high = bins["bins"], bins["low"], bins["high"]
+    if not isinstance(counts, list) or not counts:
+        raise ConfigError(
+            f"bins.bins must be a list of integers >= 1 per dimension, got {counts!r}"
+        )
+    for name, values in (("low", low), ("high", high)):
+        if not isinstance(values, list) or len(values) != len(counts):
+            raise ConfigError(
+                f"bins.{name} must be a list of {len(counts)} numbers (one per entry of "
+                f"bins.bins), got {values!r}"
+            )
+    for i, (k, lo, hi) in enumerate(zip(counts, low, high, strict=True)):
+        _config_number(f"bins.bins[{i}]", k, 1, integer=True)
+        lo, hi = _config_number(f"bins.low[{i}]", lo), _config_number(f"bins.high[{i}]", hi)
+        if k > 1 and not hi > lo:
+            raise ConfigError(f"bins.high[{i}] must exceed bins.low[{i}], got {lo} and {hi}")
+
+
+def _config_number(name: str, value: Any, *args: Any, **kwargs: Any) -> float | int:
+    try:
+        return check_number(name, value, *args, **kwargs)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
 
 
 def _check_keys(settings: dict[str, Any], where: str) -> None:
     for key in settings:
         if key not in FIELDS and key != "algos":
-            close = difflib.get_close_matches(key, list(FIELDS), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(
-                f"{where}: there is no setting {key!r}{hint}; the settings are {', '.join(FIELDS)}"
+                f"{where}: there is no setting {key!r}{did_you_mean(key, FIELDS)}; the settings "
+                f"are {', '.join(FIELDS)}"
             )
+
+
+def _per_algo(layer: dict[str, Any], where: str) -> dict[str, dict[str, Any]]:
+    """A layer's ``algos:`` entries, every one checked (not only the algorithm being trained,
+    so that a misspelt name or setting is not silently left out)."""
+    algos = layer.get("algos") or {}
+    if not isinstance(algos, dict):
+        raise ConfigError(f"{where}: algos must map algorithm names to settings, got {algos!r}")
+    for name, settings in algos.items():
+        if name not in TABULAR_ALGOS:
+            raise ConfigError(
+                f"{where}: algos has no algorithm {name!r}{did_you_mean(name, TABULAR_ALGOS)}; "
+                f"the tabular algorithms are {', '.join(TABULAR_ALGOS)}"
+            )
+        if not isinstance(settings, dict):
+            raise ConfigError(
+                f"{where}: algos.{name} must be a mapping of settings, got {settings!r}"
+            )
+        _check_keys(settings, f"{where} (algos.{name})")
+        if "algos" in settings:
+            raise ConfigError(f"{where}: algos.{name} cannot hold algos of its own")
+    return algos
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, Any]:
@@ -212,7 +287,10 @@ def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     merged = dict(base)
     for key, value in extra.items():
         if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = _merge(merged[key], value)
+            if key == "bins" and ("edges" in value) != ("edges" in merged[key]):
+                merged[key] = value  # the other form of bins replaces, it does not merge
+            else:
+                merged[key] = _merge(merged[key], value)
         else:
             merged[key] = value
     return merged
@@ -259,8 +337,7 @@ def resolve(
         layers.insert(1, (f"training/configs/tabular.yaml (tasks.{task})", tasks[task]))
     for where, layer in layers:
         _check_keys(layer, where)
-        per_algo = (layer.get("algos") or {}).get(algo, {})
-        _check_keys(per_algo, f"{where} (algos.{algo})")
+        per_algo = _per_algo(layer, where).get(algo) or {}
         settings = _merge(settings, {k: v for k, v in layer.items() if k != "algos"})
         settings = _merge(settings, per_algo)
     settings["env"], settings["algo"] = env, algo
@@ -383,6 +460,8 @@ class DeepConfig:
             raise ConfigError(f"vec_env must be 'dummy' or 'subproc', got {self.vec_env!r}")
         if self.noise_type not in (None, "normal"):
             raise ConfigError(f"noise_type must be null or 'normal', got {self.noise_type!r}")
+        for name in ("env_kwargs", "train_env_kwargs"):
+            check_env_kwargs(self.env, getattr(self, name), name)
         _check_normalize(self.normalize)
         if not isinstance(self.algo_kwargs, dict):
             raise ConfigError(f"algo_kwargs must be a mapping, got {self.algo_kwargs!r}")
@@ -390,6 +469,7 @@ class DeepConfig:
             check = _ALGO_CHECKS.get(name)
             if check is not None:
                 check(name, value, self.algo)
+        _check_algo_kwargs(self.algo, self.policy, self.algo_kwargs)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -429,12 +509,8 @@ def _check_normalize(value: Any) -> None:
         raise ConfigError(
             f"normalize must be true, false or a mapping of VecNormalize's arguments, got {value!r}"
         )
+    check_names(value, sorted(_VEC_NORMALIZE_KEYS), "normalize (VecNormalize)", "argument")
     for key, v in value.items():
-        if key not in _VEC_NORMALIZE_KEYS:
-            raise ConfigError(
-                f"normalize has no argument {key!r}; VecNormalize takes "
-                f"{', '.join(sorted(_VEC_NORMALIZE_KEYS))}"
-            )
         if key in ("norm_obs", "norm_reward") and not isinstance(v, bool):
             raise ConfigError(f"normalize.{key} must be true or false, got {v!r}")
         if key in ("clip_obs", "clip_reward", "epsilon"):
@@ -561,6 +637,100 @@ _ALGO_CHECKS = {
 }
 
 
+# The keys of a net_arch mapping, by algorithm (SB3: the actor and the value or Q networks);
+# DQN's net_arch is a list of layer sizes only.
+_NET_ARCH_KEYS = {
+    "ppo": ("pi", "vf"),
+    "a2c": ("pi", "vf"),
+    "sac": ("pi", "qf"),
+    "td3": ("pi", "qf"),
+}
+# What SB3 passes to the classes whose keyword arguments a config sets, itself.
+_POLICY_SUPPLIED = ("observation_space", "action_space", "lr_schedule")
+_BUFFER_SUPPLIED = (
+    "buffer_size",
+    "observation_space",
+    "action_space",
+    "device",
+    "n_envs",
+    "optimize_memory_usage",
+)
+_OPAQUE = object()  # a value of a policy_kwargs expression that is not a literal
+
+
+def _literal(node: ast.expr) -> Any:
+    """A literal, or a ``dict(k=v, ...)`` call's keys and literals, of a policy_kwargs text."""
+    try:
+        return ast.literal_eval(node)
+    except ValueError:
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id == "dict"
+            and not node.args
+            and all(kw.arg is not None for kw in node.keywords)
+        ):
+            return {kw.arg: _literal(kw.value) for kw in node.keywords}
+        return _OPAQUE
+
+
+def _policy_kwargs_keys(value: Any) -> dict[str, Any] | None:
+    """policy_kwargs as a mapping (RL Zoo's ``"dict(...)"`` text read, not evaluated); None
+    when it cannot be read here (training.deep evaluates it and reports what is wrong)."""
+    if isinstance(value, str) and value.startswith("dict("):
+        try:
+            value = _literal(ast.parse(value, mode="eval").body)
+        except SyntaxError:
+            return None
+    return value if isinstance(value, dict) else None
+
+
+def _class_default(cls: type, parameter: str) -> Any:
+    import inspect
+
+    found = inspect.signature(cls).parameters.get(parameter)
+    return None if found is None else found.default
+
+
+def _check_algo_kwargs(algo: str, policy: str, kwargs: dict[str, Any]) -> None:
+    """The nested mappings of the SB3 arguments, each against what it is handed to:
+    policy_kwargs (and its net_arch, features_extractor_kwargs and optimizer_kwargs) against
+    the policy class, replay_buffer_kwargs against the replay buffer."""
+    cls = deep_algo_class(algo)
+    check_names(kwargs, sorted(deep_algo_parameters(algo)), algo.upper(), "parameter")
+    if policy not in cls.policy_aliases:
+        raise ConfigError(
+            f"policy {policy!r}{did_you_mean(policy, cls.policy_aliases)} is not one of "
+            f"{algo.upper()}'s: {', '.join(cls.policy_aliases)}"
+        )
+    policy_class = cls.policy_aliases[policy]
+    found = _policy_kwargs_keys(kwargs.get("policy_kwargs"))
+    if found is not None:
+        check_kwargs(policy_class, found, "policy_kwargs", _POLICY_SUPPLIED)
+        net_arch = found.get("net_arch")
+        if isinstance(net_arch, dict):
+            if algo not in _NET_ARCH_KEYS:
+                raise ConfigError(
+                    f"policy_kwargs.net_arch of {algo.upper()} is a list of layer sizes, got {net_arch!r}"
+                )
+            check_names(net_arch, _NET_ARCH_KEYS[algo], "policy_kwargs.net_arch", "network")
+        for name, kind, supplied in (
+            ("features_extractor_kwargs", "features_extractor_class", ("observation_space",)),
+            ("optimizer_kwargs", "optimizer_class", ("params", "lr")),
+        ):
+            given = found.get(name)
+            target = found.get(kind, _class_default(policy_class, kind))
+            if isinstance(target, str):
+                target = import_named(target, kind)
+            if isinstance(given, dict) and callable(target):
+                check_kwargs(target, given, f"policy_kwargs.{name}", supplied)
+    buffer_kwargs = kwargs.get("replay_buffer_kwargs")
+    if buffer_kwargs is not None and kwargs.get("replay_buffer_class") is None:
+        from stable_baselines3.common.buffers import ReplayBuffer
+
+        check_kwargs(ReplayBuffer, buffer_kwargs, "replay_buffer_kwargs", _BUFFER_SUPPLIED)
+
+
 def deep_algo_class(algo: str) -> type:
     """The stable-baselines3 class of ``algo``."""
     from stable_baselines3 import A2C, DQN, PPO, SAC, TD3
@@ -614,8 +784,7 @@ def resolve_deep(
             raise ConfigError(f"{where}: a config holds a mapping of settings, got {layer!r}")
         for key in layer:
             if key not in RUN_SETTINGS and key not in allowed:
-                close = difflib.get_close_matches(key, [*RUN_SETTINGS, *allowed], n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                hint = did_you_mean(key, [*RUN_SETTINGS, *allowed])
                 raise ConfigError(
                     f"{where}: {algo.upper()} has no parameter {key!r}{hint}; it takes "
                     f"{', '.join(sorted(allowed))}, and the run settings {', '.join(RUN_SETTINGS)}"

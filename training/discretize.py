@@ -25,6 +25,7 @@ __all__ = [
     "DiscretizeAction",
     "DiscretizeObservation",
     "tabular_env",
+    "uses_bins",
 ]
 
 
@@ -139,14 +140,24 @@ class DiscretizeObservation(gym.ObservationWrapper):
             len(bins.edges),
         ):
             raise ValueError(
-                f"DiscretizeObservation needs a Box observation of {len(bins.edges)} values, "
-                f"got {env.observation_space}"
+                f"bins have {len(bins.edges)} dimensions but the observation is "
+                f"{env.observation_space}: give bins one entry per observation value"
             )
         self.bins = bins
         self.observation_space = spaces.Discrete(bins.n)
 
     def observation(self, observation: np.ndarray) -> int:
         return self.bins.index(observation)
+
+
+def uses_bins(env: gym.Env) -> bool:
+    """Whether ``env``'s tabular state comes from :class:`Bins` (a :class:`DiscretizeObservation`
+    among its wrappers)."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, DiscretizeObservation):
+            return True
+        env = env.env
+    return False
 
 
 class DiscretizeAction(gym.ActionWrapper):

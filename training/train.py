@@ -23,6 +23,7 @@ import numpy as np
 from robolab.fileio import DiskFullError
 from training import runs
 from training.config import ConfigError, TabularConfig, from_run_config
+from training.discretize import uses_bins
 from training.exploration import UCB, EpsilonGreedy, Greedy, Softmax, make_schedule
 from training.policies import BEST_TABLE, FINAL_TABLE, GreedyTabularPolicy, evaluate, make_run_env
 from training.tabular import TabularAgent, make_agent, read_extra
@@ -125,6 +126,11 @@ class _Progress:
 
 def _envs(config: TabularConfig):
     env = make_run_env(config.to_dict())
+    if config.bins is not None and not uses_bins(env):  # bins that would do nothing
+        raise ConfigError(
+            f"bins: {config.env} needs no bins (its tabular state is "
+            f"{env.observation_space}, not made from a Box observation); drop bins"
+        )
     eval_env = make_run_env(config.to_dict())
     env.reset(seed=config.seed)
     env.action_space.seed(config.seed)

@@ -28,6 +28,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from robolab.checks import accepted_arguments, check_kwargs
+
 __all__ = ["import_named", "resolve_wrapper"]
 
 Wrap = Callable[[gym.Env], gym.Env]
@@ -60,11 +62,16 @@ def import_named(name: str, setting: str = "env_wrapper") -> Callable[..., Any]:
     return target
 
 
+def _first_argument(target: Callable[..., Any]) -> tuple[str, ...]:
+    names = accepted_arguments(target)
+    return tuple(names[:1]) if names else ()
+
+
 def resolve_wrapper(spec: Any) -> Wrap | None:
     """The function ``env -> wrapped env`` of an ``env_wrapper`` spec (None for none).
 
-    Every name is imported here, so a bad spec fails before anything trains, with a
-    ValueError naming it. Keyword arguments are checked when the wrapper is built.
+    Every name is imported and every keyword checked against it here, so a bad spec fails
+    before anything trains, with a ValueError naming it.
     """
     if spec is None:
         return None
@@ -90,7 +97,10 @@ def resolve_wrapper(spec: Any) -> Wrap | None:
                 f"env_wrapper must be a 'module:Class' name, a {{name: kwargs}} mapping or a "
                 f"list of them, got {item!r}"
             )
-        steps.append((import_named(str(name)), dict(kwargs)))
+        target = import_named(str(name))
+        # The keywords here, before anything trains (the first argument is the env).
+        check_kwargs(target, kwargs, f"env_wrapper {name}", _first_argument(target))
+        steps.append((target, dict(kwargs)))
 
     def wrap(env: gym.Env) -> gym.Env:
         for cls, kwargs in steps:

@@ -128,7 +128,7 @@ def test_bad_arguments_say_what_to_change() -> None:
         CleanerMapsEnv(observation="image")
     with pytest.raises(ValueError, match="obstacles must be one of"):
         CleanerMapsEnv(obstacles="all")
-    with pytest.raises(ValueError, match=r"unknown reward weight\(s\) \['tvv'\]"):
+    with pytest.raises(ValueError, match=r"unknown reward weight 'tvv' \(did you mean 'tv'\?\)"):
         CleanerMapsEnv(rewards={"tvv": 1.0})
     with pytest.raises(ValueError, match="map_size|size must be"):
         CleanerMapsEnv(map_size=1)

@@ -84,7 +84,9 @@ def test_check_rewards_overrides_the_defaults_and_names_what_is_wrong():
     assert check_rewards({"time": -1}, defaults) == {"clean": 1.0, "time": -1.0}
     with pytest.raises(ValueError, match="rewards must be a dict of reward weights, got"):
         check_rewards([1.0], defaults)
-    with pytest.raises(ValueError, match=r"unknown reward weight\(s\) \['tme'\]; the weights are"):
+    with pytest.raises(
+        ValueError, match=r"unknown reward weight 'tme' \(did you mean 'time'\?\); the weights are"
+    ):
         check_rewards({"tme": 1.0}, defaults)
     with pytest.raises(ValueError, match=r"rewards\['clean'\] must be a finite number, got True"):
         check_rewards({"clean": True}, defaults)

@@ -292,7 +292,27 @@ def _one_line_error(capsys, argv: list[str]) -> str:
         ("target_return=nan", "target_return must be a finite number, got 'nan'"),
         ("normalize=maybe", "normalize must be true, false or a mapping"),
         ("normalize.clip_obs=0", "normalize.clip_obs must be a number > 0, got 0"),
-        ("policy=NoSuchPolicy", "PPO refused the settings"),
+        ("policy=NoSuchPolicy", "policy 'NoSuchPolicy' is not one of PPO's: MlpPolicy,"),
+        ("policy=MlpPolcy", "policy 'MlpPolcy' (did you mean 'MlpPolicy'?)"),
+        # nested settings, each against what SB3 or the env hands them to
+        ("normalize.norm_ob=true", "normalize (VecNormalize) has no argument 'norm_ob' (did you"),
+        ("env_kwargs.tsk=x", "env_kwargs: robolab/CartPoleContinuous-v0 has no argument 'tsk'"),
+        ("train_env_kwargs.tsk=x", "train_env_kwargs: robolab/CartPoleContinuous-v0 has no"),
+        ("policy_kwargs.net_arc=[64]", "policy_kwargs has no argument 'net_arc' (did you mean"),
+        ("policy_kwargs.net_arch.p=[64]", "policy_kwargs.net_arch has no network 'p' (did you"),
+        (
+            "policy_kwargs=dict(net_arch=dict(pi=[64], v=[64]))",
+            "policy_kwargs.net_arch has no network 'v' (did you mean 'vf'?); it takes pi, vf",
+        ),
+        (
+            "policy_kwargs=dict(optimizer_kwargs=dict(betta=3))",
+            "policy_kwargs.optimizer_kwargs has no argument 'betta' (did you mean 'betas'?)",
+        ),
+        (
+            "policy_kwargs={features_extractor_class: training.extractors:MapsExtractor, "
+            "features_extractor_kwargs: {feature_dim: 3}}",
+            "policy_kwargs.features_extractor_kwargs has no argument 'feature_dim'",
+        ),
         ("policy_kwargs=dict(net_arch=[", "policy_kwargs 'dict(net_arch=[' does not evaluate"),
     ],
 )
@@ -314,6 +334,12 @@ def test_off_policy_settings_are_range_checked() -> None:
         ({"gradient_steps": 0}, "gradient_steps must be an integer >= 1, got 0"),
         ({"ent_coef": "auto_0"}, "ent_coef schedule 'lin_0' must be lin_X"),
         ({"noise_std": -1}, "noise_std must be a number >= 0, got -1"),
+        (
+            {"replay_buffer_kwargs": {"handle_timeout": False}},
+            "replay_buffer_kwargs has no argument 'handle_timeout' (did you mean "
+            "'handle_timeout_termination'?)",
+        ),
+        ({"policy_kwargs": {"net_arch": {"pi": [8], "vf": [8]}}}, "has no network 'vf'"),
     ]:
         with pytest.raises(ConfigError) as info:
             resolve_deep("robolab/CartPoleContinuous-v0", "sac", overrides=override)
@@ -552,14 +578,12 @@ def test_deterministic_must_be_a_bool() -> None:
 
 
 def test_a_bad_extractor_name_is_refused_before_training(tmp_path) -> None:
-    config = resolve_deep(
-        "robolab/Cleaner-v1",
-        "ppo",
-        overrides={"policy_kwargs": {"features_extractor_class": "training.extractors:Nope"}},
-    )
-    with pytest.raises(ConfigError, match="features_extractor_class"):
-        train_deep(config, runs_root=tmp_path, progress=False)
-    assert not any(tmp_path.iterdir())
+    with pytest.raises(ConfigError, match="features_extractor_class .* has no 'Nope'"):
+        resolve_deep(
+            "robolab/Cleaner-v1",
+            "ppo",
+            overrides={"policy_kwargs": {"features_extractor_class": "training.extractors:Nope"}},
+        )
 
 
 def test_a_deep_run_applies_its_env_wrapper_in_training_and_evaluation(tmp_path) -> None:

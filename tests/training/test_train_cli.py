@@ -111,7 +111,63 @@ def test_train_on_the_grid_and_the_discrete_cleaner(tmp_path, capsys) -> None:
             "epsilon must be a number in [0, 1], got 1.5",
         ),
         (_argv("CartPole-v0", "n-step-sarsa", "n=0"), "n must be an integer >= 1, got 0"),
-        (_argv("CartPole-v0", "sarsa", "bins.bins=[3,0,3,6]"), "bins.bins must be integers >= 1"),
+        (
+            _argv("CartPole-v0", "sarsa", "bins.bins=[3,0,3,6]"),
+            "bins.bins[1] must be an integer >= 1, got 0",
+        ),
+        # nested settings are checked as the top-level ones are, each against what takes it
+        (
+            _argv("CartPole-v0", "sarsa", "bins.bin=[2,2,2,2]"),
+            "bins has no key 'bin' (did you mean 'bins'?); it takes low, high and bins",
+        ),
+        (_argv("CartPole-v0", "sarsa", "bins.nosuch=3"), "bins has no key 'nosuch'; it takes"),
+        (
+            _argv("CartPole-v0", "sarsa", "bins={edges: [[0.0]], low: [0.0]}"),
+            "bins takes edges, or low, high and bins, not both",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "bins.low=[0,0]"),
+            "bins.low must be a list of 4 numbers (one per entry of bins.bins), got [0, 0]",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "bins={edges: [[0.0], [0.1, 0.0]]}"),
+            "bins.edges[1] must be strictly increasing, got [0.1, 0.0]",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "bins={low: [0], high: [1], bins: [2]}"),
+            "bins have 1 dimensions but the observation is Box(",
+        ),
+        (
+            _argv("GridRoom-v0", "sarsa", "bins={low: [0], high: [1], bins: [2]}"),
+            "bins: robolab/GridRoom-v0 needs no bins",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "env_kwargs.tsk=swingup"),
+            "env_kwargs: robolab/CartPole-v0 has no argument 'tsk' (did you mean 'task'?); "
+            "it takes task, action_type,",
+        ),
+        (
+            _argv("Cleaner-v1", "sarsa", "env_kwargs.rewards.clen=1"),
+            "unknown reward weight 'clen' (did you mean 'clean'?)",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "algos.q-lerning.alpha=0.5"),
+            "algos has no algorithm 'q-lerning' (did you mean 'q-learning'?)",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "algos.q-learning.alfa=0.5"),
+            "(algos.q-learning): there is no setting 'alfa' (did you mean 'alpha'?)",
+        ),
+        (
+            _argv(
+                "CartPole-v0",
+                "sarsa",
+                "env_wrapper={estimation.observe:CartPoleEstimate: {observ: raw}}",
+            ),
+            "env_wrapper estimation.observe:CartPoleEstimate has no argument 'observ' "
+            "(did you mean 'observe'?)",
+        ),
+        (_argv("TeamGrid-v0", "sarsa", "env_kwargs.robts=2"), "(did you mean 'robots'?)"),
         (
             _argv("CartPole-v0", "sarsa", "alpha=fast"),
             "alpha must be a number in (0, 1], got 'fast'",
