@@ -44,30 +44,59 @@ class Terminated(KeyboardInterrupt):
     was written (without a handler, SIGTERM ends Python at once, cleaning nothing up)."""
 
 
+_FORKS = {"watched": False, "handler": None}
+
+
+def _fork_with_default_sigterm() -> None:
+    """While a command runs, the children it forks (compare's drawer, the sweep's pool) get
+    SIGTERM's default action back, so that terminating one ends it. SIGTERM is blocked across
+    the fork: one sent before the child has reset it stays pending in the kernel (Python's
+    own pending flags, which a new child clears, would lose it) and then ends the child."""
+    import os
+    import signal
+
+    def active() -> bool:  # within robolab's main
+        return _FORKS["handler"] is not None
+
+    def before() -> None:
+        if active():
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+
+    def in_parent() -> None:
+        if active():
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+
+    def in_child() -> None:
+        if active():
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+
+    if not _FORKS["watched"]:
+        os.register_at_fork(before=before, after_in_parent=in_parent, after_in_child=in_child)
+        _FORKS["watched"] = True
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    import os
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield  # signal handlers can only be set from the main thread
         return
-    owner = os.getpid()
 
     def handler(signum: int, frame: Any) -> None:
-        if os.getpid() != owner:  # a forked child inherited the handler: die as by default
-            signal.signal(signum, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
-            return
         signal.signal(signum, signal.SIG_IGN)  # once: the clean-up is not cut short
         raise Terminated
 
+    _fork_with_default_sigterm()
     old = signal.signal(signal.SIGTERM, handler)
+    _FORKS["handler"], previous = handler, _FORKS["handler"]
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+        _FORKS["handler"] = previous
 
 
 def _log(message: str) -> None:

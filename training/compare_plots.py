@@ -281,6 +281,9 @@ class Drawer:
     def close(self) -> None:
         if self._process.is_alive():
             self._process.terminate()
+            self._process.join(timeout=10)
+            if self._process.is_alive():  # SIGTERM ignored or lost: it must not outlive us
+                self._process.kill()
         self._process.join()
         self._conn.close()
 

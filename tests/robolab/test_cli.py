@@ -310,3 +310,43 @@ def test_plan_and_evaluate_take_a_generated_room_by_seed(capsys) -> None:
     assert main(["evaluate", "random", "--env", "robolab/GridRoom-v0", "--layout",
                  "random-6x6", "--seed", "3", "--episodes", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
+
+
+def _ready_then_wait(conn) -> None:
+    conn.send("ready")
+    conn.recv()  # until terminated
+
+
+def _catches_sigterm(pid: int) -> bool:
+    import signal
+    from pathlib import Path
+
+    status = dict(
+        line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+    )
+    return bool(int(status["SigCgt"], 16) & (1 << (signal.SIGTERM - 1)))
+
+
+def test_a_command_turns_sigterm_into_an_interrupt_and_its_forked_children_end_on_it() -> None:
+    import multiprocessing as mp
+    import os
+    import signal
+
+    from robolab.cli import Terminated, _sigterm_as_interrupt
+
+    ctx = mp.get_context("fork")
+    with _sigterm_as_interrupt():
+        assert _catches_sigterm(os.getpid())
+        parent, child = ctx.Pipe()
+        process = ctx.Process(target=_ready_then_wait, args=(child,), daemon=True)
+        process.start()
+        assert parent.recv() == "ready"
+        # The child does not inherit the handler: SIGTERM ends it (Python's pending signals,
+        # which a new child clears, could otherwise lose one sent just after the fork).
+        assert not _catches_sigterm(process.pid)
+        process.terminate()
+        process.join()
+        assert process.exitcode == -signal.SIGTERM
+        with pytest.raises(Terminated):  # os.kill runs the handler of a signal to itself
+            os.kill(os.getpid(), signal.SIGTERM)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

@@ -129,17 +129,26 @@ def test_plots_are_drawn_without_rliables_plot_utils(sweep, tmp_path):
     assert compare_plots.FIGURES == PLOTS
 
 
-def test_sigterm_of_compare_ends_its_drawing_process(sweep, tmp_path_factory):
-    import signal
 
-    from tests.processes import alive, descendants, start_robolab, wait_until
+def _compare_drawing(sweep, tmp_path_factory):
+    """``robolab compare`` in a new process, once its drawing process runs: (process, the
+    drawing process's pids, the output directory)."""
+    from tests.processes import descendants, start_robolab, wait_until
 
     root, _ = sweep
     out = tmp_path_factory.mktemp("compare")
-    # Enough resamples that the statistics are still being computed when SIGTERM comes.
+    # Enough resamples that the statistics are still being computed when the signal comes.
     proc = start_robolab("compare", str(root), "--out", str(out), "--reps", "200000", cwd=out)
     wait_until(proc, lambda: bool(descendants(proc.pid)), "the drawing process")
-    drawer = descendants(proc.pid)
+    return proc, descendants(proc.pid), out
+
+
+def test_sigterm_of_compare_ends_its_drawing_process(sweep, tmp_path_factory):
+    import signal
+
+    from tests.processes import alive
+
+    proc, drawer, out = _compare_drawing(sweep, tmp_path_factory)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 143, err
@@ -149,13 +158,9 @@ def test_sigterm_of_compare_ends_its_drawing_process(sweep, tmp_path_factory):
 
 
 def test_the_drawing_process_ends_when_compare_is_killed(sweep, tmp_path_factory):
-    from tests.processes import alive, descendants, eventually, start_robolab, wait_until
+    from tests.processes import alive, eventually
 
-    root, _ = sweep
-    out = tmp_path_factory.mktemp("compare")
-    proc = start_robolab("compare", str(root), "--out", str(out), "--reps", "200000", cwd=out)
-    wait_until(proc, lambda: bool(descendants(proc.pid)), "the drawing process")
-    drawer = descendants(proc.pid)
+    proc, drawer, _ = _compare_drawing(sweep, tmp_path_factory)
     proc.kill()  # kill -9: nothing of compare's own runs after this
     proc.wait()
     proc.stdout.close()
