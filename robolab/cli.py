@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import robolab
+from robolab.fileio import check_output
 
 __all__ = ["CLIError", "build_parser", "main", "run_json"]
 
@@ -379,6 +380,8 @@ def _train(args: argparse.Namespace):
     from training.train import resume_tabular, train_tabular
 
     _check_seed(args.seed)
+    if args.resume is None:
+        check_output(args.runs, "directory", "--runs")
     if args.resume is not None:
         if (
             args.env
@@ -558,8 +561,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from robolab.render import check_frame_size
+    from robolab.render import VIDEO_SUFFIXES, check_frame_size
 
+    check_output(args.out, "file", suffixes=VIDEO_SUFFIXES)
     check_frame_size(args.width, args.height, what="video")  # before any GL setup
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
@@ -789,6 +793,7 @@ ESTIMATE_MODES = ("open-loop", "closed-loop")
 def cmd_estimate(args: argparse.Namespace) -> int:
     from estimation.compare import compare
 
+    check_output(args.out, "directory")  # before the estimators run, not after
     if args.env not in robolab.ENV_IDS:
         make_env(args.env)  # the unknown-id error, with the list of ids
     # Options left unset take the library's defaults (estimators, force disturbance).
@@ -829,6 +834,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_out(args.spec)
+    check_output(out, "directory")
     result = run_sweep(spec, out, workers=args.workers, address=args.address)
     page = None
     if args.report and not result.interrupted and result.done:
@@ -978,6 +984,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
+    check_output(out, "directory")
     with contextlib.ExitStack() as stack:
         drawer = None
         if plots:
@@ -1006,6 +1013,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from training.report import write_report
 
+    if args.out is not None:
+        check_output(args.out, "file", suffixes=(".html",))
     page = write_report(args.path, args.out, video=not args.no_video, progress=_log)
     print(f"wrote {page}")
     return 0
@@ -1038,7 +1047,7 @@ def _demo_show_run(run: Path, out: Path, name: str, seed: int) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-
+    check_output(args.out, "directory")
     from training.bandits import plot_testbed, run_testbed
     from training.config import resolve
     from training.train import train_tabular
@@ -1405,6 +1414,17 @@ def _library_errors() -> tuple[tuple[type[BaseException], str], ...]:
     )
 
 
+def _os_error_text(err: BaseException) -> str:
+    """An error's line; an OSError's as "FILE: what" (a full disk's message names the
+    directory itself), not Python's "[Errno N] what: 'FILE'"."""
+    if isinstance(err, OSError) and err.strerror:
+        if err.filename is None:
+            return err.strerror
+        also = "" if err.filename2 is None else f" -> {err.filename2}"
+        return f"{err.filename}{also}: {err.strerror}"
+    return str(err)
+
+
 def _one_line(err: BaseException) -> str:
     text = " ".join(str(err).split())
     return text or type(err).__name__
@@ -1443,11 +1463,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"robolab {args.command}: error: {err}", file=sys.stderr)
         return 2
     except (ValueError, RuntimeError, OSError) as err:
-        from robolab.fileio import DiskFullError
-
-        # A full disk's message names the directory; "[Errno 28]" before it says nothing more.
-        text = err.strerror if isinstance(err, DiskFullError) and err.strerror else err
-        print(f"robolab {args.command}: error: {text}", file=sys.stderr)
+        print(f"robolab {args.command}: error: {_os_error_text(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
         how = "terminated" if isinstance(err, Terminated) else "interrupted"

@@ -7,6 +7,9 @@ writer fails, or the disk is full, the temporary file is removed and the target 
 old content (or stays absent). A full disk becomes :class:`DiskFullError`, whose message
 names the directory, instead of a bare ``[Errno 28]``.
 
+:func:`check_output` is the one check of an output path that every command makes before
+it starts work, so that a bad ``--out`` fails at once with what to change.
+
 ``DirectoryLock`` is an advisory ``flock`` on ``<dir>/.lock``: the kernel drops it when the
 process ends, however it ends (``kill -9`` included), so a crashed run is never left locked.
 """
@@ -21,12 +24,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 __all__ = [
+    "OUTPUT_KINDS",
     "DirectoryLock",
     "DirectoryLockedError",
     "DiskFullError",
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_output",
     "disk_full_error",
     "is_disk_full",
 ]
@@ -61,6 +66,50 @@ def disk_full_error(path: str | Path) -> DiskFullError:
         f"no space left on {where} while writing {Path(path).name}: free some space "
         "(or choose another directory) and run the command again",
     )
+
+
+OUTPUT_KINDS = ("file", "directory")
+
+
+def check_output(
+    path: str | Path,
+    kind: str = "file",
+    flag: str = "--out",
+    suffixes: tuple[str, ...] = (),
+) -> Path:
+    """``path`` if a command can write its output there, else a ValueError that says why, to
+    be raised before any work: a directory where a file goes (or a file where a directory
+    goes), a parent that is a file, a place that cannot be written (permissions, a read-only
+    file system), or a file name without one of ``suffixes``. Missing directories are fine:
+    the writers make them."""
+    if kind not in OUTPUT_KINDS:
+        raise ValueError(f"kind must be one of {OUTPUT_KINDS}, got {kind!r}")
+    path = Path(path)
+    if kind == "file":
+        if path.is_dir():
+            name = f"name{suffixes[0]}" if suffixes else "a file name"
+            raise ValueError(
+                f"{flag} {path} is a directory: give a file to write, e.g. {path / name}"
+            )
+        if suffixes and path.suffix.lower() not in suffixes:
+            raise ValueError(f"{flag} {path}: the file name must end in {' or '.join(suffixes)}")
+    elif path.exists() and not path.is_dir():
+        raise ValueError(
+            f"{flag} {path} is a file, not a directory: give a directory (it is made if "
+            "missing), or remove the file"
+        )
+    # The nearest existing directory is where the writers make what is missing.
+    base = path if kind == "directory" else path.parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ValueError(f"{flag} {path}: {base} is a file, not a directory; choose another place")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ValueError(
+            f"{flag} {path}: {base} cannot be written (permissions or a read-only file "
+            "system); choose another place"
+        )
+    return path
 
 
 def _part_name(path: Path) -> Path:

@@ -350,3 +350,89 @@ def test_a_command_turns_sigterm_into_an_interrupt_and_its_forked_children_end_o
         with pytest.raises(Terminated):  # os.kill runs the handler of a signal to itself
             os.kill(os.getpid(), signal.SIGTERM)
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+# -- output paths: one clear line before any work ------------------------------------------------
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """A directory nobody may write to: a read-only tmpfs as root, else mode 0o500."""
+    import os
+
+    path = tmp_path / "locked"
+    path.mkdir()
+    if os.geteuid() == 0:
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(path)])
+        if done.returncode != 0:
+            pytest.skip("cannot mount a read-only tmpfs here")
+        yield path
+        subprocess.run(["umount", str(path)], check=False)
+    else:
+        path.chmod(0o500)
+        yield path
+        path.chmod(0o700)
+
+
+# Every command that writes: its arguments up to the output option, and the kind of output.
+WRITERS = {
+    "render": (["render", "--max-steps", "2", "--out"], "file"),
+    "estimate": (["estimate", "--runs", "2", "--steps", "20", "--out"], "directory"),
+    "compare": (["compare", "somewhere", "--out"], "directory"),
+    "report": (["report", "somewhere", "--out"], "file"),
+    "sweep": (["sweep", "spec.yaml", "--out"], "directory"),
+    "train": (["train", "--env", "robolab/CartPole-v0", "--algo", "sarsa", "--runs"], "directory"),
+    "demo": (["demo", "--out"], "directory"),
+}
+SUFFIX = {"render": "video.mp4", "report": "page.html"}
+
+
+@pytest.mark.parametrize("command", list(WRITERS))
+@pytest.mark.parametrize("case", ["wrong kind", "parent is a file", "read-only"])
+def test_a_bad_output_path_is_one_line_before_any_work(
+    command, case, tmp_path, read_only_dir, capsys, monkeypatch
+) -> None:
+    argv, kind = WRITERS[command]
+    (tmp_path / "spec.yaml").write_text("env: robolab/CartPole-v0\nalgo: sarsa\nseeds: 1\n")
+    (tmp_path / "a_file").write_text("not a directory")
+    (tmp_path / "a_dir").mkdir()
+    name = SUFFIX.get(command, "out")
+    out, message = {
+        "wrong kind": (
+            ("a_dir", "--out a_dir is a directory: give a file to write, e.g. a_dir/name.")
+            if kind == "file"
+            else ("a_file", "a_file is a file, not a directory: give a directory")
+        ),
+        "parent is a file": (f"a_file/{name}", f"a_file/{name}: a_file is a file, not a directory"),
+        "read-only": (f"{read_only_dir}/sub/{name}", f"{read_only_dir} cannot be written"),
+    }[case]
+    err = _refused([*argv, out], tmp_path, capsys, monkeypatch)
+    assert message in err, err
+    # one line, and nothing was done: no progress, no file, no directory
+    assert len(err.strip().splitlines()) == 1 and err.startswith(f"robolab {command}: error: ")
+    assert "[Errno" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_dir", "a_file", "locked", "spec.yaml"]
+    assert list((tmp_path / "a_dir").iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["render", "--out", "clip.avi"], "--out clip.avi: the file name must end in .mp4 or .gif"),
+        (["report", "somewhere", "--out", "page.txt"], "the file name must end in .html"),
+    ],
+)
+def test_an_output_file_of_the_wrong_type_is_refused_first(
+    argv, message, tmp_path, capsys, monkeypatch
+) -> None:
+    err = _refused(argv, tmp_path, capsys, monkeypatch)
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_os_error_names_its_file_without_an_errno(capsys, monkeypatch) -> None:
+    from robolab import cli
+
+    def fail(args):
+        raise NotADirectoryError(20, "Not a directory", "runs/a_file/x")
+
+    monkeypatch.setattr(cli, "cmd_plan", fail)
+    assert main(["plan"]) == 2
+    assert capsys.readouterr().err == "robolab plan: error: runs/a_file/x: Not a directory\n"

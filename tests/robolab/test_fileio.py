@@ -98,3 +98,16 @@ def test_check_number_accepts_numpy_scalars():
     assert check_number("n", np.int64(3), 1, integer=True) == 3
     assert check_number("gamma", np.float32(0.5), 0, 1) == 0.5
     assert check_number("gamma", 1, 0, 1, low_open=True) == 1.0
+
+
+def test_check_output_takes_what_a_writer_can_make(tmp_path):
+    from robolab.fileio import check_output
+
+    video = tmp_path / "new" / "deeper" / "video.mp4"
+    assert check_output(video) == video
+    assert check_output(tmp_path / "new" / "dir", "directory") == tmp_path / "new/dir"
+    (tmp_path / "old.mp4").write_bytes(b"x")
+    check_output(tmp_path / "old.mp4", suffixes=(".mp4",))  # replaced atomically
+    check_output(tmp_path, "directory")  # an existing directory
+    with pytest.raises(ValueError, match="kind must be one of"):
+        check_output(tmp_path, "folder")
