@@ -984,7 +984,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
-    check_output(out, "directory")
+    if args.out or len(args.dirs) > 1:  # (the default DIR is an input compare checks itself)
+        check_output(out, "directory")
     with contextlib.ExitStack() as stack:
         drawer = None
         if plots:

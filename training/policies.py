@@ -174,19 +174,32 @@ def policy_source(spec: str | Path, which: str = "best") -> Path | None:
     return path
 
 
+# What a policy can be, for the messages that refuse something else.
+POLICY_KINDS = (
+    f"a built-in name ({', '.join(BUILTIN_POLICIES)}), a run directory that 'robolab train' "
+    f"wrote, or a policy file in one ({BEST_TABLE}, {FINAL_TABLE}, {_DEEP_FILES['best']}, "
+    f"{_DEEP_FILES['final']}, or a checkpoint's)"
+)
+
+
 def run_of(spec: str | Path) -> Path:
     """The run directory of a policy path: the directory, a file in it, or in its checkpoints/.
 
-    A path that does not exist is a FileNotFoundError that lists what a policy can be.
+    A path that does not exist, or a file outside a run directory, is a FileNotFoundError
+    that says what a policy can be.
     """
     path = Path(spec)
     if not path.exists():
-        raise FileNotFoundError(
-            f"unknown policy {str(spec)!r}: give a built-in name ({', '.join(BUILTIN_POLICIES)}), "
-            "a run directory, or one of its policy files (q_table.npz, model.zip)"
-        )
+        raise FileNotFoundError(f"unknown policy {str(spec)!r}: give {POLICY_KINDS}")
     run = path if path.is_dir() else path.parent
-    return run.parent if run.name == runs.CHECKPOINTS else run
+    run = run.parent if run.name == runs.CHECKPOINTS else run
+    if path.is_file() and not (run / runs.CONFIG).is_file():
+        # A policy file is read with its run's config (the env, bins, normalisation).
+        raise FileNotFoundError(
+            f"{spec} is a file outside any run directory (no {runs.CONFIG} beside it), so it "
+            f"cannot be a policy: give {POLICY_KINDS}"
+        )
+    return run
 
 
 def load_policy(

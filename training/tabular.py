@@ -242,21 +242,41 @@ class TabularAgent:
 
 def _read(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
     """``(config, arrays, extra)`` of a saved agent, or a ValueError naming the file."""
+    if Path(path).is_file() and not zipfile.is_zipfile(path):
+        # np.load would take it for a pickle and say so, which misleads
+        raise ValueError(
+            f"{path} is not a readable Q-table: robolab writes a table as a .npz (zip) archive "
+            "and this file is not one (empty, truncated, damaged or another kind of file); "
+            "retrain, resume the run from its checkpoint, or give the run directory"
+        )
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as err:
+        raise _unreadable(path, err) from err
+    if "config" not in arrays:
+        raise ValueError(
+            f"{path} is a .npz archive but not a robolab Q-table (it holds "
+            f"{', '.join(sorted(arrays)) or 'nothing'}, and no config); give a run directory "
+            "or its q_table.npz"
+        )
+    try:
         config = json.loads(str(arrays.pop("config")))
         extra = json.loads(str(arrays.pop("extra"))) if "extra" in arrays else {}
         for key in ("algo", "n_states", "n_actions", "episode", "t"):
             config[key]  # noqa: B018 - a missing key is a damaged file
-    except FileNotFoundError:
-        raise
-    except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as err:
-        raise ValueError(
-            f"{path} is not a readable Q-table (empty, truncated or not written by robolab: "
-            f"{type(err).__name__}: {err}); retrain, or resume the run from its checkpoint"
-        ) from err
+    except (ValueError, KeyError, TypeError) as err:
+        raise _unreadable(path, err) from err
     return config, arrays, extra
+
+
+def _unreadable(path: str | Path, err: BaseException) -> ValueError:
+    return ValueError(
+        f"{path} is not a readable Q-table (empty, truncated or not written by robolab: "
+        f"{type(err).__name__}: {err}); retrain, or resume the run from its checkpoint"
+    )
 
 
 def read_extra(path: str | Path) -> dict[str, Any]:

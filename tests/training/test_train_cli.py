@@ -225,6 +225,59 @@ def test_evaluate_refuses_what_is_not_a_run(tmp_path, capsys) -> None:
     assert "is not a run directory" in capsys.readouterr().err
 
 
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    runs = tmp_path_factory.mktemp("runs")
+    argv = _argv("CartPole-v0", "sarsa", "--episodes", "2")
+    assert main(["train", "--runs", str(runs), "--json", *argv]) == 0
+    return next(runs.iterdir())
+
+
+def _not_a_table(path: Path, kind: str) -> None:
+    if kind == "random bytes":
+        path.write_bytes(np.random.default_rng(0).bytes(100))
+    elif kind == "another npz":
+        with path.open("wb") as f:  # (savez would add .npz to model.zip)
+            np.savez(f, x=np.zeros(3))
+    else:  # text
+        path.write_text("episode,return\n")
+
+
+@pytest.mark.parametrize("kind", ["random bytes", "another npz", "text"])
+@pytest.mark.parametrize("command", ["evaluate", "render"])
+@pytest.mark.parametrize("name", ["garbage.npz", "model.zip"])
+def test_a_file_that_is_no_policy_says_what_it_is_and_what_a_policy_can_be(
+    kind, command, name, tmp_path, tiny_run, capsys
+) -> None:
+    outside = tmp_path / name
+    _not_a_table(outside, kind)
+    argv = [command, str(outside)] if command == "evaluate" else [command, "--policy", str(outside)]
+    assert main([*argv, "--out", str(tmp_path / "v.mp4")] if command == "render" else argv) == 2
+    err = capsys.readouterr().err
+    assert f"{outside} is a file outside any run directory (no config.yaml beside it)" in err
+    assert "give a built-in name (random, lqr," in err and "a run directory that" in err
+    assert "is not a run directory" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("kind", "words"),
+    [
+        ("random bytes", "is not a readable Q-table: robolab writes a table as a .npz (zip)"),
+        ("another npz", "is a .npz archive but not a robolab Q-table (it holds x, and no config)"),
+        ("text", "is not a readable Q-table: robolab writes a table as a .npz (zip)"),
+    ],
+)
+def test_a_file_in_a_tabular_run_that_is_no_table_says_so(kind, words, tiny_run, capsys) -> None:
+    inside = tiny_run / "garbage.npz"
+    _not_a_table(inside, kind)
+    try:
+        assert main(["evaluate", str(inside), "--episodes", "1"]) == 2
+    finally:
+        inside.unlink()
+    err = capsys.readouterr().err
+    assert f"{inside} {words}" in err and "pickled" not in err
+
+
 def _start_training(runs: Path, cwd: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
         [
