@@ -1426,6 +1426,19 @@ def _os_error_text(err: BaseException) -> str:
     return str(err)
 
 
+def _library_line(err: BaseException) -> str:
+    """A library error in one line; a YAML error with the file (when the parser read one),
+    the line and the column, without the parser's excerpt of the text."""
+    import yaml
+
+    if isinstance(err, yaml.YAMLError):
+        from training.runs import yaml_reason
+
+        name = str(getattr(getattr(err, "problem_mark", None), "name", "") or "")
+        return ("" if name.startswith("<") or not name else f"{name}: ") + yaml_reason(err)
+    return _one_line(err)
+
+
 def _one_line(err: BaseException) -> str:
     text = " ".join(str(err).split())
     return text or type(err).__name__
@@ -1472,7 +1485,7 @@ def main(argv: list[str] | None = None) -> int:
         return 143 if isinstance(err, Terminated) else 130
     except tuple(kind for kind, _ in library) as err:
         what = next(words for kind, words in library if isinstance(err, kind))
-        print(f"robolab {args.command}: error: {what}{_one_line(err)}", file=sys.stderr)
+        print(f"robolab {args.command}: error: {what}{_library_line(err)}", file=sys.stderr)
         return 2
 
 

@@ -20,6 +20,7 @@ import yaml
 from robolab.checks import check_kwargs, check_names, check_number, did_you_mean
 from robolab.team import check_env_kwargs, team_env_id
 from training.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
+from training.runs import read_yaml, yaml_reason
 from training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
@@ -237,7 +238,7 @@ def parse_overrides(pairs: list[str]) -> dict[str, Any]:
             value = yaml.safe_load(text) if text else None
         except yaml.YAMLError as err:
             raise ConfigError(
-                f"override {pair!r}: {text!r} is not a YAML value ({_yaml_reason(err)}); "
+                f"override {pair!r}: {text!r} is not a YAML value ({yaml_reason(err)}); "
                 "quote strings and close brackets, e.g. bins.bins=[3,6,3,12]"
             ) from None
         node = out
@@ -248,23 +249,15 @@ def parse_overrides(pairs: list[str]) -> dict[str, Any]:
     return out
 
 
-def _yaml_reason(err: yaml.YAMLError) -> str:
-    problem = getattr(err, "problem", None)
-    mark = getattr(err, "problem_mark", None)
-    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-    return f"{problem or str(err).splitlines()[0]}{where}"
-
-
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """A YAML file of settings as a mapping (an empty file is an empty mapping)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {str(path)!r} does not exist")
     try:
-        loaded = yaml.safe_load(path.read_text()) or {}
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        reason = _yaml_reason(err) if isinstance(err, yaml.YAMLError) else str(err)
-        raise ConfigError(f"{path} is not valid YAML ({reason}); fix the file") from None
+        loaded = read_yaml(path) or {}
+    except ValueError as err:  # names the file, the line and what is wrong
+        raise ConfigError(str(err)) from None
     if not isinstance(loaded, dict):
         raise ConfigError(f"{path}: a config file holds a mapping of settings")
     return loaded
@@ -768,14 +761,7 @@ def resolve_deep(
     defaults = yaml.safe_load((DEEP_DIR / f"{algo}.yaml").read_text()) or {}
     layers: list[tuple[str, Any]] = [(f"training/configs/deep/{algo}.yaml", defaults.get(env, {}))]
     if config_file is not None:
-        path = Path(config_file)
-        if not path.is_file():
-            raise ConfigError(f"config file {str(path)!r} does not exist")
-        try:
-            loaded = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as err:
-            raise ConfigError(f"{path} is not valid YAML: {' '.join(str(err).split())}") from err
-        layers.append((str(path), loaded))
+        layers.append((str(config_file), load_yaml(config_file)))
     layers.append(("key=value overrides", overrides or {}))
     allowed = deep_algo_parameters(algo)
     settings: dict[str, Any] = {}

@@ -33,13 +33,13 @@ from __future__ import annotations
 
 import contextlib
 import importlib
-import json
 from pathlib import Path
 from typing import Any
 
 import robolab
 from robolab.checks import check_number
 from robolab.fileio import DirectoryLock
+from training import runs
 
 __all__ = [
     "ALGO",
@@ -293,7 +293,7 @@ def run(env: str, seed: int, settings: dict[str, Any], run_dir: Path) -> None:
 def summarize(run_dir: str | Path) -> dict[str, Any]:
     """The row's figures from a trial's ``comparison.json``: RMSE per estimator and
     component, ANEES per estimator."""
-    data = json.loads((Path(run_dir) / "comparison.json").read_text())
+    data = runs.read_json(Path(run_dir) / "comparison.json", "run the trial again")
     row: dict[str, Any] = {}
     anees: dict[str, Any] = {}
     for name, result in (data.get("estimators") or {}).items():

@@ -284,7 +284,7 @@ _ESTIMATE_PLOTS = (
 
 
 def _estimate_sections(folder: Path, page: Path):
-    data = json.loads((folder / "comparison.json").read_text())
+    data = runs.read_json(folder / "comparison.json", "run 'robolab estimate' again")
     names = data.get("state_names") or []
     units = data.get("state_units") or [""] * len(names)
     heads = ["estimator", *[f"RMSE {n} [{u}]" for n, u in zip(names, units, strict=False)]]

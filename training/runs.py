@@ -17,6 +17,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import shutil
 import time
@@ -53,6 +54,8 @@ __all__ = [
     "plot_learning_curve",
     "prune_checkpoints",
     "read_csv",
+    "read_json",
+    "read_yaml",
     "rewrite_csv",
     "truncate_csv_after",
     "run_name",
@@ -60,6 +63,7 @@ __all__ = [
     "sha256",
     "verify_manifest",
     "write_manifest",
+    "yaml_reason",
 ]
 
 CONFIG, METRICS, EVAL, CURVE = "config.yaml", "metrics.csv", "eval.csv", "learning_curve.png"
@@ -148,6 +152,42 @@ def open_new_run(
         held.release()
 
 
+# -- YAML and JSON files, named in their errors ---------------------------------------------------
+def yaml_reason(err: yaml.YAMLError) -> str:
+    """What a YAML parser found wrong, and where: "expected ..., at line 2, column 1"."""
+    problem = getattr(err, "problem", None)
+    mark = getattr(err, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return f"{problem or str(err).splitlines()[0]}{where}"
+
+
+def read_yaml(path: str | Path, remedy: str = "fix the file") -> Any:
+    """The YAML document in ``path``; a ValueError naming the file, the line and what is
+    wrong if it is not YAML (or not text)."""
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path} is not valid YAML ({yaml_reason(err)}); {remedy}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not valid YAML (not UTF-8 text); {remedy}") from None
+
+
+def read_json(path: str | Path, remedy: str = "restore the file or write it again") -> Any:
+    """The JSON document in ``path``; a ValueError naming the file and the line if it is not
+    JSON (or not text)."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise ValueError(
+            f"{path} is not valid JSON ({err.msg} at line {err.lineno}, column {err.colno}); "
+            f"{remedy}"
+        ) from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not valid JSON (not UTF-8 text); {remedy}") from None
+
+
 def load_config(run: str | Path) -> dict[str, Any]:
     """The run's ``config.yaml`` as a mapping with at least ``env`` and ``algo``."""
     run = Path(run)
@@ -157,13 +197,7 @@ def load_config(run: str | Path) -> dict[str, Any]:
             f"{run} is not a run directory (it has no {CONFIG}); pass a directory that "
             "'robolab train' wrote, e.g. runs/CartPole-v0__q-learning__0__<time>"
         )
-    try:
-        config = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        reason = str(err).replace("\n", " ")
-        raise ValueError(
-            f"{path} is not valid YAML ({reason}); restore the file or retrain"
-        ) from err
+    config = read_yaml(path, "restore the file or retrain")
     if (
         not isinstance(config, dict)
         or not isinstance(config.get("env"), str)
@@ -220,14 +254,36 @@ class CsvLog:
             os.close(fd)
 
 
-def read_csv(path: Path) -> list[dict[str, float]]:
+def read_csv(
+    path: Path, remedy: str = "restore the file, or train the run again"
+) -> list[dict[str, float]]:
+    """The rows of a run's CSV log (``metrics.csv``, ``eval.csv``) as numbers (an empty cell
+    is NaN); none if the file is absent. A damaged file is a ValueError that names it, the
+    line and what is wrong there."""
+    path = Path(path)
     if not path.is_file():
         return []
-    with path.open() as f:
-        return [
-            {k: float(v) if v not in ("", None) else float("nan") for k, v in row.items()}
-            for row in csv.DictReader(f)
-        ]
+    rows: list[dict[str, float]] = []
+    reader = None
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            for row in reader:
+                if None in row:
+                    raise ValueError(f"more values than its {len(reader.fieldnames or [])} columns")
+                out = {}
+                for column, text in row.items():
+                    try:
+                        out[column] = float(text) if text not in ("", None) else math.nan
+                    except ValueError:
+                        raise ValueError(f"{column} is {text!r}, not a number") from None
+                rows.append(out)
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a CSV text file (not UTF-8); {remedy}") from None
+    except (csv.Error, ValueError) as err:
+        line = reader.line_num if reader is not None else 1
+        raise ValueError(f"{path}, line {line}: {err}; {remedy}") from None
+    return rows
 
 
 def rewrite_csv(path: Path, keep: Any) -> int:

@@ -234,6 +234,26 @@ def test_library_input_errors_are_one_line_exit_2(kind, capsys, monkeypatch) -> 
     assert main(["envs"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("robolab envs: error: ") and len(err.strip().splitlines()) == 1
+    if kind == "yaml":  # where it is wrong, not the parser's excerpt of the text
+        assert "not valid YAML: expected ',' or ']', but got ':' at line 2, column 2" in err
+        assert "<unicode string>" not in err and "^" not in err
+
+
+def test_a_yaml_error_from_a_file_names_the_file(tmp_path, capsys, monkeypatch) -> None:
+    import yaml
+
+    import robolab.cli as cli
+
+    bad = tmp_path / "settings.yaml"
+    bad.write_text("a: [1, 2\nb: }")
+
+    def broken(args):
+        with bad.open() as f:
+            yaml.safe_load(f)
+
+    monkeypatch.setattr(cli, "cmd_envs", broken)
+    assert main(["envs"]) == 2
+    assert f"not valid YAML: {bad}: " in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("bug", [AttributeError, TypeError, KeyError])

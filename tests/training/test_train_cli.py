@@ -613,3 +613,60 @@ def test_render_takes_a_table_file_as_well_as_a_run(tmp_path, capsys) -> None:
     argv = ["render", "--policy", str(run / "q_table_best.npz"), "--out", str(video)]
     assert main([*argv, "--max-steps", "3", "--width", "32", "--height", "32", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["frames"] <= 4 and video.is_file()
+
+
+# -- damaged files are named, with the line -------------------------------------------------------
+DAMAGE = {
+    "a word for a number": ("1,2,3,4,5,6,7\nabc,1,1,1,1,1,1\n", "line 3: episode is 'abc', not"),
+    "too many values": ("1,2,3,4,5,6,7,8,9\n", "line 2: more values than its 7 columns"),
+    "a NUL byte": ("1,2,3\x00,4,5,6,7\n", "line 2: mean_return is '3\\x00', not a number"),
+    "not text": (b"\xff\xfe\x00", "is not a CSV text file (not UTF-8)"),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGE))
+@pytest.mark.parametrize("command", ["compare", "report"])
+def test_a_damaged_csv_is_named_with_its_line(damage, command, tiny_run, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / tiny_run.name
+    shutil.copytree(tiny_run, run)
+    text, words = DAMAGE[damage]
+    head = "episode,timesteps,mean_return,std_return,success_rate,mean_coverage,wall_time\n"
+    path = run / "eval.csv"
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(head + text)
+    out = str(tmp_path / ("out" if command == "compare" else "r.html"))
+    extra = ["--no-video"] if command == "report" else ["--plots", "none"]
+    assert main([command, str(run), "--out", out, *extra]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}" in err and words in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "words"),
+    [
+        ("config.yaml", "env: [robolab/CartPole-v0\n", "is not valid YAML (expected ',' or ']'"),
+        ("comparison.json", "{bad", "is not valid JSON (Expecting property name enclosed in"),
+    ],
+)
+def test_damaged_yaml_and_json_are_named_with_their_line(name, text, words, tmp_path, capsys):
+    folder = tmp_path / "thing"
+    folder.mkdir()
+    (folder / name).write_text(text)
+    assert main(["report", str(folder), "--no-video"]) == 2
+    err = capsys.readouterr().err
+    assert f"{folder / name} {words}" in err and "line " in err and "<unicode string>" not in err
+
+
+def test_a_bad_yaml_config_file_is_named_with_its_line_for_tabular_and_deep(tmp_path, capsys):
+    bad = tmp_path / "mine.yaml"
+    bad.write_text("alpha: [0.1,\n")
+    for algo in ("sarsa", "ppo"):
+        assert main(["train", *_argv("CartPole-v0", algo), "--config", str(bad)]) == 2
+        err = capsys.readouterr().err
+        expected = "expected the node content, but found '<stream end>' at line 2, column 1"
+        assert f"{bad} is not valid YAML ({expected}); fix the file" in err, err
