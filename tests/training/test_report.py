@@ -129,7 +129,7 @@ def test_cli_report_and_train_report(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "is not a directory" in capsys.readouterr().err
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "page.txt")]) == 2
-    assert "ending in .html" in capsys.readouterr().err
+    assert "page.txt: the file name must end in .html" in capsys.readouterr().err
     argv = ["train", "--env", "robolab/CartPole-v0", "--algo", "q-learning", "--episodes", "20"]
     argv += ["--runs", str(tmp_path / "runs"), "--json", "--report", "eval_every=10"]
     argv += ["eval_episodes=1"]
