@@ -25,7 +25,7 @@ import numpy as np
 
 from estimation.metrics import CONFIDENCE, EstimatorResult, jsonable
 from estimation.models import STATE_NAMES
-from robolab.fileio import atomic_write_bytes
+from robolab.fileio import atomic_write_bytes, check_output
 
 __all__ = ["PLOTTED_ESTIMATORS", "STATE_UNITS", "ComparisonResult"]
 
@@ -242,7 +242,7 @@ class ComparisonResult:
         """Write every file into ``outdir`` (created), each atomically (a temporary file in
         the same directory, then ``os.replace``). ``plot`` chooses the estimators drawn in
         ``estimates.png`` (default: the first three). Returns ``{kind: path}``."""
-        out = Path(outdir)
+        out = check_output(outdir, "directory", "the output directory")
         out.mkdir(parents=True, exist_ok=True)
         chosen = list(self.estimators)[:PLOTTED_ESTIMATORS] if plot is None else list(plot)
         unknown = [p for p in chosen if p not in self.estimators]

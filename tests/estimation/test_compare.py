@@ -228,6 +228,10 @@ def test_write_makes_files_that_parse(open_loop, tmp_path) -> None:
     assert sorted(p.name for p in out.iterdir()) == sorted(REPORT_FILES)
     with pytest.raises(ValueError, match="plot must name estimators"):
         open_loop.write(out, plot=["ukf"])
+    # a file where the directory goes is named, not FileExistsError's [Errno 17]
+    (tmp_path / "a_file").write_text("x")
+    with pytest.raises(ValueError, match="a_file is a file, not a directory"):
+        open_loop.write(tmp_path / "a_file")
 
 
 def test_progress_goes_to_the_callback_not_stdout(capsys) -> None:
