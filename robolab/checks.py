@@ -78,16 +78,19 @@ def check_kwargs(
     kwargs: Any,
     owner: str,
     supplied: Iterable[str] = (),
+    also: Iterable[str] = (),
 ) -> None:
     """A ValueError unless ``kwargs`` is a mapping of arguments that ``target`` takes, besides
-    the ``supplied`` ones its caller passes itself; ``owner`` names the setting."""
+    the ``supplied`` ones its caller passes itself, or of ``also`` (what the caller takes on
+    its behalf); ``owner`` names the setting."""
     if not isinstance(kwargs, dict):
         raise ValueError(f"{owner} must be a mapping of keyword arguments, got {kwargs!r}")
     names = accepted_arguments(target)
     if names is None:
         return
     taken = set(supplied)
-    check_names(kwargs, [n for n in names if n not in taken], owner, "argument")
+    known = [n for n in names if n not in taken] + [n for n in also if n not in names]
+    check_names(kwargs, known, owner, "argument")
 
 
 def is_real(value: Any) -> bool:

@@ -109,13 +109,18 @@ def env_arguments(env_id: str) -> list[str] | None:
     return accepted_arguments(env_class(env_id))
 
 
+# What the makers take besides an env's own arguments: gymnasium.make's time limit (a run's
+# team env takes it as its max_steps, training.team_runs.make_team_env).
+MAKE_ARGUMENTS = ("max_episode_steps",)
+
+
 def check_env_kwargs(env_id: str, kwargs: Any, setting: str = "env_kwargs") -> None:
     """A ValueError naming ``setting`` unless ``kwargs`` are arguments that ``env_id``'s
-    constructor takes (the nearest name for one that is not)."""
+    constructor takes, or :data:`MAKE_ARGUMENTS` (the nearest name for one that is not)."""
     from robolab.checks import check_kwargs
 
     try:
-        check_kwargs(env_class(env_id), kwargs, env_id)
+        check_kwargs(env_class(env_id), kwargs, env_id, also=MAKE_ARGUMENTS)
     except ValueError as err:
         raise ValueError(f"{setting}: {err}") from None
 

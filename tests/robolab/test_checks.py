@@ -65,3 +65,6 @@ def test_env_kwargs_are_checked_against_each_envs_constructor() -> None:
         check_env_kwargs("robolab/Cleaner-v1", {"map_sise": 8}, "train_env_kwargs")
     with pytest.raises(ValueError, match="TeamGrid-v0 has no argument 'robts'"):
         check_env_kwargs("TeamGrid-v0", {"robts": 2})
+    # gymnasium.make's time limit, which the run's makers take for any env (a team's max_steps)
+    for env_id in ("robolab/CleanerTiles-v1", "TeamCleanerTiles-v0"):
+        check_env_kwargs(env_id, {"max_episode_steps": 300}, "train_env_kwargs")
