@@ -25,79 +25,18 @@ import argparse
 import contextlib
 import json
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import robolab
 from robolab.fileio import check_output
+from robolab.interrupts import Terminated, sigterm_as_interrupt
 
 __all__ = ["CLIError", "build_parser", "main", "run_json"]
 
 
 class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread as Ctrl-C's KeyboardInterrupt is, so that a command
-    stops as it does on Ctrl-C: its context managers end its child processes and keep what
-    was written (without a handler, SIGTERM ends Python at once, cleaning nothing up)."""
-
-
-_FORKS = {"watched": False, "handler": None}
-
-
-def _fork_with_default_sigterm() -> None:
-    """While a command runs, the children it forks (compare's drawer, the sweep's pool) get
-    SIGTERM's default action back, so that terminating one ends it. SIGTERM is blocked across
-    the fork: one sent before the child has reset it stays pending in the kernel (Python's
-    own pending flags, which a new child clears, would lose it) and then ends the child."""
-    import os
-    import signal
-
-    def active() -> bool:  # within robolab's main
-        return _FORKS["handler"] is not None
-
-    def before() -> None:
-        if active():
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
-
-    def in_parent() -> None:
-        if active():
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
-
-    def in_child() -> None:
-        if active():
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
-
-    if not _FORKS["watched"]:
-        os.register_at_fork(before=before, after_in_parent=in_parent, after_in_child=in_child)
-        _FORKS["watched"] = True
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield  # signal handlers can only be set from the main thread
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        signal.signal(signum, signal.SIG_IGN)  # once: the clean-up is not cut short
-        raise Terminated
-
-    _fork_with_default_sigterm()
-    old = signal.signal(signal.SIGTERM, handler)
-    _FORKS["handler"], previous = handler, _FORKS["handler"]
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-        _FORKS["handler"] = previous
 
 
 def _log(message: str) -> None:
@@ -380,8 +319,6 @@ def _train(args: argparse.Namespace):
     from training.train import resume_tabular, train_tabular
 
     _check_seed(args.seed)
-    if args.resume is None:
-        check_output(args.runs, "directory", "--runs")
     if args.resume is not None:
         if (
             args.env
@@ -417,6 +354,7 @@ def _train(args: argparse.Namespace):
         return result
     if not args.env or not args.algo:
         raise CLIError("give --env and --algo (or --resume RUN)")
+    check_output(args.runs, "directory", "--runs")
     if args.algo not in TABULAR_ALGOS + DEEP_ALGOS:
         raise CLIError(
             f"unknown algorithm {args.algo!r}; robolab trains "
@@ -1471,7 +1409,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     library = _library_errors()
     try:
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             return int(args.func(args) or 0)
     except CLIError as err:
         print(f"robolab {args.command}: error: {err}", file=sys.stderr)

@@ -352,10 +352,10 @@ def test_a_command_turns_sigterm_into_an_interrupt_and_its_forked_children_end_o
     import os
     import signal
 
-    from robolab.cli import Terminated, _sigterm_as_interrupt
+    from robolab.interrupts import Terminated, sigterm_as_interrupt
 
     ctx = mp.get_context("fork")
-    with _sigterm_as_interrupt():
+    with sigterm_as_interrupt():
         assert _catches_sigterm(os.getpid())
         parent, child = ctx.Pipe()
         process = ctx.Process(target=_ready_then_wait, args=(child,), daemon=True)
