@@ -19,8 +19,10 @@ A run directory may come from someone else: ``evaluate``, ``render``, ``report``
 
 Figures go to stdout (``--json``: exactly one JSON object); progress and logs go to stderr.
 Bad input (arguments, files, layouts) ends with one line ``robolab CMD: error: ...`` and exit
-status 2, never a traceback; Ctrl-C exits 130 keeping what was written. This is the one module
-of ``robolab`` that may import ``training`` and ``estimation``.
+status 2, never a traceback; Ctrl-C exits 130 keeping what was written, and SIGTERM stops a
+command the same way (exit 143): the processes it started (ffmpeg, the plot drawer, worker
+pools) end with it. This is the one module of ``robolab`` that may import ``training`` and
+``estimation``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from pathlib import Path
 from typing import Any
 
 import robolab
+from robolab.fileio import check_output
+from robolab.interrupts import Terminated, sigterm_as_interrupt
 
 __all__ = ["CLIError", "build_parser", "main", "run_json"]
 
@@ -50,10 +54,11 @@ def make_env(env_id: str, **kwargs: Any):
     team id (``robolab/TeamCleaner-v0``) gives its PettingZoo ParallelEnv."""
     import gymnasium as gym
 
-    from robolab.team import check_env_id, make_team
+    from robolab.team import check_env_id, check_env_kwargs, make_team
 
     try:
         kind = check_env_id(env_id)
+        check_env_kwargs(env_id, kwargs)
     except ValueError as err:
         raise CLIError(str(err)) from None
     try:
@@ -123,21 +128,12 @@ def cmd_envs(args: argparse.Namespace) -> int:
 
 def _constructor_arguments(env_id: str) -> set[str]:
     """The keyword arguments an env id's class takes."""
-    import inspect
-
-    import gymnasium as gym
-
-    from robolab.team import TEAM_ENVS, check_env_id, team_env_id
+    from robolab.team import env_arguments
 
     try:
-        kind = check_env_id(env_id)
+        return set(env_arguments(env_id) or ())
     except ValueError as err:
         raise CLIError(str(err)) from None
-    entry = TEAM_ENVS[team_env_id(env_id)] if kind == "team" else gym.registry[env_id].entry_point
-    if isinstance(entry, str):
-        module, _, name = entry.partition(":")
-        entry = getattr(__import__(module, fromlist=[name]), name)
-    return set(inspect.signature(entry).parameters)
 
 
 def _is_builtin(policy: str) -> bool:
@@ -367,6 +363,7 @@ def _train(args: argparse.Namespace):
         return result
     if not args.env or not args.algo:
         raise CLIError("give --env and --algo (or --resume RUN)")
+    check_output(args.runs, "directory", "--runs")
     if args.algo not in TABULAR_ALGOS + DEEP_ALGOS:
         raise CLIError(
             f"unknown algorithm {args.algo!r}; robolab trains "
@@ -529,8 +526,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from robolab.render import check_frame_size
+    from robolab.render import VIDEO_SUFFIXES, check_frame_size
 
+    check_output(args.out, "file", suffixes=VIDEO_SUFFIXES)
     check_frame_size(args.width, args.height, what="video")  # before any GL setup
     if args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
@@ -767,6 +765,7 @@ ESTIMATE_MODES = ("open-loop", "closed-loop")
 def cmd_estimate(args: argparse.Namespace) -> int:
     from estimation.compare import compare
 
+    check_output(args.out, "directory")  # before the estimators run, not after
     if args.env not in robolab.ENV_IDS:
         make_env(args.env)  # the unknown-id error, with the list of ids
     # Options left unset take the library's defaults (estimators, force disturbance).
@@ -807,6 +806,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_out(args.spec)
+    check_output(out, "directory")
     result = run_sweep(spec, out, workers=args.workers, address=args.address)
     page = None
     if args.report and not result.interrupted and result.done:
@@ -1028,6 +1028,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if args.out
         else (Path(args.dirs[0]) if len(args.dirs) == 1 else Path("runs/compare"))
     )
+    if args.out or len(args.dirs) > 1:  # (the default DIR is an input compare checks itself)
+        check_output(out, "directory")
     with contextlib.ExitStack() as stack:
         drawer = None
         if plots:
@@ -1065,6 +1067,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from training.report import write_report
 
+    if args.out is not None:
+        check_output(args.out, "file", suffixes=(".html",))
     page = write_report(
         args.path,
         args.out,
@@ -1120,7 +1124,7 @@ def _demo_show_run(run: Path, out: Path, name: str, seed: int) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-
+    check_output(args.out, "directory")
     from training.bandits import plot_testbed, run_testbed
     from training.config import resolve
     from training.train import train_tabular
@@ -1569,6 +1573,30 @@ def _library_errors() -> tuple[tuple[type[BaseException], str], ...]:
     )
 
 
+def _os_error_text(err: BaseException) -> str:
+    """An error's line; an OSError's as "FILE: what" (a full disk's message names the
+    directory itself), not Python's "[Errno N] what: 'FILE'"."""
+    if isinstance(err, OSError) and err.strerror:
+        if err.filename is None:
+            return err.strerror
+        also = "" if err.filename2 is None else f" -> {err.filename2}"
+        return f"{err.filename}{also}: {err.strerror}"
+    return str(err)
+
+
+def _library_line(err: BaseException) -> str:
+    """A library error in one line; a YAML error with the file (when the parser read one),
+    the line and the column, without the parser's excerpt of the text."""
+    import yaml
+
+    if isinstance(err, yaml.YAMLError):
+        from training.runs import yaml_reason
+
+        name = str(getattr(getattr(err, "problem_mark", None), "name", "") or "")
+        return ("" if name.startswith("<") or not name else f"{name}: ") + yaml_reason(err)
+    return _one_line(err)
+
+
 def _one_line(err: BaseException) -> str:
     text = " ".join(str(err).split())
     return text or type(err).__name__
@@ -1601,25 +1629,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     library = _library_errors()
     try:
-        return int(args.func(args) or 0)
+        with sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except CLIError as err:
         print(f"robolab {args.command}: error: {err}", file=sys.stderr)
         return 2
     except (ValueError, RuntimeError, OSError) as err:
-        from robolab.fileio import DiskFullError
-
-        # A full disk's message names the directory; "[Errno 28]" before it says nothing more.
-        text = err.strerror if isinstance(err, DiskFullError) and err.strerror else err
-        print(f"robolab {args.command}: error: {text}", file=sys.stderr)
+        print(f"robolab {args.command}: error: {_os_error_text(err)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(
-            f"robolab {args.command}: interrupted; files written so far are kept", file=sys.stderr
-        )
-        return 130
+    except KeyboardInterrupt as err:
+        how = "terminated" if isinstance(err, Terminated) else "interrupted"
+        print(f"robolab {args.command}: {how}; files written so far are kept", file=sys.stderr)
+        return 143 if isinstance(err, Terminated) else 130
     except tuple(kind for kind, _ in library) as err:
         what = next(words for kind, words in library if isinstance(err, kind))
-        print(f"robolab {args.command}: error: {what}{_one_line(err)}", file=sys.stderr)
+        print(f"robolab {args.command}: error: {what}{_library_line(err)}", file=sys.stderr)
         return 2
 
 

@@ -29,6 +29,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from robolab.checks import accepted_arguments, check_kwargs
+
 __all__ = ["TRUSTED_ROOTS", "UntrustedCode", "import_named", "resolve_wrapper"]
 
 Wrap = Callable[[gym.Env], gym.Env]
@@ -104,13 +106,18 @@ def import_named(
     return target
 
 
+def _first_argument(target: Callable[..., Any]) -> tuple[str, ...]:
+    names = accepted_arguments(target)
+    return tuple(names[:1]) if names else ()
+
+
 def resolve_wrapper(spec: Any, *, trusted: bool = True) -> Wrap | None:
     """The function ``env -> wrapped env`` of an ``env_wrapper`` spec (None for none).
 
-    Every name is imported here, so a bad spec fails before anything trains, with a
-    ValueError naming it. Keyword arguments are checked when the wrapper is built. Not
-    ``trusted`` (reading a run from someone else), every wrapper must be a ``gym.Wrapper``
-    of :data:`TRUSTED_ROOTS` (:func:`import_named`).
+    Every name is imported and every keyword checked against it here, so a bad spec fails
+    before anything trains, with a ValueError naming it. Not ``trusted`` (reading a run from
+    someone else), every wrapper must be a ``gym.Wrapper`` of :data:`TRUSTED_ROOTS`
+    (:func:`import_named`).
     """
     if spec is None:
         return None
@@ -137,7 +144,10 @@ def resolve_wrapper(spec: Any, *, trusted: bool = True) -> Wrap | None:
                 f"list of them, got {item!r}"
             )
         base = None if trusted else gym.Wrapper
-        steps.append((import_named(str(name), trusted=trusted, base=base), dict(kwargs)))
+        target = import_named(str(name), trusted=trusted, base=base)
+        # The keywords here, before anything trains (the first argument is the env).
+        check_kwargs(target, kwargs, f"env_wrapper {name}", _first_argument(target))
+        steps.append((target, dict(kwargs)))
 
     def wrap(env: gym.Env) -> gym.Env:
         for cls, kwargs in steps:

@@ -84,7 +84,9 @@ def test_check_rewards_overrides_the_defaults_and_names_what_is_wrong():
     assert check_rewards({"time": -1}, defaults) == {"clean": 1.0, "time": -1.0}
     with pytest.raises(ValueError, match="rewards must be a dict of reward weights, got"):
         check_rewards([1.0], defaults)
-    with pytest.raises(ValueError, match=r"unknown reward weight\(s\) \['tme'\]; the weights are"):
+    with pytest.raises(
+        ValueError, match=r"unknown reward weight 'tme' \(did you mean 'time'\?\); the weights are"
+    ):
         check_rewards({"tme": 1.0}, defaults)
     with pytest.raises(ValueError, match=r"rewards\['clean'\] must be a finite number, got True"):
         check_rewards({"clean": True}, defaults)
@@ -96,3 +98,16 @@ def test_check_number_accepts_numpy_scalars():
     assert check_number("n", np.int64(3), 1, integer=True) == 3
     assert check_number("gamma", np.float32(0.5), 0, 1) == 0.5
     assert check_number("gamma", 1, 0, 1, low_open=True) == 1.0
+
+
+def test_check_output_takes_what_a_writer_can_make(tmp_path):
+    from robolab.fileio import check_output
+
+    video = tmp_path / "new" / "deeper" / "video.mp4"
+    assert check_output(video) == video
+    assert check_output(tmp_path / "new" / "dir", "directory") == tmp_path / "new/dir"
+    (tmp_path / "old.mp4").write_bytes(b"x")
+    check_output(tmp_path / "old.mp4", suffixes=(".mp4",))  # replaced atomically
+    check_output(tmp_path, "directory")  # an existing directory
+    with pytest.raises(ValueError, match="kind must be one of"):
+        check_output(tmp_path, "folder")

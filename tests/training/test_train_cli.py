@@ -113,7 +113,63 @@ def test_train_on_the_grid_and_the_discrete_cleaner(tmp_path, capsys) -> None:
             "epsilon must be a number in [0, 1], got 1.5",
         ),
         (_argv("CartPole-v0", "n-step-sarsa", "n=0"), "n must be an integer >= 1, got 0"),
-        (_argv("CartPole-v0", "sarsa", "bins.bins=[3,0,3,6]"), "bins.bins must be integers >= 1"),
+        (
+            _argv("CartPole-v0", "sarsa", "bins.bins=[3,0,3,6]"),
+            "bins.bins[1] must be an integer >= 1, got 0",
+        ),
+        # nested settings are checked as the top-level ones are, each against what takes it
+        (
+            _argv("CartPole-v0", "sarsa", "bins.bin=[2,2,2,2]"),
+            "bins has no key 'bin' (did you mean 'bins'?); it takes low, high and bins",
+        ),
+        (_argv("CartPole-v0", "sarsa", "bins.nosuch=3"), "bins has no key 'nosuch'; it takes"),
+        (
+            _argv("CartPole-v0", "sarsa", "bins={edges: [[0.0]], low: [0.0]}"),
+            "bins takes edges, or low, high and bins, not both",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "bins.low=[0,0]"),
+            "bins.low must be a list of 4 numbers (one per entry of bins.bins), got [0, 0]",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "bins={edges: [[0.0], [0.1, 0.0]]}"),
+            "bins.edges[1] must be strictly increasing, got [0.1, 0.0]",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "bins={low: [0], high: [1], bins: [2]}"),
+            "bins have 1 dimensions but the observation is Box(",
+        ),
+        (
+            _argv("GridRoom-v0", "sarsa", "bins={low: [0], high: [1], bins: [2]}"),
+            "bins: robolab/GridRoom-v0 needs no bins",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "env_kwargs.tsk=swingup"),
+            "env_kwargs: robolab/CartPole-v0 has no argument 'tsk' (did you mean 'task'?); "
+            "it takes task, action_type,",
+        ),
+        (
+            _argv("Cleaner-v1", "sarsa", "env_kwargs.rewards.clen=1"),
+            "unknown reward weight 'clen' (did you mean 'clean'?)",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "algos.q-lerning.alpha=0.5"),
+            "algos has no algorithm 'q-lerning' (did you mean 'q-learning'?)",
+        ),
+        (
+            _argv("CartPole-v0", "sarsa", "algos.q-learning.alfa=0.5"),
+            "(algos.q-learning): there is no setting 'alfa' (did you mean 'alpha'?)",
+        ),
+        (
+            _argv(
+                "CartPole-v0",
+                "sarsa",
+                "env_wrapper={estimation.observe:CartPoleEstimate: {observ: raw}}",
+            ),
+            "env_wrapper estimation.observe:CartPoleEstimate has no argument 'observ' "
+            "(did you mean 'observe'?)",
+        ),
+        (_argv("TeamGrid-v0", "sarsa", "env_kwargs.robts=2"), "(did you mean 'robots'?)"),
         (
             _argv("CartPole-v0", "sarsa", "alpha=fast"),
             "alpha must be a number in (0, 1], got 'fast'",
@@ -169,6 +225,59 @@ def test_a_run_that_fails_before_training_leaves_no_directory(tmp_path, monkeypa
 def test_evaluate_refuses_what_is_not_a_run(tmp_path, capsys) -> None:
     assert main(["evaluate", str(tmp_path)]) == 2
     assert "is not a run directory" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    runs = tmp_path_factory.mktemp("runs")
+    argv = _argv("CartPole-v0", "sarsa", "--episodes", "2")
+    assert main(["train", "--runs", str(runs), "--json", *argv]) == 0
+    return next(runs.iterdir())
+
+
+def _not_a_table(path: Path, kind: str) -> None:
+    if kind == "random bytes":
+        path.write_bytes(np.random.default_rng(0).bytes(100))
+    elif kind == "another npz":
+        with path.open("wb") as f:  # (savez would add .npz to model.zip)
+            np.savez(f, x=np.zeros(3))
+    else:  # text
+        path.write_text("episode,return\n")
+
+
+@pytest.mark.parametrize("kind", ["random bytes", "another npz", "text"])
+@pytest.mark.parametrize("command", ["evaluate", "render"])
+@pytest.mark.parametrize("name", ["garbage.npz", "model.zip"])
+def test_a_file_that_is_no_policy_says_what_it_is_and_what_a_policy_can_be(
+    kind, command, name, tmp_path, tiny_run, capsys
+) -> None:
+    outside = tmp_path / name
+    _not_a_table(outside, kind)
+    argv = [command, str(outside)] if command == "evaluate" else [command, "--policy", str(outside)]
+    assert main([*argv, "--out", str(tmp_path / "v.mp4")] if command == "render" else argv) == 2
+    err = capsys.readouterr().err
+    assert f"{outside} is a file outside any run directory (no config.yaml beside it)" in err
+    assert "give a built-in name (random, lqr," in err and "a run directory that" in err
+    assert "is not a run directory" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("kind", "words"),
+    [
+        ("random bytes", "is not a readable Q-table: robolab writes a table as a .npz (zip)"),
+        ("another npz", "is a .npz archive but not a robolab Q-table (it holds x, and no config)"),
+        ("text", "is not a readable Q-table: robolab writes a table as a .npz (zip)"),
+    ],
+)
+def test_a_file_in_a_tabular_run_that_is_no_table_says_so(kind, words, tiny_run, capsys) -> None:
+    inside = tiny_run / "garbage.npz"
+    _not_a_table(inside, kind)
+    try:
+        assert main(["evaluate", str(inside), "--episodes", "1"]) == 2
+    finally:
+        inside.unlink()
+    err = capsys.readouterr().err
+    assert f"{inside} {words}" in err and "pickled" not in err
 
 
 def _start_training(
@@ -519,3 +628,81 @@ def test_render_takes_a_table_file_as_well_as_a_run(tmp_path, capsys) -> None:
     argv = ["render", "--policy", str(run / "q_table_best.npz"), "--out", str(video)]
     assert main([*argv, "--max-steps", "3", "--width", "32", "--height", "32", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["frames"] <= 4 and video.is_file()
+
+
+# -- damaged files are named, with the line -------------------------------------------------------
+# The file, its text, and what report (the lenient reader of runs) and compare (which reads
+# evaluations strictly) say of it.
+DAMAGE = {
+    "a word for a number": (
+        "1,2,3,4,5,6,7\nabc,1,1,1,1,1,1\n",
+        {"report": "line 3: episode is 'abc', not", "compare": "line 3: its episode is 'abc'"},
+    ),
+    "too many values": (
+        "1,2,3,4,5,6,7,8,9\n",
+        {
+            "report": "line 2: more values than its 7 columns",
+            "compare": "line 2 has 9 fields where the header has 7",
+        },
+    ),
+    "a NUL byte": (
+        "1,2,3\x00,4,5,6,7\n",
+        {
+            "report": "line 2: mean_return is '3\\x00', not a number",
+            "compare": "line 2 holds NUL bytes",
+        },
+    ),
+    "not text": (
+        b"\xff\xfe\x00",
+        {"report": "is not a CSV text file (not UTF-8)", "compare": "line 1 is not UTF-8 text"},
+    ),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGE))
+@pytest.mark.parametrize("command", ["compare", "report"])
+def test_a_damaged_csv_is_named_with_its_line(damage, command, tiny_run, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / tiny_run.name
+    shutil.copytree(tiny_run, run)
+    text, said = DAMAGE[damage]
+    words = said[command]
+    head = "episode,timesteps,mean_return,std_return,success_rate,mean_coverage,wall_time\n"
+    path = run / "eval.csv"
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(head + text)
+    out = str(tmp_path / ("out" if command == "compare" else "r.html"))
+    extra = ["--no-video"] if command == "report" else ["--plots", "none"]
+    assert main([command, str(run), "--out", out, *extra]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}" in err and words in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "words"),
+    [
+        ("config.yaml", "env: [robolab/CartPole-v0\n", "is not valid YAML (expected ',' or ']'"),
+        ("comparison.json", "{bad", "is not valid JSON (Expecting property name enclosed in"),
+    ],
+)
+def test_damaged_yaml_and_json_are_named_with_their_line(name, text, words, tmp_path, capsys):
+    folder = tmp_path / "thing"
+    folder.mkdir()
+    (folder / name).write_text(text)
+    assert main(["report", str(folder), "--no-video"]) == 2
+    err = capsys.readouterr().err
+    assert f"{folder / name} {words}" in err and "line " in err and "<unicode string>" not in err
+
+
+def test_a_bad_yaml_config_file_is_named_with_its_line_for_tabular_and_deep(tmp_path, capsys):
+    bad = tmp_path / "mine.yaml"
+    bad.write_text("alpha: [0.1,\n")
+    for algo in ("sarsa", "ppo"):
+        assert main(["train", *_argv("CartPole-v0", algo), "--config", str(bad)]) == 2
+        err = capsys.readouterr().err
+        expected = "expected the node content, but found '<stream end>' at line 2, column 1"
+        assert f"{bad} is not valid YAML ({expected}); fix the file" in err, err
