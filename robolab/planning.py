@@ -208,10 +208,29 @@ def _bfs_parents(
     return parent
 
 
+def _distances(graph: _Graph, start: int) -> list[int]:
+    """Moves from ``start`` to every tile (-1: unreached), breadth-first over the graph."""
+    dist = [-1] * graph.n
+    dist[start] = 0
+    queue, nbrs = deque([start]), graph.nbrs
+    while queue:
+        v = queue.popleft()
+        for w in nbrs[v]:
+            if dist[w] < 0:
+                dist[w] = dist[v] + 1
+                queue.append(w)
+    return dist
+
+
+@functools.lru_cache(maxsize=8)
+def _unreachable(layout: Layout) -> tuple[Tile, ...]:
+    """The free tiles that cannot be reached from the entrance (each planner asks once)."""
+    parent = _bfs_parents(_graph(layout), layout.index[layout.entrance])
+    return tuple(t for t, p in zip(layout.free_tiles, parent, strict=True) if p < 0)
+
+
 def _check_reachable(layout: Layout) -> None:
-    graph = _graph(layout)
-    parent = _bfs_parents(graph, layout.index[layout.entrance])
-    missing = [t for t, p in zip(layout.free_tiles, parent, strict=True) if p < 0]
+    missing = _unreachable(layout)
     if missing:
         listed = ", ".join(map(str, missing[:8])) + (" ..." if len(missing) > 8 else "")
         raise PlanningError(
@@ -753,18 +772,30 @@ class TeamPlan:
         return out
 
 
-def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[list[Tile]]:
+def _split_tour(
+    lay: Layout,
+    graph: _Graph,
+    tour: list[Tile],
+    k: int,
+    deadline: _Deadline | None = None,
+    dist: list[int] | None = None,
+) -> tuple[list[list[Tile]], dict[str, Any]]:
     """k closed walks from a covering closed walk (tour splitting, Frederickson, Hecht and Kim
     1978): the tour's cycle is cut into k arcs, and robot r walks the shortest way to the start
-    of arc r, along it and the shortest way back. Every rotation of the cycle is tried; for
-    each, the least longest walk by binary search over the limit, arcs cut greedily (the cost
-    of an arc, distance in + length + distance out, never falls as it grows)."""
+    of arc r, along it and the shortest way back. For each rotation of the cycle, the least
+    longest walk by binary search over the limit, arcs cut greedily (the cost of an arc,
+    distance in + length + distance out, never falls as it grows); a rotation that cannot beat
+    the best so far costs one greedy pass. Rotations are tried until ``deadline`` (the first
+    always, so there is an answer); the second value says how many were tried. ``dist``:
+    each tile's moves from the entrance (by index), when the caller has them."""
     index, entrance = lay.index, lay.entrance
-    dist = lay.distances_from(entrance)
     m = len(tour) - 1
     if k == 1 or m == 0:
-        return [list(tour)] + [[entrance] for _ in range(k - 1)]
-    d = [dist[t] for t in tour[:m]]
+        walks = [list(tour)] + [[entrance] for _ in range(k - 1)]
+        return walks, {"rotations": 1, "of": max(m, 1)}
+    if dist is None:
+        dist = _distances(graph, index[entrance])
+    d = [dist[index[t]] for t in tour[:m]]
 
     def cuts(o: int, limit: int) -> list[tuple[int, int]] | None:
         """Arcs (a, b) of positions o .. o + m on the cycle, each within ``limit``."""
@@ -779,12 +810,19 @@ def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[li
             a = b
         return out
 
-    best, best_cost = None, math.inf
+    best, best_cost, tried = None, math.inf, 0
+    floor = 2 * max(d)  # no walk is shorter than the way to the farthest tile and back
     for o in range(m):
-        low, high = 2 * max(d), m  # one arc of the whole tour always fits in m
-        if low >= best_cost:
+        if best is not None and deadline is not None and deadline.remaining() <= 0:
             break
-        high = min(high, int(best_cost) - 1) if best_cost < math.inf else high
+        if floor >= best_cost:
+            break  # the best so far meets the bound: no rotation can beat it
+        tried += 1
+        low, high = floor, m  # one arc of the whole tour always fits in m
+        if best_cost < math.inf:
+            high = int(best_cost) - 1
+            if cuts(o, high) is None:  # this rotation cannot beat the best: one pass
+                continue
         found = None
         while low <= high:
             mid = (low + high) // 2
@@ -808,7 +846,7 @@ def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[li
             [lay.free_tiles[i] for i in there] + middle + [lay.free_tiles[i] for i in back]
         )
     walks += [[entrance] for _ in range(k - len(walks))]
-    return walks
+    return walks, {"rotations": tried, "of": m}
 
 
 def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) -> TeamPlan:
@@ -830,10 +868,14 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     The lower bound is the largest of the MILP's dual bound, twice the farthest tile's
     distance, and the single-robot minimum (or its proven bound) over ``robots`` (the k walks
     joined at the entrance are one covering walk), each rounded up to even. ``time_limit``
-    (seconds) bounds the whole call; when it runs out the best walks found are returned with
+    (seconds) bounds the whole call: the single-robot plan gets a third of it, the split of
+    its tour half of what is left, the MILP the rest (a MILP too big to presolve in the time
+    left is not built); when it runs out the best walks found are returned with
     ``optimal=False`` and their gap (the split single-robot tour if no MILP round gave
-    connected walks). Raises :class:`PlanningError` for push tiles, unreachable tiles and a
-    bad ``robots``.
+    connected walks). The least work that gives walks at all (the doubled spanning tree, one
+    split of it) is done even past the limit: linear in the room, about a second for 40,000
+    tiles. Raises :class:`PlanningError` for push tiles, unreachable tiles and a bad
+    ``robots``.
     """
     try:
         k = check_number("robots", robots, 1, MAX_TEAM, integer=True)
@@ -845,8 +887,8 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     _check_reachable(lay)
     graph = _graph(lay)
     n = graph.n
-    dist = lay.distances_from(lay.entrance)
-    far = 2 * max(dist.values())
+    dist = _distances(graph, lay.index[lay.entrance])
+    far = 2 * max(dist)
     # The single-robot plan: a bound (its optimum / k) and, split, the walks to fall back on.
     # One robot: the single-robot plan is the team plan, and it gets the whole time limit.
     share = 1.0 if k == 1 else 1 / 3
@@ -854,7 +896,10 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
         lay, time_limit=max(deadline.remaining() * share, 1e-3), best_effort=True
     )
     bound = max(far, _even_ceil(single.lower_bound / k), 0)
-    best = _split_tour(lay, graph, list(single.tiles), k)
+    # The split gets half of what is left (its first rotation always runs: the walks to fall
+    # back on); the MILP gets the rest.
+    split_deadline = _Deadline(max(deadline.remaining(), 0.0) / 2, "splitting the tour")
+    best, rotations = _split_tour(lay, graph, list(single.tiles), k, split_deadline, dist)
     method = "split-tour"
     cert: dict[str, Any] = {
         "free_tiles": n,
@@ -866,6 +911,8 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
         "initial_lower_bound": bound,
         "solver": "scipy.optimize.milp (HiGHS)",
         "split_tour_makespan": max(len(w) - 1 for w in best),
+        "split_tour_rotations": rotations["rotations"],
+        "split_tour_rotations_of": rotations["of"],
         "status": "not started",
     }
     upper = max(len(w) - 1 for w in best)
@@ -908,6 +955,12 @@ def _team_milp(
     # A walk of L moves stands on at most L tiles besides the entrance: flow on an arc is at
     # most what one robot can cover, below the best makespan known.
     cap = float(min(n - 1, upper_bound))
+    # The rows below hold at least this many nonzeros (degree, cover, flow, capacity, length
+    # and covered-by-someone rows): a MILP that could not even be presolved in the time left
+    # is not built (building it takes seconds on a large room).
+    at_least = k * (11 * m + 5 * n - 8)
+    if deadline.remaining() <= MILP_SECONDS_PER_NONZERO * at_least:
+        raise _OutOfTime("starting the team MILP")
     rows: list[int] = []
     cols: list[int] = []
     vals: list[float] = []
@@ -926,6 +979,8 @@ def _team_milp(
     for r in range(k):
         x0, y0, z0, f0 = r * per, r * per + m, r * per + m + n, r * per + m + 2 * n
         for v in range(n):
+            if v % 1024 == 0:
+                deadline.check("building the team MILP")
             add([(x0 + e, 1.0) for e in graph.inc[v]] + [(y0 + v, -2.0)], 0, 0)  # even degree
             add([(z0 + v, 1.0), (y0 + v, -1.0)], -np.inf, 0)  # covering v means standing on it
             if v != entrance:  # one unit of flow from the entrance to every tile r covers
@@ -946,7 +1001,9 @@ def _team_milp(
         add([(r * per + m + n + v, 1.0) for r in range(k)], 1, np.inf)  # someone covers v
     # Cuts around adjacent pairs (as exact_coverage's first round): not needed for validity
     # (the flow connects), but they tighten the relaxation.
-    for i, j in edges:
+    for count, (i, j) in enumerate(edges):
+        if count % 1024 == 0:
+            deadline.check("building the team MILP")
         if entrance in (i, j) or n <= 2:
             continue
         cut = _cut(graph, {i, j})

@@ -84,3 +84,45 @@ def test_cli_plan_robots_json(tmp_path, capsys):
     assert "makespan 6 moves" in text and "proven optimal" in text and "robot_2: 6 moves" in text
     assert main(["plan", "--layout", str(room), "--robots", "7"]) == 2
     assert "--robots must be 1 to 4" in capsys.readouterr().err
+
+
+def _empty_room(side: int) -> str:
+    return "\n".join(["#" * (side + 2)] + ["#" + "." * side + "#"] * side + ["#E" + "#" * side])
+
+
+@pytest.mark.parametrize("robots", [2, 4])
+def test_team_plan_on_a_200_by_200_room_keeps_its_time_limit(robots):
+    # Splitting the ~40,000-move tour at every rotation took hours here; every stage (the
+    # single-robot plan, the split, the MILP) stops at the limit with the best walks so far.
+    lay = parse(_empty_room(200), "empty-200")
+    limit = 3.0
+    start = time.perf_counter()
+    plan = team_coverage(lay, robots, time_limit=limit)
+    elapsed = time.perf_counter() - start
+    _check(plan, lay, robots)
+    assert plan.lower_bound <= plan.makespan
+    assert plan.gap == pytest.approx((plan.makespan - plan.lower_bound) / plan.makespan)
+    assert plan.optimal == (plan.gap == 0.0)  # a fast machine may prove it: both are fine
+    # The limit, plus reading the map and checking the walks (~1 s here, 3 s on a slower
+    # machine), with room to spare; far below what a search that ignores the clock takes.
+    assert elapsed < limit + 27.0
+    assert plan.certificate["split_tour_rotations"] >= 1
+
+
+def test_the_split_tries_rotations_until_its_deadline_and_the_first_always():
+    from robolab.planning import _Deadline, _graph, _split_tour, exact_coverage
+
+    lay = parse(_empty_room(12), "empty-12")
+    tour = list(exact_coverage(lay, time_limit=60, best_effort=True).tiles)
+    spent = _Deadline(0.0, "splitting the tour")  # already over: one rotation only
+    walks, tried = _split_tour(lay, _graph(lay), tour, 3, spent)
+    assert tried == {"rotations": 1, "of": len(tour) - 1}
+    for walk in walks:
+        check_walk(lay, walk)
+        assert walk[0] == walk[-1] == lay.entrance
+    assert covers(lay, [t for w in walks for t in w])
+    # with time, rotations that cannot beat the best cost one pass each, and the result is at
+    # least as good
+    more, tried = _split_tour(lay, _graph(lay), tour, 3, _Deadline(60.0, "split"))
+    assert tried["rotations"] >= 1
+    assert max(map(len, more)) <= max(map(len, walks))
