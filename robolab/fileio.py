@@ -28,6 +28,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "disk_full_error",
+    "input_file_problem",
     "is_disk_full",
 ]
 
@@ -61,6 +62,25 @@ def disk_full_error(path: str | Path) -> DiskFullError:
         f"no space left on {where} while writing {Path(path).name}: free some space "
         "(or choose another directory) and run the command again",
     )
+
+
+def input_file_problem(path: str | Path, what: str) -> str | None:
+    """What is wrong with ``path`` as a file to read (``what``: "sweep spec", "config file"),
+    or None: it does not exist, or it is a directory (with the files it holds that could be
+    meant, so the message says which to give)."""
+    path = Path(path)
+    if path.is_file():
+        return None
+    if path.is_dir():
+        inside = sorted(p.name for p in path.iterdir() if p.suffix in (".yaml", ".yml"))
+        hint = f" (it holds {', '.join(inside[:5])}{' ...' if len(inside) > 5 else ''})"
+        return (
+            f"{what} {str(path)!r} is a directory, not a file{hint if inside else ''}; "
+            "give the YAML file itself"
+        )
+    if path.exists():
+        return f"{what} {str(path)!r} is not a regular file; give a YAML file"
+    return f"{what} {str(path)!r} does not exist"
 
 
 def _part_name(path: Path) -> Path:

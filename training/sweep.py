@@ -76,9 +76,12 @@ from __future__ import annotations
 import contextlib
 import csv
 import difflib
+import errno
 import hashlib
 import io
 import json
+import logging
+import math
 import os
 import shutil
 import signal
@@ -92,7 +95,16 @@ from typing import Any
 
 import yaml
 
-from robolab.fileio import DirectoryLock, atomic_write_bytes, atomic_write_text
+from robolab.checks import MAX_SEED, check_count
+from robolab.fileio import (
+    DirectoryLock,
+    DiskFullError,
+    atomic_write_bytes,
+    atomic_write_text,
+    disk_full_error,
+    input_file_problem,
+    is_disk_full,
+)
 from training import runs
 from training.config import (
     DEEP_ALGOS,
@@ -105,6 +117,9 @@ from training.config import (
 )
 
 __all__ = [
+    "MAX_TRIALS",
+    "MAX_WORKERS",
+    "RAY_CONNECT_TIMEOUT",
     "SPEC_KEYS",
     "STATUSES",
     "TRIAL_FILE",
@@ -112,6 +127,7 @@ __all__ = [
     "SWEEP_YAML",
     "Spec",
     "SweepResult",
+    "LocalRayHead",
     "Trial",
     "check_trials",
     "local_ray_head",
@@ -144,6 +160,11 @@ _SUMMARY_COLUMNS = (
     "best_timesteps",
     "error",
 )
+# A sweep's size: trials.csv is rewritten as each trial ends and every trial is checked
+# before the first runs, so a sweep of more is several sweeps (or a typo: seeds: 100000000).
+MAX_TRIALS = 10_000
+MAX_WORKERS = 256  # local worker processes (each one Python with the training stack)
+RAY_CONNECT_TIMEOUT = 30.0  # seconds to reach a Ray cluster before giving up
 # Settings that are not fields of a config but arguments of `robolab train`.
 _LENGTH_KEYS = {"episodes": "tabular", "timesteps": "deep"}
 
@@ -193,12 +214,17 @@ def _axis(name: str, value: Any) -> list[Any]:
     choices = list(value) if isinstance(value, list) else [value]
     if not choices:
         raise SpecError(f"{name} is an empty list; give at least one value")
-    seen: list[str] = []
+    if len(choices) > MAX_TRIALS:
+        raise SpecError(
+            f"{name} lists {len(choices)} values, and a sweep runs at most {MAX_TRIALS} trials; "
+            "give fewer values or split the sweep into several specs"
+        )
+    seen: set[str] = set()
     for choice in choices:
         text = json.dumps(choice, sort_keys=True, default=str)
         if text in seen:
             raise SpecError(f"{name} lists {choice!r} twice; give each value once")
-        seen.append(text)
+        seen.add(text)
     return choices
 
 
@@ -214,12 +240,30 @@ def _seeds(raw: Any, where: str) -> list[int]:
     if isinstance(raw, int) and not isinstance(raw, bool):
         if raw < 1:
             raise SpecError(f"{where}: seeds must be a count >= 1 or a list, got {raw}")
+        if raw > MAX_TRIALS:  # before the list is made: range(10**8) alone takes seconds
+            raise SpecError(
+                f"{where}: seeds: {raw} seeds make {raw} trials, and a sweep runs at most "
+                f"{MAX_TRIALS}; give fewer seeds or split the sweep into several specs"
+            )
         return list(range(raw))
     seeds = _axis("seeds", raw)
     for seed in seeds:
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise SpecError(f"{where}: seeds must be integers >= 0, got {seed!r}")
+        if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+            raise SpecError(f"{where}: seeds must be integers in [0, {MAX_SEED}], got {seed!r}")
     return seeds
+
+
+def _check_size(where: str, axes: list[tuple[str, int]]) -> None:
+    """Refuse a product of more than MAX_TRIALS trials, with its count and its factors."""
+    total = 1
+    for _, count in axes:
+        total *= count
+    if total > MAX_TRIALS:
+        factors = " x ".join(f"{count} {name}" for name, count in axes if count > 1)
+        raise SpecError(
+            f"{where}: this spec makes {total} trials ({factors}), and a sweep runs at most "
+            f"{MAX_TRIALS}; give fewer values or split the sweep into several specs"
+        )
 
 
 def _parse_estimate_spec(raw: dict[str, Any], where: str, name: str) -> Spec:
@@ -234,6 +278,8 @@ def _parse_estimate_spec(raw: dict[str, Any], where: str, name: str) -> Spec:
         )
     envs, settings = estimate_sweep.parse_estimate(raw["estimate"], where)
     seeds = _seeds(raw.get("seeds", 1), where)
+    axes = [("envs", len(envs))] + [(k, len(v)) for k, v in settings.items()]
+    _check_size(where, [*axes, ("seeds", len(seeds))])
     return Spec(envs, [estimate_sweep.ALGO], seeds, settings, None, name, estimate=True)
 
 
@@ -285,6 +331,9 @@ def parse_spec(
         if key in ("env", "algo", "seed"):
             raise SpecError(f"{where}: overrides.{key}: give {key} at the top of the spec")
         overrides[key] = _axis(f"overrides.{key}", value)
+    axes = [("envs", len(envs)), ("algos", len(algos))]
+    axes += [(k, len(v)) for k, v in overrides.items()]
+    _check_size(where, [*axes, ("seeds", len(seeds))])
     config = raw.get("config")
     if config is not None:
         if not isinstance(config, str):
@@ -300,8 +349,8 @@ def parse_spec(
 def load_spec(path: str | Path) -> Spec:
     """The spec in a YAML file (relative paths in it are relative to the file)."""
     path = Path(path)
-    if not path.is_file():
-        raise SpecError(f"sweep spec {str(path)!r} does not exist")
+    if problem := input_file_problem(path, "sweep spec"):
+        raise SpecError(problem)
     return parse_spec(load_yaml(path), where=str(path), base=path.parent, name=path.stem)
 
 
@@ -527,6 +576,16 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
+def _disk_full_text(err: BaseException, run: Path) -> str:
+    """A full disk's one line (no "[Errno 28]"), naming the directory as DiskFullError does."""
+    while err is not None and not isinstance(err, DiskFullError):
+        err = err.__cause__ or err.__context__  # type: ignore[assignment]
+    if err is None:  # a bare ENOSPC from a library: name the trial's directory
+        err = disk_full_error(run / "?")
+        return _one_line(err.strerror).replace(" while writing ?", "")
+    return _one_line(err.strerror or err)
+
+
 def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     """Train one trial (``Trial.to_dict()``) into ``run_dir`` with ``robolab train``'s code
     (an estimator trial: ``robolab estimate``'s, :mod:`training.estimate_sweep`); write ``trial.json`` last and return its row (status, wall time, figures). Never raises
@@ -561,7 +620,10 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     except KeyboardInterrupt:
         row["status"] = "interrupted"
     except Exception as err:  # a trial's failure is its row, not the sweep's end
-        row["error"] = f"{type(err).__name__}: {_one_line(err)}"
+        if is_disk_full(err):  # the driver stops the sweep on it (see run_sweep)
+            row["error"], row["disk_full"] = _disk_full_text(err, run), True
+        else:
+            row["error"] = f"{type(err).__name__}: {_one_line(err)}"
     row["wall_time"] = round(time.perf_counter() - start, 4)
     if run.is_dir():
         with contextlib.suppress(OSError, ValueError):
@@ -571,7 +633,12 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
                 row |= summarize(run)
             else:
                 row |= summarize_run(run, deep=t.deep)
-        atomic_write_text(run / TRIAL_FILE, json.dumps({"trial": trial} | row, indent=1))
+        try:
+            atomic_write_text(run / TRIAL_FILE, json.dumps({"trial": trial} | row, indent=1))
+        except OSError as err:  # the row still reaches the driver, which says it once
+            if not is_disk_full(err):
+                raise
+            row |= {"status": "failed", "error": _disk_full_text(err, run), "disk_full": True}
     return row
 
 
@@ -658,18 +725,61 @@ class SweepResult:
     interrupted: bool  # stopped by a signal before every trial ran
     seconds: float
     rows: dict[int, dict[str, Any]]
+    failed_trials: list[dict[str, Any]] = field(default_factory=list)  # {"trial", "error"}
+    # Why the sweep stopped before its trials did (the Ray cluster went away), or None.
+    stopped: str | None = None
+
+
+def _saved_spec(saved: Any) -> Spec:
+    """The :class:`Spec` that :meth:`Spec.to_dict` wrote (KeyError, TypeError or ValueError
+    when ``saved`` is not one)."""
+    if "estimate" in saved:
+        settings = dict(saved["estimate"])
+        envs = list(settings.pop("env"))
+        overrides = {str(k): list(v) for k, v in settings.items()}
+        seeds = list(saved["seeds"])
+        return Spec(envs, ["estimate"], seeds, overrides, None, estimate=True)
+    overrides = {str(k): list(v) for k, v in dict(saved["overrides"]).items()}
+    envs, algos, seeds = list(saved["env"]), list(saved["algo"]), list(saved["seeds"])
+    return Spec(envs, algos, seeds, overrides, saved["config"])
+
+
+def _sweep_yaml_damage(saved: Any) -> str | None:
+    """Why a loaded ``sweep.yaml`` is not whole, or None: it is a mapping of the spec and the
+    trials, and its trials are those its spec makes (a file cut short loses either)."""
+    if not isinstance(saved, dict) or "spec" not in saved or "trials" not in saved:
+        return "it lacks the spec or the list of trials"
+    try:
+        spec = _saved_spec(saved["spec"])
+        counts = [len(spec.envs), len(spec.algos), len(spec.seeds)]
+        counts += [len(v) for v in spec.overrides.values()]
+        if math.prod(counts) > MAX_TRIALS:
+            return "its spec makes more trials than a sweep runs"
+        names = [t.name for t in expand(spec)]
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return "its spec is incomplete"
+    if saved["trials"] != names:
+        return f"it lists {len(saved['trials'] or [])} of the {len(names)} trials its spec makes"
+    return None
 
 
 def _prepare(out: Path, spec: Spec, trials: list[Trial]) -> None:
-    """Write ``sweep.yaml``, or check that the one there is this spec."""
+    """Write ``sweep.yaml``, or check that the one there is whole and is this spec."""
     resolved = {"spec": spec.to_dict(), "trials": [t.name for t in trials]}
     path = out / SWEEP_YAML
     if path.is_file():
         try:
-            saved = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError:
-            saved = None
-        if not isinstance(saved, dict) or saved.get("spec") != resolved["spec"]:
+            saved = yaml.safe_load(path.read_text())
+            damage = _sweep_yaml_damage(saved)
+        except (yaml.YAMLError, UnicodeDecodeError):
+            damage = "it is not valid YAML"
+        if damage is not None:
+            raise SpecError(
+                f"{path} is damaged ({damage}: cut short or edited); the trials' run "
+                f"directories are not affected: delete {path} and run the same command "
+                "again to resume (finished trials are kept), or give another --out"
+            )
+        if saved["spec"] != resolved["spec"]:
             raise SpecError(
                 f"{out} holds another sweep (its {SWEEP_YAML} has a different spec); give "
                 "another --out, or the spec that made it to resume it"
@@ -695,22 +805,36 @@ def run_sweep(
     address: str | None = None,
     log: Callable[[str], None] | None = None,
     ship_files: bool = False,
+    connect_timeout: float = RAY_CONNECT_TIMEOUT,
 ) -> SweepResult:
     """Run (or resume) the sweep of ``spec`` into ``out``; see the module docstring.
 
     ``ship_files``: Ray tasks always train in a temporary directory and send the files back
     (what happens when the workers do not share the driver's disk), for tests.
+    ``connect_timeout``: seconds to reach the Ray cluster at ``address``.
+
+    A trial that fails is its row (``failed_trials`` lists them) and the others go on; a full
+    disk stops the sweep with :class:`~robolab.fileio.DiskFullError`; a Ray cluster that goes
+    away ends it with ``stopped`` saying so and the trials left interrupted.
     """
     log = log or (lambda message: print(message, file=sys.stderr, flush=True))
+    if workers is not None:
+        try:
+            check_count("--workers", workers, MAX_WORKERS, what="local worker processes")
+        except ValueError as err:
+            raise SpecError(str(err)) from None
+    address = None if address is None else str(address)  # Ray takes a str, not a subclass
     trials = expand(spec)
     check_trials(spec, trials)
-    if workers is not None and workers < 1:
-        raise SpecError(f"--workers must be >= 1, got {workers}")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SpecError(f"--out {str(out)!r} is a file, not a directory; give a directory")
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     with DirectoryLock(out, what="sweep"):
         _prepare(out, spec, trials)
+        with contextlib.suppress(OSError):  # left by a driver that was killed: nobody's now
+            (out / _TOKEN).unlink()
         rows: dict[int, dict[str, Any]] = {}
         for t in trials:
             row = _trial_done(out / t.name)
@@ -728,6 +852,10 @@ def run_sweep(
 
         def finished(t: Trial, row: dict[str, Any]) -> None:
             rows[t.index] = row
+            if row.get("disk_full"):  # every trial after it would fail the same way
+                with contextlib.suppress(OSError):
+                    _write_trials_csv(out, spec, trials, rows)
+                raise DiskFullError(errno.ENOSPC, row["error"])
             _write_trials_csv(out, spec, trials, rows)
             done = sum(1 for r in rows.values() if r.get("status") == "done")
             extra = f": {row['error']}" if row.get("error") else ""
@@ -735,15 +863,22 @@ def run_sweep(
                 f"sweep: [{done}/{len(trials)}] {t.name} {row['status']} ({row.get('wall_time') or 0:.1f} s){extra}"
             )
 
-        interrupted = False
+        interrupted, stopped = False, None
         if todo:
             if address is None:
                 n = min(workers or os.cpu_count() or 1, len(todo))
                 interrupted = _run_local(out, todo, n, finished)
             else:
-                interrupted = _run_ray(out, todo, address, finished, ship_files)
+                stopped = _run_ray(out, todo, address, finished, ship_files, connect_timeout)
+                interrupted = stopped == "interrupted"
+                stopped = None if interrupted else stopped
         _write_trials_csv(out, spec, trials, rows)
     statuses = [r.get("status") for r in rows.values()]
+    failed = [
+        {"trial": t.name, "error": rows[t.index].get("error")}
+        for t in trials
+        if rows.get(t.index, {}).get("status") == "failed"
+    ]
     result = SweepResult(
         out,
         len(trials),
@@ -754,6 +889,8 @@ def run_sweep(
         interrupted,
         time.perf_counter() - start,
         rows,
+        failed,
+        stopped,
     )
     return result
 
@@ -789,7 +926,11 @@ def _worker(conn, parent: int) -> None:
         if job is None:
             return
         trial, run_dir = job
-        conn.send(run_trial(trial, run_dir))
+        try:
+            row = run_trial(trial, run_dir)
+        except Exception as err:  # the driver reports it, in one line, with the trial's row
+            row = {"status": "failed", "error": f"{type(err).__name__}: {_one_line(err)}"}
+        conn.send(row)
 
 
 def _expected_cost(t: Trial) -> tuple[int, float]:
@@ -947,33 +1088,142 @@ def _import_ray():
     return ray
 
 
+def _host_port(address: str) -> tuple[str, int]:
+    """``HOST:PORT`` (or ``ray://HOST:PORT``) split, else a RuntimeError saying the form."""
+    rest = address.split("://", 1)[-1]
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise RuntimeError(
+            f"--address {address!r} is not HOST:PORT: give the address that `ray start --head` "
+            "printed, e.g. 127.0.0.1:6379"
+        )
+    return host.strip("[]"), int(port)
+
+
+def _unreachable(address: str, timeout: float) -> str | None:
+    """Why nothing answers at ``address`` (one TCP connection), or None when something does."""
+    import socket
+
+    host, port = _host_port(address)
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except ConnectionRefusedError:
+        return f"nothing is listening at {host}:{port}"
+    except socket.gaierror:
+        return f"{host} is not a host name this machine can resolve"
+    except TimeoutError:
+        return f"{host}:{port} did not answer within {timeout:g} s (a firewall, or no machine there)"
+    except OSError as err:
+        return f"{host}:{port} cannot be reached ({err.strerror or err})"
+    return None
+
+
+_TOKEN_HELP = (
+    "Ray 2.5x asks for an authentication token: make one with `ray get-auth-token --generate` "
+    "(it writes ~/.ray/auth_token), start the head with it, and give the driver the same "
+    "token (copy the file to ~/.ray/auth_token on this machine, or point RAY_AUTH_TOKEN_PATH "
+    "at it); or set RAY_AUTH_MODE=disabled for the head and the driver alike"
+)
+
+
+def _connect_ray(ray: Any, address: str, timeout: float) -> None:
+    """``ray.init`` on the cluster at ``address`` within ``timeout`` seconds, or a RuntimeError
+    that names the address and what to do (Ray itself retries for minutes)."""
+    import threading
+
+    why = _unreachable(address, min(timeout, 10.0))
+    if why is not None:
+        raise RuntimeError(
+            f"could not reach a Ray cluster: {why}; start one there (ray start --head "
+            f"--port {_host_port(address)[1]}), give the address it printed, or drop --address "
+            "to run on this machine's workers"
+        )
+    box: dict[str, BaseException] = {}
+
+    def init() -> None:
+        try:
+            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+        except BaseException as err:  # handed to the caller's thread
+            box["error"] = err
+
+    # In a thread, so that the wait has an end; its warning that Ray sets no SIGTERM handler
+    # there is moot (the sweep handles its signals itself).
+    quiet = logging.getLogger("ray._private.worker")
+    hush = _Without("SIGTERM handler is not set")
+    quiet.addFilter(hush)
+    try:
+        thread = threading.Thread(target=init, name="ray-init", daemon=True)
+        thread.start()
+        thread.join(timeout)
+    finally:
+        quiet.removeFilter(hush)
+    if thread.is_alive():
+        raise RuntimeError(
+            f"the Ray cluster at {address} did not answer within {timeout:g} s: something "
+            "listens there but no Ray head answered (is it the address `ray start --head` "
+            f"printed?), or it waits for an authentication token this driver lacks. {_TOKEN_HELP}"
+        )
+    err = box.get("error")
+    if err is None:
+        return
+    if type(err).__name__ == "AuthenticationError":  # ray.exceptions, on Ray 2.5x
+        raise RuntimeError(
+            f"the Ray cluster at {address} refused this driver's authentication token (it has "
+            f"none, or not the head's). {_TOKEN_HELP}"
+        ) from None
+    raise RuntimeError(
+        f"could not connect to the Ray cluster at {address} ({_one_line(err)}); start one "
+        "(ray start --head --port PORT) or drop --address"
+    ) from err
+
+
+class _Without(logging.Filter):
+    """Drops the log records whose message holds ``text``."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__()
+        self.text = text
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return self.text not in record.getMessage()
+
+
+def _cluster_gone(ray: Any, err: BaseException) -> bool:
+    """Whether a task's error says that its node, not the trial, died."""
+    kinds = tuple(
+        getattr(ray.exceptions, name)
+        for name in ("NodeDiedError", "LocalRayletDiedError", "RaySystemError")
+        if hasattr(ray.exceptions, name)
+    )
+    return isinstance(err, kinds)
+
+
 def _run_ray(
     out: Path,
     todo: list[Trial],
     address: str,
     finished: Callable[[Trial, dict[str, Any]], None],
     ship: bool,
-) -> bool:
+    connect_timeout: float = RAY_CONNECT_TIMEOUT,
+) -> str | None:
+    """The trials as Ray tasks; None when every one ended, ``"interrupted"`` (a signal), or
+    why the sweep stopped before them (the cluster went away: its trials count as
+    interrupted, so a rerun runs them)."""
     ray = _import_ray()
-    token = uuid.uuid4().hex
-    atomic_write_text(out / _TOKEN, token)
     owns = not ray.is_initialized()
     if owns:
-        try:
-            import logging
-
-            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
-        except (ConnectionError, RuntimeError, ValueError) as err:
-            raise RuntimeError(
-                f"could not reach a Ray cluster at {address} ({_one_line(err)}); start one "
-                "(ray start --head --port PORT) or drop --address"
-            ) from err
-    task = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
-    pending = {task.remote(t.to_dict(), str(out.resolve()), token, ship): t for t in todo}
+        _connect_ray(ray, address, connect_timeout)
+    token = uuid.uuid4().hex
+    atomic_write_text(out / _TOKEN, token)
+    stopped: str | None = None
     stopping = False
+    pending: dict[Any, Trial] = {}
     try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+        pending = {task.remote(t.to_dict(), str(out.resolve()), token, ship): t for t in todo}
+        checked = time.monotonic()
         with runs.StopSignals() as stop:
-            while pending:
+            while pending and stopped is None:
                 if stop.requested is not None and not stopping:
                     stopping = True
                     for ref in pending:
@@ -983,17 +1233,29 @@ def _run_ray(
                     t = pending.pop(ref)
                     try:
                         result = ray.get(ref)
-                    except Exception as err:  # a cancelled or crashed task
-                        status = "interrupted" if stopping else "failed"
-                        finished(
-                            t, {"status": status, "error": _one_line(err)[:300], "wall_time": None}
-                        )
+                    except Exception as err:  # a cancelled or crashed task, or a lost node
+                        if stopping or _cluster_gone(ray, err):
+                            error = None if stopping else "its Ray node died; rerun to run it"
+                            row = {"status": "interrupted", "error": error}
+                        else:
+                            row = {"status": "failed", "error": _one_line(err)[:300]}
+                        finished(t, row | {"wall_time": None})
                         continue
                     if "files" in result:
                         _clear(out / t.name)
                         _write_back(out / t.name, result["files"])
                     finished(t, result["row"])
-        return stopping
+                # The head's port refusing connections: the cluster is gone, and Ray would
+                # end this process a minute later without a word of robolab's.
+                if pending and time.monotonic() - checked > 2.0:
+                    checked = time.monotonic()
+                    why = _unreachable(address, 5.0)
+                    if why is not None:
+                        stopped = f"the Ray cluster at {address} went away ({why})"
+            error = "the Ray cluster went away; rerun to run it"
+            while pending:  # the cluster went away: the trials left run on a rerun
+                finished(pending.popitem()[1], {"status": "interrupted", "error": error})
+        return "interrupted" if stopping else stopped
     except KeyboardInterrupt:
         for ref, t in pending.items():
             ray.cancel(ref, force=True)
@@ -1006,10 +1268,21 @@ def _run_ray(
             ray.shutdown()
 
 
+class LocalRayHead(str):
+    """The ``HOST:PORT`` of a head that :func:`local_ray_head` started, which can also
+    :meth:`kill` it (as a crash would: SIGKILL to its own process group, nothing else)."""
+
+    pgid: int
+
+    def kill(self) -> None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.pgid, signal.SIGKILL)
+
+
 @contextlib.contextmanager
 def local_ray_head(num_cpus: int = 2, *, timeout: float = 600.0):
     """A Ray head of the caller's own on 127.0.0.1, for tests and benchmarks; yields its
-    ``HOST:PORT``.
+    ``HOST:PORT`` (a :class:`LocalRayHead`).
 
     It has its own temporary directory, free ports and an authentication token (Ray 2.5x
     asks for one; ``RAY_AUTH_TOKEN_PATH`` is set in this process while the head is up, so
@@ -1081,7 +1354,9 @@ def local_ray_head(num_cpus: int = 2, *, timeout: float = 600.0):
             if time.monotonic() > end:
                 raise RuntimeError(f"ray start did not come up within {timeout:.0f} s")
             time.sleep(0.2)
-        yield f"127.0.0.1:{port}"
+        address = LocalRayHead(f"127.0.0.1:{port}")
+        address.pgid = head.pid  # started with start_new_session: it leads its own group
+        yield address
     finally:
         head.terminate()
         try:

@@ -423,3 +423,246 @@ def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, mo
     assert [r["status"] for r in rows] == ["failed", "done"]
     assert rows[0]["error"] == "its worker process died (exit code 3)"
     assert (result.done, result.failed) == (1, 1) and "(0.0 s)" in messages[1]
+
+
+# -- limits, exit codes and messages ---------------------------------------------------------------
+def test_a_failed_trial_makes_the_command_exit_non_zero_and_names_it(tmp_path, monkeypatch, capsys):
+    import training.train
+
+    real = training.train.train_tabular
+
+    def flaky(config, *args, **kwargs):
+        if config.seed == 1:
+            raise RuntimeError("the env could not be built on this worker")
+        return real(config, *args, **kwargs)
+
+    monkeypatch.setattr(training.train, "train_tabular", flaky)  # the pool forks: workers see it
+    spec = write_spec(
+        tmp_path / "s.yaml", env=CARTPOLE, algo="q-learning", seeds=3, overrides=SMALL
+    )
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--json"]) == 1
+    summary = json.loads(capsys.readouterr().out)
+    name = read_trials(out)[1]["trial"]
+    assert summary["done"] == 2 and summary["failed"] == 1  # the others finished
+    error = "RuntimeError: the env could not be built on this worker"
+    assert summary["failed_trials"] == [{"trial": name, "error": error}]
+    # without --json: the failed trial and its error on a line of their own
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "text"), "--workers", "2"]) == 1
+    text = capsys.readouterr().out
+    assert f"failed: {read_trials(tmp_path / 'text')[1]['trial']}: {error}" in text
+    assert "run the same command again to resume" in text
+    # the rerun runs the failed trial, and exits 0 once every trial is done
+    monkeypatch.setattr(training.train, "train_tabular", real)
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["failed_trials"] == []
+
+
+def test_sizes_past_the_bounds_are_refused_with_the_count_and_the_bound(tmp_path):
+    from training.sweep import MAX_TRIALS, MAX_WORKERS
+
+    base = {"env": CARTPOLE, "algo": "q-learning"}
+    cases = [
+        ({**base, "seeds": MAX_TRIALS + 1}, [f"{MAX_TRIALS + 1} trials", f"at most {MAX_TRIALS}"]),
+        ({**base, "seeds": 100_000_000}, ["100000000 trials", f"at most {MAX_TRIALS}"]),
+        (  # the product: 2 algos x 101 alphas x 50 seeds
+            {
+                "env": CARTPOLE,
+                "algo": ["q-learning", "sarsa"],
+                "seeds": 50,
+                "overrides": {"alpha": [round(0.001 + i / 200, 4) for i in range(101)]},
+            },
+            ["10100 trials (2 algos x 101 alpha x 50 seeds)", f"at most {MAX_TRIALS}"],
+        ),
+        ({**base, "seeds": list(range(MAX_TRIALS + 1))}, ["seeds lists 10001 values"]),
+        ({**base, "seeds": [2**32]}, ["seeds must be integers in [0, 4294967295]"]),
+        (  # an estimator sweep counts its axes the same way
+            {"estimate": {"noise_scale": [0.5 + i / 100 for i in range(200)]}, "seeds": 60},
+            ["12000 trials (200 noise_scale x 60 seeds)"],
+        ),
+    ]
+    for raw, words in cases:
+        with pytest.raises(SpecError) as err:
+            parse_spec(raw)
+        for word in words:
+            assert word in str(err.value), (word, str(err.value))
+    spec = parse_spec({**base, "seeds": 1, "overrides": SMALL})
+    for workers in (0, MAX_WORKERS + 1, 10**6):
+        with pytest.raises(
+            SpecError, match=rf"--workers must be an integer in \[1, {MAX_WORKERS}\]"
+        ):
+            run_sweep(spec, tmp_path / "w", workers=workers, log=lambda m: None)
+    assert not (tmp_path / "w").exists()
+
+
+def test_a_spec_or_config_path_that_is_a_directory_says_so(tmp_path, capsys):
+    specs = tmp_path / "specs"
+    specs.mkdir()
+    write_spec(specs / "small.yaml", env=CARTPOLE, algo="q-learning", overrides=SMALL)
+    assert main(["sweep", str(specs), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"sweep spec '{specs}' is a directory, not a file (it holds small.yaml)" in err
+    assert "does not exist" not in err and "Traceback" not in err
+    # a spec's config that is a directory
+    spec = write_spec(tmp_path / "c.yaml", env=CARTPOLE, algo="q-learning", config="specs")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert f"config file '{specs}' is a directory, not a file" in capsys.readouterr().err
+    # --out that is a file
+    taken = tmp_path / "taken"
+    taken.write_text("a file")
+    assert main(["sweep", str(specs / "small.yaml"), "--out", str(taken)]) == 2
+    assert f"--out '{taken}' is a file, not a directory" in capsys.readouterr().err
+
+
+def test_a_damaged_sweep_yaml_says_so_and_how_to_recover(tmp_path, small_spec):
+    out = tmp_path / "sweep"
+    spec = load_spec(small_spec)
+    run_sweep(spec, out, workers=2, log=lambda m: None)
+    whole = (out / "sweep.yaml").read_bytes()
+    # cut anywhere (mid-spec, mid-list of trials, mid-name), emptied, or overwritten
+    cuts = [whole[:n] for n in range(0, len(whole), max(1, len(whole) // 23))]
+    for damaged in [*cuts, whole[:-3], b"\x00\xff garbage", b"[1, 2"]:
+        (out / "sweep.yaml").write_bytes(damaged)
+        with pytest.raises(SpecError) as err:
+            run_sweep(spec, out, workers=2, log=lambda m: None)
+        text = str(err.value)
+        assert f"{out / 'sweep.yaml'} is damaged" in text, (damaged, text)
+        assert f"delete {out / 'sweep.yaml'} and run the same command again" in text
+        assert "another sweep" not in text
+    # the recovery it names: the finished trials are kept
+    (out / "sweep.yaml").unlink()
+    again = run_sweep(spec, out, workers=2, log=lambda m: None)
+    assert (again.kept, again.ran, again.done) == (4, 0, 4)
+    assert (out / "sweep.yaml").read_bytes() == whole
+    # a whole sweep.yaml of another spec is still "another sweep"
+    other = load_spec(small_spec)
+    other.seeds = [0, 1, 2]
+    with pytest.raises(SpecError, match="holds another sweep"):
+        run_sweep(other, out, workers=2, log=lambda m: None)
+
+
+def test_a_full_disk_in_a_worker_is_one_line_from_the_driver(tmp_path, monkeypatch, capfd):
+    import errno
+
+    import training.sweep
+
+    real = training.sweep.atomic_write_text
+
+    def full_for_trials(path, text):
+        if Path(path).name == TRIAL_FILE:  # what a worker writes last
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, text)
+
+    monkeypatch.setattr(training.sweep, "atomic_write_text", full_for_trials)  # forked workers
+    spec = write_spec(
+        tmp_path / "d.yaml", env=CARTPOLE, algo="q-learning", seeds=3, overrides=SMALL
+    )
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 2
+    captured = capfd.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert "Traceback" not in captured.err and "Errno" not in captured.err, captured.err
+    errors = [line for line in lines if "no space left" in line]
+    assert errors == [lines[-1]] and lines[-1].startswith("robolab sweep: error: no space left on ")
+    assert str(out / read_trials(out)[0]["trial"]) in lines[-1]
+    # the sweep stopped at the first such trial; trials.csv says which failed
+    assert [r["status"] for r in read_trials(out)] == ["failed", "pending", "pending"]
+
+
+# -- Ray: reaching a cluster, and losing it --------------------------------------------------------
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("token", [False, True])
+def test_ray_address_where_nothing_listens_says_so(tmp_path, monkeypatch, capsys, token):
+    pytest.importorskip("ray")
+    if token:  # with a token Ray retried for ever; without one it blamed the token
+        path = tmp_path / "token"
+        path.write_text("0123456789abcdef" * 4)
+        monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(path))
+    else:
+        monkeypatch.delenv("RAY_AUTH_TOKEN_PATH", raising=False)
+        monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.ray/auth_token either
+    address = f"127.0.0.1:{_free_port()}"
+    spec = write_spec(tmp_path / "s.yaml", env=CARTPOLE, algo="q-learning", overrides=SMALL)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--address", address]) == 2
+    err = capsys.readouterr().err
+    assert (
+        f"robolab sweep: error: could not reach a Ray cluster: nothing is listening at {address}"
+        in err
+    )
+    assert "token" not in err.lower() and "Traceback" not in err
+    assert not (out / ".sweep-token").exists()
+    assert main(["sweep", str(spec), "--out", str(out), "--address", "localhost"]) == 2
+    assert "is not HOST:PORT" in capsys.readouterr().err
+
+
+def test_ray_address_where_no_ray_answers_gives_up_in_time(tmp_path):
+    pytest.importorskip("ray")
+    token = tmp_path / "token"
+    token.write_text("0123456789abcdef" * 4)
+    # In a process of its own: the connection Ray keeps trying ends with that process.
+    script = f"""
+import socket, sys, threading
+from training.sweep import parse_spec, run_sweep
+server = socket.socket()  # accepts connections and says nothing, as no Ray head does
+server.bind(("127.0.0.1", 0))
+server.listen()
+threading.Thread(target=lambda: [server.accept() for _ in range(100)], daemon=True).start()
+address = "127.0.0.1:%d" % server.getsockname()[1]
+spec = parse_spec({{"env": "{CARTPOLE}", "algo": "q-learning", "overrides": {SMALL!r}}})
+try:
+    run_sweep(spec, {str(tmp_path / "out")!r}, address=address, connect_timeout=3.0)
+except RuntimeError as err:
+    print(address, "|", err)
+"""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), RAY_AUTH_TOKEN_PATH=str(token))
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300
+    )
+    address, _, text = done.stdout.partition(" | ")
+    assert f"the Ray cluster at {address} did not answer within 3 s" in text, done
+    assert "ray get-auth-token --generate" in text and "RAY_AUTH_TOKEN_PATH" in text
+    assert not (tmp_path / "out" / ".sweep-token").exists()
+
+
+@pytest.mark.slow
+def test_a_head_that_dies_mid_sweep_ends_with_robolabs_summary(tmp_path, ray_head):
+    # Two short trials finish; two long ones (100,000 episodes: minutes) are under way when
+    # the head is killed. Ray alone ended the driver a minute later without a summary.
+    spec = write_spec(
+        tmp_path / "die.yaml",
+        env=CARTPOLE,
+        algo="q-learning",
+        seeds=2,
+        overrides={"episodes": [20, 100_000], "eval_every": 0, "max_episode_steps": 20},
+    )
+    out = tmp_path / "sweep"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robolab.cli", "sweep", str(spec), "--out", str(out)]
+        + ["--address", ray_head],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_for(lambda: sum(r["status"] == "done" for r in read_trials(out)) >= 2)
+        _wait_for(lambda: len(_training(out)) >= 3)  # a long trial under way
+        ray_head.kill()
+        stdout, stderr = proc.communicate(timeout=120)  # Ray would end it after 60 s
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, stderr
+    assert f"sweep stopped: the Ray cluster at {ray_head} went away" in stdout
+    assert "2 of 4 trials done" in stdout and "run the same command again to resume" in stdout
+    assert [r["status"] for r in read_trials(out)] == ["done", "done", "interrupted", "interrupted"]
+    assert not (out / ".sweep-token").exists()
+    assert "Traceback" not in stderr
