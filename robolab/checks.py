@@ -7,7 +7,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_number", "check_rewards", "is_real"]
+__all__ = [
+    "MAX_EPISODE_STEPS",
+    "MAX_SEED",
+    "check_count",
+    "check_number",
+    "check_rewards",
+    "check_seed",
+    "is_real",
+]
+
+# Seeds go to NumPy's legacy seeding and to stable-baselines3, which take 0 .. 2**32 - 1.
+MAX_SEED = 2**32 - 1
+# An episode's time limit (env steps): a day of the cart-pole's 20 ms steps is 4.3 million.
+MAX_EPISODE_STEPS = 10_000_000
 
 
 def is_real(value: Any) -> bool:
@@ -21,13 +34,50 @@ def is_real(value: Any) -> bool:
     return False
 
 
+def _as_int(value: Any) -> int | None:
+    """``value`` as an int if it is an integer (of any size), else None."""
+    if isinstance(value, (bool, np.bool_)):
+        return None
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iu":
+        return int(value)
+    return None
+
+
+def _as_float(value: Any) -> float | None:
+    """``value`` as a finite float if it is a real number, else None."""
+    if not is_real(value):
+        return None
+    try:
+        x = float(value)
+    except OverflowError:  # an int too large for a float
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, short: a huge integer by its number of digits."""
+    text = repr(value)
+    if len(text) <= 40:
+        return text
+    if isinstance(value, int):
+        return f"a {len(str(abs(value)))}-digit integer"
+    return text[:30] + "..."
+
+
+def _num(x: float) -> str:
+    """A bound as written: whole numbers in full (4294967295, not 4.29497e+09)."""
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e18 else f"{x:g}"
+
+
 def _bound_text(low: float | None, high: float | None, low_open: bool, high_open: bool) -> str:
     if low is not None and high is not None:
-        return f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        return f"in {'(' if low_open else '['}{_num(low)}, {_num(high)}{')' if high_open else ']'}"
     if low is not None:
-        return f"{'>' if low_open else '>='} {low:g}"
+        return f"{'>' if low_open else '>='} {_num(low)}"
     if high is not None:
-        return f"{'<' if high_open else '<='} {high:g}"
+        return f"{'<' if high_open else '<='} {_num(high)}"
     return ""
 
 
@@ -51,22 +101,44 @@ def check_number(
         # ValueError: gamma must be a number in (0, 1], got 1.5
     """
     bounds = _bound_text(low, high, low_open, high_open)
-    expected = ("an integer" if integer else "a finite number") if not bounds else (
-        f"{'an integer' if integer else 'a number'} {bounds}"
+    expected = (
+        ("an integer" if integer else "a finite number")
+        if not bounds
+        else (f"{'an integer' if integer else 'a number'} {bounds}")
     )
-    if integer:
-        ok = is_real(value) and float(value).is_integer() and np.asarray(value).dtype.kind in "iu"
-    else:
-        ok = is_real(value) and math.isfinite(float(value))
+    x: float | int | None = _as_int(value) if integer else _as_float(value)
+    ok = x is not None
     if ok:
-        x = float(value)
+        # An int is compared as an int: 10**400 is out of range, not an overflow.
         ok = not (
             (low is not None and (x <= low if low_open else x < low))
             or (high is not None and (x >= high if high_open else x > high))
         )
     if not ok:
-        raise ValueError(f"{name} must be {expected}, got {value!r}")
-    return int(value) if integer else float(value)
+        raise ValueError(f"{name} must be {expected}, got {_shown(value)}")
+    return x  # type: ignore[return-value]
+
+
+def check_count(name: str, value: Any, high: int, low: int = 1, *, what: str = "") -> int:
+    """``value`` as an int in ``[low, high]``: below ``low`` as :func:`check_number` says it,
+    above ``high`` with the bound and why it is there (``what``)::
+
+        check_count("frame_skip", 10**9, 1000, what="physics steps per env step")
+        # ValueError: frame_skip must be at most 1000 (physics steps per env step),
+        # got 1000000000
+    """
+    count = int(check_number(name, value, low, integer=True))
+    if count > high:
+        why = f" ({what})" if what else ""
+        raise ValueError(f"{name} must be at most {high}{why}, got {_shown(value)}")
+    return count
+
+
+def check_seed(value: Any, name: str = "seed") -> int:
+    """A seed: an integer in [0, :data:`MAX_SEED`]."""
+    return check_count(
+        name, value, MAX_SEED, 0, what="NumPy and stable-baselines3 take seeds below 2**32"
+    )
 
 
 def check_rewards(rewards: Any, defaults: dict[str, float]) -> dict[str, float]:

@@ -244,9 +244,28 @@ def _report_deep(result, config: dict[str, Any], as_json: bool) -> int:
 
 
 def _check_seed(seed: int | None, flag: str = "--seed") -> None:
-    # gymnasium seeds with a non-negative integer; say so before anything starts
-    if seed is not None and seed < 0:
-        raise CLIError(f"{flag} must be an integer >= 0, got {seed}")
+    # gymnasium seeds with a non-negative integer, NumPy's legacy seeding (SB3) below 2**32;
+    # say so before anything starts
+    from robolab.checks import check_seed
+
+    if seed is not None:
+        try:
+            check_seed(seed, flag)
+        except ValueError as err:
+            raise CLIError(str(err)) from None
+
+
+# Videos of more episodes than this are several videos (each episode's frames are encoded).
+MAX_RENDER_EPISODES = 1_000
+
+
+def _check_count(flag: str, value: int | None, high: int, what: str) -> None:
+    """A count a user typed (argparse made it an int), in [1, high], before anything starts
+    (None: not given)."""
+    if value is not None and value < 1:
+        raise CLIError(f"{flag} must be >= 1, got {value}")
+    if value is not None and value > high:
+        raise CLIError(f"{flag} must be at most {high} ({what}), got {value}")
 
 
 def _report_tabular(result, config: Any, as_json: bool) -> int:
@@ -416,10 +435,10 @@ def _which(args: argparse.Namespace) -> str:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from training.config import MAX_EVAL_EPISODES
     from training.policies import evaluate, load_policy, policy_source
 
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    _check_count("--episodes", args.episodes, MAX_EVAL_EPISODES, "episodes to evaluate")
     _check_seed(args.seed)
     env_id = _policy_env_id(args.policy, args.env, args.layout)
     if _is_team(env_id) and not _is_deep_team(env_id) and not _is_builtin(args.policy):
@@ -505,10 +524,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     from robolab.render import check_frame_size
 
     check_frame_size(args.width, args.height, what="video")  # before any GL setup
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.max_steps is not None and args.max_steps < 1:
-        raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
+    from robolab.checks import MAX_EPISODE_STEPS
+
+    _check_count("--episodes", args.episodes, MAX_RENDER_EPISODES, "episodes in one video")
+    _check_count("--max-steps", args.max_steps, MAX_EPISODE_STEPS, "env steps per episode")
     _check_seed(args.seed)
     # ``robolab render RUN`` as ``robolab evaluate RUN``: a positional without "=" is the policy.
     named = [o for o in args.overrides if "=" not in o]
@@ -769,6 +788,8 @@ def _print_written(result: Any, files: dict[str, Path], as_json: bool) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    """Exit 0 when every trial is done, 1 when some failed (listed) or a Ray cluster went
+    away, 130 when interrupted; rerunning the command runs what is left."""
     from training.sweep import default_out, load_spec, run_sweep
 
     spec = load_spec(args.spec)
@@ -786,27 +807,36 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "kept": result.kept,
         "ran": result.ran,
         "failed": result.failed,
+        "failed_trials": result.failed_trials,
         "interrupted": result.interrupted,
+        "stopped": result.stopped,
         "seconds": round(result.seconds, 3),
         "report": None if page is None else str(page),
     }
+    left = result.trials - result.done
     if args.json:
         print(json.dumps(summary))
     else:
+        if result.stopped:
+            print(f"sweep stopped: {result.stopped}")
         print(
             f"wrote {result.out}: {result.done} of {result.trials} trials done "
             f"({result.kept} kept from before, {result.ran} run now, {result.failed} failed; "
             f"{result.seconds:.1f} s); trials.csv lists them"
         )
-        if result.done < result.trials:
-            print(f"run the same command again to run the {result.trials - result.done} left")
+        for failed in result.failed_trials:
+            print(f"failed: {failed['trial']}: {failed['error']}")
+        if left:
+            print(f"run the same command again to resume: it runs the {left} left")
         if page is not None:
             print(f"wrote {page}")
-    return 130 if result.interrupted else 0
+    if result.interrupted:
+        return 130
+    return 1 if result.failed or result.stopped else 0
 
 
 def _plan_team(args: argparse.Namespace, layout: Any, result: dict[str, Any]) -> int:
-    """``plan --robots k``: the least-makespan team of k covering walks (issue 13)."""
+    """``plan --robots k``: the least-makespan team of k covering walks."""
     from robolab import planning
 
     if not 1 <= args.robots <= planning.MAX_TEAM:
@@ -987,6 +1017,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from training.config import resolve
     from training.train import train_tabular
 
+    _check_seed(args.seed)
     out = Path(args.out)
     for env_id, policy, name in DEMO_VIDEOS:
         path = out / name

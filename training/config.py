@@ -17,7 +17,8 @@ from typing import Any
 
 import yaml
 
-from robolab.checks import check_number
+from robolab.checks import MAX_EPISODE_STEPS, check_count, check_number, check_seed
+from robolab.fileio import input_file_problem
 from training.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
 from training.wrappers import resolve_wrapper
 
@@ -90,8 +91,11 @@ class TabularConfig:
         for name in ("episodes", "n", "eval_episodes", "epsilon_episodes", "keep_checkpoints"):
             number(name, 1, integer=True)
         number("action_levels", 2, integer=True)
-        # gymnasium seeds with a non-negative integer
-        number("seed", 0, integer=True)
+        # gymnasium seeds with a non-negative integer, NumPy's legacy seeding below 2**32
+        try:
+            check_seed(self.seed)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
         number("eval_every", 0, integer=True)
         number("checkpoint_every", 0, integer=True)
         for name in ("gamma", "epsilon", "epsilon_end"):
@@ -134,11 +138,63 @@ class TabularConfig:
                         f"bins.bins must be integers >= 1 per dimension, got {counts!r}"
                     )
 
+        _check_upper(self)
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
 FIELDS = {f.name: f for f in dataclasses.fields(TabularConfig)}
+
+# Upper bounds on the counts a config sets, each checked before anything is built: past them
+# a run is a typo (episodes=10**12 would write a metrics.csv row per episode for ever).
+MAX_EPISODES = 10_000_000  # tabular episodes (metrics.csv: about 1 GB at the bound)
+MAX_TIMESTEPS = 10_000_000_000  # deep training env steps
+MAX_EVAL_EPISODES = 100_000  # episodes of one evaluation
+MAX_ENVS = 256  # parallel training envs (one process each with subproc)
+MAX_CHECKPOINTS = 1_000  # checkpoints kept
+MAX_THREADS = 1_024  # torch threads
+MAX_N_STEP = 100_000  # n of n-step SARSA
+MAX_ACTION_LEVELS = 1_001  # levels of a discretised continuous action
+MAX_BINS = 100_000_000  # states of a discretised observation (the table's rows)
+_UPPER = {  # setting: (bound, what it counts)
+    "episodes": (MAX_EPISODES, "training episodes"),
+    "epsilon_episodes": (MAX_EPISODES, "episodes of the epsilon schedule"),
+    "eval_every": (MAX_EPISODES, "episodes between evaluations"),
+    "checkpoint_every": (MAX_EPISODES, "episodes between checkpoints"),
+    "eval_episodes": (MAX_EVAL_EPISODES, "episodes per evaluation"),
+    "keep_checkpoints": (MAX_CHECKPOINTS, "checkpoints kept"),
+    "n": (MAX_N_STEP, "steps of the n-step return"),
+    "action_levels": (MAX_ACTION_LEVELS, "levels of the discretised action"),
+    "max_episode_steps": (MAX_EPISODE_STEPS, "env steps per episode"),
+    "n_envs": (MAX_ENVS, "parallel training envs"),
+    "n_timesteps": (MAX_TIMESTEPS, "training env steps"),
+    "eval_freq": (MAX_TIMESTEPS, "timesteps between evaluations"),
+    "checkpoint_freq": (MAX_TIMESTEPS, "timesteps between checkpoints"),
+    "torch_threads": (MAX_THREADS, "torch threads"),
+}
+
+
+def _check_upper(config: Any) -> None:
+    """The upper bounds of :data:`_UPPER` on the settings ``config`` has (after the lower
+    bounds were checked), and the size of a discretised state table."""
+    for name, (high, what) in _UPPER.items():
+        value = getattr(config, name, None)
+        if value is not None and not isinstance(value, bool):
+            try:
+                check_count(name, value, high, -(2**63), what=what)
+            except ValueError as err:
+                raise ConfigError(str(err)) from None
+    bins = getattr(config, "bins", None)
+    if isinstance(bins, dict) and isinstance(bins.get("bins"), list):
+        states = 1
+        for count in bins["bins"]:
+            states *= count if isinstance(count, int) else 1
+        if states > MAX_BINS:
+            raise ConfigError(
+                f"bins.bins {bins['bins']} make {states} states, and a table has at most "
+                f"{MAX_BINS} rows; use fewer bins per dimension"
+            )
 
 
 def _check_keys(settings: dict[str, Any], where: str) -> None:
@@ -183,8 +239,8 @@ def _yaml_reason(err: yaml.YAMLError) -> str:
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """A YAML file of settings as a mapping (an empty file is an empty mapping)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file {str(path)!r} does not exist")
+    if problem := input_file_problem(path, "config file"):
+        raise ConfigError(problem)
     try:
         loaded = yaml.safe_load(path.read_text()) or {}
     except (yaml.YAMLError, UnicodeDecodeError) as err:
@@ -349,7 +405,7 @@ class DeepConfig:
             raise ConfigError(
                 f"unknown deep algorithm {self.algo!r}; use one of {', '.join(DEEP_ALGOS)}"
             )
-        check_number("seed", self.seed, 0, integer=True)
+        check_seed(self.seed)
         resolve_wrapper(self.env_wrapper)  # a bad name is a ValueError naming it
         for name, low in (
             ("n_envs", 1),
@@ -390,6 +446,7 @@ class DeepConfig:
             check = _ALGO_CHECKS.get(name)
             if check is not None:
                 check(name, value, self.algo)
+        _check_upper(self)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -465,9 +522,9 @@ def _range(low: float | None, high: float | None = None, **kw: bool):
     return check
 
 
-def _integer(low: int):
+def _integer(low: int, high: int, what: str):
     def check(name: str, value: Any, algo: str) -> None:
-        check_number(name, value, low, integer=True)
+        check_count(name, value, high, low, what=what)
 
     return check
 
@@ -530,15 +587,16 @@ _ALGO_CHECKS = {
     "gamma": _range(0, 1, low_open=True),
     "gae_lambda": _range(0, 1),
     "tau": _range(0, 1, low_open=True),
-    "n_steps": _integer(1),
-    "batch_size": _integer(1),
-    "n_epochs": _integer(1),
-    "buffer_size": _integer(1),
-    "learning_starts": _integer(0),
-    "target_update_interval": _integer(1),
-    "policy_delay": _integer(1),
-    "stats_window_size": _integer(1),
-    "sde_sample_freq": _integer(-1),
+    # Upper bounds: a rollout or a replay buffer is allocated up front (SB3 sizes it by them).
+    "n_steps": _integer(1, 10_000_000, "steps per rollout and env"),
+    "batch_size": _integer(1, 10_000_000, "samples per minibatch"),
+    "n_epochs": _integer(1, 10_000, "epochs per rollout"),
+    "buffer_size": _integer(1, 100_000_000, "transitions the replay buffer holds"),
+    "learning_starts": _integer(0, MAX_TIMESTEPS, "timesteps before learning"),
+    "target_update_interval": _integer(1, MAX_TIMESTEPS, "steps between target updates"),
+    "policy_delay": _integer(1, 10_000, "critic updates per policy update"),
+    "stats_window_size": _integer(1, 1_000_000, "episodes in the logged means"),
+    "sde_sample_freq": _integer(-1, MAX_TIMESTEPS, "steps between noise samples"),
     "gradient_steps": _gradient_steps,
     "train_freq": _train_freq,
     "ent_coef": _ent_coef,
@@ -599,8 +657,8 @@ def resolve_deep(
     layers: list[tuple[str, Any]] = [(f"training/configs/deep/{algo}.yaml", defaults.get(env, {}))]
     if config_file is not None:
         path = Path(config_file)
-        if not path.is_file():
-            raise ConfigError(f"config file {str(path)!r} does not exist")
+        if problem := input_file_problem(path, "config file"):
+            raise ConfigError(problem)
         try:
             loaded = yaml.safe_load(path.read_text()) or {}
         except yaml.YAMLError as err:
