@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from robolab.checks import check_number
+from robolab.checks import check_number, check_seed
 from robolab.layouts import (
     BUILTIN,
     ENTRANCE,
@@ -413,7 +413,7 @@ def _draw(
 def _rng(rng_or_seed: SeedLike) -> tuple[np.random.Generator, int | None]:
     if isinstance(rng_or_seed, np.random.Generator):
         return rng_or_seed, None
-    seed = check_number("seed", rng_or_seed, 0, integer=True)
+    seed = check_seed(rng_or_seed)
     return np.random.default_rng(int(seed)), int(seed)
 
 

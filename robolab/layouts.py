@@ -44,6 +44,7 @@ __all__ = [
     "ENTRANCE",
     "EXIT",
     "FLOOR",
+    "MAX_LAYOUT_SIDE",
     "MAX_RANDOM_SIZE",
     "MIN_RANDOM_SIZE",
     "MOVES",
@@ -77,6 +78,9 @@ MOVES: tuple[Tile, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
 # and either with "@SEED"; see random_spec.
 RANDOM = "random"
 MIN_RANDOM_SIZE, MAX_RANDOM_SIZE = 4, 32  # interior tiles per side
+# A map's rows and columns: a million tiles are read, checked and planned on in seconds; a
+# room as big as that is already far past what the envs' MuJoCo walls and maps are built for.
+MAX_LAYOUT_SIDE = 1000
 
 BUILTIN: dict[str, str] = {
     "seed-room-a": """
@@ -263,6 +267,12 @@ def _validate(rows: tuple[str, ...], name: str) -> tuple[Tile, Tile | None]:
     prefix = f"layout {name!r}: "
     if not rows:
         raise LayoutError(prefix + "the map is empty; give one line of tiles per row")
+    widest = max(len(row) for row in rows)
+    if len(rows) > MAX_LAYOUT_SIDE or widest > MAX_LAYOUT_SIDE:
+        raise LayoutError(
+            prefix + f"the map has {len(rows)} rows of up to {widest} tiles, and a layout has at "
+            f"most {MAX_LAYOUT_SIDE} x {MAX_LAYOUT_SIDE}; split the room or draw it coarser"
+        )
     width = len(rows[0])
     for r, row in enumerate(rows):
         if len(row) != width:

@@ -82,6 +82,7 @@ _CLEANER_ONLY = ("layout",)
 _COMPARE = "estimation.compare:compare"
 _COMPARE_CLEANER = "estimation.compare:compare_cleaner"
 _MODES = "estimation.compare:MODES"
+_CHECK_MEMORY = "estimation.compare:check_memory"
 _CARTPOLE_ESTIMATORS = "estimation.filters:ESTIMATORS"
 _CARTPOLE_DEFAULT_ESTIMATORS = "estimation.compare:DEFAULT_ESTIMATORS"
 _CLEANER_ESTIMATORS = "estimation.localization:LOCALIZERS"
@@ -233,6 +234,31 @@ def check(envs: list[str], settings: dict[str, list[Any]], where: str) -> None:
                     load_layout(value)
             except (ValueError, OSError) as err:
                 raise SpecError(f"{where}: estimate.{key}: {' '.join(str(err).split())}") from None
+    _check_memory(envs, settings, where)
+
+
+def _check_memory(envs: list[str], settings: dict[str, list[Any]], where: str) -> None:
+    """The largest trial's runs x steps against the machine's memory, as ``robolab estimate``
+    checks them when it starts (here before any trial does), by the least it records per run
+    and step: the cart-pole's trajectories and one estimator (38 floats); on the cleaner the
+    true pose and each estimator's x, P and NIS."""
+    from training.sweep import SpecError
+
+    runs = max(settings.get("runs", [DEFAULTS["runs"]]))
+    steps = max(settings.get("steps", [DEFAULTS["steps"]]))
+    for env in envs:
+        if env == CLEANER:
+            most = max(
+                len(_estimators_of(env, {"estimators": e}))
+                for e in settings.get("estimators", [None])
+            )
+            floats = 3 + 14 * most
+        else:
+            floats = 38
+        try:
+            entry(_CHECK_MEMORY)(runs, steps, floats)
+        except ValueError as err:
+            raise SpecError(f"{where}: estimate on {env}: {err}") from None
 
 
 def command_words(settings: dict[str, Any]) -> list[str]:

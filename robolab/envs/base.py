@@ -27,8 +27,26 @@ import mujoco
 import numpy as np
 
 from robolab import render as _render
+from robolab.checks import check_count
 
-__all__ = ["MujocoEnv", "ResetNeeded", "RENDER_MODES", "WARNING_NAMES"]
+__all__ = [
+    "MAX_FRAME_SKIP",
+    "MujocoEnv",
+    "ResetNeeded",
+    "RENDER_MODES",
+    "WARNING_NAMES",
+    "check_frame_skip",
+]
+
+# Physics steps per env step: 1000 is 10 s of the 10 ms models between two observations;
+# more is a typo that makes step() run for hours (frame_skip=10**9).
+MAX_FRAME_SKIP = 1000
+
+
+def check_frame_skip(frame_skip: Any) -> int:
+    """``frame_skip`` as an int in [1, :data:`MAX_FRAME_SKIP`], else a ValueError saying so."""
+    return check_count("frame_skip", frame_skip, MAX_FRAME_SKIP, what="physics steps per env step")
+
 
 RENDER_MODES = ("human", "rgb_array", "depth_array")
 _NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
@@ -94,8 +112,7 @@ class MujocoEnv(gym.Env):
         height: int,
         camera: str | int,
     ) -> None:
-        if isinstance(frame_skip, bool) or not isinstance(frame_skip, int) or frame_skip < 1:
-            raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        frame_skip = check_frame_skip(frame_skip)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(
                 f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got {render_mode!r}"

@@ -33,9 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from robolab.checks import check_count
+
 __all__ = ["OBSTACLE_MODES", "CoverageMaps", "TotalVariation", "frontier_mask"]
 
 OBSTACLE_MODES = ("known", "seen")
+MAX_MAP_SIZE, MAX_MAP_SCALES, MAX_MAP_FACTOR = 256, 8, 8
 _NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 
 
@@ -75,9 +78,14 @@ class CoverageMaps:
             raise ValueError(f"free must be a 2-D grid of cells, got shape {free.shape}")
         if not (math.isfinite(cell) and cell > 0):
             raise ValueError(f"cell must be a positive size in metres, got {cell!r}")
-        for name, value, low in (("size", size, 2), ("scales", scales, 1), ("factor", factor, 2)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        # Upper bounds: the observation holds 3 x scales x size^2 bytes, and a pixel of the
+        # coarsest scale spans factor^(scales - 1) cells.
+        for name, value, low, high in (
+            ("size", size, 2, MAX_MAP_SIZE),
+            ("scales", scales, 1, MAX_MAP_SCALES),
+            ("factor", factor, 2, MAX_MAP_FACTOR),
+        ):
+            check_count(name, value, high, low, what="map " + name)
         if obstacles not in OBSTACLE_MODES:
             raise ValueError(f"obstacles must be one of {OBSTACLE_MODES}, got {obstacles!r}")
         self.free, self.cell, self.size, self.scales = free, float(cell), size, scales

@@ -14,11 +14,12 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from robolab import render as _render
-from robolab.checks import check_number, check_rewards
+from robolab.checks import MAX_EPISODE_STEPS, check_number, check_rewards
 from robolab.envs.base import (
     WARNING_NAMES,
     MujocoEnv,
     ResetNeeded,
+    check_frame_skip,
     init_kwargs,
     warn_no_render_mode,
 )
@@ -175,12 +176,11 @@ class TeamCleanerEnv(ParallelEnv):
         self._goal = check_number("coverage_goal", coverage_goal, 0.0, 1.0, low_open=True)
         self._push_force = check_number("push_force", push_force, 0.0)
         self._sensor_noise = check_number("sensor_noise", sensor_noise, 0.0)
-        self._max_steps = check_number("max_steps", max_steps, 1, integer=True)
+        self._max_steps = check_number("max_steps", max_steps, 1, MAX_EPISODE_STEPS, integer=True)
         self._noise = check_number(
             "reset_noise_scale", reset_noise_scale, 0.0, round(tile_size / 2 - ROBOT_RADIUS, 9)
         )
-        if isinstance(frame_skip, bool) or not isinstance(frame_skip, int) or frame_skip < 1:
-            raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        frame_skip = check_frame_skip(frame_skip)
         if not isinstance(team_reward, (bool, np.bool_)):
             raise ValueError(f"team_reward must be True or False, got {team_reward!r}")
         self._rewards = check_rewards(rewards, DEFAULT_REWARDS)

@@ -11,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from robolab.checks import check_number
+from robolab.checks import MAX_EPISODE_STEPS, check_number
 from robolab.envs.base import warn_no_render_mode
 from robolab.envs.grid_room import (
     OBSERVATIONS,
@@ -166,7 +166,7 @@ class TeamGridEnv(ParallelEnv):
         tile_pixels: int = 32,
     ) -> None:
         k = check_number("robots", robots, 1, MAX_ROBOTS, integer=True)
-        max_steps = check_number("max_steps", max_steps, 1, integer=True)
+        max_steps = check_number("max_steps", max_steps, 1, MAX_EPISODE_STEPS, integer=True)
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         self._rewards = check_rewards(
