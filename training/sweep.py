@@ -68,7 +68,18 @@ HOST:PORT``, ``pip install robolab[ray]``): every trial one Ray task (one CPU) o
 existing cluster whose nodes have robolab installed. A task writes the run directory in the
 sweep directory when it sees that directory (a shared disk); otherwise it trains in a
 temporary directory and sends the run directory's files back as its result, and the driver
-writes them into the sweep directory (``trial.json`` last).
+writes them into the sweep directory (``trial.json`` last). Reaching the cluster is checked
+first (nothing listening at ``HOST:PORT`` is said at once) and given
+:data:`RAY_CONNECT_TIMEOUT` seconds; a cluster that refuses the driver's authentication token
+is said so with how to make and share one. A head that stops answering mid-sweep ends the
+sweep: its trials under way and not started count as interrupted, and a rerun runs them.
+
+Limits, checked before anything runs: at most :data:`MAX_TRIALS` trials (the spec's count and
+factors are in the message) and :data:`MAX_WORKERS` local workers. A failed trial is its row
+and the others go on (``SweepResult.failed_trials`` lists them; ``robolab sweep`` exits 1); a
+full disk stops the sweep with one :class:`~robolab.fileio.DiskFullError` from the driver.
+A ``sweep.yaml`` that is not whole (cut short, edited) is refused as damaged, with how to
+recover: delete it and rerun (finished trials are kept), or give another ``--out``.
 """
 
 from __future__ import annotations

@@ -645,9 +645,25 @@ def test_a_head_that_dies_mid_sweep_ends_with_robolabs_summary(tmp_path, ray_hea
     )
     out = tmp_path / "sweep"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    command = [sys.executable, "-m", "robolab.cli", "sweep", str(spec), "--out", str(out)]
+    command += ["--address", ray_head]
+    # A driver without the head's token, or with another one, is told how to get it.
+    wrong = tmp_path / "wrong-token"
+    wrong.write_text("f" * 64)
+    for token in (None, wrong):
+        other = {k: v for k, v in env.items() if k != "RAY_AUTH_TOKEN_PATH"}
+        other["HOME"] = str(tmp_path)  # no ~/.ray/auth_token
+        if token is not None:
+            other["RAY_AUTH_TOKEN_PATH"] = str(token)
+        refused = subprocess.run(command, env=other, capture_output=True, text=True, timeout=300)
+        assert refused.returncode == 2, refused.stderr
+        assert f"the Ray cluster at {ray_head} refused this driver's authentication token" in (
+            refused.stderr
+        )
+        assert "ray get-auth-token --generate" in refused.stderr
+        assert "Traceback" not in refused.stderr
     proc = subprocess.Popen(
-        [sys.executable, "-m", "robolab.cli", "sweep", str(spec), "--out", str(out)]
-        + ["--address", ray_head],
+        command,
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
