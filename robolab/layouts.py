@@ -78,9 +78,9 @@ MOVES: tuple[Tile, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
 # and either with "@SEED"; see random_spec.
 RANDOM = "random"
 MIN_RANDOM_SIZE, MAX_RANDOM_SIZE = 4, 32  # interior tiles per side
-# A map's rows and columns: a million tiles are read, checked and planned on in seconds; a
-# room as big as that is already far past what the envs' MuJoCo walls and maps are built for.
-MAX_LAYOUT_SIDE = 1000
+# A map's rows and columns: four million tiles are read and checked in seconds; a room that
+# big is already far past what the envs draw (GridRoom: 1024 a side) and build in MuJoCo.
+MAX_LAYOUT_SIDE = 2000
 
 BUILTIN: dict[str, str] = {
     "seed-room-a": """

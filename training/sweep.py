@@ -1123,14 +1123,17 @@ def _unreachable(address: str, timeout: float) -> str | None:
     except socket.gaierror:
         return f"{host} is not a host name this machine can resolve"
     except TimeoutError:
-        return f"{host}:{port} did not answer within {timeout:g} s (a firewall, or no machine there)"
+        return (
+            f"{host}:{port} did not answer within {timeout:g} s (a firewall, or no machine there)"
+        )
     except OSError as err:
         return f"{host}:{port} cannot be reached ({err.strerror or err})"
     return None
 
 
 _TOKEN_HELP = (
-    "Ray 2.5x asks for an authentication token: make one with `ray get-auth-token --generate` "
+    "Ray (from 2.5x on) asks for an authentication token: make one with "
+    "`ray get-auth-token --generate` "
     "(it writes ~/.ray/auth_token), start the head with it, and give the driver the same "
     "token (copy the file to ~/.ray/auth_token on this machine, or point RAY_AUTH_TOKEN_PATH "
     "at it); or set RAY_AUTH_MODE=disabled for the head and the driver alike"

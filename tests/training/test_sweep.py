@@ -487,11 +487,14 @@ def test_sizes_past_the_bounds_are_refused_with_the_count_and_the_bound(tmp_path
         for word in words:
             assert word in str(err.value), (word, str(err.value))
     spec = parse_spec({**base, "seeds": 1, "overrides": SMALL})
-    for workers in (0, MAX_WORKERS + 1, 10**6):
-        with pytest.raises(
-            SpecError, match=rf"--workers must be an integer in \[1, {MAX_WORKERS}\]"
-        ):
+    for workers, words in [
+        (0, "--workers must be an integer >= 1, got 0"),
+        (MAX_WORKERS + 1, f"--workers must be at most {MAX_WORKERS} (local worker processes)"),
+        (10**6, f"--workers must be at most {MAX_WORKERS} (local worker processes)"),
+    ]:
+        with pytest.raises(SpecError) as err:
             run_sweep(spec, tmp_path / "w", workers=workers, log=lambda m: None)
+        assert words in str(err.value)
     assert not (tmp_path / "w").exists()
 
 
