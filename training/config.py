@@ -536,7 +536,7 @@ def _boolean(name: str, value: Any, algo: str) -> None:
 
 def _gradient_steps(name: str, value: Any, algo: str) -> None:
     if value != -1 or isinstance(value, bool):  # -1: as many gradient steps as env steps
-        check_number(name, value, 1, integer=True)
+        check_count(name, value, 100_000, what="gradient steps per rollout")
 
 
 def _train_freq(name: str, value: Any, algo: str) -> None:
@@ -545,9 +545,9 @@ def _train_freq(name: str, value: Any, algo: str) -> None:
             raise ConfigError(
                 f"{name} must be an integer >= 1 or [n, 'step' | 'episode'], got {value!r}"
             )
-        check_number(name, value[0], 1, integer=True)
+        check_count(name, value[0], MAX_TIMESTEPS, what="steps or episodes between updates")
     else:
-        check_number(name, value, 1, integer=True)
+        check_count(name, value, MAX_TIMESTEPS, what="steps between updates")
 
 
 def _ent_coef(name: str, value: Any, algo: str) -> None:

@@ -65,6 +65,9 @@ def test_counts_past_their_bound_are_refused(kind, name):
         ("ppo", "batch_size", 10**9, 10_000_000),
         ("ppo", "n_epochs", 10**6, 10_000),
         ("td3", "policy_delay", 10**6, 10_000),
+        ("sac", "gradient_steps", 10**7, 100_000),
+        ("dqn", "train_freq", 10**11, 10_000_000_000),
+        ("dqn", "train_freq", [10**11, "step"], 10_000_000_000),
     ],
 )
 def test_sb3_sizes_past_their_bound_are_refused(algo, name, value, bound):
