@@ -311,6 +311,21 @@ def _initial_cuts(layout: Layout, graph: _Graph, deadline: _Deadline) -> list[li
     return cuts
 
 
+def _first_round_nonzeros(lay: Layout, graph: _Graph) -> int:
+    """The nonzeros of the first MILP round (degree rows and :func:`_initial_cuts`), counted
+    from the degrees without building it: a pair's cut has deg(i) + deg(j) - 2 edges, a 2 x 2
+    block's the sum of its degrees less 8."""
+    deg = [len(nb) for nb in graph.nbrs]
+    count = 2 * len(graph.edges) + graph.n
+    count += sum(deg[i] + deg[j] - 2 for i, j in graph.edges)
+    index = lay.index
+    for r, c in lay.free_tiles:
+        block = [index.get(t) for t in ((r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1))]
+        if None not in block:
+            count += sum(deg[i] for i in block) - 8  # type: ignore[index]
+    return count
+
+
 def _eulerian_circuit(layout: Layout, edges: list[tuple[int, int]], x: np.ndarray) -> list[Tile]:
     """Hierholzer's algorithm from the entrance over the multigraph with x_e copies of edge e."""
     tiles = layout.free_tiles
@@ -391,17 +406,24 @@ def _exact(lay: Layout, deadline: _Deadline, best_effort: bool, state: dict[str,
         cert.update(cut_rounds=0, cuts=0, edges=0, proof="only the entrance is free: 0 moves")
         seconds = time.perf_counter() - start
         return Walk(lay.name, (lay.entrance,), 0, "exact-milp", True, 0, seconds, cert)
+    # HiGHS cannot stop inside presolve: a first round that could not be presolved in the time
+    # left is not prepared (its cuts take seconds on a large room).
+    hopeless = deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _first_round_nonzeros(lay, graph)
     if best_effort:
         # Walks to fall back on, made first: the doubled spanning tree (linear time, always in
-        # time), then boustrophedon if it fits in half the time left; the MILP gets the rest.
+        # time), then boustrophedon if it fits in half the time left (all of it when the MILP
+        # cannot start); the MILP gets the rest.
         state["fallback"], state["fallback_method"] = _tree_walk(lay, graph), "spanning-tree"
-        half = _Deadline(max(deadline.remaining(), 0.0) / 2, "boustrophedon")
+        share = 1.0 if hopeless else 0.5
+        half = _Deadline(max(deadline.remaining(), 0.0) * share, "boustrophedon")
         try:
             sweep = _boustrophedon(lay, half)
             if sweep.moves < len(state["fallback"]) - 1:
                 state["fallback"], state["fallback_method"] = list(sweep.tiles), "boustrophedon"
         except _OutOfTime:
             pass
+    if hopeless:
+        raise _OutOfTime("starting MILP round 1")
     deadline.check("building the graph")
 
     edges = graph.edges
@@ -890,8 +912,11 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     dist = _distances(graph, lay.index[lay.entrance])
     far = 2 * max(dist)
     # The single-robot plan: a bound (its optimum / k) and, split, the walks to fall back on.
-    # One robot: the single-robot plan is the team plan, and it gets the whole time limit.
-    share = 1.0 if k == 1 else 1 / 3
+    # One robot: the single-robot plan is the team plan, and it gets the whole time limit; so
+    # does a room whose team MILP could not even be presolved within the limit (the better
+    # the single walk, the better its split).
+    hopeless = deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _team_milp_nonzeros(graph, k)
+    share = 1.0 if k == 1 else 3 / 4 if hopeless else 1 / 3
     single = exact_coverage(
         lay, time_limit=max(deadline.remaining() * share, 1e-3), best_effort=True
     )
@@ -937,6 +962,12 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     return TeamPlan(lay.name, walks, makespan, bound, makespan == bound, gap, seconds, method, cert)
 
 
+def _team_milp_nonzeros(graph: _Graph, k: int) -> int:
+    """At least how many nonzeros the team MILP of ``k`` robots has on ``graph``: its degree,
+    cover, flow, capacity, length and covered-by-someone rows."""
+    return k * (11 * len(graph.edges) + 5 * graph.n - 8)
+
+
 def _team_milp(
     lay: Layout,
     graph: _Graph,
@@ -955,11 +986,9 @@ def _team_milp(
     # A walk of L moves stands on at most L tiles besides the entrance: flow on an arc is at
     # most what one robot can cover, below the best makespan known.
     cap = float(min(n - 1, upper_bound))
-    # The rows below hold at least this many nonzeros (degree, cover, flow, capacity, length
-    # and covered-by-someone rows): a MILP that could not even be presolved in the time left
-    # is not built (building it takes seconds on a large room).
-    at_least = k * (11 * m + 5 * n - 8)
-    if deadline.remaining() <= MILP_SECONDS_PER_NONZERO * at_least:
+    # A MILP that could not even be presolved in the time left is not built (building it
+    # takes seconds on a large room).
+    if deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _team_milp_nonzeros(graph, k):
         raise _OutOfTime("starting the team MILP")
     rows: list[int] = []
     cols: list[int] = []

@@ -126,3 +126,24 @@ def test_the_split_tries_rotations_until_its_deadline_and_the_first_always():
     more, tried = _split_tour(lay, _graph(lay), tour, 3, _Deadline(60.0, "split"))
     assert tried["rotations"] >= 1
     assert max(map(len, more)) <= max(map(len, walks))
+
+
+def test_a_milp_that_could_not_start_in_time_is_not_prepared(monkeypatch):
+    # As if presolving cost a second a nonzero: no round fits in the limit, so neither the
+    # single-robot cuts nor the team MILP are built, and the walks in hand are the answer.
+    import robolab.planning as planning
+
+    def never(*args, **kwargs):
+        raise AssertionError("built a MILP that could not start in the time left")
+
+    monkeypatch.setattr(planning, "MILP_SECONDS_PER_NONZERO", 1.0)
+    monkeypatch.setattr(planning, "_initial_cuts", never)
+    monkeypatch.setattr(planning, "coo_array", never)
+    lay = get_layout("seed-office")
+    walk = planning.exact_coverage(lay, time_limit=5, best_effort=True)
+    assert walk.certificate["stage"] == "starting MILP round 1" and not walk.optimal
+    check_walk(lay, walk.tiles)
+    assert covers(lay, walk.tiles)
+    plan = team_coverage(lay, 3, time_limit=5)
+    _check(plan, lay, 3)
+    assert plan.method == "split-tour" and plan.certificate["stage"] == "starting the team MILP"
