@@ -588,13 +588,19 @@ def _one_line(err: BaseException) -> str:
 
 
 def _disk_full_text(err: BaseException, run: Path) -> str:
-    """A full disk's one line (no "[Errno 28]"), naming the directory as DiskFullError does."""
-    while err is not None and not isinstance(err, DiskFullError):
+    """A full disk's one line (no "[Errno 28]"), naming the directory as DiskFullError does:
+    the innermost one's, as the advice of a wrapper (``robolab train --resume``) is not the
+    sweep's (rerun the sweep)."""
+    found: DiskFullError | None = None
+    seen: set[int] = set()
+    while err is not None and id(err) not in seen:
+        seen.add(id(err))
+        if isinstance(err, DiskFullError):
+            found = err
         err = err.__cause__ or err.__context__  # type: ignore[assignment]
-    if err is None:  # a bare ENOSPC from a library: name the trial's directory
-        err = disk_full_error(run / "?")
-        return _one_line(err.strerror).replace(" while writing ?", "")
-    return _one_line(err.strerror or err)
+    if found is None:  # a bare ENOSPC from a library: name the trial's directory
+        return _one_line(disk_full_error(run / "?").strerror).replace(" while writing ?", "")
+    return _one_line(found.strerror or found)
 
 
 def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:

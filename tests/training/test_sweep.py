@@ -544,19 +544,25 @@ def test_a_damaged_sweep_yaml_says_so_and_how_to_recover(tmp_path, small_spec):
         run_sweep(other, out, workers=2, log=lambda m: None)
 
 
-def test_a_full_disk_in_a_worker_is_one_line_from_the_driver(tmp_path, monkeypatch, capfd):
+@pytest.mark.parametrize("where", ["trial.json", "checkpoint"])
+def test_a_full_disk_in_a_worker_is_one_line_from_the_driver(tmp_path, monkeypatch, capfd, where):
     import errno
 
+    import training.runs
     import training.sweep
+    from robolab.fileio import disk_full_error
 
-    real = training.sweep.atomic_write_text
+    module = training.sweep if where == "trial.json" else training.runs
+    real = module.atomic_write_text
 
-    def full_for_trials(path, text):
-        if Path(path).name == TRIAL_FILE:  # what a worker writes last
-            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+    def full(path, text):
+        # what a worker writes last, or a checkpoint's manifest in the middle of training
+        if Path(path).name == TRIAL_FILE or Path(path).parent.name == "checkpoints":
+            error = OSError(errno.ENOSPC, "No space left on device", str(path))
+            raise disk_full_error(path) from error
         return real(path, text)
 
-    monkeypatch.setattr(training.sweep, "atomic_write_text", full_for_trials)  # forked workers
+    monkeypatch.setattr(module, "atomic_write_text", full)  # the pool forks: workers see it
     spec = write_spec(
         tmp_path / "d.yaml", env=CARTPOLE, algo="q-learning", seeds=3, overrides=SMALL
     )
@@ -568,6 +574,7 @@ def test_a_full_disk_in_a_worker_is_one_line_from_the_driver(tmp_path, monkeypat
     errors = [line for line in lines if "no space left" in line]
     assert errors == [lines[-1]] and lines[-1].startswith("robolab sweep: error: no space left on ")
     assert str(out / read_trials(out)[0]["trial"]) in lines[-1]
+    assert lines[-1].endswith("and run the command again")  # the sweep's command, not train's
     # the sweep stopped at the first such trial; trials.csv says which failed
     assert [r["status"] for r in read_trials(out)] == ["failed", "pending", "pending"]
 
