@@ -370,7 +370,8 @@ def exact_coverage(
     itself a covering walk. A room whose only free tile is ``E`` needs 0 moves.
 
     ``time_limit`` (seconds) bounds the whole call: building the graph and the initial cuts,
-    every MILP round (each gets the time that is left), and the fallback walk. When it runs
+    every MILP round (each gets the time that is left; one that HiGHS could not even presolve
+    in it is not started, nor its cuts built), and the fallback walk. When it runs
     out, the default raises :class:`PlanningError` naming the best proven lower bound;
     ``best_effort=True`` instead returns the best covering walk found (the shortest of the
     doubled spanning tree, the boustrophedon walk if it could be made in half the time, and a
