@@ -412,11 +412,9 @@ def _exact(lay: Layout, deadline: _Deadline, best_effort: bool, state: dict[str,
     hopeless = deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _first_round_nonzeros(lay, graph)
     if best_effort:
         # Walks to fall back on, made first: the doubled spanning tree (linear time, always in
-        # time), then boustrophedon if it fits in half the time left (all of it when the MILP
-        # cannot start); the MILP gets the rest.
+        # time), then boustrophedon if it fits in half the time left; the MILP gets the rest.
         state["fallback"], state["fallback_method"] = _tree_walk(lay, graph), "spanning-tree"
-        share = 1.0 if hopeless else 0.5
-        half = _Deadline(max(deadline.remaining(), 0.0) * share, "boustrophedon")
+        half = _Deadline(max(deadline.remaining(), 0.0) / 2, "boustrophedon")
         try:
             sweep = _boustrophedon(lay, half)
             if sweep.moves < len(state["fallback"]) - 1:
