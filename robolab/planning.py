@@ -208,10 +208,29 @@ def _bfs_parents(
     return parent
 
 
+def _distances(graph: _Graph, start: int) -> list[int]:
+    """Moves from ``start`` to every tile (-1: unreached), breadth-first over the graph."""
+    dist = [-1] * graph.n
+    dist[start] = 0
+    queue, nbrs = deque([start]), graph.nbrs
+    while queue:
+        v = queue.popleft()
+        for w in nbrs[v]:
+            if dist[w] < 0:
+                dist[w] = dist[v] + 1
+                queue.append(w)
+    return dist
+
+
+@functools.lru_cache(maxsize=8)
+def _unreachable(layout: Layout) -> tuple[Tile, ...]:
+    """The free tiles that cannot be reached from the entrance (each planner asks once)."""
+    parent = _bfs_parents(_graph(layout), layout.index[layout.entrance])
+    return tuple(t for t, p in zip(layout.free_tiles, parent, strict=True) if p < 0)
+
+
 def _check_reachable(layout: Layout) -> None:
-    graph = _graph(layout)
-    parent = _bfs_parents(graph, layout.index[layout.entrance])
-    missing = [t for t, p in zip(layout.free_tiles, parent, strict=True) if p < 0]
+    missing = _unreachable(layout)
     if missing:
         listed = ", ".join(map(str, missing[:8])) + (" ..." if len(missing) > 8 else "")
         raise PlanningError(
@@ -292,6 +311,21 @@ def _initial_cuts(layout: Layout, graph: _Graph, deadline: _Deadline) -> list[li
     return cuts
 
 
+def _first_round_nonzeros(lay: Layout, graph: _Graph) -> int:
+    """The nonzeros of the first MILP round (degree rows and :func:`_initial_cuts`), counted
+    from the degrees without building it: a pair's cut has deg(i) + deg(j) - 2 edges, a 2 x 2
+    block's the sum of its degrees less 8."""
+    deg = [len(nb) for nb in graph.nbrs]
+    count = 2 * len(graph.edges) + graph.n
+    count += sum(deg[i] + deg[j] - 2 for i, j in graph.edges)
+    index = lay.index
+    for r, c in lay.free_tiles:
+        block = [index.get(t) for t in ((r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1))]
+        if None not in block:
+            count += sum(deg[i] for i in block) - 8  # type: ignore[index]
+    return count
+
+
 def _eulerian_circuit(layout: Layout, edges: list[tuple[int, int]], x: np.ndarray) -> list[Tile]:
     """Hierholzer's algorithm from the entrance over the multigraph with x_e copies of edge e."""
     tiles = layout.free_tiles
@@ -336,7 +370,8 @@ def exact_coverage(
     itself a covering walk. A room whose only free tile is ``E`` needs 0 moves.
 
     ``time_limit`` (seconds) bounds the whole call: building the graph and the initial cuts,
-    every MILP round (each gets the time that is left), and the fallback walk. When it runs
+    every MILP round (each gets the time that is left; one that HiGHS could not even presolve
+    in it is not started, nor its cuts built), and the fallback walk. When it runs
     out, the default raises :class:`PlanningError` naming the best proven lower bound;
     ``best_effort=True`` instead returns the best covering walk found (the shortest of the
     doubled spanning tree, the boustrophedon walk if it could be made in half the time, and a
@@ -372,6 +407,9 @@ def _exact(lay: Layout, deadline: _Deadline, best_effort: bool, state: dict[str,
         cert.update(cut_rounds=0, cuts=0, edges=0, proof="only the entrance is free: 0 moves")
         seconds = time.perf_counter() - start
         return Walk(lay.name, (lay.entrance,), 0, "exact-milp", True, 0, seconds, cert)
+    # HiGHS cannot stop inside presolve: a first round that could not be presolved in the time
+    # left is not prepared (its cuts take seconds on a large room).
+    hopeless = deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _first_round_nonzeros(lay, graph)
     if best_effort:
         # Walks to fall back on, made first: the doubled spanning tree (linear time, always in
         # time), then boustrophedon if it fits in half the time left; the MILP gets the rest.
@@ -383,6 +421,8 @@ def _exact(lay: Layout, deadline: _Deadline, best_effort: bool, state: dict[str,
                 state["fallback"], state["fallback_method"] = list(sweep.tiles), "boustrophedon"
         except _OutOfTime:
             pass
+    if hopeless:
+        raise _OutOfTime("starting MILP round 1")
     deadline.check("building the graph")
 
     edges = graph.edges
@@ -753,18 +793,30 @@ class TeamPlan:
         return out
 
 
-def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[list[Tile]]:
+def _split_tour(
+    lay: Layout,
+    graph: _Graph,
+    tour: list[Tile],
+    k: int,
+    deadline: _Deadline | None = None,
+    dist: list[int] | None = None,
+) -> tuple[list[list[Tile]], dict[str, Any]]:
     """k closed walks from a covering closed walk (tour splitting, Frederickson, Hecht and Kim
     1978): the tour's cycle is cut into k arcs, and robot r walks the shortest way to the start
-    of arc r, along it and the shortest way back. Every rotation of the cycle is tried; for
-    each, the least longest walk by binary search over the limit, arcs cut greedily (the cost
-    of an arc, distance in + length + distance out, never falls as it grows)."""
+    of arc r, along it and the shortest way back. For each rotation of the cycle, the least
+    longest walk by binary search over the limit, arcs cut greedily (the cost of an arc,
+    distance in + length + distance out, never falls as it grows); a rotation that cannot beat
+    the best so far costs one greedy pass. Rotations are tried until ``deadline`` (the first
+    always, so there is an answer); the second value says how many were tried. ``dist``:
+    each tile's moves from the entrance (by index), when the caller has them."""
     index, entrance = lay.index, lay.entrance
-    dist = lay.distances_from(entrance)
     m = len(tour) - 1
     if k == 1 or m == 0:
-        return [list(tour)] + [[entrance] for _ in range(k - 1)]
-    d = [dist[t] for t in tour[:m]]
+        walks = [list(tour)] + [[entrance] for _ in range(k - 1)]
+        return walks, {"rotations": 1, "of": max(m, 1)}
+    if dist is None:
+        dist = _distances(graph, index[entrance])
+    d = [dist[index[t]] for t in tour[:m]]
 
     def cuts(o: int, limit: int) -> list[tuple[int, int]] | None:
         """Arcs (a, b) of positions o .. o + m on the cycle, each within ``limit``."""
@@ -779,12 +831,19 @@ def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[li
             a = b
         return out
 
-    best, best_cost = None, math.inf
+    best, best_cost, tried = None, math.inf, 0
+    floor = 2 * max(d)  # no walk is shorter than the way to the farthest tile and back
     for o in range(m):
-        low, high = 2 * max(d), m  # one arc of the whole tour always fits in m
-        if low >= best_cost:
+        if best is not None and deadline is not None and deadline.remaining() <= 0:
             break
-        high = min(high, int(best_cost) - 1) if best_cost < math.inf else high
+        if floor >= best_cost:
+            break  # the best so far meets the bound: no rotation can beat it
+        tried += 1
+        low, high = floor, m  # one arc of the whole tour always fits in m
+        if best_cost < math.inf:
+            high = int(best_cost) - 1
+            if cuts(o, high) is None:  # this rotation cannot beat the best: one pass
+                continue
         found = None
         while low <= high:
             mid = (low + high) // 2
@@ -808,7 +867,7 @@ def _split_tour(lay: Layout, graph: _Graph, tour: list[Tile], k: int) -> list[li
             [lay.free_tiles[i] for i in there] + middle + [lay.free_tiles[i] for i in back]
         )
     walks += [[entrance] for _ in range(k - len(walks))]
-    return walks
+    return walks, {"rotations": tried, "of": m}
 
 
 def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) -> TeamPlan:
@@ -830,10 +889,14 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     The lower bound is the largest of the MILP's dual bound, twice the farthest tile's
     distance, and the single-robot minimum (or its proven bound) over ``robots`` (the k walks
     joined at the entrance are one covering walk), each rounded up to even. ``time_limit``
-    (seconds) bounds the whole call; when it runs out the best walks found are returned with
+    (seconds) bounds the whole call: the single-robot plan gets a third of it, the split of
+    its tour half of what is left, the MILP the rest (a MILP too big to presolve in the time
+    left is not built); when it runs out the best walks found are returned with
     ``optimal=False`` and their gap (the split single-robot tour if no MILP round gave
-    connected walks). Raises :class:`PlanningError` for push tiles, unreachable tiles and a
-    bad ``robots``.
+    connected walks). The least work that gives walks at all (the doubled spanning tree, one
+    split of it) is done even past the limit: linear in the room, about a second for 40,000
+    tiles. Raises :class:`PlanningError` for push tiles, unreachable tiles and a bad
+    ``robots``.
     """
     try:
         k = check_number("robots", robots, 1, MAX_TEAM, integer=True)
@@ -845,16 +908,22 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     _check_reachable(lay)
     graph = _graph(lay)
     n = graph.n
-    dist = lay.distances_from(lay.entrance)
-    far = 2 * max(dist.values())
+    dist = _distances(graph, lay.index[lay.entrance])
+    far = 2 * max(dist)
     # The single-robot plan: a bound (its optimum / k) and, split, the walks to fall back on.
-    # One robot: the single-robot plan is the team plan, and it gets the whole time limit.
-    share = 1.0 if k == 1 else 1 / 3
+    # One robot: the single-robot plan is the team plan, and it gets the whole time limit; so
+    # does a room whose team MILP could not even be presolved within the limit (the better
+    # the single walk, the better its split).
+    hopeless = deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _team_milp_nonzeros(graph, k)
+    share = 1.0 if k == 1 else 3 / 4 if hopeless else 1 / 3
     single = exact_coverage(
         lay, time_limit=max(deadline.remaining() * share, 1e-3), best_effort=True
     )
     bound = max(far, _even_ceil(single.lower_bound / k), 0)
-    best = _split_tour(lay, graph, list(single.tiles), k)
+    # The split gets half of what is left (its first rotation always runs: the walks to fall
+    # back on); the MILP gets the rest.
+    split_deadline = _Deadline(max(deadline.remaining(), 0.0) / 2, "splitting the tour")
+    best, rotations = _split_tour(lay, graph, list(single.tiles), k, split_deadline, dist)
     method = "split-tour"
     cert: dict[str, Any] = {
         "free_tiles": n,
@@ -866,6 +935,8 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
         "initial_lower_bound": bound,
         "solver": "scipy.optimize.milp (HiGHS)",
         "split_tour_makespan": max(len(w) - 1 for w in best),
+        "split_tour_rotations": rotations["rotations"],
+        "split_tour_rotations_of": rotations["of"],
         "status": "not started",
     }
     upper = max(len(w) - 1 for w in best)
@@ -890,6 +961,12 @@ def team_coverage(layout: LayoutSpec, robots: int, time_limit: float = 120.0) ->
     return TeamPlan(lay.name, walks, makespan, bound, makespan == bound, gap, seconds, method, cert)
 
 
+def _team_milp_nonzeros(graph: _Graph, k: int) -> int:
+    """At least how many nonzeros the team MILP of ``k`` robots has on ``graph``: its degree,
+    cover, flow, capacity, length and covered-by-someone rows."""
+    return k * (11 * len(graph.edges) + 5 * graph.n - 8)
+
+
 def _team_milp(
     lay: Layout,
     graph: _Graph,
@@ -908,6 +985,10 @@ def _team_milp(
     # A walk of L moves stands on at most L tiles besides the entrance: flow on an arc is at
     # most what one robot can cover, below the best makespan known.
     cap = float(min(n - 1, upper_bound))
+    # A MILP that could not even be presolved in the time left is not built (building it
+    # takes seconds on a large room).
+    if deadline.remaining() <= MILP_SECONDS_PER_NONZERO * _team_milp_nonzeros(graph, k):
+        raise _OutOfTime("starting the team MILP")
     rows: list[int] = []
     cols: list[int] = []
     vals: list[float] = []
@@ -926,6 +1007,8 @@ def _team_milp(
     for r in range(k):
         x0, y0, z0, f0 = r * per, r * per + m, r * per + m + n, r * per + m + 2 * n
         for v in range(n):
+            if v % 1024 == 0:
+                deadline.check("building the team MILP")
             add([(x0 + e, 1.0) for e in graph.inc[v]] + [(y0 + v, -2.0)], 0, 0)  # even degree
             add([(z0 + v, 1.0), (y0 + v, -1.0)], -np.inf, 0)  # covering v means standing on it
             if v != entrance:  # one unit of flow from the entrance to every tile r covers
@@ -946,7 +1029,9 @@ def _team_milp(
         add([(r * per + m + n + v, 1.0) for r in range(k)], 1, np.inf)  # someone covers v
     # Cuts around adjacent pairs (as exact_coverage's first round): not needed for validity
     # (the flow connects), but they tighten the relaxation.
-    for i, j in edges:
+    for count, (i, j) in enumerate(edges):
+        if count % 1024 == 0:
+            deadline.check("building the team MILP")
         if entrance in (i, j) or n <= 2:
             continue
         cut = _cut(graph, {i, j})
