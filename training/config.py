@@ -33,6 +33,7 @@ from training.runs import read_yaml, yaml_reason
 from training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
+    "parse_policy_kwargs",
     "CONFIG_DIR",
     "FIELDS",
     "TABULAR_ALGOS",
@@ -208,6 +209,7 @@ def _config_number(name: str, value: Any, *args: Any, **kwargs: Any) -> float | 
         return check_number(name, value, *args, **kwargs)
     except ValueError as err:
         raise ConfigError(str(err)) from None
+
 
 # Upper bounds on the counts a config sets, each checked before anything is built: past them
 # a run is a typo (episodes=10**12 would write a metrics.csv row per episode for ever).
@@ -714,33 +716,79 @@ _BUFFER_SUPPLIED = (
     "n_envs",
     "optimize_memory_usage",
 )
-_OPAQUE = object()  # a value of a policy_kwargs expression that is not a literal
 
 
-def _literal(node: ast.expr) -> Any:
-    """A literal, or a ``dict(k=v, ...)`` call's keys and literals, of a policy_kwargs text."""
-    try:
-        return ast.literal_eval(node)
-    except ValueError:
+def parse_policy_kwargs(text: str) -> dict[str, Any]:
+    """RL Zoo's ``policy_kwargs`` string (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``)
+    as the mapping it spells, read as data: ``dict(...)`` calls with keywords, ``{...}``
+    literals with string keys, lists, tuples, numbers, strings, booleans, None and
+    ``nn.<Name>`` (a torch.nn module class). Nothing in it is evaluated, so a hostile
+    config cannot run code; anything else is a ConfigError."""
+    import torch.nn as nn
+
+    def bad(node: ast.AST, why: str) -> ConfigError:
+        return ConfigError(
+            f"policy_kwargs {text!r}: {ast.unparse(node)!r} {why}; policy_kwargs takes "
+            "dict(...), {...}, lists, numbers, strings, True/False/None and nn.<Module>"
+        )
+
+    def value(node: ast.AST) -> Any:
         if (
             isinstance(node, ast.Call)
             and isinstance(node.func, ast.Name)
             and node.func.id == "dict"
-            and not node.args
-            and all(kw.arg is not None for kw in node.keywords)
         ):
-            return {kw.arg: _literal(kw.value) for kw in node.keywords}
-        return _OPAQUE
+            if node.args or any(k.arg is None for k in node.keywords):
+                raise bad(node, "passes positional or ** arguments")
+            return {k.arg: value(k.value) for k in node.keywords}
+        if isinstance(node, ast.Dict):
+            keys = [k.value if isinstance(k, ast.Constant) else None for k in node.keys]
+            if not all(isinstance(k, str) for k in keys):
+                raise bad(node, "has a key that is not a string")
+            return {k: value(v) for k, v in zip(keys, node.values, strict=True)}
+        if isinstance(node, ast.List):
+            return [value(v) for v in node.elts]
+        if isinstance(node, ast.Tuple):
+            return tuple(value(v) for v in node.elts)
+        if isinstance(node, ast.Constant) and (
+            node.value is None or isinstance(node.value, (bool, int, float, str))
+        ):
+            return node.value
+        if (
+            isinstance(node, ast.UnaryOp)
+            and isinstance(node.op, (ast.USub, ast.UAdd))
+            and isinstance(node.operand, ast.Constant)
+            and type(node.operand.value) in (int, float)
+        ):
+            return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id == "nn"
+        ):
+            found = getattr(nn, node.attr, None)
+            if isinstance(found, type) and issubclass(found, nn.Module):
+                return found
+            raise bad(node, "is not a torch.nn module class")
+        raise bad(node, "is not allowed")
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as err:
+        raise ConfigError(
+            f"policy_kwargs {text!r} is not a dict(...) expression: {err.msg}"
+        ) from None
+    parsed = value(tree.body)
+    if not isinstance(parsed, dict):
+        raise ConfigError(f"policy_kwargs must be a mapping or 'dict(...)', got {text!r}")
+    return parsed
 
 
 def _policy_kwargs_keys(value: Any) -> dict[str, Any] | None:
-    """policy_kwargs as a mapping (RL Zoo's ``"dict(...)"`` text read, not evaluated); None
-    when it cannot be read here (training.deep evaluates it and reports what is wrong)."""
+    """policy_kwargs as a mapping (RL Zoo's ``"dict(...)"`` text read as data by
+    :func:`parse_policy_kwargs`, which refuses anything else)."""
     if isinstance(value, str) and value.startswith("dict("):
-        try:
-            value = _literal(ast.parse(value, mode="eval").body)
-        except SyntaxError:
-            return None
+        value = parse_policy_kwargs(value)
     return value if isinstance(value, dict) else None
 
 

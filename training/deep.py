@@ -41,6 +41,7 @@ from training.config import (
     ConfigError,
     DeepConfig,
     deep_algo_class,
+    parse_policy_kwargs,
     resolve_deep,
 )
 from training.safe_policy import pickle_refusal
@@ -104,74 +105,6 @@ def _schedule(value: Any) -> Any:
         start = float(value[4:])
         return lambda progress_remaining: progress_remaining * start
     return value
-
-
-def parse_policy_kwargs(text: str) -> dict[str, Any]:
-    """RL Zoo's ``policy_kwargs`` string (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``)
-    as the mapping it spells, read as data: ``dict(...)`` calls with keywords, ``{...}``
-    literals with string keys, lists, tuples, numbers, strings, booleans, None and
-    ``nn.<Name>`` (a torch.nn module class). Nothing in it is evaluated, so a hostile
-    config cannot run code; anything else is a ConfigError."""
-    import ast
-
-    import torch.nn as nn
-
-    def bad(node: ast.AST, why: str) -> ConfigError:
-        return ConfigError(
-            f"policy_kwargs {text!r}: {ast.unparse(node)!r} {why}; policy_kwargs takes "
-            "dict(...), {...}, lists, numbers, strings, True/False/None and nn.<Module>"
-        )
-
-    def value(node: ast.AST) -> Any:
-        if (
-            isinstance(node, ast.Call)
-            and isinstance(node.func, ast.Name)
-            and node.func.id == "dict"
-        ):
-            if node.args or any(k.arg is None for k in node.keywords):
-                raise bad(node, "passes positional or ** arguments")
-            return {k.arg: value(k.value) for k in node.keywords}
-        if isinstance(node, ast.Dict):
-            keys = [k.value if isinstance(k, ast.Constant) else None for k in node.keys]
-            if not all(isinstance(k, str) for k in keys):
-                raise bad(node, "has a key that is not a string")
-            return {k: value(v) for k, v in zip(keys, node.values, strict=True)}
-        if isinstance(node, ast.List):
-            return [value(v) for v in node.elts]
-        if isinstance(node, ast.Tuple):
-            return tuple(value(v) for v in node.elts)
-        if isinstance(node, ast.Constant) and (
-            node.value is None or isinstance(node.value, (bool, int, float, str))
-        ):
-            return node.value
-        if (
-            isinstance(node, ast.UnaryOp)
-            and isinstance(node.op, (ast.USub, ast.UAdd))
-            and isinstance(node.operand, ast.Constant)
-            and type(node.operand.value) in (int, float)
-        ):
-            return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
-        if (
-            isinstance(node, ast.Attribute)
-            and isinstance(node.value, ast.Name)
-            and node.value.id == "nn"
-        ):
-            found = getattr(nn, node.attr, None)
-            if isinstance(found, type) and issubclass(found, nn.Module):
-                return found
-            raise bad(node, "is not a torch.nn module class")
-        raise bad(node, "is not allowed")
-
-    try:
-        tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError as err:
-        raise ConfigError(
-            f"policy_kwargs {text!r} is not a dict(...) expression: {err.msg}"
-        ) from None
-    parsed = value(tree.body)
-    if not isinstance(parsed, dict):
-        raise ConfigError(f"policy_kwargs must be a mapping or 'dict(...)', got {text!r}")
-    return parsed
 
 
 def _policy_kwargs(value: Any) -> dict[str, Any] | None:

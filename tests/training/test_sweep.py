@@ -526,7 +526,7 @@ def test_a_spec_or_config_path_that_is_a_directory_says_so(tmp_path, capsys):
     taken = tmp_path / "taken"
     taken.write_text("a file")
     assert main(["sweep", str(specs / "small.yaml"), "--out", str(taken)]) == 2
-    assert f"--out '{taken}' is a file, not a directory" in capsys.readouterr().err
+    assert f"--out {taken} is a file, not a directory" in capsys.readouterr().err
 
 
 def test_a_damaged_sweep_yaml_says_so_and_how_to_recover(tmp_path, small_spec):
