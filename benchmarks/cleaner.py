@@ -2,11 +2,11 @@
 
 Prints one JSON object per measurement, all measured in this one process:
 
-* ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and ``robolab/Cleaner-v1``
+* ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and ``robolab/CleanerMaps-v0``
   under random actions, next to the bare physics (``mj_step(nstep=frame_skip)`` with the same
   controls) and the ratio;
-* ``cleaner_side_by_side``: CPU us/step of ``Cleaner-v0`` and ``Cleaner-v1`` (random wheel
-  speeds) and of ``CleanerTiles-v1`` (random tile moves, in MuJoCo) in this checkout and in an
+* ``cleaner_side_by_side``: CPU us/step of ``Cleaner-v0`` and ``CleanerMaps-v0`` (random wheel
+  speeds) and of ``CleanerTiles-v0`` (random tile moves, in MuJoCo) in this checkout and in an
   older commit's code (``--baseline``, default ``a1c5be7``: main before issue 11's speed work;
   ``--tiles-baseline``, default ``4c6db17``: the first main with tile moves), both loaded in
   this one process (the old ``robolab`` package is extracted with ``git archive`` under
@@ -20,8 +20,8 @@ Prints one JSON object per measurement, all measured in this one process:
   the exact follower's also against its time before issue 11 changed the physics
   (``EXACT_BEFORE_ISSUE_11``: 53.1 s and 239.2 s at 5 ms with cylinder wheels);
 * ``odometry_fit`` (``--only odometry-fit``): the slip terms of
-  ``estimation.odometry.OdometryNoise`` fitted along seed-room-a's exact walk
-  (:func:`estimation.odometry_fit.fit_odometry_noise`), the numbers its docstring quotes.
+  ``robolab.estimation.odometry.OdometryNoise`` fitted along seed-room-a's exact walk
+  (:func:`robolab.estimation.odometry_fit.fit_odometry_noise`), the numbers its docstring quotes.
 
 Run: ``python benchmarks/cleaner.py`` (or ``make bench``); ``--only side-by-side`` for the
 speed against ``a1c5be7``, ``--only followers`` for the exact follower's times alone.
@@ -85,7 +85,7 @@ def _cpu_us_per_step(env: gym.Env, actions: list, seed: int) -> float:
 
 
 def bench_cleaner_steps(steps: int, seed: int) -> None:
-    for env_id in ("robolab/Cleaner-v0", "robolab/Cleaner-v1"):
+    for env_id in ("robolab/Cleaner-v0", "robolab/CleanerMaps-v0"):
         _bench_cleaner_steps(env_id, steps, seed)
 
 
@@ -148,8 +148,8 @@ def _import_baseline(ref: str, into: Path):
 # What each side-by-side env is: the module path under the package, the class, its kwargs.
 _SIDE_BY_SIDE = {
     "robolab/Cleaner-v0": ("envs.cleaner", "CleanerEnv", {"action_type": "continuous"}),
-    "robolab/Cleaner-v1": ("envs.cleaner_maps", "CleanerMapsEnv", {}),
-    "robolab/CleanerTiles-v1": ("envs.cleaner_maps", "CleanerMapsEnv", {"action_type": "tiles"}),
+    "robolab/CleanerMaps-v0": ("envs.cleaner_maps", "CleanerMapsEnv", {}),
+    "robolab/CleanerTiles-v0": ("envs.cleaner_maps", "CleanerMapsEnv", {"action_type": "tiles"}),
 }
 
 
@@ -357,7 +357,7 @@ def bench_tile_clock(moves: int, seed: int) -> None:
 
 
 def bench_odometry_fit(seed: int) -> None:
-    from estimation.odometry_fit import fit_odometry_noise
+    from robolab.estimation.odometry_fit import fit_odometry_noise
 
     fit = fit_odometry_noise("seed-room-a", steps=1000, runs=3, seed=seed)
     _emit(benchmark="cleaner", measurement="odometry_fit", layout="seed-room-a", **fit.as_dict())

@@ -1,8 +1,8 @@
-"""The learning cleaner ``robolab/Cleaner-v1``: step speed, map cost, reward terms, PPO speed.
+"""The learning cleaner ``robolab/CleanerMaps-v0``: step speed, map cost, reward terms, PPO speed.
 
 Prints one JSON object per measurement, all measured in this one process:
 
-* ``env_steps``: steps/s under seeded random actions of ``Cleaner-v0`` and ``Cleaner-v1``
+* ``env_steps``: steps/s under seeded random actions of ``Cleaner-v0`` and ``CleanerMaps-v0``
   (maps with known and with seen obstacles, and the flat observation), interleaved in
   blocks so that a busy machine slows them alike; wall and process CPU time;
 * ``maps_call``: CPU microseconds per ``CoverageMaps.observe`` and per ``add_cleaned`` of one
@@ -12,11 +12,11 @@ Prints one JSON object per measurement, all measured in this one process:
 * ``update_cost``: CPU ms of one gradient step (batch 256, Adam) of ``MapsExtractor`` and a
   128-128 head per map size, interleaved, and what PPO's 10 epochs of 2,048-step rollouts
   cost per 1,000 env steps;
-* ``ppo_speed``: PPO timesteps/s with ``training.extractors.MapsExtractor`` (4 envs, one
+* ``ppo_speed``: PPO timesteps/s with ``robolab.training.deep.extractors.MapsExtractor`` (4 envs, one
   torch thread, the hyperparameters of ``training/configs/deep/ppo.yaml``) per map size.
 
 * ``smoke`` (only when asked: ``--only smoke``): a PPO run of ``--smoke-steps`` on
-  ``seed-room-a`` with the settings of ``ppo.yaml``'s ``robolab/Cleaner-v1`` and episodes of
+  ``seed-room-a`` with the settings of ``ppo.yaml``'s ``robolab/CleanerMaps-v0`` and episodes of
   ``--smoke-episode`` steps, one line per finished training episode (coverage, collisions,
   return), to see whether coverage rises.
 
@@ -37,9 +37,9 @@ from robolab.controllers import builtin_policy
 
 VARIANTS = {
     "v0": ("robolab/Cleaner-v0", {}),
-    "v1_maps_known": ("robolab/Cleaner-v1", {"obstacles": "known"}),
-    "v1_maps_seen": ("robolab/Cleaner-v1", {"obstacles": "seen"}),
-    "v1_flat": ("robolab/Cleaner-v1", {"observation": "flat"}),
+    "v1_maps_known": ("robolab/CleanerMaps-v0", {"obstacles": "known"}),
+    "v1_maps_seen": ("robolab/CleanerMaps-v0", {"obstacles": "seen"}),
+    "v1_flat": ("robolab/CleanerMaps-v0", {"observation": "flat"}),
 }
 
 
@@ -81,7 +81,7 @@ def bench_env_steps(steps: int, seed: int, block: int = 500) -> None:
 def bench_maps_call(steps: int, seed: int) -> None:
     from robolab.envs.cleaner import CleanerEnv
 
-    env = gym.make("robolab/Cleaner-v1")
+    env = gym.make("robolab/CleanerMaps-v0")
     raw = env.unwrapped
     policy = builtin_policy("exact", env, seed=seed)
     env.reset(seed=seed)
@@ -121,7 +121,7 @@ def bench_maps_call(steps: int, seed: int) -> None:
 
 def bench_reward_terms(seed: int) -> None:
     for name in ("exact", "bounce"):
-        env = gym.make("robolab/Cleaner-v1", observation="flat")
+        env = gym.make("robolab/CleanerMaps-v0", observation="flat")
         policy = builtin_policy(name, env, seed=seed)
         obs, info = env.reset(seed=seed)
         sums: dict[str, float] = {}
@@ -151,7 +151,7 @@ def bench_reward_terms(seed: int) -> None:
 def bench_update_cost(sizes: list[int], repeats: int = 10) -> None:
     import torch
 
-    from training.extractors import MapsExtractor
+    from robolab.training.deep.extractors import MapsExtractor
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -201,12 +201,12 @@ def bench_ppo_speed(steps: int, seed: int, sizes: list[int]) -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    from training.extractors import MapsExtractor
+    from robolab.training.deep.extractors import MapsExtractor
 
     torch.set_num_threads(1)
     for size in sizes:
         venv = make_vec_env(
-            "robolab/Cleaner-v1", n_envs=4, seed=seed, env_kwargs={"map_size": size}
+            "robolab/CleanerMaps-v0", n_envs=4, seed=seed, env_kwargs={"map_size": size}
         )
         model = PPO(
             "MultiInputPolicy",
@@ -237,11 +237,11 @@ def bench_smoke(steps: int, episode: int, seed: int) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
-    from training.extractors import MapsExtractor
+    from robolab.training.deep.extractors import MapsExtractor
 
     torch.set_num_threads(1)
     venv = make_vec_env(
-        "robolab/Cleaner-v1", n_envs=4, seed=seed, env_kwargs={"max_episode_steps": episode}
+        "robolab/CleanerMaps-v0", n_envs=4, seed=seed, env_kwargs={"max_episode_steps": episode}
     )
     start = time.perf_counter()
 

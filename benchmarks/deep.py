@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from robolab.cli import run_json
-from training import runs
+from robolab.training import runs
 
 TARGETS = {
     "cartpole": [
@@ -124,7 +124,7 @@ def bench_cleaner(seeds: int, root: str, minutes: float) -> None:
     import gymnasium as gym
 
     from robolab.controllers import builtin_policy
-    from training.policies import evaluate
+    from robolab.training.evaluate import evaluate
 
     env = gym.make("robolab/Cleaner-v0")
     follower = evaluate(env, builtin_policy("boustrophedon", env), 1)

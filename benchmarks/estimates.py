@@ -3,7 +3,7 @@ measurement, all in this process.
 
 * ``cartpole_observe``: per observation mode and seed, what a user gets from
   ``robolab train --env robolab/CartPole-v0 --algo q-learning --episodes E --seed S
-  env_wrapper=estimation.observe:<Wrapper>`` followed by ``robolab evaluate RUN --episodes
+  env_wrapper=robolab.estimation.observe:<Wrapper>`` followed by ``robolab evaluate RUN --episodes
   N`` (through ``robolab.cli.main`` itself, so the run's best policy is evaluated in the
   same observation mode it was trained in): ``raw`` (``RawObservation``: the encoder
   readings with finite-difference velocities), ``kf`` (``KalmanObservation``: the Kalman
@@ -14,13 +14,13 @@ measurement, all in this process.
   ``exact``, the follower of the exact minimum covering walk, which steers from the pose in
   its observation; or a run directory, whose env is then wrapped the same way) driven with
   the pose from ``true``, ``ekf`` and ``dead-reckoning``
-  (:class:`estimation.observe.CleanerPoseEstimate`), ``coverage_goal=1`` so the episode
+  (:class:`robolab.estimation.observe.CleanerPoseEstimate`), ``coverage_goal=1`` so the episode
   runs until the walk ends or the time limit (``--max-steps``; the registered 3000 steps
   of 0.05 s end the exact walk of seed-office before it is done): coverage at the end, seconds to 95 %
   coverage (None if never), pose RMSE (position m, heading rad) over the episode, final
   position error, collisions.
-* ``tiles``: the tile cleaner (``robolab/CleanerTiles-v1``, MuJoCo) acting on its own pose
-  estimate (:class:`estimation.observe.TilePoseEstimate`: the localiser runs every control
+* ``tiles``: the tile cleaner (``robolab/CleanerTiles-v0``, MuJoCo) acting on its own pose
+  estimate (:class:`robolab.estimation.observe.TilePoseEstimate`: the localiser runs every control
   step, the tile moves steer by it, the robot's coverage map and maps are its own) with
   ``pose_source`` ``true``, ``ekf``, ``dead-reckoning`` on each layout. The policy is
   ``--tiles-policy``: a run directory (its best policy, its env config with the layout
@@ -105,17 +105,17 @@ import gymnasium as gym
 import numpy as np
 
 import robolab  # noqa: F401
-from estimation.observe import CleanerPoseEstimate, TilePoseEstimate
 from robolab import planning
 from robolab.cli import run_json
 from robolab.controllers import BUILTIN_POLICIES, TileWalkFollower, builtin_policy
+from robolab.estimation.observe import CleanerPoseEstimate, TilePoseEstimate
 from robolab.layouts import Tile
-from training.policies import load_policy
+from robolab.training.policies import load_policy
 
 CARTPOLE_MODES = {
     "true": None,
-    "raw": "estimation.observe:RawObservation",
-    "kf": "estimation.observe:KalmanObservation",
+    "raw": "robolab.estimation.observe:RawObservation",
+    "kf": "robolab.estimation.observe:KalmanObservation",
 }
 POSE_SOURCES = ("true", "ekf", "dead-reckoning")
 # The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
@@ -294,7 +294,7 @@ def run_tiles(
     if max_moves:
         make["max_episode_steps"] = max_moves
     if policy_spec is None or policy_spec == "exact":
-        base = gym.make("robolab/CleanerTiles-v1", coverage_goal=1.0, **make)
+        base = gym.make("robolab/CleanerTiles-v0", coverage_goal=1.0, **make)
         env = TilePoseEstimate(base, pose_source=source)
         tiles = planning.exact_coverage(env.unwrapped.layout.without_push_tiles()).tiles
         policy = WalkMoves(env, tiles)

@@ -2,12 +2,12 @@
 all measured in this one process.
 
 * ``timing``: microseconds per step (``predict(u)`` + ``update(z)``) of each estimator of
-  :mod:`estimation.filters` on the same readings and controls (LQR on the true state, noise
+  :mod:`robolab.estimation.filters` on the same readings and controls (LQR on the true state, noise
   scale 1), next to a bare ``filterpy.kalman.KalmanFilter`` (``predict(u)`` + ``update(z)``)
   on the same linear model; best of ``--repeats`` timed passes over ``--timing-runs`` runs.
 * ``comparison``: per noise scale (``--noise-scales``, default 0.5, 1, 2, 4), mode (open
   loop: LQR on the true state; closed loop: LQR on the estimate) and estimator, from
-  :func:`estimation.compare.compare` with ``--runs`` x ``--steps``: RMSE per state
+  :func:`robolab.estimation.compare.compare` with ``--runs`` x ``--steps``: RMSE per state
   component, ANEES and its 95 % chi-square band, ANIS, the closed-loop fraction of runs
   balanced, and for the LMMSE its empirical / theoretical MSE.
   In closed loop the LMMSE is also run without the controls in its window
@@ -48,9 +48,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import robolab  # noqa: E402, F401  (registers the ids)
-from estimation.compare import DEFAULT_ENV, compare  # noqa: E402
-from estimation.filters import ESTIMATORS, make_estimator  # noqa: E402
-from estimation.models import ENCODERS, CartPoleModels, simulate  # noqa: E402
+from robolab.estimation.compare import DEFAULT_ENV, compare  # noqa: E402
+from robolab.estimation.filters import ESTIMATORS, make_estimator  # noqa: E402
+from robolab.estimation.models import ENCODERS, CartPoleModels, simulate  # noqa: E402
 from robolab.sensors import SensorModel  # noqa: E402
 
 

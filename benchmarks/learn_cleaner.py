@@ -6,9 +6,9 @@ One JSON object per measurement on stdout (progress on stderr), in groups (``--o
   ``robolab/Cleaner-v0`` on each test layout (seed-room-a, seed-room-b, seed-room-wind,
   seed-office): ``robolab evaluate POLICY --env robolab/Cleaner-v0 --layout L --episodes N
   --json`` (coverage, time to 95 %, collisions per minute, ratios to the followers).
-* ``learned``: PPO on ``robolab/CleanerTiles-v1`` per seed, trained on generated rooms (the
+* ``learned``: PPO on ``robolab/CleanerTiles-v0`` per seed, trained on generated rooms (the
   config's ``env_kwargs.layout=random``) and, with the same budget, on seed-room-a alone
-  (``env_kwargs.layout=seed-room-a``): ``robolab train --env robolab/CleanerTiles-v1 --algo
+  (``env_kwargs.layout=seed-room-a``): ``robolab train --env robolab/CleanerTiles-v0 --algo
   ppo --seed S [--timesteps T] [overrides] --json`` (its wall time), then ``robolab evaluate
   RUN --layout L --episodes N --json`` on each test layout (in MuJoCo, never the run's
   kinematic training twin). ``--runs DIR...`` evaluates given runs instead of training (their
@@ -43,7 +43,7 @@ from typing import Any
 
 from robolab.cli import run_json
 
-ENV = "robolab/CleanerTiles-v1"
+ENV = "robolab/CleanerTiles-v0"
 LAYOUTS = ("seed-room-a", "seed-room-b", "seed-room-wind", "seed-office")
 BASELINES = ("exact", "boustrophedon", "bounce")
 TRAINING_ROOMS = {"generated": [], "seed-room-a": ["env_kwargs.layout=seed-room-a"]}
@@ -120,8 +120,7 @@ def _train(seed: int, rooms: str, timesteps: int | None, overrides: list[str], r
 
 
 def _trained_on(run: str) -> str:
-    from training import runs
-
+    from robolab.training import runs
     layout = str((runs.load_config(run).get("env_kwargs") or {}).get("layout", "seed-room-a"))
     return "generated" if layout.startswith("random") else layout
 
@@ -130,8 +129,7 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
     """Train (or take ``--runs``) and evaluate; the generated-rooms runs, for the plot."""
     jobs: list[tuple[str, int | None, str, dict[str, Any]]] = []  # rooms, seed, run, training
     if args.runs:
-        from training import runs
-
+        from robolab.training import runs
         for run in args.runs:
             config = runs.load_config(run)
             rows = runs.read_csv(Path(run) / runs.METRICS)  # the run's own clock
@@ -218,7 +216,7 @@ def bench_plot(
     layouts: list[str] | None = None,
     bounce_seconds: float | None = None,
 ) -> None:
-    from training.cleaning import (
+    from robolab.training.cleaning import (
         BUILTIN_SECONDS,
         evaluate_cleaning,
         follower_episode,

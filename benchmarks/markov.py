@@ -1,7 +1,7 @@
 """The Markov chain of a policy on GridRoom against the env, one JSON object per measurement
 (stdout and ``benchmarks/results/markov.jsonl``).
 
-The exact figures are ``robolab analyze``'s (:func:`training.markov.analyze_policy`, timed);
+The exact figures are ``robolab analyze``'s (:func:`robolab.training.markov.analyze_policy`, timed);
 the Monte Carlo ones step ``robolab/GridRoom-v0`` with the same policy (``--episodes``,
 default 10,000, the i-th reset with seed i). Target: the mean episode length within 3
 standard errors of the chain's ``E min(T, L)`` (``L`` the time limit).
@@ -41,8 +41,9 @@ import robolab  # noqa: F401
 from robolab.cli import run_json
 from robolab.controllers import RandomPolicy
 from robolab.layouts import MOVES
-from training.markov import DEFAULT_MAX_STATES, analyze_policy, compare_episodes
-from training.policies import load_policy, play
+from robolab.training.evaluate import play
+from robolab.training.markov import DEFAULT_MAX_STATES, analyze_policy, compare_episodes
+from robolab.training.policies import load_policy
 
 TRAIN = (
     "env_kwargs.task=coverage env_kwargs.layout=seed-room-wind env_kwargs.observation=frontier "

@@ -7,7 +7,7 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   (``--workers 1``), side by side in this run; the ratio of their wall times. Target <= 0.6.
   Both sweeps' trials must have the same ``metrics.csv`` (``wall_time`` aside).
 * ``ray``: the same trials as Ray tasks on a local head of this script's own (2 CPUs,
-  :func:`training.sweep.local_ray_head`): wall time, overhead per trial in ms (the CPU-time
+  :func:`robolab.training.experiments.sweep.local_ray_head`): wall time, overhead per trial in ms (the CPU-time
   capacity not spent inside trials, ``(wall x 2 - sum of trial wall times) / trials``, beside
   the same figure for the local pool) and whether every trial's ``metrics.csv`` is the local
   backend's.
@@ -25,7 +25,7 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   ``metrics.probability_of_improvement`` give on the same numbers with the same seed and
   resamples. Target: under 5 s (wall; the CPU time is given too, as the machine is shared).
   The plots are drawn in a second process while the statistics are computed
-  (:class:`training.compare_plots.Drawer`); ``--plots none`` is measured beside it.
+  (:class:`robolab.training.experiments.compare_plots.Drawer`); ``--plots none`` is measured beside it.
   ``--repeat`` runs of each, in turn.
 * ``stability``: how much the printed interval ends move between bootstrap seeds at the
   resamples compare takes: rliable's ``StratifiedBootstrap`` (``StratifiedIndependentBootstrap``
@@ -56,8 +56,8 @@ from pathlib import Path
 import yaml
 
 from robolab.cli import run_json
-from training import runs
-from training.sweep import TRIAL_FILE, local_ray_head, read_trials
+from robolab.training import runs
+from robolab.training.experiments.sweep import TRIAL_FILE, local_ray_head, read_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -297,7 +297,7 @@ def bench_stability(tmp: Path) -> None:
     import numpy as np
     from rliable import library, metrics
 
-    from training.stats import POI_REPS, REPS, _fmt
+    from robolab.training.experiments.stats import POI_REPS, REPS, _fmt
 
     root = tmp / "compare"
     if not root.is_dir():
@@ -309,7 +309,7 @@ def bench_stability(tmp: Path) -> None:
     scores = {k: np.array(v)[:, None] for k, v in scores.items()}
     iqm_reps = (250, 500, REPS, 2000)
     spread: dict[str, dict[str, list[float]]] = {}
-    from training.stats import global_seed
+    from robolab.training.experiments.stats import global_seed
 
     with global_seed(0):
         # one group (q-learning, around 400): rliable's IQM is 0.2-0.6 ms a call

@@ -33,10 +33,10 @@ import robolab  # noqa: F401
 from robolab import planning
 from robolab.cli import run_json
 from robolab.layouts import get_layout
-from training.bandits import run_testbed
-from training.config import resolve
-from training.policies import make_run_env
-from training.train import make_tabular_agent, run_episode
+from robolab.training.bandits import run_testbed
+from robolab.training.config import resolve
+from robolab.training.tabular.discretize import make_run_env
+from robolab.training.tabular.loop import make_tabular_agent, run_episode
 
 TARGET = 475.0
 

@@ -2,8 +2,8 @@
 
 ``gridroom_coverage_run``: per room (``seed-room-a``, ``seed-room-b``) and seed, the run that
 ``robolab train --env robolab/GridRoom-v0 --algo q-learning env_kwargs.layout=ROOM
-env_kwargs.task=coverage`` makes (the same :func:`training.config.resolve` and
-:func:`training.train.train_tabular`), then:
+env_kwargs.task=coverage`` makes (the same :func:`robolab.training.config.resolve` and
+:func:`robolab.training.tabular.loop.train_tabular`), then:
 
 * ``run_greedy_moves``: the moves of the run's greedy walk as ``robolab evaluate RUN
   --episodes 1 --json`` reports them (``mean_length``; the same ``load_policy`` and
@@ -29,10 +29,11 @@ import time
 import robolab  # noqa: F401
 from robolab import planning
 from robolab.layouts import get_layout
-from training import runs
-from training.config import resolve
-from training.policies import evaluate, load_policy
-from training.train import train_tabular
+from robolab.training import runs
+from robolab.training.config import resolve
+from robolab.training.evaluate import evaluate
+from robolab.training.policies import load_policy
+from robolab.training.tabular.loop import train_tabular
 
 ROOMS = ("seed-room-a", "seed-room-b")
 TARGET = 1.1

@@ -7,8 +7,8 @@ over one robot (the single-robot optimum over the team's makespan) against the i
 
 ``team_q_learning``: independent Q-learning on the grid twin, the run that ``robolab train
 --env robolab/TeamGrid-v0 --algo q-learning env_kwargs.robots=2 env_kwargs.layout=seed-room-a``
-makes (the same :func:`training.config.resolve` and trainer), evaluated as ``robolab evaluate
-RUN --json`` does (:func:`training.team_tabular.evaluate_team_run`): the greedy team's
+makes (the same :func:`robolab.training.config.resolve` and trainer), evaluated as ``robolab evaluate
+RUN --json`` does (:func:`robolab.training.tabular.team.evaluate_team_run`): the greedy team's
 makespan and coverage against the exact team makespan.
 
 Wall seconds on a shared machine mislead: each line also has ``cpu_seconds`` (process time).
@@ -45,8 +45,8 @@ from robolab import planning
 from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
 from robolab.envs.team_cleaner import TeamCleanerEnv
 from robolab.team import team_episode
-from training.config import resolve
-from training.team_tabular import evaluate_team_run, train_team_tabular
+from robolab.training.config import resolve
+from robolab.training.tabular.team import evaluate_team_run, train_team_tabular
 
 ROOMS = ("seed-room-a", "seed-office")
 TIME_LIMIT = 120.0
@@ -206,8 +206,8 @@ def tile_team(
     zero-shot: trained alone, never with a teammate)."""
     from robolab.assets import models_dir
     from robolab.envs.team_tiles import TeamCleanerTilesEnv
-    from training.deep import TeamPolicy
-    from training.policies import DeepPolicy
+    from robolab.team import TeamPolicy
+    from robolab.training.policies import DeepPolicy
 
     source = run or str(models_dir() / "pretrained" / "cleaner")
     name = "learned" if run else "zero_shot"
@@ -219,10 +219,10 @@ def tile_team(
 def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
     """A team run against the team follower and random-bounce robots, on the run's env (a
     TeamCleanerTiles run: on seed-room-a and seed-office, the baselines on TeamCleanerEnv)."""
-    from training import runs
-    from training.deep import TeamPolicy
-    from training.policies import DeepPolicy
-    from training.team_runs import make_team_env
+    from robolab.team import TeamPolicy
+    from robolab.training import runs
+    from robolab.training.policies import DeepPolicy
+    from robolab.training.team_runs import make_team_env
 
     config = runs.load_config(run)
     if config["env"].endswith("TeamCleanerTiles-v0"):

@@ -1,25 +1,25 @@
 """Monte Carlo comparison of the cart-pole's state estimators, with consistency tests.
 
 :func:`compare` runs M Monte Carlo runs x K control steps on the cart-pole and scores each
-estimator of :mod:`estimation.filters` against the true state:
+estimator of :mod:`robolab.estimation.filters` against the true state:
 
 * ``mode="open-loop"``: LQR acts on the *true* state; one set of simulated trajectories
   (states, controls, forces, readings) is shared by every estimator, which only watches.
 * ``mode="closed-loop"``: LQR acts on *each estimator's* estimate (certainty equivalence,
   ``u = -K x_hat``; LQG with the Kalman filter), through
-  :func:`estimation.models.simulate`'s ``observer``. Every estimator gets the same seed, so
+  :func:`robolab.estimation.models.simulate`'s ``observer``. Every estimator gets the same seed, so
   the same initial states, force disturbances and sensor noise draws (common random
   numbers); the trajectories differ only through the estimates. A run is *balanced* if for
   every step ``|theta| <= angle_threshold`` (12 deg) and ``|x| <= position_threshold``
   (2.4 m), the env's termination limits, and the estimate stayed finite.
 
-Metrics per estimator (:mod:`estimation.metrics`; e the error ``x - x_hat``, n = 4 states, m
+Metrics per estimator (:mod:`robolab.estimation.metrics`; e the error ``x - x_hat``, n = 4 states, m
 readings, R runs scored):
 
 * RMSE per state component over the runs and the steps ``t >= burn_in``. The burn-in
   (default :data:`DEFAULT_BURN_IN` = 100 steps, 2 s at dt = 0.02 s, at most half the steps)
   leaves out the start, where the filters converge from the reset prior
-  (:meth:`~estimation.models.CartPoleModels.initial_belief`; the fixed-gain "sskf" takes
+  (:meth:`~robolab.estimation.models.CartPoleModels.initial_belief`; the fixed-gain "sskf" takes
   about 2 s, the Kalman filters about 0.5 s) and the LMMSE window fills.
 * NEES ``e^T P^-1 e`` per run and step; ANEES its mean over runs and steps ``>= burn_in``,
   with the two-sided 95 % band of the mean of R chi-square(n) variables,
@@ -59,8 +59,8 @@ covariance averaged over every training window, the transient after the reset in
 after the burn-in its errors are smaller than P says (ANEES below n, the more so the higher
 the noise), which is why its MSE check is over the windows it was trained on.
 
-The results (:class:`~estimation.report.ComparisonResult`) write the table, CSV, JSON and
-plots (:mod:`estimation.report`). Progress messages go to the ``progress`` callback (one
+The results (:class:`~robolab.estimation.report.ComparisonResult`) write the table, CSV, JSON and
+plots (:mod:`robolab.estimation.report`). Progress messages go to the ``progress`` callback (one
 string each), never to stdout.
 """
 
@@ -75,19 +75,25 @@ import gymnasium as gym
 import numpy as np
 
 import robolab
-from estimation.estimator import Estimator
-from estimation.filters import ESTIMATORS, make_estimator
-from estimation.metrics import CONFIDENCE, EstimatorResult, EstimatorRun, score_estimates
-from estimation.models import (
+from robolab.checks import check_number, memory_limit
+from robolab.envs.cartpole import CartPoleEnv
+from robolab.estimation.estimator import Estimator
+from robolab.estimation.filters import ESTIMATORS, make_estimator
+from robolab.estimation.metrics import (
+    CONFIDENCE,
+    EstimatorResult,
+    EstimatorRun,
+    check_memory,
+    score_estimates,
+)
+from robolab.estimation.models import (
     DEFAULT_SIGMA_FORCE,
     ENCODERS,
     CartPoleModels,
     Trajectories,
     simulate,
 )
-from estimation.report import ComparisonResult
-from robolab.checks import check_number, format_bytes, memory_limit
-from robolab.envs.cartpole import CartPoleEnv
+from robolab.estimation.report import ComparisonResult
 from robolab.sensors import SensorModel
 
 __all__ = [
@@ -97,7 +103,6 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "MODES",
     "Recorder",
-    "check_memory",
     "memory_limit",
     "cartpole_ids",
     "compare",
@@ -126,9 +131,9 @@ class Recorder:
 
     Used directly in open loop (:meth:`run_open_loop`) and as :func:`simulate`'s observer in
     closed loop: it forwards ``reset / predict / update`` to the estimator (any
-    :class:`~estimation.estimator.Estimator`), times ``predict + update``, and records
+    :class:`~robolab.estimation.estimator.Estimator`), times ``predict + update``, and records
     ``x, P, nis, nis_dof`` after every update. When the estimator raises
-    :class:`~estimation.estimator.EstimateError` (or a LinAlgError) the run is marked
+    :class:`~robolab.estimation.estimator.EstimateError` (or a LinAlgError) the run is marked
     diverged, its rest is NaN, and the loop is fed a zero estimate (LQR then pushes nothing)
     until the next reset.
 
@@ -154,7 +159,7 @@ class Recorder:
         self._zero = np.zeros(n)
         self._start = 0.0
 
-    # the Observer protocol of estimation.models.simulate
+    # the Observer protocol of robolab.estimation.models.simulate
     @property
     def x(self) -> np.ndarray:
         return self._zero if self.diverged[self._r] else self.est.x
@@ -237,23 +242,6 @@ def run_estimator(
         errors=trajectories.states - rec.x_hat,
         skipped=rec.skipped,
     )
-
-
-def check_memory(runs: Any, steps: Any, floats_per_step: int) -> tuple[int, int]:
-    """``(runs, steps)`` checked (integers >= 1), and refused with a ValueError naming the
-    size and the limit if ``runs x (steps + 1) x floats_per_step`` float64 numbers would not
-    fit in :func:`memory_limit`, before anything is allocated."""
-    runs = check_number("runs", runs, 1, integer=True)
-    steps = check_number("steps", steps, 1, integer=True)
-    size = 8 * runs * (steps + 1) * floats_per_step
-    limit = memory_limit()
-    if size > limit:
-        raise ValueError(
-            f"{runs} runs x {steps} steps need about {format_bytes(size)} for the trajectories and "
-            f"estimates, more than this machine's {format_bytes(limit)} of memory: choose fewer runs "
-            "or steps"
-        )
-    return runs, steps
 
 
 # -- the comparison ---------------------------------------------------------------------------
@@ -361,7 +349,7 @@ def compare(
 
     Args:
         env_id: a cart-pole id (its MJCF, control step, reset noise and balance limits).
-        estimators: names of :data:`estimation.filters.ESTIMATORS` (a sequence, or a
+        estimators: names of :data:`robolab.estimation.filters.ESTIMATORS` (a sequence, or a
             comma-separated string as on the command line).
         runs, steps: M runs x K steps; noise_scale: factor on the MJCF sensor noise sigmas.
         mode: "open-loop" (LQR on the true state; one set of trajectories for all) or
@@ -578,7 +566,7 @@ def compare_cleaner(
     seed: int = 0,
     progress: Progress | None = None,
 ) -> ComparisonResult:
-    """Compare the cleaner's localisation estimators (:mod:`estimation.localization`) over
+    """Compare the cleaner's localisation estimators (:mod:`robolab.estimation.localization`) over
     ``runs`` runs x ``steps`` steps of the covering walk on ``layout``, scored like the
     cart-pole's (:func:`score_estimates`, heading error wrapped to [-pi, pi)).
 
@@ -590,7 +578,7 @@ def compare_cleaner(
         ValueError: an unknown estimator (the message lists them), runs or steps < 1, a
             bad noise_scale or seed.
     """
-    from estimation.localization import LOCALIZERS, run_localization
+    from robolab.estimation.localization import LOCALIZERS, run_localization
 
     names = _check_common(estimators, LOCALIZERS, runs, steps, seed, noise_scale)
     runs, steps, seed, noise_scale = int(runs), int(steps), int(seed), float(noise_scale)

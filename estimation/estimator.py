@@ -10,9 +10,9 @@ estimate) does::
     x, P = est.x, est.P            # copies; or x, P = est.step(u, z) for both calls
 
 ``u`` and ``z`` are what that estimator's env gives: the cart-pole's motor command and
-encoder readings (:mod:`estimation.filters`), or the cleaner's odometry input
-(:func:`estimation.odometry.odometry_input` of two sensor read-outs) and rangefinder
-readings (:mod:`estimation.localization`). The estimator checks them and raises ValueError
+encoder readings (:mod:`robolab.estimation.filters`), or the cleaner's odometry input
+(:func:`robolab.estimation.odometry.odometry_input` of two sensor read-outs) and rangefinder
+readings (:mod:`robolab.estimation.localization`). The estimator checks them and raises ValueError
 naming what is wrong; ``step`` checks ``z`` before it predicts, so a bad ``z`` changes
 nothing. ``predict`` or ``update`` before ``reset`` raise RuntimeError.
 

@@ -1,6 +1,6 @@
 """The cart-pole's state estimators: a belief ``(x, P)`` of the state from noisy encoders.
 
-Each is an :class:`estimation.estimator.Estimator` (``reset``, ``predict(u)`` with the motor
+Each is an :class:`robolab.estimation.estimator.Estimator` (``reset``, ``predict(u)`` with the motor
 command, ``update(z)`` with the readings of ``models.measured``, ``step``); NaN entries of
 ``z`` (or ``z = None``) are left out and counted in ``skipped``.
 
@@ -48,10 +48,11 @@ import filterpy.kalman
 import numpy as np
 import scipy.linalg
 
-from estimation.bayes import empirical_covariances, linear_mmse
-from estimation.estimator import EstimateError, Estimator, check_covariance
-from estimation.metrics import nis
-from estimation.models import (
+from robolab.checks import check_number
+from robolab.estimation.bayes import empirical_covariances, linear_mmse
+from robolab.estimation.estimator import EstimateError, Estimator, check_covariance
+from robolab.estimation.metrics import nis
+from robolab.estimation.models import (
     DEFAULT_SIGMA_FORCE,
     ENCODERS,
     STATE_NAMES,
@@ -61,7 +62,6 @@ from estimation.models import (
     check_control,
     simulate,
 )
-from robolab.checks import check_number
 from robolab.sensors import SensorModel
 
 __all__ = [
@@ -110,7 +110,7 @@ def _symmetric(P: np.ndarray) -> np.ndarray:
 
 # -- the cart-pole's estimators --------------------------------------------------------------
 class CartPoleEstimator(Estimator):
-    """:class:`~estimation.estimator.Estimator` on the cart-pole: ``u`` is the motor command
+    """:class:`~robolab.estimation.estimator.Estimator` on the cart-pole: ``u`` is the motor command
     (one number), ``z`` the readings of ``models.measured`` (m,). Subclasses write
     ``_propagate(u)`` and ``_measure(z, mask)`` (and ``_no_update``, ``_reset``); ``P`` is
     symmetrised after each, and a non-finite estimate raises :class:`EstimateError`."""
@@ -498,8 +498,8 @@ class LinearMMSEWindow(CartPoleEstimator):
     ``Y = [z_(t-k+1), ..., z_t, u_(t-k+1), ..., u_(t-1)]`` (k m + k - 1 numbers, oldest first;
     without the controls if ``use_controls=False``), ``Z = x_t``; the estimate
     ``x = mu_Z + a^T (Y - mu_Y)`` with ``a = C_Y^-1 C_YZ`` and the error covariance
-    ``P = C_Z - C_YZ^T C_Y^-1 C_YZ`` (:func:`estimation.bayes.linear_mmse`), the means and
-    covariances measured on simulated trajectories (:func:`estimation.models.simulate`,
+    ``P = C_Z - C_YZ^T C_Y^-1 C_YZ`` (:func:`robolab.estimation.bayes.linear_mmse`), the means and
+    covariances measured on simulated trajectories (:func:`robolab.estimation.models.simulate`,
     the same force disturbance and sensors, without dropout). :attr:`theoretical_mse` is
     the diagonal of that P, per state component.
 
@@ -510,7 +510,7 @@ class LinearMMSEWindow(CartPoleEstimator):
     ``x0, P0`` only stand until the first reading.
 
     Without ``training`` it simulates ``runs`` x ``steps`` (``sigma_force``, ``reset_noise``,
-    ``observer``, ``seed`` as in :func:`~estimation.models.simulate`). The coefficients are
+    ``observer``, ``seed`` as in :func:`~robolab.estimation.models.simulate`). The coefficients are
     those of the closed loop they were learned on: with LQR on the true state (simulate's
     default) ``u = -K x`` is a noise-free measurement of the state and the closed loop a
     better prior than the open-loop model, and both are learned, so the estimate beats a

@@ -4,18 +4,18 @@ State ``x = [px, py, heading]`` in the map frame of :mod:`robolab.envs.room` (m,
 heading 0 facing +x, counter-clockwise positive, wrapped to ``[-pi, pi)``).
 
 * **Estimators** (:data:`LOCALIZERS`, :func:`make_localizer`), each an
-  :class:`estimation.estimator.Estimator`: ``reset(x0, P0)``, ``predict(u)`` with the
-  odometry input (:func:`estimation.odometry.odometry_input`), ``update(z)`` with the
+  :class:`robolab.estimation.estimator.Estimator`: ``reset(x0, P0)``, ``predict(u)`` with the
+  odometry input (:func:`robolab.estimation.odometry.odometry_input`), ``update(z)`` with the
   rangefinder readings, or ``step(u, z) -> (x, P)``. :class:`DeadReckoning` (odometry
   only), :class:`EKFLocalization` (filterpy's ``ExtendedKalmanFilter``, Joseph-form update)
   and :class:`UKFLocalization` (filterpy's ``UnscentedKalmanFilter`` with
   ``MerweScaledSigmaPoints``, a circular mean and a wrapped residual for the heading). The
-  motion model is :mod:`estimation.odometry`'s, the measurement model
-  :class:`estimation.rangefinder.RangeModel`; range readings are gated one by one
-  (:class:`estimation.rangefinder.RangeGate`).
+  motion model is :mod:`robolab.estimation.odometry`'s, the measurement model
+  :class:`robolab.estimation.rangefinder.RangeModel`; range readings are gated one by one
+  (:class:`robolab.estimation.rangefinder.RangeGate`).
 * **Runner** (:func:`run_localization`): drives the continuous cleaner along a covering walk,
   feeds every estimator the same noisy readings and scores them with
-  :func:`estimation.metrics.score_estimates` (RMSE, ANEES with its 95 % band, ANIS, us/step).
+  :func:`robolab.estimation.metrics.score_estimates` (RMSE, ANEES with its 95 % band, ANIS, us/step).
 """
 
 from __future__ import annotations
@@ -27,10 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from estimation.estimator import EstimateError, Estimator
-from estimation.metrics import nees as nees_of
-from estimation.metrics import rmse, score_estimates
-from estimation.odometry import (
+from robolab.checks import check_number
+from robolab.estimation.estimator import EstimateError, Estimator
+from robolab.estimation.metrics import nees as nees_of
+from robolab.estimation.metrics import rmse, score_estimates
+from robolab.estimation.odometry import (
     CleanerGeometry,
     OdometryNoise,
     as_cleaner,
@@ -43,8 +44,7 @@ from estimation.odometry import (
     residual_x,
     state_mean,
 )
-from estimation.rangefinder import RangeGate, RangeModel
-from robolab.checks import check_number
+from robolab.estimation.rangefinder import RangeGate, RangeModel
 from robolab.geometry import wrap_angle
 from robolab.layouts import Layout
 
@@ -76,7 +76,7 @@ def _is_covariance(P: np.ndarray) -> bool:
 
 # -- estimators ----------------------------------------------------------------------------------
 class _Localizer(Estimator):
-    """The localisers' shared machinery behind :class:`~estimation.estimator.Estimator`.
+    """The localisers' shared machinery behind :class:`~robolab.estimation.estimator.Estimator`.
 
     ``u``: the odometry input, a dict with ``d_left``, ``d_right`` (encoder increments, rad)
     and ``gyro_z`` (rad/s, the step's mean yaw rate) or an array of the three. ``z``: the
@@ -93,11 +93,11 @@ class _Localizer(Estimator):
     the update without counting readings.
 
     The geometry (``dt``, ``wheel_radius``, ``track``) and the noise sigmas default to the
-    cleaner's MJCF (:func:`~estimation.odometry.nominal_geometry`); :meth:`for_env` takes
+    cleaner's MJCF (:func:`~robolab.estimation.odometry.nominal_geometry`); :meth:`for_env` takes
     them from an env. Bad input raises ValueError naming the problem: ``P0`` not a
     symmetric positive definite 3 x 3 matrix, ``x0`` not 3 finite values, ``u`` without the
     three finite values, ``z`` of the wrong size or holding inf; a ``u`` whose prediction is
-    not finite raises :class:`~estimation.estimator.EstimateError`, the state unchanged.
+    not finite raises :class:`~robolab.estimation.estimator.EstimateError`, the state unchanged.
     """
 
     name = "base"
@@ -313,7 +313,7 @@ class DeadReckoning(_Localizer):
 
     @staticmethod
     def default_noise(**kwargs: float) -> OdometryNoise:
-        """Dead reckoning's terms: :meth:`~estimation.odometry.OdometryNoise.dead_reckoning`."""
+        """Dead reckoning's terms: :meth:`~robolab.estimation.odometry.OdometryNoise.dead_reckoning`."""
         return OdometryNoise.dead_reckoning(**kwargs)
 
     def _predict(self, odo: tuple[float, float, float]) -> None:
@@ -561,7 +561,7 @@ def run_localization(
     Each run ``j`` (seed ``seed + j``) resets ``robolab/Cleaner-v0`` on ``layout`` (sensor
     noise off in the env), follows the built-in ``policy`` (``"exact"``: the minimum
     covering walk; the policy steers from the true pose) for ``steps`` control steps, and
-    reads the sensors with :func:`~estimation.odometry.read_sensors` (noise ``noise_scale``
+    reads the sensors with :func:`~robolab.estimation.odometry.read_sensors` (noise ``noise_scale``
     x the MJCF sigmas, from ``numpy.random.default_rng(seed + j)``). Each reading is dropped (NaN) with
     probability ``dropout`` and replaced by an unmapped obstacle's return (uniform between 0
     and the true range) with probability ``outliers``. Every estimator starts from the pose
@@ -582,8 +582,8 @@ def run_localization(
     for independent runs, is stricter than it looks (measured on seed-room-a, EKF: 0.90 of
     the steps inside for 3 runs x 300 steps, 0.55 for 20 x 400, at ANEES 2.8 and 3.25).
     """
-    from estimation.compare import check_memory
     from robolab.controllers import TileWalkFollower, builtin_policy
+    from robolab.estimation.metrics import check_memory
 
     noise_scale = check_number("noise_scale", noise_scale, 0)
     if isinstance(estimators, str):

@@ -25,7 +25,10 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
+from robolab.checks import check_number, format_bytes, memory_limit
+
 __all__ = [
+    "check_memory",
     "CONFIDENCE",
     "EstimatorResult",
     "EstimatorRun",
@@ -107,7 +110,7 @@ class EstimatorResult:
     """One estimator's scores. Shapes: n states, T + 1 time steps.
 
     Attributes:
-        name: the :func:`~estimation.filters.make_estimator` name.
+        name: the :func:`~robolab.estimation.filters.make_estimator` name.
         runs: runs simulated; runs_scored: runs the error metrics are over (closed loop:
             the balanced ones; open loop: all whose estimate stayed finite).
         rmse, predicted_rmse: (n,) over the runs scored and steps >= burn_in; predicted is
@@ -185,7 +188,7 @@ class EstimatorResult:
 
 @dataclass(frozen=True)
 class EstimatorRun:
-    """An estimator's output over a set of runs (:func:`estimation.compare.run_estimator`),
+    """An estimator's output over a set of runs (:func:`robolab.estimation.compare.run_estimator`),
     with this module's scores as methods. Shapes (R runs, T steps): x_hat (R, T+1, n),
     P (R, T+1, n, n), nis (R, T+1) (NaN without an update), errors = states - x_hat,
     skipped (R,) entries skipped per run."""
@@ -312,3 +315,20 @@ def score_estimates(
         result.balanced_runs = int(np.count_nonzero(balanced))
         result.balanced_fraction = result.balanced_runs / R
     return result
+
+
+def check_memory(runs: Any, steps: Any, floats_per_step: int) -> tuple[int, int]:
+    """``(runs, steps)`` checked (integers >= 1), and refused with a ValueError naming the
+    size and the limit if ``runs x (steps + 1) x floats_per_step`` float64 numbers would not
+    fit in :func:`memory_limit`, before anything is allocated."""
+    runs = check_number("runs", runs, 1, integer=True)
+    steps = check_number("steps", steps, 1, integer=True)
+    size = 8 * runs * (steps + 1) * floats_per_step
+    limit = memory_limit()
+    if size > limit:
+        raise ValueError(
+            f"{runs} runs x {steps} steps need about {format_bytes(size)} for the trajectories and "
+            f"estimates, more than this machine's {format_bytes(limit)} of memory: choose fewer runs "
+            "or steps"
+        )
+    return runs, steps

@@ -298,12 +298,12 @@ def simulate(
     state), pushed by a force ``N(0, sigma_force^2)`` N drawn every step, and read by a copy
     of ``sensors`` (the caller's generator is not advanced). One ``seed`` fixes everything.
 
-    With an ``observer`` (an estimator of :mod:`estimation.filters`, or anything with
+    With an ``observer`` (an estimator of :mod:`robolab.estimation.filters`, or anything with
     ``reset(x0, P0)``, ``update(z)``, ``predict(u)`` and ``x``) the controller acts on its
     estimate instead of the true state (certainty equivalence, e.g. LQR on a Kalman
     filter's estimate: LQG), started from :meth:`CartPoleModels.initial_belief`. Feedback on
     the true state makes the control a noise-free measurement of the state, which
-    estimators that learn from data (:class:`estimation.filters.LinearMMSEWindow`) exploit
+    estimators that learn from data (:class:`robolab.estimation.filters.LinearMMSEWindow`) exploit
     and a Kalman filter, taking u as a known input, does not: compare estimators on a loop
     closed through an observer.
 

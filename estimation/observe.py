@@ -9,19 +9,19 @@ trained and measured on what a robot could know:
   estimate from the noisy encoders (``cart_position``, ``pole_angle``, the MJCF noise
   sigmas times ``noise_scale``), by ``observe``:
 
-  - ``"kf"``, ``"sskf"``, ``"ekf"``, ``"ukf"``: that filter of :mod:`estimation.filters`,
+  - ``"kf"``, ``"sskf"``, ``"ekf"``, ``"ukf"``: that filter of :mod:`robolab.estimation.filters`,
     driven by the motor command the env applied and the readings ("kf" and "sskf" are
     linear about upright: for the swing-up use "ekf" or "ukf");
   - ``"raw"`` (the same as ``"fd"``): the raw measurement, the textbook's contrast to the
     estimate. The positions are the encoder readings themselves and the velocities, which
     no sensor measures, the differences of successive readings over dt
-    (:class:`estimation.filters.FiniteDifference`). So both observations have the same four
+    (:class:`robolab.estimation.filters.FiniteDifference`). So both observations have the same four
     entries and units, and a learner with the same bins sees readings or estimates and
     nothing else differs.
 
 * :class:`CleanerPoseEstimate` (``robolab/Cleaner-v0``, continuous): the pose entries
   (x, y, cos and sin of the heading) are the localiser's estimate from wheel encoders, gyro
-  and rangefinders (:mod:`estimation.localization`), by ``pose_source``: ``"true"`` (the
+  and rangefinders (:mod:`robolab.estimation.localization`), by ``pose_source``: ``"true"`` (the
   simulator's pose: the unwrapped env's observation, unchanged), ``"ekf"``, ``"ukf"`` or
   ``"dead-reckoning"`` (also ``"dr"``). What changes with an estimated pose:
 
@@ -35,12 +35,12 @@ trained and measured on what a robot could know:
     know it cleaned where it believes it was. The floor itself is cleaned by the true
     footprint: the env's reward, ``info["coverage"]`` and the episode end are the truth's.
 
-* :class:`TilePoseEstimate` (``robolab/CleanerTiles-v1``, or any cleaner with
+* :class:`TilePoseEstimate` (``robolab/CleanerTiles-v0``, or any cleaner with
   ``action_type="tiles"`` in MuJoCo): one env step is a whole tile move of about 25 control
   steps, so the localiser cannot sit outside the step. The wrapper installs a
   :class:`LocalizerPose` in the env (:meth:`robolab.envs.cleaner.CleanerEnv.set_pose_estimator`)
   that runs the localiser every control step on the encoders, gyro and rangefinders
-  (:func:`estimation.odometry.read_sensors`, its own seeded noise); the robot steers its tile
+  (:func:`robolab.estimation.odometry.read_sensors`, its own seeded noise); the robot steers its tile
   moves by the estimate, keeps its coverage grid at the believed poses and sees its maps
   drawn there. ``pose_source="true"`` installs nothing (the env's own observation). The
   reward, ``info["coverage"]`` and the episode end stay the truth's. The kinematic twin
@@ -55,12 +55,12 @@ Both keep the truth in ``info`` (the cart-pole's ``info["state"]``; the cleaner'
 Seeding: ``reset(seed=s)`` reseeds the wrapper's sensor noise from ``s`` (on a stream apart
 from the env's own) and resets the estimator to the prior of the env's reset, so a seeded
 episode is reproducible; ``seed=`` at construction seeds it before the first seeded reset.
-If an estimate fails (:class:`estimation.estimator.EstimateError`), the episode ends as
+If an estimate fails (:class:`robolab.estimation.estimator.EstimateError`), the episode ends as
 truncated with ``info["estimate_failed"]`` saying why.
 
 A run uses these through its ``env_wrapper`` setting, e.g. ``robolab train --env
-robolab/CartPole-v0 --algo q-learning env_wrapper=estimation.observe:KalmanObservation``
-(resolved by :func:`training.wrappers.resolve_wrapper`, so training does not import this).
+robolab/CartPole-v0 --algo q-learning env_wrapper=robolab.estimation.observe:KalmanObservation``
+(resolved by :func:`robolab.training.wrappers.resolve_wrapper`, so training does not import this).
 """
 
 from __future__ import annotations
@@ -71,15 +71,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from estimation.estimator import EstimateError
-from estimation.filters import make_estimator
-from estimation.localization import make_localizer, scaled_noise, start_pose
-from estimation.models import DEFAULT_SIGMA_FORCE, ENCODERS, CartPoleModels
-from estimation.odometry import CleanerGeometry, odometry_input, read_sensors
 from robolab.checks import check_number
 from robolab.envs.cartpole import CartPoleEnv
 from robolab.envs.cleaner import CleanerEnv
 from robolab.envs.room import CoverageGrid
+from robolab.estimation.estimator import EstimateError
+from robolab.estimation.filters import make_estimator
+from robolab.estimation.localization import make_localizer, scaled_noise, start_pose
+from robolab.estimation.models import DEFAULT_SIGMA_FORCE, ENCODERS, CartPoleModels
+from robolab.estimation.odometry import CleanerGeometry, odometry_input, read_sensors
 from robolab.geometry import wrap_angle
 from robolab.sensors import SensorModel
 
@@ -370,7 +370,7 @@ class DeadReckoningPose(CleanerPoseEstimate):
 # -- tile moves: the localiser inside the env's control loop ---------------------------------
 def _scaled_localizer(pose_source: str, raw: CleanerEnv, noise_scale: float) -> Any:
     """The localiser of ``pose_source`` for ``raw``'s robot and room, its noise model scaled
-    as the sensors it reads (as :func:`estimation.localization.run_localization` sets it)."""
+    as the sensors it reads (as :func:`robolab.estimation.localization.run_localization` sets it)."""
     name = "dr" if pose_source in ("dead-reckoning", "dr") else pose_source
     return make_localizer(
         name, raw, **scaled_noise(name, CleanerGeometry.from_env(raw), noise_scale)
@@ -385,7 +385,7 @@ class LocalizerPose:
     all three (as :class:`CleanerPoseEstimate`); ``update(env)`` reads the sensors after a
     control step and steps the localiser with the odometry input and the ranges. The
     localiser is built for the env's room and rebuilt when the room changes (random rooms).
-    If a step fails (:class:`estimation.estimator.EstimateError`) the belief stays where it
+    If a step fails (:class:`robolab.estimation.estimator.EstimateError`) the belief stays where it
     was and ``failed`` says why (the wrapper ends the episode).
 
     Args:
@@ -451,7 +451,7 @@ class LocalizerPose:
 
 
 class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """The tile cleaner (``robolab/CleanerTiles-v1``) acting on its localiser's pose.
+    """The tile cleaner (``robolab/CleanerTiles-v0``) acting on its localiser's pose.
 
     Installs a :class:`LocalizerPose` in the unwrapped env (none for ``pose_source="true"``)
     and passes the env's steps through: the observation is the env's own, computed at the
@@ -484,7 +484,7 @@ class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
         raw = env.unwrapped
         if not isinstance(raw, CleanerEnv) or raw.action_type != "tiles":
             raise ValueError(
-                "TilePoseEstimate wraps the tile cleaner (robolab/CleanerTiles-v1, "
+                "TilePoseEstimate wraps the tile cleaner (robolab/CleanerTiles-v0, "
                 "action_type='tiles'); for the continuous cleaner use CleanerPoseEstimate"
             )
         if pose_source not in POSE_SOURCES:
@@ -502,7 +502,7 @@ class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     @property
     def estimator(self) -> Any:
-        """The localiser (:mod:`estimation.localization`), or None for the true pose."""
+        """The localiser (:mod:`robolab.estimation.localization`), or None for the true pose."""
         return None if self.localizer is None else self.localizer.estimator
 
     def _add_info(self, info: dict[str, Any]) -> dict[str, Any]:

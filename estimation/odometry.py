@@ -358,7 +358,7 @@ class OdometryNoise:
     rounded (``wheel_slip`` 7.5e-3 -> 1e-2, ``wheel_skid`` 53 -> 50, ``gyro_skid`` 0.54 ->
     0.5, ``lateral_slip`` 3.0e-5), except ``gyro_step``, the long windows' 1.5e-3, and
     ``gyro_floor``, a token 1e-7 rad^2. The fit is
-    :func:`estimation.odometry_fit.fit_odometry_noise` (``python benchmarks/cleaner.py
+    :func:`robolab.estimation.odometry_fit.fit_odometry_noise` (``python benchmarks/cleaner.py
     --only odometry-fit``). At 5 ms with cylinder wheels the same fit without the skid
     terms gave the errors and terms used before issue 11 (1.3e-3 m and 3.3e-3 rad rms;
     ``wheel_slip`` 6.5e-3 for 1 step, 1.1e-2 for 5).

@@ -1,4 +1,4 @@
-"""Fit the slip terms of :class:`estimation.odometry.OdometryNoise` on the simulated cleaner.
+"""Fit the slip terms of :class:`robolab.estimation.odometry.OdometryNoise` on the simulated cleaner.
 
 The cleaner follows the exact covering walk (``robolab.controllers``' ``"exact"``) with
 noise-free sensors; at every control step the odometry input (:func:`odometry_input` of two
@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from estimation.odometry import CleanerGeometry, odometry_input, read_sensors
 from robolab.checks import check_number
+from robolab.estimation.odometry import CleanerGeometry, odometry_input, read_sensors
 from robolab.geometry import wrap_angle
 
 __all__ = ["OdometryFit", "WINDOWS", "fit_odometry_noise", "odometry_errors"]
@@ -45,8 +45,8 @@ def odometry_errors(
     m, rad, m), ``wheel`` (``|d_left| + |d_right|``, rad), ``turn`` (``|gyro_z dt|``, rad),
     ``ds`` (``|ds|`` of the encoders, m), and ``dt`` (s) and ``radius`` (m).
     """
-    from estimation.localization import walk_env
     from robolab.controllers import builtin_policy
+    from robolab.estimation.localization import walk_env
 
     steps = check_number("steps", steps, 1, integer=True)
     runs = check_number("runs", runs, 1, integer=True)

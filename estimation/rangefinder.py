@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
-from estimation.odometry import CleanerGeometry, as_cleaner, nominal_geometry
 from robolab.checks import check_number
 from robolab.envs.room import OBSTACLE_HEIGHT, WALL_HEIGHT
+from robolab.estimation.odometry import CleanerGeometry, as_cleaner, nominal_geometry
 from robolab.layouts import NO_ENTRY, WALL, Layout, get_layout
 
 __all__ = ["RangeGate", "RangeModel", "RayHits", "layout_boxes"]
@@ -302,7 +302,7 @@ class RangeGate:
     braking (measured up to 1.3 degrees) tilts its rays, and in a real room a chair leg or a
     person reads short. Such readings are not Gaussian about ``h(x)``; one of them can drag
     the estimate by decimetres through a linearisation that does not hold. Measured with
-    :func:`estimation.localization.run_localization` on seed-room-a (5 runs x 400 steps, 5 %
+    :func:`robolab.estimation.localization.run_localization` on seed-room-a (5 runs x 400 steps, 5 %
     of the readings replaced by short returns from unmapped obstacles): gated, the EKF's
     position RMSE is 3.4 mm; ungated, 0.67 m (it diverges), and the UKF alike. Per ray, not
     on the stacked vector, so one bad ray does not throw away the seven good ones. (Corners

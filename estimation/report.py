@@ -1,7 +1,7 @@
 """Results of a comparison of estimators: the terminal table, CSV, JSON and plots.
 
 :class:`ComparisonResult` holds a comparison's settings, one
-:class:`~estimation.metrics.EstimatorResult` per estimator and its notes. It has
+:class:`~robolab.estimation.metrics.EstimatorResult` per estimator and its notes. It has
 ``to_dict()`` (JSON-serialisable), ``table()`` (fixed-width text) and ``write(outdir)``:
 ``comparison.json``, ``comparison.csv``, ``timeseries.csv``, ``estimates.png``,
 ``rmse_vs_time.png``, ``anees_vs_time.png``, each written atomically
@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from estimation.metrics import CONFIDENCE, EstimatorResult, jsonable
-from estimation.models import STATE_NAMES
+from robolab.estimation.metrics import CONFIDENCE, EstimatorResult, jsonable
+from robolab.estimation.models import STATE_NAMES
 from robolab.fileio import atomic_write_bytes, check_output
 
 __all__ = ["PLOTTED_ESTIMATORS", "STATE_UNITS", "ComparisonResult"]

@@ -9,10 +9,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from estimation.estimator import Estimator
-from estimation.filters import make_estimator
-from estimation.models import DEFAULT_SIGMA_FORCE, CartPoleModels
 from robolab.controllers import LQRController
+from robolab.estimation.estimator import Estimator
+from robolab.estimation.filters import make_estimator
+from robolab.estimation.models import DEFAULT_SIGMA_FORCE, CartPoleModels
 from robolab.render import VideoWriter, overlay_text
 from robolab.sensors import SensorModel
 
@@ -33,8 +33,8 @@ def record_estimate_video(
     height: int = 480,
 ) -> dict[str, Any]:
     """Balance the pole with LQR acting on ``estimator``'s estimate of the encoders' readings
-    (a :data:`~estimation.filters.ESTIMATORS` name, or any cart-pole
-    :class:`~estimation.estimator.Estimator` measuring the two encoders),
+    (a :data:`~robolab.estimation.filters.ESTIMATORS` name, or any cart-pole
+    :class:`~robolab.estimation.estimator.Estimator` measuring the two encoders),
     pushed by a random force, and stream the frames (truth plus the estimate's ghost) to
     ``path``. Returns the position and angle RMSE of the run and whether it stayed up."""
     env = gym.make(

@@ -4,14 +4,14 @@ Subcommands (each with ``--help``): ``envs`` (the registered environments and th
 ``train`` (tabular learners and stable-baselines3 algorithms into a run directory, ``--resume``
 for deep runs), ``evaluate`` (a run, a policy file or a built-in policy; ``--layout`` scores a
 cleaner on a room: coverage, time to the goal, collisions per minute, against the followers:
-:mod:`training.cleaning`), ``render`` (episodes of a policy to an MP4 or GIF), ``estimate``
+:mod:`robolab.training.cleaning`), ``render`` (episodes of a policy to an MP4 or GIF), ``estimate``
 (state estimators compared by Monte Carlo on the cart-pole or the cleaner), ``plan`` (the exact
 minimum covering walk of a room, and boustrophedon), ``analyze`` (the Markov chain of a
-policy on GridRoom: :mod:`training.markov`), ``sweep`` (a grid of training trials on
+policy on GridRoom: :mod:`robolab.training.markov`), ``sweep`` (a grid of training trials on
 local workers or a Ray cluster), ``compare`` (statistics across seeds with rliable:
-:mod:`training.stats`), ``report`` (one self-contained HTML page: :mod:`training.report`),
+:mod:`robolab.training.experiments.stats`), ``report`` (one self-contained HTML page: :mod:`robolab.training.experiments.report`),
 ``demo`` (what ``make demo`` runs), ``export`` (a deep run's code-free policy from its SB3
-files: :mod:`training.safe_policy`).
+files: :mod:`robolab.training.deep.safe_policy`).
 
 A run directory may come from someone else: ``evaluate``, ``render``, ``report`` and
 ``train``'s ``init_from`` read its policy from files that cannot carry code, and
@@ -147,8 +147,8 @@ def _policy_env_id(policy: str, env_id: str | None, layout: str | None = None) -
     is given, else the cart-pole), the run's own env for a run."""
     if _is_builtin(policy):
         return env_id or ("robolab/Cleaner-v0" if layout is not None else "robolab/CartPole-v0")
-    from training import runs
-    from training.policies import run_of
+    from robolab.training import runs
+    from robolab.training.policies import run_of
 
     config = runs.load_config(run_of(policy))
     if env_id is not None and env_id != config["env"]:
@@ -178,7 +178,7 @@ def render_video(
     trust_pickles: bool = False,
 ) -> dict[str, Any]:
     from robolab.render import record_episodes
-    from training.policies import load_policy
+    from robolab.training.policies import load_policy
 
     env_id = _policy_env_id(policy_name, env_id, layout)
     kwargs: dict[str, Any] = {"render_mode": "depth_array" if depth else "rgb_array"}
@@ -194,7 +194,7 @@ def render_video(
         if "layout" not in accepted:
             raise CLIError(f"{env_id} takes no layout; drop --layout")
         if not _is_builtin(policy_name):
-            from training.cleaning import check_layout_policy
+            from robolab.training.cleaning import check_layout_policy
 
             check_layout_policy(policy_name, env_id)  # a deep run on a cleaner env
         from robolab.generate import load_layout
@@ -321,7 +321,7 @@ def _report_tabular(result, config: Any, as_json: bool) -> int:
 def _config_sources(args: argparse.Namespace) -> dict[str, Any]:
     """What `train` resolves a tabular or a deep config from, besides env, algo and length:
     the --config file, the key=value overrides (a ConfigError if malformed) and --seed."""
-    from training.config import parse_overrides
+    from robolab.training.config import parse_overrides
 
     return {
         "config_file": args.config,
@@ -333,7 +333,7 @@ def _config_sources(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_train(args: argparse.Namespace) -> int:
     result = _train(args)
     if args.report:
-        from training.report import write_report
+        from robolab.training.experiments.report import write_report
 
         page = write_report(result.run, progress=_log, trust_pickles=args.trust_pickles)
         _log(f"train: wrote {page}")
@@ -342,9 +342,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace):
     """Train (or resume) as ``args`` say, print the summary, return the result."""
-    from training.config import TABULAR_ALGOS, ConfigError, resolve
-    from training.deep import DEEP_ALGOS, resolve_deep, resume_deep, train_deep
-    from training.train import resume_tabular, train_tabular
+    from robolab.training.config import TABULAR_ALGOS, ConfigError, resolve
+    from robolab.training.deep.run import DEEP_ALGOS, resolve_deep, resume_deep, train_deep
+    from robolab.training.tabular.loop import resume_tabular, train_tabular
 
     _check_seed(args.seed)
     if args.resume is not None:
@@ -360,8 +360,7 @@ def _train(args: argparse.Namespace):
                 "--resume continues a run with its own config; drop --env, --algo, --config, "
                 "--episodes, --seed and key=value"
             )
-        from training import runs
-
+        from robolab.training import runs
         config = runs.load_config(args.resume)
         if config["algo"] in TABULAR_ALGOS and _is_team(config["env"]):
             raise CLIError(
@@ -371,7 +370,7 @@ def _train(args: argparse.Namespace):
         try:
             if config["algo"] in TABULAR_ALGOS:
                 result = resume_tabular(args.resume, progress=not args.json)
-                from training.config import from_run_config
+                from robolab.training.config import from_run_config
 
                 _report_tabular(result, from_run_config(config, args.resume), args.json)
                 return result
@@ -427,9 +426,9 @@ def _is_team(env_id: str) -> bool:
 
 def _train_team(args: argparse.Namespace):
     """Independent tabular learners, one per robot, on a team env (issue 13)."""
-    from training.config import ConfigError, resolve
-    from training.team_runs import make_team_env
-    from training.team_tabular import train_team_tabular
+    from robolab.training.config import ConfigError, resolve
+    from robolab.training.tabular.team import train_team_tabular
+    from robolab.training.team_runs import make_team_env
 
     try:
         config = resolve(args.env, args.algo, episodes=args.episodes, **_config_sources(args))
@@ -446,14 +445,15 @@ def _which(args: argparse.Namespace) -> str:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from training.config import MAX_EVAL_EPISODES
-    from training.policies import evaluate, load_policy, policy_source
+    from robolab.training.config import MAX_EVAL_EPISODES
+    from robolab.training.evaluate import evaluate
+    from robolab.training.policies import load_policy, policy_source
 
     _check_count("--episodes", args.episodes, MAX_EVAL_EPISODES, "episodes to evaluate")
     _check_seed(args.seed)
     env_id = _policy_env_id(args.policy, args.env, args.layout)
     if _is_team(env_id) and not _is_deep_team(env_id) and not _is_builtin(args.policy):
-        from training.team_tabular import evaluate_team_run, format_team
+        from robolab.training.tabular.team import evaluate_team_run, format_team
 
         if args.layout is not None:
             raise CLIError("a team run acts in the room it was trained on; drop --layout")
@@ -493,7 +493,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 0
     kwargs: dict[str, Any] = {}
     if args.layout is not None:
-        from training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env
+        from robolab.training.cleaning import evaluate_cleaning, format_cleaning, is_cleaner_env
 
         if is_cleaner_env(env_id):
             result = evaluate_cleaning(
@@ -603,7 +603,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 # -- teams (robolab/TeamCleaner-v0: a PettingZoo ParallelEnv, not a Gymnasium env) -----------
 def _is_deep_team(env_id: str) -> bool:
     """A team env of physics robots (TeamCleaner-v0), which the deep path trains."""
-    from training.deep import is_team_env
+    from robolab.training.deep.run import is_team_env
 
     return is_team_env(env_id)
 
@@ -620,7 +620,7 @@ def _team_setup(
 ):
     """The team env and its policy: a built-in (``exact``: the team follower on the team
     walks, ``bounce``: random-bounce robots, ``random``) or a deep run's shared policy."""
-    from training.config import ConfigError, parse_overrides
+    from robolab.training.config import ConfigError, parse_overrides
 
     if not _is_deep_team(env_id):
         raise CLIError(f"key=value settings ({' '.join(overrides)}) are for team envs; drop them")
@@ -633,8 +633,8 @@ def _team_setup(
     kwargs = dict(settings.get("env_kwargs") or {})
     run_config = None
     if not _is_builtin(policy_name):
-        from training import runs
-        from training.policies import run_of
+        from robolab.training import runs
+        from robolab.training.policies import run_of
 
         config = runs.load_config(run_of(policy_name))
         if config["env"] == env_id:  # not a single robot's run driving a team
@@ -644,13 +644,13 @@ def _team_setup(
 
         kwargs["layout"] = load_layout(layout, seed=seed)
     if run_config is not None:  # the run's own team: its env_kwargs and its time limit
-        from training.team_runs import make_team_env
+        from robolab.training.team_runs import make_team_env
 
         env = make_team_env(run_config, **{**kwargs, **env_kwargs})
     else:
         env = make_env(env_id, **{**kwargs, **env_kwargs})
     from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
-    from training.deep import TeamPolicy
+    from robolab.team import TeamPolicy
 
     if policy_name == "exact":
         policy = TeamWalkFollower(env, team_walks(env.layout, env.robots))
@@ -667,7 +667,7 @@ def _team_setup(
     elif _is_builtin(policy_name):
         raise CLIError(f"{env_id} takes the built-in policies exact, bounce and random")
     else:
-        from training.policies import DeepPolicy
+        from robolab.training.policies import DeepPolicy
 
         policy = TeamPolicy(
             DeepPolicy(run_of(policy_name), which=which, seed=seed, trust_pickles=trust_pickles)
@@ -720,7 +720,7 @@ def evaluate_team(
 
 def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """The team's episodes to a video: the top view, each robot's trail in its colour."""
-    from training.team_runs import record_team_video
+    from robolab.team import record_team_video
 
     env, policy = _team_setup(
         env_id,
@@ -752,9 +752,10 @@ def render_team_video(env_id: str, args: argparse.Namespace, out: Path) -> dict[
 
 def render_team_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """A tabular team run's greedy team (robolab/TeamGrid-v0) to a video, in its own room."""
-    from training import runs
-    from training.policies import run_of
-    from training.team_runs import make_team_env, record_team_video, team_run_policy
+    from robolab.team import record_team_video
+    from robolab.training import runs
+    from robolab.training.policies import run_of, team_run_policy
+    from robolab.training.team_runs import make_team_env
 
     if args.layout is not None:
         raise CLIError("a team run acts in the room it was trained on; drop --layout")
@@ -776,13 +777,13 @@ def render_team_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     return {"env": runs.load_config(run)["env"], "policy": args.policy, "seed": args.seed, **stats}
 
 
-# estimation.compare.MODES, spelt out so that building the parser imports no estimation code
+# robolab.estimation.compare.MODES, spelt out so that building the parser imports no estimation code
 # (tests/estimation/test_estimate_cli.py checks that they agree).
 ESTIMATE_MODES = ("open-loop", "closed-loop")
 
 
 def cmd_estimate(args: argparse.Namespace) -> int:
-    from estimation.compare import compare
+    from robolab.estimation.compare import compare
 
     check_output(args.out, "directory")  # before the estimators run, not after
     if args.env not in robolab.ENV_IDS:
@@ -798,7 +799,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         "progress": None if args.json else _log,
     }
     if args.env == "robolab/Cleaner-v0":
-        from estimation.compare import compare_cleaner
+        from robolab.estimation.compare import compare_cleaner
 
         result = compare_cleaner(args.layout, **chosen)
     else:
@@ -823,7 +824,7 @@ def _print_written(result: Any, files: dict[str, Path], as_json: bool) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Exit 0 when every trial is done, 1 when some failed (listed) or a Ray cluster went
     away, 130 when interrupted; rerunning the command runs what is left."""
-    from training.sweep import default_out, load_spec, run_sweep
+    from robolab.training.experiments.sweep import default_out, load_spec, run_sweep
 
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_out(args.spec)
@@ -831,7 +832,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = run_sweep(spec, out, workers=args.workers, address=args.address)
     page = None
     if args.report and not result.interrupted and result.done:
-        from training.report import write_report
+        from robolab.training.experiments.report import write_report
 
         page = write_report(result.out, progress=None if args.json else _log)
     summary = {
@@ -961,8 +962,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     import time
 
-    from training.markov import analyze_policy
-    from training.policies import load_policy, policy_source
+    from robolab.training.markov import analyze_policy
+    from robolab.training.policies import load_policy, policy_source
 
     room = {"layout": args.layout, "task": args.task}
     room |= {"push_prob": args.push_prob, "sensing_error": args.sensing_error}
@@ -996,8 +997,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _plots(text: str) -> tuple[str, ...]:
-    """``--plots``: comma-separated names of training.stats.PLOTS, or none."""
-    from training.stats import PLOTS
+    """``--plots``: comma-separated names of robolab.training.experiments.stats.PLOTS, or none."""
+    from robolab.training.experiments.stats import PLOTS
 
     chosen = tuple(p.strip() for p in text.split(",") if p.strip())
     if chosen in ((), ("none",)):
@@ -1046,8 +1047,9 @@ def _tell_left_out(result: Any) -> None:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from training.compare_inputs import Unscorable
-    from training.stats import compare
+    from robolab.training.experiments.compare_inputs import Unscorable
+    from robolab.training.experiments.compare_plots import write as write_comparison
+    from robolab.training.experiments.stats import compare
 
     plots = _plots(args.plots)
     ranges = _normalize_ranges(args.normalize_range)
@@ -1063,7 +1065,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         drawer = None
         if plots:
-            from training.compare_plots import Drawer
+            from robolab.training.experiments.compare_plots import Drawer
 
             # draws each plot while the statistics after it are computed
             drawer = stack.enter_context(Drawer(out, plots))
@@ -1090,12 +1092,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
             hint = "or give --skip-bad to leave out the runs that cannot be scored"
             raise CLIError(str(Unscorable(err.left_out, hint))) from None
         _tell_left_out(result)
-        files = result.write(out, plots, drawer=drawer)
+        files = write_comparison(result, out, plots, drawer=drawer)
     return _print_written(result, files, args.json)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from training.report import write_report
+    from robolab.training.experiments.report import write_report
 
     if args.out is not None:
         check_output(args.out, "file", suffixes=(".html",))
@@ -1111,8 +1113,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from training.config import ConfigError
-    from training.deep import export_run
+    from robolab.training.config import ConfigError
+    from robolab.training.deep.run import export_run
 
     try:
         written = export_run(args.run, args.which)
@@ -1155,9 +1157,9 @@ def _demo_show_run(run: Path, out: Path, name: str, seed: int) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     check_output(args.out, "directory")
-    from training.bandits import plot_testbed, run_testbed
-    from training.config import resolve
-    from training.train import train_tabular
+    from robolab.training.bandits import plot_testbed, run_testbed
+    from robolab.training.config import resolve
+    from robolab.training.tabular.loop import train_tabular
 
     _check_seed(args.seed)
     out = Path(args.out)
@@ -1196,7 +1198,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     _demo_show_run(result.run, out, "cartpole_q_learning", args.seed)
 
     _log("demo: PPO (stable-baselines3) on robolab/CartPole-v0 until an evaluation averages 475")
-    from training.deep import resolve_deep, train_deep
+    from robolab.training.deep.run import resolve_deep, train_deep
 
     deep = train_deep(
         resolve_deep(
@@ -1211,7 +1213,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     _demo_show_run(deep.run, out, "cartpole_ppo", args.seed)
 
     _log("demo: a Kalman filter's estimate drawn beside the true pole (encoder noise x25)")
-    from estimation.video import record_estimate_video
+    from robolab.estimation.video import record_estimate_video
 
     video = record_estimate_video(
         out / "cartpole_kalman.mp4", "kf", steps=400, seed=args.seed, noise_scale=25.0
@@ -1221,7 +1223,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
 
     _log("demo: estimators compared on the cart-pole, LQR acting on each estimate")
-    from estimation.compare import compare
+    from robolab.estimation.compare import compare
 
     comparison = compare(
         "robolab/CartPoleContinuous-v0",
@@ -1270,7 +1272,7 @@ def _add_trust(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also read SB3's pickled files (best_model.zip, *.pkl) and any env_wrapper or "
         "class a run names: loading them runs the run's code, so only for runs you trust "
-        "(by default a run is read from its code-free policy: training/safe_policy.py)",
+        "(by default a run is read from its code-free policy: training/deep/safe_policy.py)",
     )
 
 
@@ -1393,7 +1395,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--sigma-force",
         type=float,
         default=None,
-        help="force disturbance std (N; default: estimation.models.DEFAULT_SIGMA_FORCE)",
+        help="force disturbance std (N; default: robolab.estimation.models.DEFAULT_SIGMA_FORCE)",
     )
     p.add_argument(
         "--lmmse-no-controls",
@@ -1503,7 +1505,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--component", default=None, help="estimators: the RMSE component (default the first)"
     )
-    # training.stats.REPS and POI_REPS, spelt out so that building the parser imports no rliable
+    # robolab.training.experiments.stats.REPS and POI_REPS, spelt out so that building the parser imports no rliable
     p.add_argument(
         "--reps",
         type=int,
@@ -1621,7 +1623,7 @@ def _library_line(err: BaseException) -> str:
     import yaml
 
     if isinstance(err, yaml.YAMLError):
-        from training.runs import yaml_reason
+        from robolab.training.runs import yaml_reason
 
         name = str(getattr(getattr(err, "problem_mark", None), "name", "") or "")
         return ("" if name.startswith("<") or not name else f"{name}: ") + yaml_reason(err)

@@ -8,6 +8,7 @@ grow with episode length; a file appears under its final name only once it is co
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
 import os
 import shutil
@@ -132,16 +133,31 @@ class FrameRenderer:
         self._renderer.update_scene(data, camera=camera)
         if decorate is not None:
             decorate(self._renderer.scene)
-        if depth:
-            self._renderer.enable_depth_rendering()
-            try:
-                return self._renderer.render()
-            finally:
-                self._renderer.disable_depth_rendering()
-        return self._renderer.render()
+        with _interrupts_as_such():
+            if depth:
+                self._renderer.enable_depth_rendering()
+                try:
+                    return self._renderer.render()
+                finally:
+                    self._renderer.disable_depth_rendering()
+            return self._renderer.render()
 
     def close(self) -> None:
         self._renderer.close()
+
+
+@contextmanager
+def _interrupts_as_such() -> Iterator[None]:
+    """A Ctrl-C (or SIGTERM, see :mod:`robolab.interrupts`) that lands while ctypes converts
+    an argument of an EGL call comes out as ``ctypes.ArgumentError: argument 1:
+    KeyboardInterrupt``; raise it as the KeyboardInterrupt it is, so that it stops the
+    command the way every other Ctrl-C does."""
+    try:
+        yield
+    except ctypes.ArgumentError as err:
+        if "KeyboardInterrupt" in str(err):
+            raise KeyboardInterrupt from None
+        raise
 
 
 @functools.lru_cache(maxsize=8)

@@ -9,17 +9,24 @@ from __future__ import annotations
 
 import difflib
 import importlib
+from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from robolab.registry import ENV_IDS
 
 __all__ = [
     "SINGLE_ROBOT_ENVS",
     "TEAM_ENVS",
+    "TeamPolicy",
     "aec",
     "check_env_id",
     "check_env_kwargs",
     "env_arguments",
     "env_class",
     "make_team",
+    "record_team_video",
     "single_robot_env",
     "team_env_id",
     "team_episode",
@@ -30,13 +37,13 @@ __all__ = [
 TEAM_ENVS: dict[str, str] = {
     "TeamGrid-v0": "robolab.envs.team_grid:TeamGridEnv",
     "TeamCleaner-v0": "robolab.envs.team_cleaner:TeamCleanerEnv",
-    # The team on tile moves with CleanerTiles-v1's maps: its single policy drives every robot.
+    # The team on tile moves with CleanerTiles-v0's maps: its single policy drives every robot.
     "TeamCleanerTiles-v0": "robolab.envs.team_tiles:TeamCleanerTilesEnv",
 }
 _PREFIX = "robolab/"
 # A team env whose every robot acts in exactly a single-robot env's spaces: a policy trained
 # on that env (e.g. models/pretrained/cleaner) drives every robot of the team unchanged.
-SINGLE_ROBOT_ENVS: dict[str, str] = {"TeamCleanerTiles-v0": "robolab/CleanerTiles-v1"}
+SINGLE_ROBOT_ENVS: dict[str, str] = {"TeamCleanerTiles-v0": "robolab/CleanerTiles-v0"}
 
 
 def team_env_id(env_id: str) -> str | None:
@@ -54,9 +61,7 @@ def single_robot_env(env_id: str) -> str | None:
 
 
 def _known_ids() -> list[str]:
-    import robolab
-
-    return list(robolab.ENV_IDS) + [_PREFIX + k for k in TEAM_ENVS]
+    return list(ENV_IDS) + [_PREFIX + k for k in TEAM_ENVS]
 
 
 def unknown_env_message(env_id: Any) -> str:
@@ -80,8 +85,6 @@ def check_env_id(env_id: Any) -> str:
         return "team"
     if isinstance(env_id, str):
         import gymnasium as gym
-
-        import robolab  # noqa: F401  (registers robolab's Gymnasium ids)
 
         if env_id in gym.registry:
             return "gym"
@@ -110,7 +113,7 @@ def env_arguments(env_id: str) -> list[str] | None:
 
 
 # What the makers take besides an env's own arguments: gymnasium.make's time limit (a run's
-# team env takes it as its max_steps, training.team_runs.make_team_env).
+# team env takes it as its max_steps, robolab.training.team_runs.make_team_env).
 MAKE_ARGUMENTS = ("max_episode_steps",)
 
 
@@ -207,3 +210,73 @@ def team_episode(
         out["robot_collisions"], out["collisions"] = env.collision_counts()
     out["team_return"] = team_return
     return out
+
+
+class TeamPolicy:
+    """A policy for one robot (``obs -> action``, e.g. a deep run's) acting for every robot
+    of a team: observations dict -> actions dict, the robots' observations in one batch."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, observations: dict[str, Any]) -> dict[str, Any]:
+        agents = list(observations)
+        if not agents:
+            return {}
+        first = observations[agents[0]]
+        if isinstance(first, dict):  # a Dict observation (the maps): one batch per key
+            batch: Any = {k: np.stack([observations[a][k] for a in agents]) for k in first}
+        else:
+            batch = np.stack([observations[a] for a in agents])
+        actions = self.policy(batch)
+        return {a: np.asarray(actions[i]) for i, a in enumerate(agents)}
+
+
+def record_team_video(
+    env: Any,
+    policy: Any,
+    out: str | Path,
+    *,
+    episodes: int = 1,
+    seed: int = 0,
+    overlay: bool = True,
+    label: str = "",
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """``episodes`` of a team policy in ``env`` (made with ``render_mode="rgb_array"``) into a
+    video: each robot's trail in its colour. Returns the file, frames and each episode's
+    figures (:func:`robolab.team.team_episode`)."""
+    from robolab.render import VideoWriter, overlay_text
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    frames, rows = 0, []
+    robots = len(env.possible_agents)
+    with VideoWriter(out, fps=env.metadata["render_fps"]) as writer:
+
+        def emit(frame: np.ndarray, step: int, team_return: float, coverage: float) -> None:
+            nonlocal frames
+            if overlay:
+                head = f"{label}  " if label else ""
+                frame = overlay_text(
+                    frame,
+                    [
+                        f"{head}{robots} robots  step {step}",
+                        f"coverage {coverage:.2f}  return {team_return:.1f}",
+                    ],
+                )
+            writer.write(frame)
+            frames += 1
+
+        for e in range(episodes):
+            rows.append(team_episode(env, policy, seed + e, on_frame=emit, max_steps=max_steps))
+    return {
+        "path": str(out),
+        "frames": frames,
+        "coverage": rows[-1]["coverage"],
+        "returns": [r["team_return"] for r in rows],
+        "episodes": rows,
+    }

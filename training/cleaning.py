@@ -55,7 +55,7 @@ __all__ = [
 BUILTIN_ENV = "robolab/Cleaner-v0"  # where the built-in cleaner policies drive
 FOLLOWERS = ("exact", "boustrophedon")
 # Simulated seconds a built-in policy may run: what 1000 straight tile moves (1.28 s each)
-# take, the least time the tile cleaner's 1000-move limit (robolab/CleanerTiles-v1) allows.
+# take, the least time the tile cleaner's 1000-move limit (robolab/CleanerTiles-v0) allows.
 # The followers stop earlier, when their walk ends.
 BUILTIN_SECONDS = 1280.0
 # A walk follower that cleans nothing new for this long is stuck. Measured (seed 0): on
@@ -239,8 +239,8 @@ def is_cleaner_env(env_id: str) -> bool:
 
 
 def _run_config(spec: str | Path) -> dict[str, Any]:
-    from training import runs
-    from training.policies import run_of
+    from robolab.training import runs
+    from robolab.training.policies import run_of
 
     return runs.load_config(run_of(spec))
 
@@ -248,7 +248,7 @@ def _run_config(spec: str | Path) -> dict[str, Any]:
 def check_layout_policy(spec: str | Path, env_id: str) -> None:
     """ValueError unless ``spec`` can act on another layout of ``env_id``: a built-in policy,
     or a deep run, on a cleaner env (its observation does not depend on the room)."""
-    from training.config import DEEP_ALGOS
+    from robolab.training.config import DEEP_ALGOS
 
     if not is_cleaner_env(env_id):
         raise ValueError(
@@ -281,7 +281,7 @@ def make_cleaning_env(
     run acts in its own env and ``env_kwargs`` with ``layout`` replaced, and its own step
     limit (or ``max_steps``).
     """
-    from training.policies import load_policy
+    from robolab.training.policies import load_policy
 
     name = str(spec)
     if name in BUILTIN_POLICIES:

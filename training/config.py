@@ -28,9 +28,9 @@ from robolab.checks import (
 )
 from robolab.fileio import input_file_problem
 from robolab.team import check_env_kwargs, team_env_id
-from training.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
-from training.runs import read_yaml, yaml_reason
-from training.wrappers import import_named, resolve_wrapper
+from robolab.training.runs import read_yaml, yaml_reason
+from robolab.training.tabular.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
+from robolab.training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
     "parse_policy_kwargs",
@@ -72,7 +72,7 @@ class TabularConfig:
     ucb_c: float = 2.0  # UCB exploration weight, >= 0
     n: int = 4  # n of n-step SARSA, >= 1
     q_init: float = 0.0  # initial Q (optimism explores)
-    planning: str = "none"  # "dyna": plan on a learned GridRoom map (training/dyna.py)
+    planning: str = "none"  # "dyna": plan on a learned GridRoom map (training/tabular/dyna.py)
     bins: dict[str, Any] | None = None  # {low, high, bins} or {edges} for Box observations
     action_levels: int = 2  # levels per action dimension for Box actions, >= 2
     env_kwargs: dict[str, Any] = field(default_factory=dict)  # passed to gymnasium.make
@@ -146,12 +146,12 @@ class TabularConfig:
 
 
 FIELDS = {f.name: f for f in dataclasses.fields(TabularConfig)}
-# The two forms of ``bins`` (training.discretize.tabular_env): uniform bins, or inner edges.
+# The two forms of ``bins`` (robolab.training.tabular.discretize.tabular_env): uniform bins, or inner edges.
 BINS_UNIFORM, BINS_EDGES = ("low", "high", "bins"), ("edges",)
 
 
 def check_bins(bins: Any) -> None:
-    """``bins`` as :func:`training.discretize.tabular_env` takes it: ``{low, high, bins}`` (one
+    """``bins`` as :func:`robolab.training.tabular.discretize.tabular_env` takes it: ``{low, high, bins}`` (one
     entry per observation dimension) or ``{edges}`` (a strictly increasing list of inner
     edges per dimension); anything else is a ConfigError that names the key."""
     if not isinstance(bins, dict):
@@ -467,7 +467,7 @@ class DeepConfig:
     torch_threads: int = 1
     env_wrapper: Any = None  # wrappers around each env, as RL Zoo's (see training/wrappers.py)
     # Start from another run's policy parameters (a run directory or model zip; a path under
-    # models/ as in the repository, e.g. models/pretrained/cleaner): see training.deep.init_policy.
+    # models/ as in the repository, e.g. models/pretrained/cleaner): see robolab.training.deep.run.init_policy.
     init_from: str | None = None
     algo_kwargs: dict[str, Any] = field(default_factory=dict)  # the SB3 class's own arguments
 

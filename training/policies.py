@@ -15,27 +15,31 @@ says which file that is. A deep run's policy is :class:`DeepPolicy`.
 
 A run directory may come from someone else, so reading one runs none of its code: tables are
 ``.npz`` read without pickles, a deep policy is read from its code-free files
-(:mod:`training.safe_policy`), and ``env_wrapper`` may name only robolab's and the libraries'
+(:mod:`robolab.training.deep.safe_policy`), and ``env_wrapper`` may name only robolab's and the libraries'
 wrappers. SB3's pickled files (``best_model.zip``, ``*.pkl``) are read only with
 ``trust_pickles=True`` (``--trust-pickles``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from robolab.controllers import BUILTIN_POLICIES, builtin_policy
-from training import runs
-from training.config import DEEP_ALGOS, TABULAR_ALGOS, deep_algo_class
-from training.discretize import tabular_env
-from training.safe_policy import pickle_refusal, read_policy
-from training.tabular import TabularAgent
-from training.wrappers import resolve_wrapper
+from robolab.team import TeamPolicy
+from robolab.training import runs
+from robolab.training.config import DEEP_ALGOS, TABULAR_ALGOS, deep_algo_class
+from robolab.training.deep.safe_policy import pickle_refusal, read_policy
+from robolab.training.evaluate import Episode, episode_success, evaluate, play
+from robolab.training.tabular.agents import GreedyTabularPolicy, TabularAgent
+from robolab.training.tabular.discretize import make_run_env
+from robolab.training.tabular.loop import BEST_TABLE, FINAL_TABLE
+from robolab.training.tabular.team import load_team_agents
+from robolab.training.team_runs import GreedyTeam
+from robolab.training.wrappers import resolve_wrapper
 
 __all__ = [
     "BEST_TABLE",
@@ -52,29 +56,19 @@ __all__ = [
     "play",
     "policy_source",
     "run_of",
+    "team_run_policy",
 ]
 
-FINAL_TABLE, BEST_TABLE = "q_table.npz", "q_table_best.npz"
 WHICH = ("best", "final")
 _DEEP_FILES = {"best": "best_model.zip", "final": "model.zip"}
 
 
-class GreedyTabularPolicy:
-    """The greedy policy of a Q-table: ``argmax_a Q(s, a)`` (lowest index among ties)."""
-
-    def __init__(self, agent: TabularAgent) -> None:
-        self.agent = agent
-
-    def __call__(self, obs: Any) -> int:
-        return self.agent.greedy(int(obs))
-
-
 class _Sb3Policy:
     """SB3's own model and VecNormalize (pickles: read only for a trusted run), with the
-    interface of :class:`training.safe_policy.SafePolicy`."""
+    interface of :class:`robolab.training.deep.safe_policy.SafePolicy`."""
 
     def __init__(self, path: Path, algo: str, norm_path: Path | None) -> None:
-        from training.deep import load_model, load_vecnormalize
+        from robolab.training.deep.run import load_model, load_vecnormalize
 
         self.path = path
         self.model = load_model(deep_algo_class(algo), path)
@@ -102,10 +96,10 @@ def deep_policy_file(
     ``"best"`` is the best evaluation's policy, else the final one; ``"final"`` the final one;
     without either, the newest intact checkpoint. Each is its code-free JSON
     (``best_policy.json``, ``policy.json``, ``checkpoints/<step>_policy.json``:
-    :mod:`training.safe_policy`) when there is one; else SB3's model zip, which is a pickle:
+    :mod:`robolab.training.deep.safe_policy`) when there is one; else SB3's model zip, which is a pickle:
     with ``trust_pickles`` it is returned, without it :class:`PickleRefused` says so.
     """
-    from training.deep import (
+    from robolab.training.deep.run import (
         BEST_MODEL,
         BEST_POLICY,
         BEST_VECNORMALIZE,
@@ -151,7 +145,7 @@ class DeepPolicy:
     ``which="best"`` (the default) is the policy of the run's best evaluation with the
     normalisation statistics it was evaluated with; ``"final"`` the one training ended
     with; without either, the newest intact checkpoint (:func:`deep_policy_file`). It is
-    read from the code-free files (:mod:`training.safe_policy`); SB3's pickled files only
+    read from the code-free files (:mod:`robolab.training.deep.safe_policy`); SB3's pickled files only
     with ``trust_pickles``. ``policy`` is the SB3 policy network, ``path`` the file read.
     """
 
@@ -180,23 +174,6 @@ class DeepPolicy:
         if not isinstance(obs, dict):
             obs = np.asarray(obs)
         return self.source.predict(self.normalize(obs), deterministic=self.deterministic)
-
-
-def make_run_env(config: dict[str, Any], *, trusted: bool = True, **make_kwargs: Any) -> gym.Env:
-    """The env of a run's config: its ``env_wrapper`` (if any), then the tabular wrappers.
-    Not ``trusted`` (a run from someone else), the wrappers must be robolab's or the
-    libraries' (:func:`training.wrappers.resolve_wrapper`)."""
-    kwargs = dict(make_kwargs)
-    if config.get("max_episode_steps"):
-        kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
-    return tabular_env(
-        config["env"],
-        env_kwargs=config.get("env_kwargs") or {},
-        bins=config.get("bins"),
-        action_levels=config.get("action_levels"),
-        wrapper=resolve_wrapper(config.get("env_wrapper"), trusted=trusted),
-        **kwargs,
-    )
 
 
 def _check_which(which: str) -> None:
@@ -314,61 +291,15 @@ def load_policy(
     raise ValueError(f"{run} was trained with {config['algo']!r}, which this robolab cannot load")
 
 
-def episode_success(env: gym.Env, terminated: bool, truncated: bool) -> bool | None:
-    """Whether an episode succeeded: balance survives to the time limit; the cleaner and the
-    grid finish their task; the swing-up has no success criterion (None)."""
-    raw = env.unwrapped
-    if raw.__class__.__name__ == "CartPoleEnv":
-        return (truncated and not terminated) if raw.task == "balance" else None
-    return bool(terminated)
-
-
-class Episode(NamedTuple):
-    """One episode of :func:`play`: its return, its steps and how it ended."""
-
-    total: float
-    steps: int
-    terminated: bool
-    truncated: bool
-    info: dict[str, Any]  # of the last step
-
-
-def play(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> Iterator[Episode]:
-    """``episodes`` episodes of ``policy`` in ``env``, the i-th from ``env.reset(seed=seed + i)``
-    (a policy with a ``reset`` method is reset before each)."""
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed + i)
-        if hasattr(policy, "reset"):
-            policy.reset()
-        total, steps, done = 0.0, 0, False
-        while not done:
-            obs, reward, terminated, truncated, info = env.step(policy(obs))
-            total += float(reward)
-            steps += 1
-            done = terminated or truncated
-        yield Episode(total, steps, bool(terminated), bool(truncated), info)
-
-
-def evaluate(env: gym.Env, policy: Any, episodes: int, seed: int = 0) -> dict[str, Any]:
-    """Run ``episodes`` episodes (:func:`play`); mean and standard deviation of the return,
-    success rate, and, for the cleaner, mean coverage."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
-    returns, lengths, successes, coverage = [], [], [], []
-    for episode in play(env, policy, episodes, seed):
-        returns.append(episode.total)
-        lengths.append(episode.steps)
-        successes.append(episode_success(env, episode.terminated, episode.truncated))
-        if "coverage" in episode.info:
-            coverage.append(float(episode.info["coverage"]))
-    out: dict[str, Any] = {
-        "episodes": episodes,
-        "mean_return": float(np.mean(returns)),
-        "std_return": float(np.std(returns)),
-        "mean_length": float(np.mean(lengths)),
-        "success_rate": None if successes[0] is None else float(np.mean(successes)),
-    }
-    if coverage:
-        out["mean_coverage"] = float(np.mean(coverage))
-    out["returns"] = returns
-    return out
+def team_run_policy(
+    run: str | Path, env: Any, which: str = "best", seed: int = 0, *, trust_pickles: bool = False
+):
+    """The team policy of a team run acting in ``env`` (observations dict -> actions dict):
+    its tables' greedy actions (a tabular run) or its shared model for every robot (deep,
+    read as :class:`robolab.training.policies.DeepPolicy` reads it: code-free unless ``trust_pickles``)."""
+    config = runs.load_config(run)
+    if config.get("algo") in DEEP_ALGOS:
+        return TeamPolicy(
+            DeepPolicy(Path(run), which=which, seed=seed, trust_pickles=trust_pickles)
+        )
+    return GreedyTeam(env, load_team_agents(run, which, trust_pickles=trust_pickles)[1])

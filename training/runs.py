@@ -35,6 +35,7 @@ from robolab.fileio import (
     disk_full_error,
     is_disk_full,
 )
+from robolab.registry import canonical_id
 
 __all__ = [
     "open_new_run",
@@ -193,7 +194,8 @@ def read_json(path: str | Path, remedy: str = "restore the file or write it agai
 
 
 def load_config(run: str | Path) -> dict[str, Any]:
-    """The run's ``config.yaml`` as a mapping with at least ``env`` and ``algo``."""
+    """The run's ``config.yaml`` as a mapping with at least ``env`` and ``algo``; a run made
+    under a deprecated env id (:data:`robolab.registry.DEPRECATED_IDS`) reads as its id now."""
     run = Path(run)
     path = run / CONFIG
     if not path.is_file():
@@ -216,6 +218,7 @@ def load_config(run: str | Path) -> dict[str, Any]:
             f"{path}: env {config['env']!r} names a module to import; a run's env is a "
             "registered id such as robolab/CartPole-v0"
         )
+    config["env"] = canonical_id(config["env"])
     return config
 
 

@@ -4,7 +4,7 @@ A run may name Gymnasium wrappers to put around its env, applied innermost first
 after ``gymnasium.make`` (before the tabular discretisation), so that ``robolab evaluate
 RUN`` rebuilds the same env from the run's ``config.yaml``. The names are resolved by
 importlib when the env is built, so training does not import the package that holds them
-(``estimation.observe``: a policy that sees estimates; DESIGN.md's import rule).
+(``robolab.estimation.observe``: a policy that sees estimates; DESIGN.md's import rule).
 
 A spec is, as in ``rl_zoo3.utils.get_wrapper_class``:
 
@@ -14,10 +14,10 @@ A spec is, as in ``rl_zoo3.utils.get_wrapper_class``:
 * a list of those, applied in order (the first innermost).
 
 For example ``robolab train --env robolab/CartPole-v0 --algo q-learning
-env_wrapper=estimation.observe:KalmanObservation``, or in a config file::
+env_wrapper=robolab.estimation.observe:KalmanObservation``, or in a config file::
 
     env_wrapper:
-      - estimation.observe:CartPoleEstimate: {observe: raw, noise_scale: 2.0}
+      - robolab.estimation.observe:CartPoleEstimate: {observe: raw, noise_scale: 2.0}
 """
 
 from __future__ import annotations
@@ -31,13 +31,50 @@ import gymnasium as gym
 
 from robolab.checks import accepted_arguments, check_kwargs
 
-__all__ = ["TRUSTED_ROOTS", "UntrustedCode", "import_named", "resolve_wrapper"]
+__all__ = [
+    "MOVED_MODULES",
+    "TRUSTED_ROOTS",
+    "UntrustedCode",
+    "current_module",
+    "import_named",
+    "resolve_wrapper",
+]
 
 Wrap = Callable[[gym.Env], gym.Env]
 
 # The packages whose code a run from someone else may name (env_wrapper,
 # features_extractor_class): robolab's own and the libraries it builds on.
-TRUSTED_ROOTS = ("robolab", "training", "estimation", "gymnasium", "stable_baselines3")
+TRUSTED_ROOTS = ("robolab", "gymnasium", "stable_baselines3")
+
+# Module names of configs written when robolab's learning and estimation code were the
+# top-level packages ``training`` and ``estimation``: each still names the module it became,
+# for one release (robolab 0.2), so that those runs and configs keep loading.
+MOVED_MODULES = {
+    "training.tabular": "robolab.training.tabular.agents",
+    "training.dyna": "robolab.training.tabular.dyna",
+    "training.discretize": "robolab.training.tabular.discretize",
+    "training.exploration": "robolab.training.tabular.exploration",
+    "training.train": "robolab.training.tabular.loop",
+    "training.team_tabular": "robolab.training.tabular.team",
+    "training.deep": "robolab.training.deep.run",
+    "training.safe_policy": "robolab.training.deep.safe_policy",
+    "training.extractors": "robolab.training.deep.extractors",
+    "training.sweep": "robolab.training.experiments.sweep",
+    "training.estimate_sweep": "robolab.training.experiments.estimate_sweep",
+    "training.stats": "robolab.training.experiments.stats",
+    "training.compare_plots": "robolab.training.experiments.compare_plots",
+    "training.report": "robolab.training.experiments.report",
+}
+
+
+def current_module(module: str) -> str:
+    """The module a config's module name means today: a name of :data:`MOVED_MODULES`, or a
+    module of the old top-level ``training`` and ``estimation``, under ``robolab.``."""
+    if module in MOVED_MODULES:
+        return MOVED_MODULES[module]
+    if module.split(".")[0] in ("training", "estimation"):
+        return f"robolab.{module}"
+    return module
 
 
 class UntrustedCode(ValueError):
@@ -72,8 +109,9 @@ def import_named(
     if not module_name or not attr:
         raise ValueError(
             f"{setting} {name!r} must name a class as 'module:Class' or 'module.Class', "
-            "e.g. estimation.observe:KalmanObservation"
+            "e.g. robolab.estimation.observe:KalmanObservation"
         )
+    module_name = current_module(module_name)
 
     def untrusted(why: str) -> UntrustedCode:
         return UntrustedCode(
@@ -128,7 +166,7 @@ def resolve_wrapper(spec: Any, *, trusted: bool = True) -> Wrap | None:
             if len(item) != 1:
                 raise ValueError(
                     f"env_wrapper entry {item!r} must map one wrapper name to its keyword "
-                    "arguments, e.g. {'estimation.observe:CartPoleEstimate': {'observe': 'raw'}}"
+                    "arguments, e.g. {'robolab.estimation.observe:CartPoleEstimate': {'observe': 'raw'}}"
                 )
             ((name, kwargs),) = item.items()
             kwargs = {} if kwargs is None else kwargs

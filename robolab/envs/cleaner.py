@@ -114,7 +114,7 @@ class CleanerEnv(MujocoEnv):
     the centre of the next tile in the nearest cardinal direction, 1 turn left 90 degrees,
     2 turn right 90 degrees (in place, to the next cardinal heading).
 
-    ``action_type="tiles"`` (``robolab/CleanerTiles-v1``): ``Discrete(4)``, tile moves 0 forward,
+    ``action_type="tiles"`` (``robolab/CleanerTiles-v0``): ``Discrete(4)``, tile moves 0 forward,
     1 left, 2 right, 3 back: drive to the centre of that neighbour tile, relative to the
     heading of the last move (turning in place first when it is more than 0.6 rad off, then at
     full speed with proportional steering; the move ends within 6 cm of the centre without
@@ -162,7 +162,7 @@ class CleanerEnv(MujocoEnv):
     ## Episode End
     Termination: coverage >= ``coverage_goal`` (and, with ``return_to_entrance``, the robot's
     centre on the entrance tile). Truncation: registered (``Cleaner-v0`` 3000 control steps of
-    0.05 s; ``CleanerDiscrete-v0`` 500 macro-actions; ``CleanerTiles-v1`` 1000 tile moves), or
+    0.05 s; ``CleanerDiscrete-v0`` 500 macro-actions; ``CleanerTiles-v0`` 1000 tile moves), or
     a MuJoCo physics warning
     (``info["physics_warning"]``). A ``step`` before ``reset``, or after a step that
     returned ``terminated`` or (by a physics warning) ``truncated``, raises
@@ -203,7 +203,7 @@ class CleanerEnv(MujocoEnv):
 
     ## Pose estimate (a robot without a true pose)
     With tile moves in MuJoCo, :meth:`set_pose_estimator` installs a localiser
-    (:class:`PoseEstimator`; :class:`estimation.observe.TilePoseEstimate` plugs robolab's
+    (:class:`PoseEstimator`; :class:`robolab.estimation.observe.TilePoseEstimate` plugs robolab's
     EKF, UKF or dead reckoning in) that runs every control step. The robot then acts on its
     belief: the tile-move controller steers to where it believes the target centre is (so
     it really ends off by the estimate's error), the tile it moves from is the one it
@@ -485,7 +485,7 @@ class CleanerEnv(MujocoEnv):
                 raise ValueError(
                     "set_pose_estimator needs action_type='tiles' (the controller steers by the "
                     f"estimate), got action_type={self._action_type!r}; for the continuous "
-                    "cleaner use the wrapper estimation.observe.CleanerPoseEstimate"
+                    "cleaner use the wrapper robolab.estimation.observe.CleanerPoseEstimate"
                 )
             if self._kinematic:
                 raise ValueError(

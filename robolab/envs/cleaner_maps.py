@@ -34,7 +34,7 @@ class CleanerMapsEnv(CleanerEnv):
 
     ## Action Space
     As ``CleanerEnv``: ``Box(-1, 1, (2,), float32)`` wheel speeds (``action_type="continuous"``,
-    ``robolab/Cleaner-v1``), or the macro-actions with ``action_type="discrete"``.
+    ``robolab/CleanerMaps-v0``), or the macro-actions with ``action_type="discrete"``.
 
     ## Observation Space
     ``observation="maps"`` (default): ``Dict`` with
@@ -47,12 +47,12 @@ class CleanerMapsEnv(CleanerEnv):
       no ray has hit yet is believed free, so frontier can lie along it). Row 0 is ahead of
       the robot, column 0 to its left. Default 12 x 16 x 16: scale 0 sees 2 m across at
       0.125 m a pixel, scale 3 16 m at 1 m. Chosen for the training budget: a PPO-sized
-      gradient step (batch 256, ``training.extractors.MapsExtractor`` and a 128-128 head) cost
+      gradient step (batch 256, ``robolab.training.deep.extractors.MapsExtractor`` and a 128-128 head) cost
       46 / 80 / 162 CPU ms at 16 / 24 / 32 pixels on a busy 2-core machine, 1.8 / 3.1 / 6.3
       CPU s of updates per 1,000 env steps at the PPO config's 10 epochs
       (``python benchmarks/cleaner_maps.py --only update``).
     * ``"vector"``: ``Box(-1, 1, (n + 4 + t,), float32)``, ``t`` = 1 with tile moves
-      (``action_type="tiles"``, ``robolab/CleanerTiles-v1``), else 0:
+      (``action_type="tiles"``, ``robolab/CleanerTiles-v0``), else 0:
 
       | Num        | Observation                                   | Unit                  |
       |------------|-----------------------------------------------|-----------------------|
@@ -88,7 +88,7 @@ class CleanerMapsEnv(CleanerEnv):
     These weights are chosen by the terms' scales, not yet by training runs against each other.
 
     ## Starting State, Episode End
-    As ``CleanerEnv`` (``Cleaner-v1`` is registered with 3000 control steps of 0.05 s).
+    As ``CleanerEnv`` (``CleanerMaps-v0`` is registered with 3000 control steps of 0.05 s).
 
     ## Arguments
     Every argument of ``CleanerEnv``, and:

@@ -533,7 +533,7 @@ class GridRoomEnv(gym.Env):
         reward 0. Exact for ``"visited"`` (rooms of <= 2048 states, i.e. <= 8 free tiles);
         for ``"position"`` only with the goal task, where a move costs ``reward_move`` whether
         or not the tile was visited before (the revisit penalty needs the visited mask).
-        :mod:`training.markov` builds the chain of a policy on :meth:`model_outcomes` instead,
+        :mod:`robolab.training.markov` builds the chain of a policy on :meth:`model_outcomes` instead,
         over the states it reaches, for any observation and room size."""
         if self._observation in ("neighbours", "frontier") or (
             self._observation == "position" and self._task != "goal"

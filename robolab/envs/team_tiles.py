@@ -1,5 +1,5 @@
 """A team of cleaners on tile moves with the maps observation: a PettingZoo ``ParallelEnv``
-(issue 13), every robot a ``robolab/CleanerTiles-v1`` in one shared room."""
+(issue 13), every robot a ``robolab/CleanerTiles-v0`` in one shared room."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ __all__ = ["TeamCleanerTilesEnv"]
 class TeamCleanerTilesEnv(TeamCleanerEnv):
     """
     ## Description
-    ``robots`` (1 to 4) of ``robolab/CleanerTiles-v1``'s robots clean one room together,
+    ``robots`` (1 to 4) of ``robolab/CleanerTiles-v0``'s robots clean one room together,
     each by tile moves, in the shared MuJoCo world of ``robolab/TeamCleaner-v0`` (robots
     solid to each other, one coverage grid for the team: a cell counts once, to the first
     robot whose footprint passes over it, in agent order within a control step).
@@ -65,28 +65,28 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
     (in agent order), and the clock advances by the slowest move's MuJoCo duration.
 
     ## Action Space
-    Per agent as ``robolab/CleanerTiles-v1``: ``Discrete(4)``, 0 forward, 1 left, 2 right,
+    Per agent as ``robolab/CleanerTiles-v0``: ``Discrete(4)``, 0 forward, 1 left, 2 right,
     3 back: to that neighbour tile's centre, relative to the heading of the robot's last
     move. An agent missing from the actions dict makes no move.
 
     ## Observation Space
-    Per agent exactly ``robolab/CleanerTiles-v1``'s (``Dict`` of ``maps`` ``(12, 16, 16)``
+    Per agent exactly ``robolab/CleanerTiles-v0``'s (``Dict`` of ``maps`` ``(12, 16, 16)``
     uint8 and ``vector`` ``(n + 5,)`` float32 by default; see
     :class:`robolab.envs.cleaner_maps.CleanerMapsEnv`), from the robot's own pose over the
     team's shared coverage grid: its rangefinders see the teammates' bodies, its obstacle
     channel has the teammates' footprints (cells whose centres lie within the 0.25 m
     footprint radius of a teammate's centre) drawn in, the cleaned fraction is the team's
     and the last entry says whether its own last move was blocked or refused. So a policy
-    of ``CleanerTiles-v1`` drives every robot of a team unchanged.
+    of ``CleanerTiles-v0`` drives every robot of a team unchanged.
 
     ## Rewards
-    Per agent and step as ``CleanerTiles-v1``'s, each term in ``infos[agent]``:
+    Per agent and step as ``CleanerTiles-v0``'s, each term in ``infos[agent]``:
     ``reward_clean`` (its newly cleaned area in tiles), ``reward_tv`` (the change of the
     team's total variation its new cells made), ``reward_collision`` (MuJoCo: per control
     step its bumper touches a wall, obstacle or teammate; kinematic: per bump),
     ``reward_time`` (per control step of the team step: a waiting robot's time runs too),
     ``reward_complete`` (every agent, on the step the team reaches ``coverage_goal``).
-    Defaults ``CleanerTiles-v1``'s: clean 1.0, tv 0.1, collision -0.1, time -0.01,
+    Defaults ``CleanerTiles-v0``'s: clean 1.0, tv 0.1, collision -0.1, time -0.01,
     complete 10. ``team_reward``: every agent receives the team's total.
 
     ## Starting State
@@ -108,7 +108,7 @@ class TeamCleanerTilesEnv(TeamCleanerEnv):
     | `max_steps`    | int  | 1000    | team steps (one tile move each) before truncation |
     | `dynamics`     | str  | `"mujoco"` | `"kinematic"`: the moves without physics |
     | `rewards`      | dict | see Rewards | weights to override: clean, tv, collision, time, complete |
-    | `map_size`, `map_scales`, `map_factor` | int | 16, 4, 2 | as ``CleanerTiles-v1`` |
+    | `map_size`, `map_scales`, `map_factor` | int | 16, 4, 2 | as ``CleanerTiles-v0`` |
     | `tile_size`, `cells_per_tile`, `coverage_goal`, `push_force`, `sensor_noise`, `rangefinders`, `frame_skip`, `reset_noise_scale` | | as Cleaner | as ``robolab/Cleaner-v0`` |
     | `render_mode`, `width`, `height`, `camera` | | None, 640, 480, `"top"` | as ``TeamCleaner-v0`` |
 

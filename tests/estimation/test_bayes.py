@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from estimation.bayes import (
+from robolab.estimation.bayes import (
     GridPosterior,
     empirical_covariances,
     estimate_bias,

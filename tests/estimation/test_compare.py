@@ -1,4 +1,4 @@
-"""The Monte Carlo comparison of estimators (estimation.compare).
+"""The Monte Carlo comparison of estimators (robolab.estimation.compare).
 
 Figures of the small comparison below (10 runs x 150 steps, noise scale 1, burn-in 75 steps)
 when these tests were written: velocity RMSE kf 0.025 m/s and 0.038 rad/s, fd 0.14 and
@@ -19,11 +19,11 @@ import scipy.stats
 from PIL import Image
 
 import robolab  # noqa: F401  (registers the env ids)
-from estimation.compare import DEFAULT_ENV, compare, derived_seeds, run_estimator
-from estimation.filters import make_estimator
-from estimation.metrics import chi2_band, score_estimates
-from estimation.models import ENCODERS, CartPoleModels, simulate
-from estimation.report import ComparisonResult
+from robolab.estimation.compare import DEFAULT_ENV, compare, derived_seeds, run_estimator
+from robolab.estimation.filters import make_estimator
+from robolab.estimation.metrics import chi2_band, score_estimates
+from robolab.estimation.models import ENCODERS, CartPoleModels, simulate
+from robolab.estimation.report import ComparisonResult
 from robolab.sensors import SensorModel
 from tests.estimation.conftest import REPORT_FILES
 

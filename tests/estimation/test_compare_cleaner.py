@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from estimation.compare import compare_cleaner
-from estimation.report import ComparisonResult
+from robolab.estimation.compare import compare_cleaner
+from robolab.estimation.report import ComparisonResult
 from tests.estimation.conftest import REPORT_FILES
 
 

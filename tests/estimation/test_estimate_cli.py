@@ -74,8 +74,8 @@ def test_estimate_refuses_runs_that_cannot_fit_in_memory(tmp_path, capsys) -> No
 def test_estimate_mode_has_choices(tmp_path, capsys) -> None:
     import pytest
 
-    from estimation.compare import MODES
     from robolab.cli import ESTIMATE_MODES
+    from robolab.estimation.compare import MODES
 
     assert ESTIMATE_MODES == MODES
     with pytest.raises(SystemExit) as exit_:

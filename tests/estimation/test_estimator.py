@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 import robolab  # noqa: F401  (registers the env ids)
-from estimation.compare import Recorder
-from estimation.estimator import EstimateError, Estimator
-from estimation.filters import make_estimator
-from estimation.localization import make_localizer
-from estimation.models import ENCODERS, CartPoleModels
+from robolab.estimation.compare import Recorder
+from robolab.estimation.estimator import EstimateError, Estimator
+from robolab.estimation.filters import make_estimator
+from robolab.estimation.localization import make_localizer
+from robolab.estimation.models import ENCODERS, CartPoleModels
 from robolab.sensors import SensorModel
 
 PACKAGE = Path(__file__).resolve().parents[2] / "estimation"
@@ -103,7 +103,7 @@ def test_no_module_reads_another_objects_private_attributes() -> None:
 
 
 def test_the_video_takes_an_estimator_or_a_name(tmp_path) -> None:
-    from estimation.video import record_estimate_video
+    from robolab.estimation.video import record_estimate_video
 
     models = CartPoleModels(gym.make("robolab/CartPoleContinuous-v0"))
     ukf = make_estimator("ukf", models, SensorModel(models.model, names=ENCODERS))

@@ -6,17 +6,17 @@ import pytest
 import scipy.stats
 
 import robolab  # noqa: F401  (registers the env ids)
-from estimation.bayes import empirical_covariances, linear_mmse
-from estimation.compare import run_estimator
-from estimation.estimator import check_covariance
-from estimation.filters import (
+from robolab.estimation.bayes import empirical_covariances, linear_mmse
+from robolab.estimation.compare import run_estimator
+from robolab.estimation.estimator import check_covariance
+from robolab.estimation.filters import (
     ESTIMATORS,
     FiniteDifference,
     KalmanFilter,
     LinearMMSEWindow,
     make_estimator,
 )
-from estimation.models import ENCODERS, CartPoleModels, simulate
+from robolab.estimation.models import ENCODERS, CartPoleModels, simulate
 from robolab.sensors import SensorModel
 
 RESET_NOISE = 0.01  # the linear regime: states within a few mm and mrad of upright

@@ -4,7 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from estimation.identify import (
+from robolab.controllers import LQRController
+from robolab.estimation.identify import (
     Transitions,
     balance_test,
     collect_transitions,
@@ -14,7 +15,6 @@ from estimation.identify import (
     lqr_from_model,
     physics_model,
 )
-from robolab.controllers import LQRController
 
 ENV_ID = "robolab/CartPoleContinuous-v0"
 

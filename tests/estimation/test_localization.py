@@ -28,7 +28,8 @@ import pytest
 import scipy.stats
 
 import robolab  # noqa: F401  (registers the env ids)
-from estimation.localization import (
+from robolab.envs.cartpole import wrap_angle
+from robolab.estimation.localization import (
     DeadReckoning,
     EKFLocalization,
     UKFLocalization,
@@ -36,8 +37,8 @@ from estimation.localization import (
     run_localization,
     scaled_noise,
 )
-from estimation.metrics import chi2_band
-from estimation.odometry import (
+from robolab.estimation.metrics import chi2_band
+from robolab.estimation.odometry import (
     CleanerGeometry,
     OdometryNoise,
     odometry_input,
@@ -48,8 +49,7 @@ from estimation.odometry import (
     residual_x,
     state_mean,
 )
-from estimation.rangefinder import RangeModel, layout_boxes
-from robolab.envs.cartpole import wrap_angle
+from robolab.estimation.rangefinder import RangeModel, layout_boxes
 
 CHI2_999_3 = float(scipy.stats.chi2.ppf(0.999, 3))  # 16.27
 
@@ -152,7 +152,7 @@ def test_a_skid_widens_the_process_noise() -> None:
 def test_the_odometry_fit_recovers_finite_slip_terms() -> None:
     # The fit behind OdometryNoise's defaults, on a short walk: every term finite and >= 0,
     # the per-step errors of the order the docstring quotes (2.8 mm, 5.7 mrad over 3 x 1000).
-    from estimation.odometry_fit import fit_odometry_noise
+    from robolab.estimation.odometry_fit import fit_odometry_noise
 
     fit = fit_odometry_noise(steps=150, runs=1, windows=(1, 5))
     for name, values in fit.per_window.items():

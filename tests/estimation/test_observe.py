@@ -16,9 +16,12 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import robolab  # noqa: F401  (registers the ids)
-from estimation.filters import make_estimator
-from estimation.models import ENCODERS, CartPoleModels
-from estimation.observe import (
+from robolab import planning
+from robolab.cli import main
+from robolab.controllers import LQRController
+from robolab.estimation.filters import make_estimator
+from robolab.estimation.models import ENCODERS, CartPoleModels
+from robolab.estimation.observe import (
     _OBSERVE_STREAM,
     CartPoleEstimate,
     CleanerPoseEstimate,
@@ -27,14 +30,11 @@ from estimation.observe import (
     RawObservation,
     TilePoseEstimate,
 )
-from estimation.odometry import _sensor_model
-from robolab import planning
-from robolab.cli import main
-from robolab.controllers import LQRController
+from robolab.estimation.odometry import _sensor_model
 from robolab.layouts import get_layout
 from robolab.sensors import SensorModel
-from training.policies import load_policy
-from training.wrappers import resolve_wrapper
+from robolab.training.policies import load_policy
+from robolab.training.wrappers import resolve_wrapper
 
 
 def _run(env: gym.Env, policy, steps: int, seed: int = 0) -> tuple[list, list]:
@@ -165,11 +165,11 @@ def test_the_cleaner_sees_its_localiser_and_the_truth_stays_in_info(source) -> N
 def test_a_run_names_the_wrapper_and_evaluate_rebuilds_it(tmp_path, capsys) -> None:
     argv = ["train", "--runs", str(tmp_path / "runs"), "--json", "--env", "robolab/CartPole-v0"]
     argv += ["--algo", "q-learning", "--episodes", "6", "--seed", "1", "eval_every=3"]
-    argv += ["eval_episodes=1", "env_wrapper=estimation.observe:RawObservation"]
+    argv += ["eval_episodes=1", "env_wrapper=robolab.estimation.observe:RawObservation"]
     assert main(argv) == 0
     run = Path(json.loads(capsys.readouterr().out)["run"])
     config = yaml.safe_load((run / "config.yaml").read_text())
-    assert config["env_wrapper"] == "estimation.observe:RawObservation"
+    assert config["env_wrapper"] == "robolab.estimation.observe:RawObservation"
     env, _ = load_policy(run)
     inner = env
     while not isinstance(inner, CartPoleEstimate):
@@ -182,7 +182,7 @@ def test_a_run_names_the_wrapper_and_evaluate_rebuilds_it(tmp_path, capsys) -> N
 
 def test_a_bad_wrapper_fails_before_training(tmp_path, capsys) -> None:
     argv = ["train", "--runs", str(tmp_path / "runs"), "--env", "robolab/CartPole-v0"]
-    argv += ["--algo", "q-learning", "env_wrapper=estimation.observe:NoSuchWrapper"]
+    argv += ["--algo", "q-learning", "env_wrapper=robolab.estimation.observe:NoSuchWrapper"]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "NoSuchWrapper" in err and len(err.strip().splitlines()) == 1
@@ -204,7 +204,7 @@ def _walk_moves(layout: str, heading: int) -> list[int]:
 
 def _tiles(pose_source: str, layout: str = "seed-room-a", **kwargs) -> TilePoseEstimate:
     return TilePoseEstimate(
-        gym.make("robolab/CleanerTiles-v1", layout=layout), pose_source=pose_source, **kwargs
+        gym.make("robolab/CleanerTiles-v0", layout=layout), pose_source=pose_source, **kwargs
     )
 
 
@@ -232,7 +232,7 @@ def tile_episodes() -> dict[str, tuple]:
 
 
 def test_tiles_with_the_true_pose_are_the_env_itself(tile_episodes) -> None:
-    plain = gym.make("robolab/CleanerTiles-v1", layout="seed-room-a")
+    plain = gym.make("robolab/CleanerTiles-v0", layout="seed-room-a")
     observations, infos = _tile_episode(plain, _walk_moves("seed-room-a", 1)[:20])
     assert plain.unwrapped.move_heading == tile_episodes["true"][0].unwrapped.move_heading
     _, wrapped, winfos = tile_episodes["true"]
@@ -310,17 +310,17 @@ def test_tile_pose_estimate_passes_check_env() -> None:
 
 def test_tile_pose_estimate_refusals_and_env_wrapper_spec() -> None:
     with pytest.raises(ValueError, match="kinematic"):
-        TilePoseEstimate(gym.make("robolab/CleanerTiles-v1", dynamics="kinematic"))
-    TilePoseEstimate(gym.make("robolab/CleanerTiles-v1", dynamics="kinematic"), "true")
+        TilePoseEstimate(gym.make("robolab/CleanerTiles-v0", dynamics="kinematic"))
+    TilePoseEstimate(gym.make("robolab/CleanerTiles-v0", dynamics="kinematic"), "true")
     with pytest.raises(ValueError, match="CleanerPoseEstimate"):
-        TilePoseEstimate(gym.make("robolab/Cleaner-v1"))
+        TilePoseEstimate(gym.make("robolab/CleanerMaps-v0"))
     with pytest.raises(ValueError, match="pose_source must be one of"):
         _tiles("gps")
     with pytest.raises(ValueError, match="pose_source must be one of"):
         LocalizerPose("true")
     # as a run's env_wrapper names it
-    wrap = resolve_wrapper({"estimation.observe:TilePoseEstimate": {"pose_source": "ukf"}})
-    env = wrap(gym.make("robolab/CleanerTiles-v1"))
+    wrap = resolve_wrapper({"robolab.estimation.observe:TilePoseEstimate": {"pose_source": "ukf"}})
+    env = wrap(gym.make("robolab/CleanerTiles-v0"))
     assert env.pose_source == "ukf" and type(env.estimator).__name__ == "UKFLocalization"
     _, info = env.reset(seed=0)
     _, _, _, _, info = env.step(0)

@@ -55,16 +55,16 @@ def test_env_kwargs_are_checked_against_each_envs_constructor() -> None:
         names = env_arguments(env_id)
         assert names and "render_mode" in names, env_id
         check_env_kwargs(env_id, {"render_mode": None})
-    # Cleaner-v1 forwards **kwargs to Cleaner-v0's constructor: both sets are taken.
-    assert {"map_size", "frame_skip", "width"} <= set(env_arguments("robolab/Cleaner-v1"))
+    # CleanerMaps-v0 forwards **kwargs to Cleaner-v0's constructor: both sets are taken.
+    assert {"map_size", "frame_skip", "width"} <= set(env_arguments("robolab/CleanerMaps-v0"))
     with pytest.raises(
         ValueError,
-        match=r"^train_env_kwargs: robolab/Cleaner-v1 has no argument "
+        match=r"^train_env_kwargs: robolab/CleanerMaps-v0 has no argument "
         r"'map_sise' \(did you mean 'map_size'\?\); it takes layout,",
     ):
-        check_env_kwargs("robolab/Cleaner-v1", {"map_sise": 8}, "train_env_kwargs")
+        check_env_kwargs("robolab/CleanerMaps-v0", {"map_sise": 8}, "train_env_kwargs")
     with pytest.raises(ValueError, match="TeamGrid-v0 has no argument 'robts'"):
         check_env_kwargs("TeamGrid-v0", {"robts": 2})
     # gymnasium.make's time limit, which the run's makers take for any env (a team's max_steps)
-    for env_id in ("robolab/CleanerTiles-v1", "TeamCleanerTiles-v0"):
+    for env_id in ("robolab/CleanerTiles-v0", "TeamCleanerTiles-v0"):
         check_env_kwargs(env_id, {"max_episode_steps": 300}, "train_env_kwargs")

@@ -43,7 +43,7 @@ def _walk(dynamics: str, layout: str = "seed-room-a") -> tuple[CleanerMapsEnv, d
 
 
 def test_the_registered_tile_cleaner() -> None:
-    env = gym.make("robolab/CleanerTiles-v1")
+    env = gym.make("robolab/CleanerTiles-v0")
     assert env.action_space == gym.spaces.Discrete(len(TILE_MOVES))
     assert env.spec.max_episode_steps == 1000
     n = len(env.unwrapped.range_sensor_names)

@@ -18,9 +18,9 @@ def test_envs_json_lists_every_id(capsys: pytest.CaptureFixture[str]) -> None:
     assert [row["id"] for row in out["envs"]] == list(robolab.ENV_IDS) + teams
     cartpole = out["envs"][0]
     assert cartpole["action_space"] == "Discrete(2)" and cartpole["max_episode_steps"] == 500
-    tiles = out["envs"][-1]  # a team: one robot's spaces, CleanerTiles-v1's
+    tiles = out["envs"][-1]  # a team: one robot's spaces, CleanerTiles-v0's
     assert tiles["robots"] == 2 and tiles["action_space"] == "Discrete(4)"
-    single = next(r for r in out["envs"] if r["id"] == "robolab/CleanerTiles-v1")
+    single = next(r for r in out["envs"] if r["id"] == "robolab/CleanerTiles-v0")
     assert tiles["observation_space"] == single["observation_space"]
 
 

@@ -26,10 +26,10 @@ EXPECTED_WARNINGS = (
     # Gymnasium warns about any infinite Box bound; velocities are unbounded here on purpose,
     # as in Gymnasium's own MuJoCo environments.
     "observation space m",
-    # SB3 about images under 36 x 36 for its default CNN: Cleaner-v1's maps are 24 x 24 for
-    # the small CNN of training/extractors.py.
+    # SB3 about images under 36 x 36 for its default CNN: CleanerMaps-v0's maps are 24 x 24 for
+    # the small CNN of training/deep/extractors.py.
     "minimal resolution for an image",
-    # Gymnasium, making robolab/Cleaner-v0 now that Cleaner-v1 exists.
+    # Gymnasium, making robolab/Cleaner-v0 now that CleanerMaps-v0 exists.
     "is out of date",
 )
 
@@ -212,7 +212,7 @@ def _copy(env: gym.Env, how: str) -> gym.Env:
 
 
 def _steps(env: gym.Env, actions: list) -> list[tuple]:
-    def flat(obs) -> list:  # Dict observations (Cleaner-v1) as one list
+    def flat(obs) -> list:  # Dict observations (CleanerMaps-v0) as one list
         return gym.spaces.flatten(env.observation_space, obs).tolist()
 
     out = []
@@ -268,7 +268,7 @@ def test_a_pickled_env_is_small(env_id: str) -> None:
     env.reset(seed=0)
     # The compiled model (11 MB with its skybox) is rebuilt on unpickling, not stored.
     # The map envs also carry their maps' state (about 0.2 MB of uint8 grids at 16 px x 4 scales).
-    maps = env_id in ("robolab/Cleaner-v1", "robolab/CleanerTiles-v1")
+    maps = env_id in ("robolab/CleanerMaps-v0", "robolab/CleanerTiles-v0")
     limit = 400_000 if maps else 20_000
     assert len(pickle.dumps(env)) < limit
 
@@ -370,7 +370,7 @@ def _documented_size(env: gym.Env) -> int:
 def test_the_documented_observation_size_is_the_real_one(env_id: str) -> None:
     env = gym.make(env_id)
     space = env.observation_space
-    if isinstance(space, gym.spaces.Dict):  # Cleaner-v1: the maps' formula and the vector table
+    if isinstance(space, gym.spaces.Dict):  # CleanerMaps-v0: the maps' formula and the vector table
         raw = env.unwrapped
         section = _doc_section(type(raw), "Observation Space")
         formula = re.search(r'"maps"``: ``Box\(0, 255, \((.+?)\), uint8\)', section).group(1)

@@ -242,7 +242,7 @@ def test_encodings_round_trip_and_stay_in_the_space(observation: str) -> None:
 
 def test_visited_is_tile_times_two_to_the_n_plus_the_mask_by_hand() -> None:
     # SMALL's free tiles: 0 (1,1), 1 (1,2), 2 (1,3), 3 (2,1), 4 (3,1) = E; n = 5, so
-    # s = p * 32 + mask (what training/dyna.py decodes).
+    # s = p * 32 + mask (what training/tabular/dyna.py decodes).
     env = GridRoomEnv(layout=SMALL, observation="visited")
     obs, _ = env.reset(seed=0)
     assert obs == 4 * 32 + 0b10000

@@ -18,8 +18,8 @@ FRAME_SKIP_IDS = [
     "robolab/CartPoleContinuous-v0",
     "robolab/CartPoleSwingup-v0",
     "robolab/Cleaner-v0",
-    "robolab/Cleaner-v1",
-    "robolab/CleanerTiles-v1",
+    "robolab/CleanerMaps-v0",
+    "robolab/CleanerTiles-v0",
     "robolab/CleanerDiscrete-v0",
 ]
 TEAM_IDS = ["robolab/TeamGrid-v0", "robolab/TeamCleaner-v0", "robolab/TeamCleanerTiles-v0"]
@@ -56,7 +56,7 @@ def test_a_team_episode_has_a_bounded_length(env_id):
 def test_map_observation_sizes_are_bounded(name, value, bound):
     # a 10**6-pixel map side asked for 3 x 4 x 10**12 bytes of observation
     with pytest.raises(ValueError, match=rf"must be at most {bound} \(map "):
-        gym.make("robolab/Cleaner-v1", **{name: value})
+        gym.make("robolab/CleanerMaps-v0", **{name: value})
 
 
 def test_a_layout_larger_than_the_bound_is_refused_before_it_is_read():

@@ -24,7 +24,7 @@ def _rooms(env: gym.Env, seed: int, episodes: int) -> list[str]:
     return names
 
 
-@pytest.mark.parametrize("env_id", ["robolab/Cleaner-v0", "robolab/Cleaner-v1"])
+@pytest.mark.parametrize("env_id", ["robolab/Cleaner-v0", "robolab/CleanerMaps-v0"])
 def test_seed_fixes_the_sequence_of_rooms(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
@@ -111,7 +111,7 @@ def test_render_after_a_room_change() -> None:
     env.close()
 
 
-@pytest.mark.parametrize("env_id", ["robolab/Cleaner-v0", "robolab/Cleaner-v1"])
+@pytest.mark.parametrize("env_id", ["robolab/Cleaner-v0", "robolab/CleanerMaps-v0"])
 def test_check_env_with_random_rooms(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

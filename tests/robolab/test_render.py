@@ -300,3 +300,30 @@ def test_a_stopped_render_ends_its_ffmpeg_and_keeps_a_shorter_valid_video(
     # ... and the video is under its final name, whole, with no temporary file beside it.
     assert [p.name for p in tmp_path.iterdir()] == ["long.mp4"]
     assert _count_frames(out) > 0
+
+
+def test_a_ctrl_c_inside_an_egl_call_is_a_keyboard_interrupt() -> None:
+    # ctypes wraps a KeyboardInterrupt raised while it converts an argument of a GL call
+    import ctypes
+
+    from robolab.render import FrameRenderer
+
+    class Raising:
+        scene = None
+
+        def __init__(self, error: BaseException) -> None:
+            self.error = error
+
+        def update_scene(self, data, camera) -> None:
+            pass
+
+        def render(self):
+            raise self.error
+
+    renderer = object.__new__(FrameRenderer)
+    renderer._renderer = Raising(ctypes.ArgumentError("argument 1: KeyboardInterrupt: "))
+    with pytest.raises(KeyboardInterrupt):
+        renderer.render(None, 0)
+    renderer._renderer = Raising(ctypes.ArgumentError("argument 1: TypeError: wrong type"))
+    with pytest.raises(ctypes.ArgumentError):
+        renderer.render(None, 0)

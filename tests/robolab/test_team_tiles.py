@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-import robolab  # noqa: F401  (registers CleanerTiles-v1)
+import robolab  # noqa: F401  (registers CleanerTiles-v0)
 from robolab.envs.team_tiles import TeamCleanerTilesEnv
 from robolab.layouts import parse
 from robolab.team import make_team
@@ -48,7 +48,7 @@ def test_parallel_seed():
 
 def test_made_by_make_team_with_cleaner_tiles_spaces():
     env = make_team("robolab/TeamCleanerTiles-v0", robots=3, layout=SMALL)
-    single = gym.make("robolab/CleanerTiles-v1", layout=SMALL)
+    single = gym.make("robolab/CleanerTiles-v0", layout=SMALL)
     for agent in env.possible_agents:
         assert env.observation_space(agent) == single.observation_space
         assert env.action_space(agent) == single.action_space

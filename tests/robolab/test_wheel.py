@@ -1,4 +1,6 @@
-"""A wheel built from the repository, installed in a fresh venv, finds the models."""
+"""A wheel built from the repository, installed in a fresh venv outside the checkout: one
+import package (robolab, with robolab.training and robolab.estimation inside it), the
+models found, the command working."""
 
 from __future__ import annotations
 
@@ -6,7 +8,6 @@ import json
 import os
 import subprocess
 import sys
-import sysconfig
 import textwrap
 from pathlib import Path
 
@@ -62,8 +63,17 @@ def test_wheel_in_a_fresh_venv_finds_the_models(tmp_path: Path) -> None:
             check=True,
         ).stdout.strip()
     )
-    deps = sysconfig.get_paths()["purelib"]
-    (target_site / "zz_test_deps.pth").write_text(deps + "\n")
+    # (the folders the dependencies were imported from here: a venv's site-packages, or
+    # any folder a development setup put on the path)
+    import gymnasium
+    import mujoco
+    import numpy
+    import stable_baselines3
+
+    deps = sorted(
+        {str(Path(m.__file__).parent.parent) for m in (gymnasium, mujoco, numpy, stable_baselines3)}
+    )
+    (target_site / "zz_test_deps.pth").write_text("\n".join(deps) + "\n")
 
     script = textwrap.dedent(
         """
@@ -74,8 +84,13 @@ def test_wheel_in_a_fresh_venv_finds_the_models(tmp_path: Path) -> None:
         cleaner = gymnasium.make("robolab/Cleaner-v0", layout="seed-room-b")  # room.xml + cleaner.xml
         cleaner.reset(seed=0)
         cleaner.step(cleaner.action_space.sample())
+        import robolab.training.runs, robolab.estimation.filters
+        import importlib.util
         print(json.dumps({"robolab": robolab.__file__,
-                          "models": str(robolab.assets.models_dir())}))
+                          "models": str(robolab.assets.models_dir()),
+                          "training": robolab.training.runs.__file__,
+                          "top": [n for n in ("training", "estimation")
+                                  if importlib.util.find_spec(n) is not None]}))
         """
     )
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
@@ -91,3 +106,45 @@ def test_wheel_in_a_fresh_venv_finds_the_models(tmp_path: Path) -> None:
     assert Path(found["robolab"]).is_relative_to(target_site)
     assert Path(found["models"]) == target_site / "robolab" / "models"
     assert (Path(found["models"]) / "cartpole.xml").is_file()
+    # one import package: a user's own training.py or estimation/ is theirs
+    assert Path(found["training"]) == target_site / "robolab" / "training" / "runs.py"
+    assert found["top"] == []
+    installed = sorted(
+        p.name for p in target_site.iterdir() if not p.name.endswith((".pth", ".dist-info"))
+    )
+    assert installed == ["robolab"], installed
+    (tmp_path / "training.py").write_text("raise SystemExit('the user training.py was imported')\n")
+    (tmp_path / "estimation").mkdir()
+    (tmp_path / "estimation" / "__init__.py").write_text(
+        "raise SystemExit('estimation/ imported')\n"
+    )
+    listed = subprocess.run(
+        [str(venv / "bin" / "robolab"), "envs", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        check=True,
+    )
+    ids = [row["id"] for row in json.loads(listed.stdout)["envs"]]
+    assert "robolab/CartPole-v0" in ids and "robolab/CleanerTiles-v0" in ids
+    evaluated = subprocess.run(
+        [
+            str(python),
+            "-m",
+            "robolab.cli",
+            "evaluate",
+            "lqr",
+            "--env",
+            "robolab/CartPole-v0",
+            "--episodes",
+            "1",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        check=True,
+    )
+    assert json.loads(evaluated.stdout)["mean_return"] == 500.0

@@ -10,7 +10,7 @@ import textwrap
 _AT_EPISODE = """
 import os, signal, sys, time
 from robolab.cli import main
-from training import train
+from robolab.training.tabular import loop as train
 real, count = train.run_episode, [0]
 def run_episode(env, agent):
     count[0] += 1

@@ -11,8 +11,7 @@ from .evaluated_runs import LEVELS, write_run
 def ctrl_c_after_first_checkpoint(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """A deep run gets SIGINT (Ctrl-C) right after its first periodic checkpoint; the list
     fills with the timesteps of every checkpoint saved. ``monkeypatch.undo()`` ends it."""
-    import training.deep as deep
-
+    import robolab.training.deep.run as deep
     real, saved = deep.save_checkpoint, []
 
     def save_then_ctrl_c(run, model, venv, keep, *args, **kwargs):

@@ -1,4 +1,4 @@
-"""Hand-written evaluated run directories, as training.runs writes them, for the tests of
+"""Hand-written evaluated run directories, as robolab.training.runs writes them, for the tests of
 ``robolab compare`` (test_stats, test_compare_plots)."""
 
 import yaml
@@ -7,7 +7,7 @@ EVAL_HEAD = "episode,timesteps,mean_return,std_return,success_rate,mean_coverage
 
 
 def write_run(root, algo, seed, returns, *, env="robolab/CartPole-v0", every=1000, **config):
-    """A run directory as training.runs writes it, with ``returns`` as its evaluations."""
+    """A run directory as robolab.training.runs writes it, with ``returns`` as its evaluations."""
     run = root / f"{env.split('/')[-1]}__{algo}__{seed}__x"
     run.mkdir(parents=True)
     settings = {"env": env, "algo": algo, "seed": seed, "target_return": 475.0} | config

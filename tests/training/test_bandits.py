@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from training.bandits import (
+from robolab.training.bandits import (
     DEFAULT_AGENTS,
     Agent,
     _argmax_random_ties,

@@ -20,7 +20,7 @@ import robolab  # noqa: F401  (registers the ids)
 from robolab.cli import main
 from robolab.generate import load_layout
 from robolab.layouts import get_layout
-from training.cleaning import (
+from robolab.training.cleaning import (
     CleaningEpisode,
     check_layout_policy,
     evaluate_cleaning,
@@ -54,7 +54,7 @@ def test_tile_moves_are_timed_by_the_clock_and_collisions_per_minute_counted() -
     # Straight ahead from the entrance: 6 moves of 1.3 s to the far wall, then 2 bumps of
     # 0.4 s into it (the kinematic twin's table), each a collision.
     env = gym.make(
-        "robolab/CleanerTiles-v1", layout=ROOM, dynamics="kinematic", max_episode_steps=8
+        "robolab/CleanerTiles-v0", layout=ROOM, dynamics="kinematic", max_episode_steps=8
     )
     episode = run_episode(env, lambda obs: 0, seed=0)
     assert episode.steps == 8 and episode.truncated and not episode.reached_goal
@@ -111,7 +111,7 @@ def test_ratios_against_the_followers() -> None:
 
 
 def test_which_envs_and_policies_take_another_layout(tmp_path) -> None:
-    assert is_cleaner_env("robolab/CleanerTiles-v1") and is_cleaner_env("robolab/Cleaner-v0")
+    assert is_cleaner_env("robolab/CleanerTiles-v0") and is_cleaner_env("robolab/Cleaner-v0")
     assert not is_cleaner_env("robolab/GridRoom-v0") and not is_cleaner_env("robolab/Nope-v0")
     with pytest.raises(ValueError, match="robolab/CartPole-v0 is not one: drop --layout"):
         check_layout_policy("random", "robolab/CartPole-v0")
@@ -137,7 +137,7 @@ def tiny_run(tmp_path_factory) -> Path:
             [
                 "train",
                 "--env",
-                "robolab/CleanerTiles-v1",
+                "robolab/CleanerTiles-v0",
                 "--algo",
                 "ppo",
                 "--timesteps",
@@ -163,7 +163,7 @@ def tiny_run(tmp_path_factory) -> Path:
 @pytest.mark.slow
 def test_evaluate_a_run_on_another_layout_in_mujoco(tiny_run, capsys) -> None:
     env, _, env_id = make_cleaning_env(tiny_run, load_layout("random-6x6@3"))
-    assert env_id == "robolab/CleanerTiles-v1"
+    assert env_id == "robolab/CleanerTiles-v0"
     assert env.unwrapped.layout.name == "random-6x6@3"
     # evaluated in MuJoCo: the run's train_env_kwargs (kinematic) are not used
     assert env.spec.kwargs.get("dynamics", "mujoco") == "mujoco"
@@ -172,7 +172,7 @@ def test_evaluate_a_run_on_another_layout_in_mujoco(tiny_run, capsys) -> None:
     argv = ["evaluate", str(tiny_run), "--layout", WIDE, "--episodes", "1"]
     assert main([*argv, "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["layout"] == "custom" and result["env"] == "robolab/CleanerTiles-v1"
+    assert result["layout"] == "custom" and result["env"] == "robolab/CleanerTiles-v0"
     assert result["episodes"] == 1 and result["mean_steps"] <= 6  # the run's own step limit
     (m,) = result["episode_metrics"]
     assert 0 < m["coverage"] < 0.95 and m["seconds"] > 6 * 0.05  # moves, by the clock

@@ -1,4 +1,4 @@
-"""robolab compare's groups (training/compare_groups.py): never two envs' raw scores in one
+"""robolab compare's groups (training/experiments/compare_groups.py): never two envs' raw scores in one
 group; envs pooled only on scores normalised per env, as rliable's tasks."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from robolab.cli import main
-from training.stats import compare
+from robolab.training.experiments.stats import compare
 
 rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
 from rliable import library  # noqa: E402
@@ -91,7 +91,7 @@ def test_normalised_scores_pool_the_envs_as_rliables_tasks(two_envs, capsys):
     table = result.table()
     assert table.startswith("final evaluation return, min-max normalised per env;")
     assert "CartPole-v0 60 to 110" in table and "GridRoom-v0 0.1 to 0.2" in table
-    files = result.write(two_envs / "out", plots=())
+    files = result.write(two_envs / "out")
     assert json.loads(files["json"].read_text())["normalization"]["method"] == "min-max"
     head, *rows = files["csv"].read_text().splitlines()
     assert all(row.split(",")[head.split(",").index("normalization")] == "min-max" for row in rows)

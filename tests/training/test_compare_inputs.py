@@ -1,4 +1,4 @@
-"""robolab compare reads every run strictly (training/compare_inputs.py): a run that cannot be
+"""robolab compare reads every run strictly (training/experiments/compare_inputs.py): a run that cannot be
 scored is an error naming its file and line, or with --skip-bad a warning listing it, never
 a silent omission or a misread score."""
 
@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from robolab.cli import main
-from training import runs
-from training.compare_inputs import Unscorable, collect
+from robolab.training import runs
+from robolab.training.experiments.compare_inputs import Unscorable, collect
 
 from .evaluated_runs import EVAL_HEAD, write_run
 

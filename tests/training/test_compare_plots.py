@@ -1,4 +1,4 @@
-"""robolab compare's figures (training/compare_plots.py), drawn in a second process."""
+"""robolab compare's figures (training/experiments/compare_plots.py), drawn in a second process."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from robolab.cli import main
-from training import compare_plots
-from training.compare_plots import Drawer
-from training.stats import PLOTS, compare
+from robolab.training.experiments import compare_plots
+from robolab.training.experiments.compare_plots import Drawer, write
+from robolab.training.experiments.stats import PLOTS, compare
 
 pytest.importorskip("rliable", reason="pip install rliable")
 
@@ -55,7 +55,7 @@ def test_profiles_are_numbers_of_the_comparison(sweep):
 def test_the_drawer_writes_the_same_pngs_as_drawing_here(sweep, tmp_path, capsys):
     root, _ = sweep
     here = tmp_path / "here"
-    compare([root], reps=100).write(here, PLOTS)
+    write(compare([root], reps=100), here, PLOTS)
     out = tmp_path / "cli"
     assert main(["compare", str(root), "--reps", "100", "--out", str(out), "--json"]) == 0
     files = json.loads(capsys.readouterr().out)["files"]
@@ -70,7 +70,7 @@ def test_a_spawned_drawer_draws_the_same(sweep, tmp_path):
     # macOS and Windows start it with spawn: a new interpreter that unpickles the comparison
     root, _ = sweep
     result = compare([root], reps=100)
-    result.write(tmp_path / "here", PLOTS)
+    write(result, tmp_path / "here", PLOTS)
     with Drawer(tmp_path / "spawned", PLOTS, start_method="spawn") as drawer:
         for name in PLOTS:
             drawer.submit(name, result)
@@ -118,8 +118,9 @@ def test_plots_are_drawn_without_rliables_plot_utils(sweep, tmp_path):
 
     root, _ = sweep
     code = (
-        "import sys; from training.stats import compare; "
-        f"compare([{str(root)!r}], reps=100).write({str(tmp_path)!r}); "
+        "import sys; from robolab.training.experiments.stats import compare; "
+        "from robolab.training.experiments.compare_plots import write; "
+        f"write(compare([{str(root)!r}], reps=100), {str(tmp_path)!r}); "
         "print(sorted(m for m in ('rliable.plot_utils', 'seaborn', 'matplotlib.pyplot') "
         "if m in sys.modules))"
     )

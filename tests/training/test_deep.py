@@ -17,9 +17,9 @@ import yaml
 
 import robolab
 from robolab.cli import main
-from training import runs
-from training.config import ConfigError, DeepConfig
-from training.deep import (
+from robolab.training import runs
+from robolab.training.config import ConfigError, DeepConfig
+from robolab.training.deep.run import (
     DEEP_ALGOS,
     build_model,
     make_vec,
@@ -27,7 +27,7 @@ from training.deep import (
     resume_deep,
     train_deep,
 )
-from training.policies import DeepPolicy
+from robolab.training.policies import DeepPolicy
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -66,7 +66,7 @@ TINY = {
 def _supported(algo: str, env_id: str) -> bool:
     env = gym.make(env_id)
     if isinstance(env.observation_space, gym.spaces.Dict):
-        # robolab/Cleaner-v1's small maps need its own extractor (the tiny net_arch here
+        # robolab/CleanerMaps-v0's small maps need its own extractor (the tiny net_arch here
         # would put SB3's NatureCNN on them): test_cleaner_v1_trains_through_its_config.
         return False
     discrete = isinstance(env.action_space, gym.spaces.Discrete)
@@ -309,7 +309,7 @@ def _one_line_error(capsys, argv: list[str]) -> str:
             "policy_kwargs.optimizer_kwargs has no argument 'betta' (did you mean 'betas'?)",
         ),
         (
-            "policy_kwargs={features_extractor_class: training.extractors:MapsExtractor, "
+            "policy_kwargs={features_extractor_class: robolab.training.deep.extractors:MapsExtractor, "
             "features_extractor_kwargs: {feature_dim: 3}}",
             "policy_kwargs.features_extractor_kwargs has no argument 'feature_dim'",
         ),
@@ -543,7 +543,7 @@ def test_cleaner_v1_trains_through_its_config(tmp_path, capsys) -> None:
     # ppo.yaml names the features extractor as a string; deep.py must import it, and the
     # run's Dict-observation policy must evaluate and load back.
     config = resolve_deep(
-        "robolab/Cleaner-v1",
+        "robolab/CleanerMaps-v0",
         "ppo",
         overrides={"n_envs": 1, "n_steps": 32, "batch_size": 32, "n_epochs": 1,
                    "eval_freq": 32, "eval_episodes": 1, "max_episode_steps": 32},
@@ -558,8 +558,7 @@ def test_cleaner_v1_trains_through_its_config(tmp_path, capsys) -> None:
 
 def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, monkeypatch) -> None:
     # train_env_kwargs reach the training envs only; the evaluation env is MuJoCo's.
-    import training.deep as deep
-
+    import robolab.training.deep.run as deep
     made = []
     real = deep.make_vec
 
@@ -570,7 +569,7 @@ def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, m
 
     monkeypatch.setattr(deep, "make_vec", spy)
     config = resolve_deep(
-        "robolab/CleanerTiles-v1",
+        "robolab/CleanerTiles-v0",
         "ppo",
         overrides={"n_envs": 1, "n_steps": 32, "batch_size": 32, "n_epochs": 1,
                    "eval_freq": 32, "eval_episodes": 1, "max_episode_steps": 8,
@@ -583,7 +582,7 @@ def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, m
     assert sorted(made) == [(False, False), (True, True)]
     assert len(runs.read_csv(result.run / runs.EVAL)) == 2
     # A sampling policy: repeatable for a seed, and it does sample.
-    env = gym.make("robolab/CleanerTiles-v1", layout="empty-6x6")
+    env = gym.make("robolab/CleanerTiles-v0", layout="empty-6x6")
     obs, _ = env.reset(seed=0)
     first = [int(DeepPolicy(result.run, seed=s)(obs)) for s in (1, 1)]
     assert first[0] == first[1]
@@ -601,17 +600,17 @@ def test_deterministic_must_be_a_bool() -> None:
 def test_a_bad_extractor_name_is_refused_before_training(tmp_path) -> None:
     with pytest.raises(ConfigError, match="features_extractor_class .* has no 'Nope'"):
         resolve_deep(
-            "robolab/Cleaner-v1",
+            "robolab/CleanerMaps-v0",
             "ppo",
-            overrides={"policy_kwargs": {"features_extractor_class": "training.extractors:Nope"}},
+            overrides={"policy_kwargs": {"features_extractor_class": "robolab.training.deep.extractors:Nope"}},
         )
 
 
 def test_a_deep_run_applies_its_env_wrapper_in_training_and_evaluation(tmp_path) -> None:
-    from training.policies import load_policy
+    from robolab.training.policies import load_policy
 
     config = _tiny("robolab/CartPoleContinuous-v0", "ppo",
-                   env_wrapper="estimation.observe:KalmanObservation")
+                   env_wrapper="robolab.estimation.observe:KalmanObservation")
     venv = make_vec(config)
     assert type(venv.envs[0]).__name__ == "KalmanObservation"  # SB3 wraps its Monitor
     venv.close()
@@ -619,7 +618,7 @@ def test_a_deep_run_applies_its_env_wrapper_in_training_and_evaluation(tmp_path)
     env, _ = load_policy(run)
     assert type(env).__name__ == "KalmanObservation"
     assert yaml.safe_load((run / "config.yaml").read_text())["env_wrapper"] == (
-        "estimation.observe:KalmanObservation"
+        "robolab.estimation.observe:KalmanObservation"
     )
 
 
@@ -630,8 +629,7 @@ def test_eval_same_episodes_plays_the_same_episodes_at_every_evaluation(
     # Record the first observation of every evaluation episode (each eval env's reset).
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    import training.deep as deep
-
+    import robolab.training.deep.run as deep
     starts: list[np.ndarray] = []
 
     class Record(VecEnvWrapper):

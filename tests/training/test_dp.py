@@ -7,7 +7,7 @@ import pytest
 
 from robolab.envs.grid_room import GridRoomEnv
 from robolab.planning import shortest_path
-from training.dp import (
+from robolab.training.dp import (
     ConvergenceError,
     bellman_residual,
     greedy_policy,

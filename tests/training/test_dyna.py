@@ -11,11 +11,13 @@ import robolab  # noqa: F401  (registers robolab/GridRoom-v0)
 from robolab import planning
 from robolab.envs.grid_room import GridRoomEnv
 from robolab.layouts import parse
-from training.config import resolve
-from training.dyna import UNKNOWN, CoverageDynaQ, TileModel, tiles_of
-from training.exploration import Constant, EpsilonGreedy
-from training.policies import evaluate, load_policy, make_run_env
-from training.train import make_tabular_agent, run_episode, train_tabular
+from robolab.training.config import resolve
+from robolab.training.evaluate import evaluate
+from robolab.training.policies import load_policy
+from robolab.training.tabular.discretize import make_run_env
+from robolab.training.tabular.dyna import UNKNOWN, CoverageDynaQ, TileModel, tiles_of
+from robolab.training.tabular.exploration import Constant, EpsilonGreedy
+from robolab.training.tabular.loop import make_tabular_agent, run_episode, train_tabular
 
 UP, DOWN, LEFT, RIGHT = range(4)
 # A ring of 8 tiles round a wall, entered from below. Free tiles in reading order:
@@ -113,7 +115,7 @@ def _agent(layout: str, seed: int, **kwargs) -> tuple:
 
 
 def _greedy_moves(config, agent) -> tuple[int, float]:
-    from training.policies import GreedyTabularPolicy
+    from robolab.training.tabular.agents import GreedyTabularPolicy
 
     result = evaluate(make_run_env(config.to_dict()), GreedyTabularPolicy(agent), 1)
     assert result["success_rate"] == 1.0
@@ -232,8 +234,8 @@ def test_push_tiles_switch_planning_off_and_learning_goes_on() -> None:
 def test_a_saved_and_loaded_planner_goes_on_exactly_as_the_original(tmp_path) -> None:
     # A resumed run loads its agent from a checkpoint: the learnt map and the planned states
     # must come back with the tables, or the resumed run learns without planning.
-    from training.tabular import TabularAgent
-    from training.train import make_explorer
+    from robolab.training.tabular.agents import TabularAgent
+    from robolab.training.tabular.loop import make_explorer
 
     config, env, agent = _agent(RING, seed=2)
     for _ in range(3):

@@ -1,4 +1,4 @@
-"""Estimator sweeps (training/estimate_sweep.py): the spec, the trials, resume, compare, report."""
+"""Estimator sweeps (training/experiments/estimate_sweep.py): the spec, the trials, resume, compare, report."""
 
 from __future__ import annotations
 
@@ -9,9 +9,16 @@ import pytest
 import yaml
 
 from robolab.cli import build_parser, main
-from training import estimate_sweep
-from training.stats import compare
-from training.sweep import TRIAL_FILE, SpecError, expand, parse_spec, read_trials, run_sweep
+from robolab.training.experiments import estimate_sweep
+from robolab.training.experiments.stats import compare
+from robolab.training.experiments.sweep import (
+    TRIAL_FILE,
+    SpecError,
+    expand,
+    parse_spec,
+    read_trials,
+    run_sweep,
+)
 
 CARTPOLE = "robolab/CartPoleContinuous-v0"
 # Tiny comparisons: 2 Monte Carlo runs of 30 steps, two estimators, two noise scales.
@@ -187,7 +194,7 @@ def test_compare_groups_an_estimator_sweep_lower_rmse_first(swept, capsys):
 
 @pytest.mark.slow
 def test_report_shows_an_estimator_sweep(swept, tmp_path):
-    from training.report import write_report
+    from robolab.training.experiments.report import write_report
 
     _, out = swept
     page = write_report(out, tmp_path / "est.html", video=False, reps=200)

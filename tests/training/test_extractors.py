@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import robolab  # noqa: F401
-from training.extractors import MapsExtractor, resolve_class
+from robolab.training.deep.extractors import MapsExtractor, resolve_class
 
 
 def _space(scales: int = 4, size: int = 24) -> gym.spaces.Dict:
@@ -44,10 +44,10 @@ def test_first_layer_is_grouped_by_scale() -> None:
 
 
 def test_resolve_class_by_name() -> None:
-    assert resolve_class("training.extractors:MapsExtractor") is MapsExtractor
-    assert resolve_class("training.extractors.MapsExtractor") is MapsExtractor
+    assert resolve_class("robolab.training.deep.extractors:MapsExtractor") is MapsExtractor
+    assert resolve_class("robolab.training.deep.extractors.MapsExtractor") is MapsExtractor
     with pytest.raises(ValueError, match="features_extractor_class .* has no 'NoSuchThing'"):
-        resolve_class("training.extractors:NoSuchThing")
+        resolve_class("robolab.training.deep.extractors:NoSuchThing")
     with pytest.raises(ValueError, match="name a class as 'module:Class'"):
         resolve_class("MapsExtractor")
 
@@ -56,7 +56,7 @@ def test_ppo_multi_input_policy_trains_on_cleaner_v1() -> None:
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    env = gym.make("robolab/Cleaner-v1", max_episode_steps=64)
+    env = gym.make("robolab/CleanerMaps-v0", max_episode_steps=64)
     model = PPO(
         "MultiInputPolicy",
         env,

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import pytest
 
-from training.config import (
+from robolab.training.config import (
     _UPPER,
     MAX_BINS,
     ConfigError,
     resolve,
     resolve_deep,
 )
-from training.sweep import SpecError, parse_spec, run_sweep
+from robolab.training.experiments.spec import SpecError
+from robolab.training.experiments.sweep import parse_spec, run_sweep
 
 CARTPOLE = "robolab/CartPole-v0"
 TABULAR = [

@@ -19,9 +19,10 @@ import robolab  # noqa: F401  (registers robolab/GridRoom-v0)
 from robolab.cli import main
 from robolab.controllers import RandomPolicy
 from robolab.layouts import parse
-from training.config import resolve
-from training.dp import value_iteration
-from training.markov import (
+from robolab.training.config import resolve
+from robolab.training.dp import value_iteration
+from robolab.training.evaluate import play
+from robolab.training.markov import (
     analyze_chain,
     analyze_policy,
     communicating_classes,
@@ -30,8 +31,8 @@ from training.markov import (
     policy_chain,
     stationary_distribution,
 )
-from training.policies import load_policy, play
-from training.train import train_tabular
+from robolab.training.policies import load_policy
+from robolab.training.tabular.loop import train_tabular
 
 UP, DOWN, LEFT, RIGHT = range(4)
 EPISODES = 10_000

@@ -6,18 +6,18 @@ import pytest
 
 from robolab.assets import models_dir
 from robolab.cli import run_json
-from training import runs
+from robolab.training import runs
 
 PRETRAINED = models_dir() / "pretrained" / "cleaner"
 
 
 def test_the_shipped_cleaner_is_a_small_run_directory() -> None:
     config = runs.load_config(PRETRAINED)
-    assert config["env"] == "robolab/CleanerTiles-v1" and config["algo"] == "ppo"
+    assert config["env"] == "robolab/CleanerTiles-v0" and config["algo"] == "ppo"
     # Trained only on generated rooms: no built-in layout in its settings.
     assert config["env_kwargs"]["layout"] == "random"
     assert (PRETRAINED / "best_policy.json").is_file() and (PRETRAINED / "README.md").is_file()
-    # Code-free only: no pickle ships (training/safe_policy.py's format).
+    # Code-free only: no pickle ships (training/deep/safe_policy.py's format).
     assert not list(PRETRAINED.glob("*.zip")) and not list(PRETRAINED.glob("*.pkl"))
     size = sum(p.stat().st_size for p in PRETRAINED.iterdir())
     assert size < 4_000_000

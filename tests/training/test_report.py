@@ -1,4 +1,4 @@
-"""robolab report (training/report.py): one self-contained HTML page, checked in a browser."""
+"""robolab report (training/experiments/report.py): one self-contained HTML page, checked in a browser."""
 
 from __future__ import annotations
 
@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 
 from robolab.cli import main
-from training import report, runs
-from training.config import resolve
-from training.train import train_tabular
+from robolab.training import runs
+from robolab.training.config import resolve
+from robolab.training.experiments import report
+from robolab.training.tabular.loop import train_tabular
 
 pytest.importorskip("rliable", reason="pip install rliable")
 
@@ -102,7 +103,7 @@ def test_sweep_report_has_the_compare_table_and_plots(sweep, tmp_path):
         assert f"<h2>{title}</h2>" in text
     assert "<td>CartPole-v0 q-learning</td><td>2</td>" in text
     # robolab compare's own resample counts (the page used 2000 while compare used 1000)
-    from training.stats import POI_REPS, REPS
+    from robolab.training.experiments.stats import POI_REPS, REPS
 
     assert f"(rliable, {REPS} resamples; P(X &gt; Y) {POI_REPS})" in text
     data = page_data(page)
@@ -112,7 +113,7 @@ def test_sweep_report_has_the_compare_table_and_plots(sweep, tmp_path):
 
 
 def test_estimator_comparison_report(tmp_path):
-    from estimation.compare import compare
+    from robolab.estimation.compare import compare
 
     folder = tmp_path / "estimate"
     compare("robolab/CartPoleContinuous-v0", "kf,fd", runs=3, steps=40, seed=0).write(folder)

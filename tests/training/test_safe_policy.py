@@ -1,4 +1,4 @@
-"""A run directory from someone else runs none of their code (training/safe_policy.py).
+"""A run directory from someone else runs none of their code (training/deep/safe_policy.py).
 
 Every pickled file of a deep run (the model zips' serialized spaces, VecNormalize's
 statistics, the replay buffer) gets a payload that writes a marker file when unpickled;
@@ -24,9 +24,9 @@ import pytest
 import yaml
 
 from robolab.cli import main
-from training import runs
-from training.config import ConfigError
-from training.deep import (
+from robolab.training import runs
+from robolab.training.config import ConfigError
+from robolab.training.deep.run import (
     build_model,
     export_run,
     init_policy,
@@ -36,8 +36,13 @@ from training.deep import (
     resolve_deep,
     train_deep,
 )
-from training.policies import DeepPolicy, load_policy, policy_source
-from training.safe_policy import read_policy, space_from_json, space_to_json, write_policy
+from robolab.training.deep.safe_policy import (
+    read_policy,
+    space_from_json,
+    space_to_json,
+    write_policy,
+)
+from robolab.training.policies import DeepPolicy, load_policy, policy_source
 
 
 class Payload:
@@ -296,7 +301,7 @@ def _hostile_module(tmp_path: Path, monkeypatch) -> tuple[str, Path]:
         ({"env_wrapper": "MODULE:Anything"}, "is outside those packages"),
         ({"env_wrapper": [{"MODULE:Anything": {}}]}, "is outside those packages"),
         ({"env_wrapper": "robolab.fileio:os.system"}, "reaches into another module"),
-        ({"env_wrapper": "training.wrappers:import_named"}, "is not a Wrapper"),
+        ({"env_wrapper": "robolab.training.wrappers:import_named"}, "is not a Wrapper"),
         ({"env": "MODULE:Anything-v0"}, "names a module to import"),
     ],
 )
@@ -357,7 +362,7 @@ def test_policy_kwargs_take_data_only(text):
 def test_policy_kwargs_read_as_the_shipped_configs_mean_them():
     import torch.nn as nn
 
-    from training.config import DEEP_DIR
+    from robolab.training.config import DEEP_DIR
 
     texts = set()
     for file in DEEP_DIR.glob("*.yaml"):
@@ -439,7 +444,7 @@ def _observations(space: gym.Space, n: int = 1000) -> list:
         ("robolab/CartPoleContinuous-v0", "sac", {"policy_kwargs": "dict(net_arch=[32, 32])"}),
         ("robolab/CartPoleContinuous-v0", "td3", {"policy_kwargs": "dict(net_arch=[32, 32])"}),
         (
-            "robolab/CleanerTiles-v1",
+            "robolab/CleanerTiles-v0",
             "ppo",
             {
                 "env_kwargs": {"layout": "empty-6x6"},
@@ -456,7 +461,7 @@ def test_the_code_free_policy_acts_as_the_sb3_model(env_id, algo, overrides, tmp
     safe = read_policy(tmp_path / "p.json")
     assert safe.policy.observation_space == model.observation_space
     assert type(safe.policy) is type(model.policy)
-    if env_id == "robolab/CleanerTiles-v1":
+    if env_id == "robolab/CleanerTiles-v0":
         assert type(safe.policy.features_extractor).__name__ == "MapsExtractor"
     if algo == "dqn":
         assert 0 < safe.exploration_rate == model.exploration_rate < 1
@@ -485,7 +490,7 @@ def test_the_code_free_policy_acts_as_the_sb3_model(env_id, algo, overrides, tmp
 
 
 def test_a_deep_run_reads_the_same_policy_from_either_format(sac_run):
-    from training.policies import _Sb3Policy
+    from robolab.training.policies import _Sb3Policy
 
     obs = np.random.default_rng(2).normal(scale=3, size=(1000, 4))
     for which, name, norm in (
@@ -548,8 +553,8 @@ def test_train_resume_says_it_runs_the_runs_code(capsys):
 
 
 def test_load_policy_of_a_tabular_run_names_no_code(tmp_path, monkeypatch):
-    from training.config import resolve
-    from training.train import train_tabular
+    from robolab.training.config import resolve
+    from robolab.training.tabular.loop import train_tabular
 
     module, marker = _hostile_module(tmp_path, monkeypatch)
     run = train_tabular(
@@ -573,8 +578,8 @@ def test_export_refuses_a_tabular_run(tmp_path):
 
 
 def test_a_tabular_team_run_checks_its_wrappers_before_its_config(tmp_path, monkeypatch, capsys):
-    from training.config import resolve
-    from training.team_tabular import train_team_tabular
+    from robolab.training.config import resolve
+    from robolab.training.tabular.team import train_team_tabular
 
     module, marker = _hostile_module(tmp_path, monkeypatch)
     config = resolve("robolab/TeamGrid-v0", "q-learning", episodes=2)
@@ -586,7 +591,7 @@ def test_a_tabular_team_run_checks_its_wrappers_before_its_config(tmp_path, monk
 
 
 def test_policy_kwargs_keep_infinite_floats_and_strings_apart():
-    from training.safe_policy import _decode, _encode
+    from robolab.training.deep.safe_policy import _decode, _encode
 
     kwargs = {"a": float("inf"), "b": "inf", "c": [float("-inf"), 1.5], "d": {"e": None}}
     text = json.dumps(_encode(kwargs, "test"), allow_nan=False)

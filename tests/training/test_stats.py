@@ -1,4 +1,4 @@
-"""robolab compare (training/stats.py): rliable's intervals on hand-written runs."""
+"""robolab compare (training/experiments/stats.py): rliable's intervals on hand-written runs."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from robolab.cli import main
-from training import stats
-from training.stats import CURVE_REPS, POI_REPS, compare
+from robolab.training.experiments import stats
+from robolab.training.experiments.stats import CURVE_REPS, POI_REPS, compare
 
 rliable_metrics = pytest.importorskip("rliable.metrics", reason="pip install rliable")
 from rliable import library  # noqa: E402
@@ -269,7 +269,7 @@ def test_rliable_comes_without_archs_volatility_models_and_arch_stays_whole():
 
     code = (
         "import sys\n"
-        "from training.stats import _library\n"
+        "from robolab.training.experiments.stats import _library\n"
         "_library()\n"
         "print(any(m.startswith('statsmodels') for m in sys.modules))\n"
         "import arch\n"

@@ -16,18 +16,18 @@ import yaml
 
 from robolab.cli import main
 from robolab.fileio import DirectoryLockedError
-from training import runs
-from training.config import resolve
-from training.sweep import (
+from robolab.training import runs
+from robolab.training.config import resolve
+from robolab.training.experiments.spec import SpecError
+from robolab.training.experiments.sweep import (
     TRIAL_FILE,
-    SpecError,
     expand,
     load_spec,
     parse_spec,
     read_trials,
     run_sweep,
 )
-from training.train import train_tabular
+from robolab.training.tabular.loop import train_tabular
 
 from .at_episode import at_episode, hold_for_ctrl_c
 
@@ -196,9 +196,8 @@ def test_a_different_spec_is_refused_in_the_same_directory(tmp_path, small_spec)
 
 
 def test_a_failing_trial_is_its_row_not_the_sweeps_end(tmp_path, monkeypatch):
-    import training.train
-
-    real = training.train.train_tabular
+    import robolab.training.tabular.loop
+    real = robolab.training.tabular.loop.train_tabular
 
     def flaky(config, *args, **kwargs):
         if config.seed == 0:
@@ -206,7 +205,7 @@ def test_a_failing_trial_is_its_row_not_the_sweeps_end(tmp_path, monkeypatch):
         return real(config, *args, **kwargs)
 
     # the local pool forks, so its workers see the patched function
-    monkeypatch.setattr(training.train, "train_tabular", flaky)
+    monkeypatch.setattr(robolab.training.tabular.loop, "train_tabular", flaky)
     spec = parse_spec({"env": CARTPOLE, "algo": "q-learning", "seeds": 2, "overrides": SMALL})
     result = run_sweep(spec, tmp_path / "sweep", workers=2, log=lambda m: None)
     rows = read_trials(tmp_path / "sweep")
@@ -214,7 +213,7 @@ def test_a_failing_trial_is_its_row_not_the_sweeps_end(tmp_path, monkeypatch):
     assert rows[0]["error"] == "RuntimeError: the env could not be built on this worker"
     assert (result.done, result.failed) == (1, 1)
     # the rerun runs the failed trial again, and only it
-    monkeypatch.setattr(training.train, "train_tabular", real)
+    monkeypatch.setattr(robolab.training.tabular.loop, "train_tabular", real)
     again = run_sweep(spec, tmp_path / "sweep", workers=2, log=lambda m: None)
     assert (again.kept, again.ran, again.done) == (1, 1, 2)
 
@@ -332,9 +331,9 @@ def test_sigkill_half_way_loses_no_finished_trial(tmp_path):
 # -- Ray -------------------------------------------------------------------------------------------
 @pytest.fixture
 def ray_head():
-    """A head this test starts and stops itself (see training.sweep.local_ray_head)."""
+    """A head this test starts and stops itself (see robolab.training.experiments.sweep.local_ray_head)."""
     pytest.importorskip("ray")
-    from training.sweep import local_ray_head
+    from robolab.training.experiments.sweep import local_ray_head
 
     with local_ray_head(num_cpus=2) as address:
         yield address
@@ -418,16 +417,15 @@ def test_the_pool_runs_longer_trials_first(tmp_path):
 
 
 def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    import training.sweep
-
-    real = training.sweep.run_trial
+    import robolab.training.experiments.sweep
+    real = robolab.training.experiments.sweep.run_trial
 
     def dies(trial, run_dir):
         if trial["seed"] == 0:
             os._exit(3)  # the worker process ends without a row (killed, out of memory)
         return real(trial, run_dir)
 
-    monkeypatch.setattr(training.sweep, "run_trial", dies)  # the pool forks: workers see it
+    monkeypatch.setattr(robolab.training.experiments.sweep, "run_trial", dies)  # the pool forks: workers see it
     spec = parse_spec({"env": CARTPOLE, "algo": "q-learning", "seeds": 2, "overrides": SMALL})
     messages: list[str] = []
     result = run_sweep(spec, tmp_path / "sweep", workers=1, log=messages.append)
@@ -439,16 +437,15 @@ def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, mo
 
 # -- limits, exit codes and messages ---------------------------------------------------------------
 def test_a_failed_trial_makes_the_command_exit_non_zero_and_names_it(tmp_path, monkeypatch, capsys):
-    import training.train
-
-    real = training.train.train_tabular
+    import robolab.training.tabular.loop
+    real = robolab.training.tabular.loop.train_tabular
 
     def flaky(config, *args, **kwargs):
         if config.seed == 1:
             raise RuntimeError("the env could not be built on this worker")
         return real(config, *args, **kwargs)
 
-    monkeypatch.setattr(training.train, "train_tabular", flaky)  # the pool forks: workers see it
+    monkeypatch.setattr(robolab.training.tabular.loop, "train_tabular", flaky)  # the pool forks: workers see it
     spec = write_spec(
         tmp_path / "s.yaml", env=CARTPOLE, algo="q-learning", seeds=3, overrides=SMALL
     )
@@ -465,13 +462,14 @@ def test_a_failed_trial_makes_the_command_exit_non_zero_and_names_it(tmp_path, m
     assert f"failed: {read_trials(tmp_path / 'text')[1]['trial']}: {error}" in text
     assert "run the same command again to resume" in text
     # the rerun runs the failed trial, and exits 0 once every trial is done
-    monkeypatch.setattr(training.train, "train_tabular", real)
+    monkeypatch.setattr(robolab.training.tabular.loop, "train_tabular", real)
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["failed_trials"] == []
 
 
 def test_sizes_past_the_bounds_are_refused_with_the_count_and_the_bound(tmp_path):
-    from training.sweep import MAX_TRIALS, MAX_WORKERS
+    from robolab.training.experiments.spec import MAX_TRIALS
+    from robolab.training.experiments.sweep import MAX_WORKERS
 
     base = {"env": CARTPOLE, "algo": "q-learning"}
     cases = [
@@ -560,11 +558,11 @@ def test_a_damaged_sweep_yaml_says_so_and_how_to_recover(tmp_path, small_spec):
 def test_a_full_disk_in_a_worker_is_one_line_from_the_driver(tmp_path, monkeypatch, capfd, where):
     import errno
 
-    import training.runs
-    import training.sweep
+    import robolab.training.experiments.sweep
+    import robolab.training.runs
     from robolab.fileio import disk_full_error
 
-    module = training.sweep if where == "trial.json" else training.runs
+    module = robolab.training.experiments.sweep if where == "trial.json" else robolab.training.runs
     real = module.atomic_write_text
 
     def full(path, text):
@@ -632,7 +630,7 @@ def test_ray_address_where_no_ray_answers_gives_up_in_time(tmp_path):
     # In a process of its own: the connection Ray keeps trying ends with that process.
     script = f"""
 import socket, sys, threading
-from training.sweep import parse_spec, run_sweep
+from robolab.training.experiments.sweep import parse_spec, run_sweep
 server = socket.socket()  # accepts connections and says nothing, as no Ray head does
 server.bind(("127.0.0.1", 0))
 server.listen()

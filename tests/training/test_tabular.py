@@ -10,18 +10,8 @@ import pytest
 
 import robolab  # noqa: F401
 from robolab.layouts import parse
-from training.dp import policy_evaluation, value_iteration
-from training.exploration import (
-    UCB,
-    Constant,
-    EpsilonGreedy,
-    Exponential,
-    Greedy,
-    Linear,
-    Softmax,
-    argmax_random,
-)
-from training.tabular import (
+from robolab.training.dp import policy_evaluation, value_iteration
+from robolab.training.tabular.agents import (
     ExpectedSarsa,
     MonteCarloControl,
     NStepSarsa,
@@ -33,6 +23,16 @@ from training.tabular import (
     mc_prediction,
     off_policy_mc_prediction,
     td_prediction,
+)
+from robolab.training.tabular.exploration import (
+    UCB,
+    Constant,
+    EpsilonGreedy,
+    Exponential,
+    Greedy,
+    Linear,
+    Softmax,
+    argmax_random,
 )
 
 CORRIDOR = parse("#E....O#")  # 6 free tiles in a row; the exit at the east end

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from robolab.cli import run_json
-from training import runs
-from training.deep import make_vec, resolve_deep, train_deep
+from robolab.training import runs
+from robolab.training.deep.run import make_vec, resolve_deep, train_deep
 
 SMALL = "######\n#....#\n#....#\n#....#\n##E###"
 TINY = {
@@ -54,7 +54,7 @@ def test_tiny_ppo_run_is_evaluated_by_evaluate(tmp_path):
 @pytest.mark.slow  # trains, renders and reports: several seconds
 def test_train_with_settings_between_options_then_render_and_report(tmp_path, capsys):
     from robolab.cli import main
-    from training.report import write_report
+    from robolab.training.experiments.report import write_report
 
     room = tmp_path / "small.txt"
     room.write_text(SMALL)
@@ -83,8 +83,7 @@ def test_train_with_settings_between_options_then_render_and_report(tmp_path, ca
 def test_ctrl_c_keeps_a_checkpoint_and_resume_finishes_the_team_run(
     tmp_path, monkeypatch, ctrl_c_after_first_checkpoint
 ):
-    import training.deep as deep
-
+    import robolab.training.deep.run as deep
     saved = ctrl_c_after_first_checkpoint
     overrides = {**TINY, "checkpoint_freq": 64}
     config = resolve_deep("robolab/TeamCleaner-v0", "ppo", n_timesteps=256, overrides=overrides)

@@ -8,8 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from training import runs
-from training.deep import EVAL_SEED_OFFSET, TeamPolicy, resolve_deep, train_deep
+from robolab.team import TeamPolicy
+from robolab.training import runs
+from robolab.training.deep.run import EVAL_SEED_OFFSET, resolve_deep, train_deep
 
 SMALL = "######\n#....#\n#....#\n#....#\n##E###"
 # 2 robots = 2 SB3 slots: a rollout of 64 steps is 128 timesteps; evaluations every 256.
@@ -45,8 +46,8 @@ def team_run(tmp_path_factory):
 
 def _replay(run, which: str, seeds) -> dict:
     """The run's saved policy (``which``) played on ``seeds`` in the run's own team env."""
-    from training.policies import DeepPolicy
-    from training.team_runs import evaluate_team, make_team_env
+    from robolab.training.policies import DeepPolicy
+    from robolab.training.team_runs import evaluate_team, make_team_env
 
     env = make_team_env(runs.load_config(run))
     try:
@@ -80,8 +81,7 @@ def test_best_model_is_the_policy_of_the_best_evaluation(team_run):
 
 
 def test_evaluation_seeds_follow_eval_same_episodes(tmp_path, monkeypatch):
-    import training.team_runs as team_runs
-
+    import robolab.training.team_runs as team_runs
     real, played = team_runs.evaluate_team, {}
 
     def record(env, policy, seeds):
@@ -124,8 +124,7 @@ def test_target_return_stops_a_team_run_at_its_first_evaluation(tmp_path):
 def test_ctrl_c_then_resume_keeps_one_evaluation_per_eval_freq(
     tmp_path, monkeypatch, ctrl_c_after_first_checkpoint
 ):
-    import training.deep as deep
-
+    import robolab.training.deep.run as deep
     saved = ctrl_c_after_first_checkpoint
     result = train_deep(_tiny(1024, checkpoint_freq=384), tmp_path, progress=False)
     # The checkpoint at 384 (3 rollouts of 128), stopped at the next step: the evaluation at
@@ -184,7 +183,7 @@ def test_evaluate_plays_best_model_and_final_plays_model(team_run, tmp_path, cap
 
 
 def test_report_of_a_team_run_shows_its_evaluations(team_run, tmp_path):
-    from training.report import write_report
+    from robolab.training.experiments.report import write_report
 
     page = write_report(team_run, tmp_path / "report.html", video=False, progress=lambda m: None)
     text = page.read_text()
@@ -199,7 +198,7 @@ def test_report_of_a_team_run_shows_its_evaluations(team_run, tmp_path):
 @pytest.mark.slow  # two tiny team trainings in a sweep: several seconds
 def test_a_sweep_of_team_runs_fills_its_evaluations_and_compare_scores_them(tmp_path, capsys):
     from robolab.cli import main
-    from training.sweep import parse_spec, read_trials, run_sweep
+    from robolab.training.experiments.sweep import parse_spec, read_trials, run_sweep
 
     room = tmp_path / "small.txt"
     room.write_text(SMALL)

@@ -10,9 +10,9 @@ import pytest
 
 from robolab.cli import main
 from robolab.envs.team_grid import TeamGridEnv
-from training.config import resolve
-from training.tabular import TabularAgent
-from training.team_tabular import greedy_team_episode, team_episode, train_team_tabular
+from robolab.training.config import resolve
+from robolab.training.tabular.agents import TabularAgent
+from robolab.training.tabular.team import greedy_team_episode, team_episode, train_team_tabular
 
 # Three tiles in a row above the entrance: two robots need 4 moves each by the plan (one
 # each way), but they leave the doorway one after another, so the team needs 5 steps.
@@ -29,7 +29,7 @@ def room(tmp_path):
 def test_team_episode_trains_one_table_per_robot():
     env = TeamGridEnv(robots=2, layout=TINY, observation="frontier", max_steps=50)
     config = resolve("robolab/TeamGrid-v0", "q-learning", overrides={"env_kwargs": {}})
-    from training.train import make_tabular_agent
+    from robolab.training.tabular.loop import make_tabular_agent
 
     n = env.observation_space("robot_0").n
     agents = [make_tabular_agent(config, n, 4) for _ in range(2)]
@@ -94,7 +94,7 @@ def test_team_runs_refuse_dyna_planning(tmp_path):
 
 
 def test_a_sweep_trains_team_runs(tmp_path, room):
-    from training.sweep import parse_spec, read_trials, run_sweep
+    from robolab.training.experiments.sweep import parse_spec, read_trials, run_sweep
 
     overrides = {"env_kwargs": {"layout": str(room)}, "episodes": 10, "eval_every": 5}
     overrides["max_episode_steps"] = 20
@@ -109,7 +109,8 @@ def test_a_sweep_trains_team_runs(tmp_path, room):
 
 
 def test_a_sweep_spec_names_team_ids_with_did_you_mean():
-    from training.sweep import SpecError, parse_spec
+    from robolab.training.experiments.spec import SpecError
+    from robolab.training.experiments.sweep import parse_spec
 
     spec = parse_spec({"env": ["robolab/TeamGrid-v0", "TeamCleaner-v0"], "algo": "ppo"})
     assert spec.envs == ["robolab/TeamGrid-v0", "TeamCleaner-v0"]
@@ -119,8 +120,8 @@ def test_a_sweep_spec_names_team_ids_with_did_you_mean():
 
 @pytest.mark.slow  # trains, renders and reports: several seconds
 def test_render_report_and_compare_a_team_sweep(tmp_path, room, capsys):
-    from training.report import write_report
-    from training.sweep import parse_spec, read_trials, run_sweep
+    from robolab.training.experiments.report import write_report
+    from robolab.training.experiments.sweep import parse_spec, read_trials, run_sweep
 
     overrides = {"env_kwargs": {"layout": str(room)}, "episodes": 20, "eval_every": 10}
     overrides["max_episode_steps"] = 20

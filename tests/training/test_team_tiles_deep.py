@@ -8,9 +8,9 @@ import torch
 
 from robolab.assets import models_dir
 from robolab.cli import run_json
-from training.config import ConfigError
-from training.deep import build_model, init_policy, make_vec, resolve_deep, train_deep
-from training.policies import DeepPolicy
+from robolab.training.config import ConfigError
+from robolab.training.deep.run import build_model, init_policy, make_vec, resolve_deep, train_deep
+from robolab.training.policies import DeepPolicy
 
 PRETRAINED = models_dir() / "pretrained" / "cleaner"
 SMALL = "######\n#....#\n#....#\n#....#\n##E###"

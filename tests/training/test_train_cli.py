@@ -15,8 +15,13 @@ import numpy as np
 import pytest
 
 from robolab.cli import main
-from training.config import ConfigError, parse_overrides, resolve
-from training.discretize import Bins, DiscretizeAction, DiscretizeObservation, tabular_env
+from robolab.training.config import ConfigError, parse_overrides, resolve
+from robolab.training.tabular.discretize import (
+    Bins,
+    DiscretizeAction,
+    DiscretizeObservation,
+    tabular_env,
+)
 
 from .at_episode import KILL_9, at_episode
 
@@ -149,7 +154,7 @@ def test_train_on_the_grid_and_the_discrete_cleaner(tmp_path, capsys) -> None:
             "it takes task, action_type,",
         ),
         (
-            _argv("Cleaner-v1", "sarsa", "env_kwargs.rewards.clen=1"),
+            _argv("CleanerMaps-v0", "sarsa", "env_kwargs.rewards.clen=1"),
             "unknown reward weight 'clen' (did you mean 'clean'?)",
         ),
         (
@@ -164,9 +169,9 @@ def test_train_on_the_grid_and_the_discrete_cleaner(tmp_path, capsys) -> None:
             _argv(
                 "CartPole-v0",
                 "sarsa",
-                "env_wrapper={estimation.observe:CartPoleEstimate: {observ: raw}}",
+                "env_wrapper={robolab.estimation.observe:CartPoleEstimate: {observ: raw}}",
             ),
-            "env_wrapper estimation.observe:CartPoleEstimate has no argument 'observ' "
+            "env_wrapper robolab.estimation.observe:CartPoleEstimate has no argument 'observ' "
             "(did you mean 'observe'?)",
         ),
         (_argv("TeamGrid-v0", "sarsa", "env_kwargs.robts=2"), "(did you mean 'robots'?)"),
@@ -210,8 +215,8 @@ def test_a_config_file_that_is_not_yaml_is_one_line(tmp_path, capsys) -> None:
 
 def test_a_run_that_fails_before_training_leaves_no_directory(tmp_path, monkeypatch) -> None:
     from robolab.fileio import DiskFullError, disk_full_error
-    from training import runs
-    from training.train import train_tabular
+    from robolab.training import runs
+    from robolab.training.tabular.loop import train_tabular
 
     def full(run, config):
         raise disk_full_error(run / runs.CONFIG)
@@ -325,7 +330,7 @@ def test_ctrl_c_or_sigterm_keeps_the_q_table_the_metrics_and_a_checkpoint(tmp_pa
     run = metrics.parent
     rows = len(metrics.read_text().splitlines()) - 1
     assert said == rows > 20  # what it says is what metrics.csv holds
-    from training.tabular import TabularAgent, read_extra
+    from robolab.training.tabular.agents import TabularAgent, read_extra
 
     agent = TabularAgent.load(run / "q_table.npz")
     assert agent.episode == rows  # every finished episode is in both the table and the CSV
@@ -384,7 +389,7 @@ def _metrics(run: Path, name: str = "metrics.csv") -> list[dict[str, str]]:
 
 
 def _small_config(episodes: int = 60, seed: int = 5, algo: str = "q-learning"):
-    from training.config import parse_overrides
+    from robolab.training.config import parse_overrides
 
     return resolve(
         "robolab/CartPole-v0", algo, overrides=parse_overrides(SMALL), episodes=episodes, seed=seed
@@ -392,8 +397,9 @@ def _small_config(episodes: int = 60, seed: int = 5, algo: str = "q-learning"):
 
 
 def test_a_run_hands_back_its_best_evaluation_and_final_on_request(tmp_path, capsys) -> None:
-    from training.policies import evaluate, load_policy
-    from training.tabular import TabularAgent, read_extra
+    from robolab.training.evaluate import evaluate
+    from robolab.training.policies import load_policy
+    from robolab.training.tabular.agents import TabularAgent, read_extra
 
     argv = _argv("CartPole-v0", "q-learning", "--episodes", "60", "--seed", "5")
     summary = _train(tmp_path, capsys, *argv, *SMALL)
@@ -419,8 +425,7 @@ def test_a_run_hands_back_its_best_evaluation_and_final_on_request(tmp_path, cap
 
 
 def _sigterm_at(monkeypatch, episode: int) -> None:
-    from training import train
-
+    from robolab.training.tabular import loop as train
     real, count = train.run_episode, [0]
 
     def run_episode(env, agent):
@@ -436,8 +441,8 @@ def _sigterm_at(monkeypatch, episode: int) -> None:
 def test_sigterm_then_resume_writes_what_an_uninterrupted_run_writes(
     tmp_path, monkeypatch, algo
 ) -> None:
-    from training.tabular import TabularAgent
-    from training.train import resume_tabular, train_tabular
+    from robolab.training.tabular.agents import TabularAgent
+    from robolab.training.tabular.loop import resume_tabular, train_tabular
 
     whole = train_tabular(_small_config(algo=algo), tmp_path / "a", progress=False)
     with monkeypatch.context() as m:
@@ -456,7 +461,7 @@ def test_sigterm_then_resume_writes_what_an_uninterrupted_run_writes(
 
 @pytest.mark.slow
 def test_kill_9_then_resume_writes_what_an_uninterrupted_run_writes(tmp_path) -> None:
-    from training.train import resume_tabular, train_tabular
+    from robolab.training.tabular.loop import resume_tabular, train_tabular
 
     runs = tmp_path / "runs"
     argv = ["--episodes", "200", "--seed", "5", *SMALL]
@@ -473,7 +478,7 @@ def test_kill_9_then_resume_writes_what_an_uninterrupted_run_writes(tmp_path) ->
 
 
 def test_a_corrupted_checkpoint_is_skipped_for_the_one_before(tmp_path, capsys) -> None:
-    from training.train import resume_tabular, train_tabular
+    from robolab.training.tabular.loop import resume_tabular, train_tabular
 
     whole = train_tabular(_small_config(episodes=30), tmp_path / "a", progress=False)
     run = train_tabular(_small_config(episodes=30), tmp_path / "b", progress=False).run
@@ -485,8 +490,8 @@ def test_a_corrupted_checkpoint_is_skipped_for_the_one_before(tmp_path, capsys) 
 
 
 def test_a_second_writer_of_a_run_is_refused(tmp_path, capsys) -> None:
-    from training import runs
-    from training.train import train_tabular
+    from robolab.training import runs
+    from robolab.training.tabular.loop import train_tabular
 
     run = train_tabular(_small_config(episodes=20), tmp_path, progress=False).run
     before = (run / "metrics.csv").read_bytes()
@@ -500,8 +505,8 @@ def test_a_second_writer_of_a_run_is_refused(tmp_path, capsys) -> None:
 def test_a_full_disk_keeps_whole_rows_and_says_so(tmp_path, monkeypatch, capsys) -> None:
     import errno
 
-    from training import runs
-    from training.train import resume_tabular
+    from robolab.training import runs
+    from robolab.training.tabular.loop import resume_tabular
 
     real = os.write
     state = {"rows": 0}
@@ -550,7 +555,7 @@ def test_a_full_disk_keeps_whole_rows_and_says_so(tmp_path, monkeypatch, capsys)
     ],
 )
 def test_resume_of_a_damaged_run_is_one_line(tmp_path, capsys, damage, message) -> None:
-    from training.train import train_tabular
+    from robolab.training.tabular.loop import train_tabular
 
     config = _small_config(episodes=10)
     config.alpha = 0.2
@@ -563,7 +568,7 @@ def test_resume_of_a_damaged_run_is_one_line(tmp_path, capsys, damage, message) 
 
 @pytest.mark.parametrize("keep", [0, 100])
 def test_evaluate_of_an_empty_or_truncated_table_is_one_line(tmp_path, capsys, keep) -> None:
-    from training.train import train_tabular
+    from robolab.training.tabular.loop import train_tabular
 
     run = train_tabular(_small_config(episodes=10), tmp_path, progress=False).run
     for name in ("q_table.npz", "q_table_best.npz"):
@@ -584,8 +589,8 @@ def test_evaluate_and_render_refuse_a_negative_seed(tmp_path, capsys) -> None:
 def test_the_learning_curve_leaves_matplotlibs_global_state_alone(tmp_path) -> None:
     import matplotlib
 
-    from training import runs
-    from training.train import train_tabular
+    from robolab.training import runs
+    from robolab.training.tabular.loop import train_tabular
 
     run = train_tabular(_small_config(episodes=10), tmp_path, progress=False).run
     before = matplotlib.get_backend()
@@ -599,8 +604,8 @@ def test_the_learning_curve_leaves_matplotlibs_global_state_alone(tmp_path) -> N
 
 
 def test_a_deep_run_hands_back_best_model_by_default_and_model_with_final(tmp_path) -> None:
-    from training import runs
-    from training.policies import policy_source
+    from robolab.training import runs
+    from robolab.training.policies import policy_source
 
     run = tmp_path / "CartPole-v0__ppo__0__x"
     run.mkdir()
@@ -621,7 +626,7 @@ def test_a_deep_run_hands_back_best_model_by_default_and_model_with_final(tmp_pa
 
 
 def test_render_takes_a_table_file_as_well_as_a_run(tmp_path, capsys) -> None:
-    from training.train import train_tabular
+    from robolab.training.tabular.loop import train_tabular
 
     run = train_tabular(_small_config(episodes=10), tmp_path, progress=False).run
     video = tmp_path / "best.gif"

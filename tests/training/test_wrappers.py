@@ -7,8 +7,8 @@ import pytest
 from gymnasium.wrappers import ClipReward, TimeAwareObservation
 
 import robolab  # noqa: F401
-from training.config import ConfigError, resolve
-from training.wrappers import resolve_wrapper
+from robolab.training.config import ConfigError, resolve
+from robolab.training.wrappers import resolve_wrapper
 
 
 def test_names_kwargs_and_lists_resolve_in_order() -> None:

@@ -1,5 +1,5 @@
 # Hyperparameters of the tabular learners by env id (the layout of RL Zoo's files).
-# Every key is a field of training.config.TabularConfig; `robolab train ... key=value`
+# Every key is a field of robolab.training.config.TabularConfig; `robolab train ... key=value`
 # overrides any of them (nested keys with dots: env_kwargs.layout=seed-room-b).
 # `algos:` holds per-algorithm overrides. A run keeps its best greedy evaluation as
 # q_table_best.npz (what `robolab evaluate` / `render` use; --final for q_table.npz), so
@@ -55,7 +55,7 @@ robolab/GridRoom-v0:
       algos:
         q-learning:
           # Q-learning on the visited mask (the Markov state) with Dyna planning on the map
-          # the robot learns as it moves (training/dyna.py). Values start below every return
+          # the robot learns as it moves (training/tabular/dyna.py). Values start below every return
           # (q_init) so planned values always win; moves are deterministic, so the step size
           # is 1. The greedy walk (one episode: it is deterministic) is evaluated every 10.
           env_kwargs: {observation: visited}
@@ -82,7 +82,7 @@ robolab/CleanerDiscrete-v0:
   eval_episodes: 1
 
 robolab/TeamGrid-v0:
-  # Independent Q-learning (training/team_tabular.py): one table per robot, the teammates
+  # Independent Q-learning (training/tabular/team.py): one table per robot, the teammates
   # part of its world. Each robot observes GridRoom's frontier code of its own tile on the
   # team's shared cleaned mask (which way the nearest uncleaned tile is, and its four
   # neighbours' status) times its teammates' tiles: the frontier generalises over the 2**n

@@ -1,4 +1,4 @@
-env: robolab/CleanerTiles-v1
+env: robolab/CleanerTiles-v0
 algo: ppo
 seed: 0
 n_envs: 8
@@ -31,5 +31,5 @@ algo_kwargs:
   n_epochs: 4
   ent_coef: 0.01
   learning_rate: 0.0003
-  policy_kwargs: dict(features_extractor_class='training.extractors:MapsExtractor',
+  policy_kwargs: dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor',
     net_arch=[128, 128])

@@ -79,10 +79,10 @@ robolab/GridRoom-v0:
   learning_rate: 0.0003
 
 # The learning cleaner: Dict observation (multi-scale maps + vector) through the small
-# scale-grouped CNN of training/extractors.py. No VecNormalize: the maps are uint8 images
+# scale-grouped CNN of training/deep/extractors.py. No VecNormalize: the maps are uint8 images
 # that SB3 scales itself and the vector is already in [-1, 1]. Needs deep.py to resolve a
-# features_extractor_class given as 'module:Class' (training.extractors.resolve_class).
-robolab/Cleaner-v1:
+# features_extractor_class given as 'module:Class' (robolab.training.deep.extractors.resolve_class).
+robolab/CleanerMaps-v0:
   n_envs: 4
   n_timesteps: 3000000
   policy: MultiInputPolicy
@@ -93,13 +93,13 @@ robolab/Cleaner-v1:
   n_epochs: 10
   ent_coef: 0.001
   learning_rate: 0.0003
-  policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
+  policy_kwargs: "dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor', net_arch=[128, 128])"
 
 # The learned cleaner (the README's headline): tile moves, trained on generated rooms in the
 # kinematic twin (the same env without physics, about 25x faster: a tile move's clock and
 # reward as MuJoCo's within 1 %, measured on the exact walks of seed-room-a and seed-office),
 # evaluated and chosen in MuJoCo on generated rooms (never a built-in: those are the test rooms).
-robolab/CleanerTiles-v1:
+robolab/CleanerTiles-v0:
   n_envs: 8
   n_timesteps: 1000000
   policy: MultiInputPolicy
@@ -122,12 +122,12 @@ robolab/CleanerTiles-v1:
   n_epochs: 4
   ent_coef: 0.01
   learning_rate: 0.0003
-  policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
+  policy_kwargs: "dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor', net_arch=[128, 128])"
 
 # The team of cleaners (issue 13): one policy shared by every robot (SuperSuit turns the
 # PettingZoo ParallelEnv into an SB3 VecEnv of n_envs x robots slots; timesteps count every
 # robot's). Short episodes (max_steps 600: 30 s) so that a brief run sees many. Evaluations
-# (training/deep.py's team evaluation: the team's return, success and coverage) play whole
+# (training/deep/run.py's team evaluation: the team's return, success and coverage) play whole
 # team episodes one after another: an episode of 600 steps took 1.0 to 2.0 CPU s (1.67 on
 # average over 8) and training 416 timesteps a CPU s (two pairs of runs of 4,096 and 8,192
 # timesteps of this config, 2 evaluation episodes timed in each run), so 2 episodes every
@@ -154,10 +154,10 @@ robolab/TeamCleaner-v0:
   learning_rate: 0.0003
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-# The team on tile moves (issue 13): every robot sees exactly what CleanerTiles-v1's robot
+# The team on tile moves (issue 13): every robot sees exactly what CleanerTiles-v0's robot
 # sees, so the team starts from the shipped single cleaner's policy (init_from: its
 # parameters, not its optimiser) and PPO shares one policy between the robots (n_envs teams
-# x 2 robots = 8 slots, CleanerTiles-v1's 8 envs). As CleanerTiles-v1: generated rooms,
+# x 2 robots = 8 slots, CleanerTiles-v0's 8 envs). As CleanerTiles-v0: generated rooms,
 # trained in the kinematic twin, evaluated (robolab evaluate RUN) in MuJoCo. A team of 2
 # needs about half the moves: training episodes end after 300 team steps. A lower learning
 # rate than from scratch, so that the first updates do not undo the start (a choice, not
@@ -183,4 +183,4 @@ robolab/TeamCleanerTiles-v0:
   n_epochs: 4
   ent_coef: 0.01
   learning_rate: 0.0001
-  policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
+  policy_kwargs: "dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor', net_arch=[128, 128])"

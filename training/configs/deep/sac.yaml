@@ -31,11 +31,11 @@ robolab/Cleaner-v0:
 
 # The learning cleaner (see ppo.yaml). A transition holds two 12 x 16 x 16 uint8 maps
 # (6.1 kB): 100,000 of them take about 0.6 GB.
-robolab/Cleaner-v1:
+robolab/CleanerMaps-v0:
   n_timesteps: 3000000
   policy: MultiInputPolicy
   learning_starts: 5000
   buffer_size: 100000
   batch_size: 256
   gamma: 0.99
-  policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor', net_arch=[128, 128])"
+  policy_kwargs: "dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor', net_arch=[128, 128])"

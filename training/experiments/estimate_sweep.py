@@ -37,9 +37,10 @@ from pathlib import Path
 from typing import Any
 
 import robolab
-from robolab.checks import check_number
+from robolab.checks import check_number, did_you_mean
 from robolab.fileio import DirectoryLock
-from training import runs
+from robolab.training import runs
+from robolab.training.experiments.spec import SpecError, axis
 
 __all__ = [
     "ALGO",
@@ -79,15 +80,15 @@ DEFAULTS: dict[str, Any] = {
 _CARTPOLE_ONLY = ("mode", "sigma_force", "lmmse_controls")
 _CLEANER_ONLY = ("layout",)
 # Entry points in estimation, named as strings (see DESIGN.md: sweep imports no estimation).
-_COMPARE = "estimation.compare:compare"
-_COMPARE_CLEANER = "estimation.compare:compare_cleaner"
-_MODES = "estimation.compare:MODES"
-_CHECK_MEMORY = "estimation.compare:check_memory"
-_CARTPOLE_ESTIMATORS = "estimation.filters:ESTIMATORS"
-_CARTPOLE_DEFAULT_ESTIMATORS = "estimation.compare:DEFAULT_ESTIMATORS"
-_CLEANER_ESTIMATORS = "estimation.localization:LOCALIZERS"
-_CARTPOLE_STATES = "estimation.models:STATE_NAMES"
-_CLEANER_STATES = "estimation.localization:STATE_NAMES"
+_COMPARE = "robolab.estimation.compare:compare"
+_COMPARE_CLEANER = "robolab.estimation.compare:compare_cleaner"
+_MODES = "robolab.estimation.compare:MODES"
+_CHECK_MEMORY = "robolab.estimation.metrics:check_memory"
+_CARTPOLE_ESTIMATORS = "robolab.estimation.filters:ESTIMATORS"
+_CARTPOLE_DEFAULT_ESTIMATORS = "robolab.estimation.compare:DEFAULT_ESTIMATORS"
+_CLEANER_ESTIMATORS = "robolab.estimation.localization:LOCALIZERS"
+_CARTPOLE_STATES = "robolab.estimation.models:STATE_NAMES"
+_CLEANER_STATES = "robolab.estimation.localization:STATE_NAMES"
 _CLEANER_DEFAULT_ESTIMATORS = ("dr", "ekf", "ukf")  # compare_cleaner's default
 
 
@@ -116,7 +117,6 @@ def parse_estimate(raw: dict[str, Any], where: str) -> tuple[list[str], dict[str
     """The ``estimate:`` mapping as (envs, settings): each key's list of choices, in the
     spec's order (``estimators`` as comma-separated sets). Shapes only; :func:`check` checks
     the values."""
-    from training.sweep import SpecError, _axis, _nearest
 
     if not isinstance(raw, dict) or not raw:
         raise SpecError(
@@ -126,9 +126,9 @@ def parse_estimate(raw: dict[str, Any], where: str) -> tuple[list[str], dict[str
         if key not in KEYS:
             raise SpecError(
                 f"{where}: estimate.{key}: robolab estimate has no setting {key!r}"
-                f"{_nearest(str(key).replace('-', '_'), KEYS)}; its settings are {', '.join(KEYS)}"
+                f"{did_you_mean(str(key).replace('-', '_'), KEYS)}; its settings are {', '.join(KEYS)}"
             )
-    envs = _axis("estimate.env", raw.get("env", DEFAULTS["env"]))
+    envs = axis("estimate.env", raw.get("env", DEFAULTS["env"]))
     settings: dict[str, list[Any]] = {}
     for key, value in raw.items():
         if key == "env":
@@ -138,17 +138,17 @@ def parse_estimate(raw: dict[str, Any], where: str) -> tuple[list[str], dict[str
             if one is not None:
                 choices = [one]
             else:  # a list of sets: an axis
-                choices = _axis("estimate.estimators", value)
+                choices = axis("estimate.estimators", value)
                 sets = [_estimator_set(c) for c in choices]
                 if any(s is None for s in sets):
                     raise SpecError(
                         f"{where}: estimate.estimators is a set of names (kf,ukf or [kf, ukf]) "
                         f"or a list of such sets, got {value!r}"
                     )
-                choices = _axis("estimate.estimators", sets)
+                choices = axis("estimate.estimators", sets)
             settings[key] = choices
         else:
-            settings[key] = _axis(f"estimate.{key}", value)
+            settings[key] = axis(f"estimate.{key}", value)
     return envs, settings
 
 
@@ -170,14 +170,13 @@ def _estimators_of(env: str, settings: dict[str, Any]) -> list[str]:
 def check(envs: list[str], settings: dict[str, list[Any]], where: str) -> None:
     """Refuse, before anything runs, what ``robolab estimate`` would refuse for any
     combination (the product is checked value by value: each check concerns one key)."""
-    from training.sweep import SpecError, _nearest
 
     ids = [*_cartpoles(), CLEANER]
     for env in envs:
         if env not in ids:
             raise SpecError(
                 f"{where}: estimate.env: {env!r} is not an env robolab estimate compares "
-                f"estimators on{_nearest(str(env), ids)}; those are {', '.join(ids)}"
+                f"estimators on{did_you_mean(str(env), ids)}; those are {', '.join(ids)}"
             )
         cleaner = env == CLEANER
         for key in settings:
@@ -196,7 +195,7 @@ def check(envs: list[str], settings: dict[str, list[Any]], where: str) -> None:
                 if name not in known:
                     raise SpecError(
                         f"{where}: estimate.estimators: unknown estimator {name!r}"
-                        f"{_nearest(name, known)}; on {env} they are {', '.join(known)}"
+                        f"{did_you_mean(name, known)}; on {env} they are {', '.join(known)}"
                     )
             repeated = sorted({n for n in names if names.count(n) > 1})
             if repeated:
@@ -220,7 +219,7 @@ def check(envs: list[str], settings: dict[str, list[Any]], where: str) -> None:
                     modes = tuple(entry(_MODES))
                     if value not in modes:
                         raise ValueError(
-                            f"unknown mode {value!r}{_nearest(str(value), modes)}; the modes "
+                            f"unknown mode {value!r}{did_you_mean(str(value), modes)}; the modes "
                             f"are {', '.join(modes)}"
                         )
                 elif key == "lmmse_controls":
@@ -242,7 +241,6 @@ def _check_memory(envs: list[str], settings: dict[str, list[Any]], where: str) -
     checks them when it starts (here before any trial does), by the least it records per run
     and step: the cart-pole's trajectories and one estimator (38 floats); on the cleaner the
     true pose and each estimator's x, P and NIS."""
-    from training.sweep import SpecError
 
     runs = max(settings.get("runs", [DEFAULTS["runs"]]))
     steps = max(settings.get("steps", [DEFAULTS["steps"]]))

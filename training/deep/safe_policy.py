@@ -30,7 +30,7 @@ The format, version 1, of a policy named ``<name>`` in a folder (``best_policy``
     ``exploration_rate`` (DQN's epsilon, used when sampling), ``normalize`` (null, or
     ``keys``: the normalised keys of a Dict observation or null, ``clip_obs``, ``epsilon``),
     ``timesteps``, and ``files`` and ``sha256``: the other files and their SHA-256, as a
-    checkpoint manifest (:func:`training.runs.write_manifest`), so a half-written or mixed
+    checkpoint manifest (:func:`robolab.training.runs.write_manifest`), so a half-written or mixed
     set is refused.
 
 SPACE is ``{"type": "Box", "dtype", "shape", "low", "high"}`` (``low``/``high`` one number
@@ -56,9 +56,9 @@ import gymnasium as gym
 import numpy as np
 
 from robolab.fileio import atomic_path, atomic_write_bytes
-from training import runs
-from training.config import DEEP_ALGOS, deep_algo_class
-from training.wrappers import UntrustedCode, import_named
+from robolab.training import runs
+from robolab.training.config import DEEP_ALGOS, deep_algo_class
+from robolab.training.wrappers import UntrustedCode, import_named
 
 __all__ = [
     "FORMAT",
@@ -74,8 +74,7 @@ __all__ = [
 
 FORMAT, VERSION = "robolab-policy", 1
 # Where the classes a policy JSON names may come from when the run is not trusted.
-POLICY_CLASS_ROOTS = ("torch.nn", "torch.optim", "stable_baselines3", "robolab", "training",
-                      "estimation")  # fmt: skip
+POLICY_CLASS_ROOTS = ("torch.nn", "torch.optim", "stable_baselines3", "robolab")
 
 
 class PickleRefused(UntrustedCode):

@@ -1,14 +1,14 @@
 """Small features extractors for stable-baselines3's ``MultiInputPolicy`` on robolab's Dict observations.
 
-:class:`MapsExtractor` encodes ``robolab/Cleaner-v1``'s ``{"maps", "vector"}`` observation: a
+:class:`MapsExtractor` encodes ``robolab/CleanerMaps-v0``'s ``{"maps", "vector"}`` observation: a
 scale-grouped CNN on the maps (each scale's three channels convolved on their own first, as
 the scale-grouped CNN of Jonnarth et al., ICML 2024) and the vector passed through as it is,
-concatenated. It is sized for a 2-core CPU: on Cleaner-v1's 12 x 16 x 16 maps 0.27 M
+concatenated. It is sized for a 2-core CPU: on CleanerMaps-v0's 12 x 16 x 16 maps 0.27 M
 multiply-adds a sample (0.06 M grouped convolution, 0.15 M second convolution, 0.07 M linear),
 0.60 M on 12 x 24 x 24, against 1.36 M for SB3's NatureCNN on a 6 x 40 x 40 input.
 
 Use it from a config as
-``policy_kwargs: "dict(features_extractor_class='training.extractors:MapsExtractor')"`` (a class
+``policy_kwargs: "dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor')"`` (a class
 named by ``module:attr`` is resolved by :func:`resolve_class`), or in code::
 
     PPO("MultiInputPolicy", env, policy_kwargs={"features_extractor_class": MapsExtractor})
@@ -21,7 +21,7 @@ import torch as th
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from training.wrappers import import_named
+from robolab.training.wrappers import import_named
 
 __all__ = ["MapsExtractor", "resolve_class"]
 

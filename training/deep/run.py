@@ -1,17 +1,17 @@
 """Deep RL with stable-baselines3 (PPO, A2C, DQN, SAC, TD3) from YAML configs, into run directories.
 
-Settings are a :class:`training.config.DeepConfig` (``resolve_deep``: RL Zoo's format in
+Settings are a :class:`robolab.training.config.DeepConfig` (``resolve_deep``: RL Zoo's format in
 ``training/configs/deep/<algo>.yaml``, checked before anything is created). A run keeps
 ``config.yaml``, ``metrics.csv`` (one row per finished episode; a team run's one per team
 episode, its return the sum of the robots'), ``eval.csv`` (periodic deterministic
 evaluations, by SB3's ``EvalCallback``; a team run's by :func:`_team_evaluation`),
 TensorBoard events in ``tb_*/``, ``checkpoints/`` (model, replay buffer for off-policy
 algorithms, normalisation statistics, and a manifest with their SHA-256 written last: see
-:mod:`training.runs`), ``best_model.zip`` (+ ``best_vecnormalize.pkl``, the statistics it
+:mod:`robolab.training.runs`), ``best_model.zip`` (+ ``best_vecnormalize.pkl``, the statistics it
 was evaluated with), the final ``model.zip`` and ``vecnormalize.pkl``, and
 ``learning_curve.png``. Beside each SB3 model (best, final, every checkpoint) the same policy
 is written in a format that cannot carry code (``best_policy.*``, ``policy.*``,
-``checkpoints/<step>_policy.*``: :mod:`training.safe_policy`), which is all that evaluate,
+``checkpoints/<step>_policy.*``: :mod:`robolab.training.deep.safe_policy`), which is all that evaluate,
 render, report and ``init_from`` read by default; resuming reads SB3's pickled files, so a
 run is resumed only by whoever trusts it. Every file but the CSVs is written to a temporary name and renamed (:func:`robolab.fileio.atomic_path`), and a
 run directory is locked while a process writes it. Ctrl-C or SIGTERM stops at the next step,
@@ -35,8 +35,9 @@ import gymnasium as gym
 import numpy as np
 
 from robolab.fileio import atomic_path
-from training import runs
-from training.config import (
+from robolab.team import TeamPolicy
+from robolab.training import runs
+from robolab.training.config import (
     DEEP_ALGOS,
     ConfigError,
     DeepConfig,
@@ -44,8 +45,8 @@ from training.config import (
     parse_policy_kwargs,
     resolve_deep,
 )
-from training.safe_policy import pickle_refusal
-from training.wrappers import import_named, resolve_wrapper
+from robolab.training.deep.safe_policy import pickle_refusal
+from robolab.training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
     "DEEP_ALGOS",
@@ -76,7 +77,7 @@ DISCRETE_ONLY, CONTINUOUS_ONLY = {"dqn"}, {"sac", "td3"}
 algo_class = deep_algo_class
 BEST_MODEL, BEST_VECNORMALIZE = "best_model.zip", "best_vecnormalize.pkl"
 MODEL, VECNORMALIZE = "model.zip", "vecnormalize.pkl"
-# The code-free policies (training.safe_policy): <name>.json, .safetensors, _normalize.npz.
+# The code-free policies (robolab.training.deep.safe_policy): <name>.json, .safetensors, _normalize.npz.
 BEST_POLICY, POLICY = "best_policy", "policy"
 
 
@@ -115,7 +116,7 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
     if not isinstance(value, dict):
         raise ConfigError(f"policy_kwargs must be a mapping or 'dict(...)', got {value!r}")
     extractor = value.get("features_extractor_class")
-    if isinstance(extractor, str):  # a class named in YAML, e.g. training.extractors:MapsExtractor
+    if isinstance(extractor, str):  # a class named in YAML, e.g. robolab.training.deep.extractors:MapsExtractor
         try:
             value = {
                 **value,
@@ -128,7 +129,7 @@ def _policy_kwargs(value: Any) -> dict[str, Any] | None:
 
 # -- teams (PettingZoo ParallelEnvs, parameter-shared through SuperSuit) ---------------------------
 # The team envs of physics robots, which this deep path trains (robolab/team.py has them all;
-# TeamGrid-v0's tabular learners are training/team_tabular.py's).
+# TeamGrid-v0's tabular learners are training/tabular/team.py's).
 DEEP_TEAM_ENVS = ("TeamCleaner-v0", "TeamCleanerTiles-v0")
 # The eval envs' seeds: the run's seed plus this, apart from the training envs' seed + rank.
 EVAL_SEED_OFFSET = 10_000
@@ -170,7 +171,7 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
             observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
             return observations
 
-    from training.team_runs import make_team_env
+    from robolab.training.team_runs import make_team_env
 
     team = ss.pettingzoo_env_to_vec_env_v1(
         make_team_env({"env": config.env, "env_kwargs": env_kwargs})
@@ -183,7 +184,7 @@ def _team_vec(config: DeepConfig, n_envs: int, seed: int, env_kwargs: dict[str, 
 def _team_eval_env(config: DeepConfig):
     """The team env a team run is evaluated in: ``env_kwargs`` (not ``train_env_kwargs``) and
     the run's ``max_episode_steps``, as ``robolab evaluate RUN`` makes it."""
-    from training.team_runs import make_team_env
+    from robolab.training.team_runs import make_team_env
 
     return make_team_env(config.to_dict())
 
@@ -221,7 +222,7 @@ def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_tim
     E = ``eval_episodes``, plays it again with the saved model: the same env and seeds and,
     sampling, the same torch seed (``DeepPolicy`` seeds torch with S).
 
-    Each evaluation is one ``eval.csv`` row (:func:`training.team_runs.evaluate_team`: the
+    Each evaluation is one ``eval.csv`` row (:func:`robolab.training.team_runs.evaluate_team`: the
     team's return, success rate and coverage) and the progress line's ``eval`` figures. The
     best is chosen as single-robot deep runs choose it (SB3's ``EvalCallback``): the highest
     mean return, strictly higher than every evaluation before (after a resume, the rows kept
@@ -232,7 +233,7 @@ def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_tim
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from training.team_runs import evaluate_team
+    from robolab.training.team_runs import evaluate_team
 
     freq, episodes = config.eval_freq, config.eval_episodes
     base = config.seed + EVAL_SEED_OFFSET
@@ -288,29 +289,6 @@ def _team_evaluation(config: DeepConfig, run: Path, env, run_callback, start_tim
             self.evals.close()
 
     return TeamEvaluation()
-
-
-class TeamPolicy:
-    """A policy for one robot (``obs -> action``, e.g. a deep run's) acting for every robot
-    of a team: observations dict -> actions dict, the robots' observations in one batch."""
-
-    def __init__(self, policy: Any) -> None:
-        self.policy = policy
-
-    def reset(self) -> None:
-        pass
-
-    def __call__(self, observations: dict[str, Any]) -> dict[str, Any]:
-        agents = list(observations)
-        if not agents:
-            return {}
-        first = observations[agents[0]]
-        if isinstance(first, dict):  # a Dict observation (the maps): one batch per key
-            batch: Any = {k: np.stack([observations[a][k] for a in agents]) for k in first}
-        else:
-            batch = np.stack([observations[a] for a in agents])
-        actions = self.policy(batch)
-        return {a: np.asarray(actions[i]) for i, a in enumerate(agents)}
 
 
 def make_vec(
@@ -498,13 +476,13 @@ def init_policy(model, source: str | Path, *, trust_pickles: bool = False) -> Pa
     statistics) of the policy ``source`` names into ``model``, which must act in the same
     observation and action spaces with the same network; returns the file loaded.
 
-    ``source`` is read in the code-free format (:mod:`training.safe_policy`); SB3's model zip
+    ``source`` is read in the code-free format (:mod:`robolab.training.deep.safe_policy`); SB3's model zip
     (a pickle) only with ``trust_pickles``."""
     path = _init_source(source, trust_pickles)
     if path.suffix == ".json":
         from safetensors.torch import load_model as load_weights
 
-        from training.safe_policy import read_info, space_from_json
+        from robolab.training.deep.safe_policy import read_info, space_from_json
 
         info = read_info(path)
         try:
@@ -538,7 +516,7 @@ def init_policy(model, source: str | Path, *, trust_pickles: bool = False) -> Pa
 def _write_safe(
     folder: Path, name: str, model: Any, vecnorm: Any, deterministic: bool
 ) -> dict[str, str]:
-    from training.safe_policy import write_policy
+    from robolab.training.deep.safe_policy import write_policy
 
     return write_policy(model, folder, name, vecnorm, deterministic=deterministic)
 
@@ -913,7 +891,7 @@ def check_env_fits(config: DeepConfig) -> None:
     """The checks that need the env: the algorithm fits its action space, normalize its
     observations (a ConfigError saying what to change). A sweep runs it before any trial."""
     if is_team_env(config.env):
-        from training.team_runs import make_team_env
+        from robolab.training.team_runs import make_team_env
 
         team = make_team_env(config.to_dict())
         try:

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from robolab.checks import check_number
-from training.tabular import QLearning
+from robolab.training.tabular.agents import PLANNING_AGENTS, QLearning
 
 __all__ = ["PLANNING", "CoverageDynaQ", "TileModel", "tiles_of"]
 
@@ -357,6 +357,9 @@ class CoverageDynaQ(QLearning):
             self._backup(s, a, target)
             return target - before
         return super().update(s, a, r, s2, terminated, a2)
+
+
+PLANNING_AGENTS["dyna"] = CoverageDynaQ
 
 
 def make_planning_agent(config: Any, n_states: int, n_actions: int, **kwargs: Any):

@@ -18,7 +18,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from robolab.training.wrappers import resolve_wrapper
+
 __all__ = [
+    "make_run_env",
     "DEFAULT_BINS",
     "Bins",
     "CleanerTileObservation",
@@ -260,3 +263,20 @@ def tabular_env(
     if isinstance(env.action_space, spaces.Box):
         env = DiscretizeAction(env, action_levels or 2)
     return env
+
+
+def make_run_env(config: dict[str, Any], *, trusted: bool = True, **make_kwargs: Any) -> gym.Env:
+    """The env of a run's config: its ``env_wrapper`` (if any), then the tabular wrappers.
+    Not ``trusted`` (a run from someone else), the wrappers must be robolab's or the
+    libraries' (:func:`robolab.training.wrappers.resolve_wrapper`)."""
+    kwargs = dict(make_kwargs)
+    if config.get("max_episode_steps"):
+        kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
+    return tabular_env(
+        config["env"],
+        env_kwargs=config.get("env_kwargs") or {},
+        bins=config.get("bins"),
+        action_levels=config.get("action_levels"),
+        wrapper=resolve_wrapper(config.get("env_wrapper"), trusted=trusted),
+        **kwargs,
+    )

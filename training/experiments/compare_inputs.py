@@ -3,11 +3,11 @@ given, and every run it leaves out, with the reason.
 
 A trial is scored or left out with a reason, never dropped. What it reads:
 
-* run directories (``config.yaml`` with ``env`` and ``algo``, as :mod:`training.runs` writes
+* run directories (``config.yaml`` with ``env`` and ``algo``, as :mod:`robolab.training.runs` writes
   them; a directory with ``eval.csv`` or ``metrics.csv`` but no readable ``config.yaml`` is a
   damaged run): one trial each, scored by its final evaluation (the last row of ``eval.csv``:
   ``mean_return``, ``mean_coverage`` or ``success_rate``) or its best. ``eval.csv`` is read by
-  :func:`training.runs.read_csv_table` (UTF-8, every row ended by its newline, as many
+  :func:`robolab.training.runs.read_csv_table` (UTF-8, every row ended by its newline, as many
   fields as the header, no blank line), then every row's ``episode`` and ``timesteps`` must
   be finite numbers, in order, and its score a finite number or empty in every row (an env
   that does not report the score: coverage of a cart-pole). A ``nan`` or ``inf`` score is a
@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from robolab.checks import is_real
-from training import runs
+from robolab.training import runs
 
 __all__ = ["SCORES", "Found", "LeftOut", "Trial", "Unscorable", "collect", "find_trials"]
 
@@ -49,7 +49,7 @@ __all__ = ["SCORES", "Found", "LeftOut", "Trial", "Unscorable", "collect", "find
 SCORES = {"return": "mean_return", "coverage": "mean_coverage", "success": "success_rate"}
 # trials.csv statuses of a trial that finished (others are left out of a comparison).
 _FINISHED = {"", "done", "finished", "ok", "success", "succeeded", "complete", "completed"}
-# "trial" is the column robolab sweep writes (training/sweep.py); the others for hand-made files.
+# "trial" is the column robolab sweep writes (training/experiments/sweep.py); the others for hand-made files.
 _RUN_COLUMNS = ("trial", "run", "run_dir", "dir", "path", "directory")
 # Files that make a directory a run (a run directory without its config.yaml is a damaged one).
 _RUN_FILES = (runs.CONFIG, runs.EVAL, runs.METRICS)

@@ -13,7 +13,7 @@
       bins.bins: [[3, 6, 3, 12]]        # a setting whose value is a list: wrap it in a list
 
 A spec with ``estimate:`` (``robolab estimate``'s settings, lists as axes) and ``seeds``
-instead is an estimator sweep: :mod:`training.estimate_sweep` has its format, its trials and
+instead is an estimator sweep: :mod:`robolab.training.experiments.estimate_sweep` has its format, its trials and
 its columns; the sweep directory, resume, signals and backends are the same.
 
 The sweep is the product of every list; each combination is a trial. Everything is checked
@@ -86,7 +86,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import difflib
 import errno
 import hashlib
 import io
@@ -99,14 +98,14 @@ import signal
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from robolab.checks import MAX_SEED, check_count
+from robolab.checks import MAX_SEED, check_count, did_you_mean
 from robolab.fileio import (
     DirectoryLock,
     DiskFullError,
@@ -116,8 +115,8 @@ from robolab.fileio import (
     input_file_problem,
     is_disk_full,
 )
-from training import runs
-from training.config import (
+from robolab.training import runs
+from robolab.training.config import (
     DEEP_ALGOS,
     TABULAR_ALGOS,
     ConfigError,
@@ -126,6 +125,7 @@ from training.config import (
     resolve,
     resolve_deep,
 )
+from robolab.training.experiments.spec import MAX_TRIALS, SpecError, axis
 
 __all__ = [
     "MAX_TRIALS",
@@ -171,17 +171,10 @@ _SUMMARY_COLUMNS = (
     "best_timesteps",
     "error",
 )
-# A sweep's size: trials.csv is rewritten as each trial ends and every trial is checked
-# before the first runs, so a sweep of more is several sweeps (or a typo: seeds: 100000000).
-MAX_TRIALS = 10_000
 MAX_WORKERS = 256  # local worker processes (each one Python with the training stack)
 RAY_CONNECT_TIMEOUT = 30.0  # seconds to reach a Ray cluster before giving up
 # Settings that are not fields of a config but arguments of `robolab train`.
 _LENGTH_KEYS = {"episodes": "tabular", "timesteps": "deep"}
-
-
-class SpecError(ConfigError):
-    """A sweep spec that cannot run: named key, what is wrong, what to do."""
 
 
 # -- the spec --------------------------------------------------------------------------------------
@@ -195,7 +188,7 @@ class Spec:
     overrides: dict[str, list[Any]] = field(default_factory=dict)
     config: str | None = None  # absolute path of a settings file, as `train --config`
     name: str = "sweep"  # the spec file's stem (the default --out)
-    # An estimator sweep (training.estimate_sweep): algos is ["estimate"] and overrides
+    # An estimator sweep (robolab.training.experiments.estimate_sweep): algos is ["estimate"] and overrides
     # holds the robolab estimate settings.
     estimate: bool = False
 
@@ -213,30 +206,6 @@ class Spec:
             "config": self.config,
             "overrides": {k: list(v) for k, v in self.overrides.items()},
         }
-
-
-def _nearest(key: str, known: Iterable[str]) -> str:
-    close = difflib.get_close_matches(key, list(known), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-def _axis(name: str, value: Any) -> list[Any]:
-    """A spec value as a list of choices (a scalar is one choice); an empty list is refused."""
-    choices = list(value) if isinstance(value, list) else [value]
-    if not choices:
-        raise SpecError(f"{name} is an empty list; give at least one value")
-    if len(choices) > MAX_TRIALS:
-        raise SpecError(
-            f"{name} lists {len(choices)} values, and a sweep runs at most {MAX_TRIALS} trials; "
-            "give fewer values or split the sweep into several specs"
-        )
-    seen: set[str] = set()
-    for choice in choices:
-        text = json.dumps(choice, sort_keys=True, default=str)
-        if text in seen:
-            raise SpecError(f"{name} lists {choice!r} twice; give each value once")
-        seen.add(text)
-    return choices
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -257,7 +226,7 @@ def _seeds(raw: Any, where: str) -> list[int]:
                 f"{MAX_TRIALS}; give fewer seeds or split the sweep into several specs"
             )
         return list(range(raw))
-    seeds = _axis("seeds", raw)
+    seeds = axis("seeds", raw)
     for seed in seeds:
         if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
             raise SpecError(f"{where}: seeds must be integers in [0, {MAX_SEED}], got {seed!r}")
@@ -278,8 +247,7 @@ def _check_size(where: str, axes: list[tuple[str, int]]) -> None:
 
 
 def _parse_estimate_spec(raw: dict[str, Any], where: str, name: str) -> Spec:
-    from training import estimate_sweep
-
+    from robolab.training.experiments import estimate_sweep
     others = [k for k in raw if k not in ("estimate", "seeds")]
     if others:
         hint = " (put env under estimate)" if "env" in others else ""
@@ -306,7 +274,7 @@ def parse_spec(
     for key in raw:
         if key not in SPEC_KEYS:
             raise SpecError(
-                f"{where}: there is no spec key {key!r}{_nearest(str(key), SPEC_KEYS)}; "
+                f"{where}: there is no spec key {key!r}{did_you_mean(str(key), SPEC_KEYS)}; "
                 f"a spec has {', '.join(SPEC_KEYS)}"
             )
     if "estimate" in raw:
@@ -314,18 +282,18 @@ def parse_spec(
     for key in ("env", "algo"):
         if key not in raw:
             raise SpecError(f"{where}: {key} is missing; name one or a list")
-    envs = _axis("env", raw["env"])
+    envs = axis("env", raw["env"])
     for env in envs:
         try:
             check_env_id(env)  # a Gymnasium id or a team id (robolab.team)
         except ValueError as err:
             raise SpecError(f"{where}: {err}") from None
-    algos = _axis("algo", raw["algo"])
+    algos = axis("algo", raw["algo"])
     known = TABULAR_ALGOS + DEEP_ALGOS
     for algo in algos:
         if algo not in known:
             raise SpecError(
-                f"{where}: unknown algorithm {algo!r}{_nearest(str(algo), known)}; robolab "
+                f"{where}: unknown algorithm {algo!r}{did_you_mean(str(algo), known)}; robolab "
                 f"trains {', '.join(known)}"
             )
     seeds = _seeds(raw.get("seeds", 1), where)
@@ -341,7 +309,7 @@ def parse_spec(
     for key, value in flat.items():
         if key in ("env", "algo", "seed"):
             raise SpecError(f"{where}: overrides.{key}: give {key} at the top of the spec")
-        overrides[key] = _axis(f"overrides.{key}", value)
+        overrides[key] = axis(f"overrides.{key}", value)
     axes = [("envs", len(envs)), ("algos", len(algos))]
     axes += [(k, len(v)) for k, v in overrides.items()]
     _check_size(where, [*axes, ("seeds", len(seeds))])
@@ -399,14 +367,14 @@ class Trial:
 
     @property
     def estimate(self) -> bool:
-        """An estimator trial (training.estimate_sweep), not a training run."""
+        """An estimator trial (robolab.training.experiments.estimate_sweep), not a training run."""
         return self.algo == "estimate"
 
     def overrides(self) -> list[str]:
         """``key=value`` words for ``robolab train`` (values as JSON, which is YAML); for an
         estimator trial, its ``robolab estimate`` options."""
         if self.estimate:
-            from training.estimate_sweep import command_words
+            from robolab.training.experiments.estimate_sweep import command_words
 
             return command_words(dict(self.settings))
         return [f"{k}={json.dumps(v)}" for k, v in self.settings]
@@ -486,7 +454,7 @@ def check_trials(spec: Spec, trials: list[Trial]) -> None:
     arguments, an algorithm that cannot act in its env; for an estimator sweep, what
     ``robolab estimate`` would refuse."""
     if spec.estimate:
-        from training.estimate_sweep import check
+        from robolab.training.experiments.estimate_sweep import check
 
         check(spec.envs, spec.overrides, f"spec {spec.name}")
         return
@@ -517,16 +485,16 @@ def _probe(config: Any) -> None:
     import gymnasium as gym
 
     if config.algo in DEEP_ALGOS:
-        from training.deep import check_env_fits
+        from robolab.training.deep.run import check_env_fits
 
         check_env_fits(config)
         return
     if _is_team(config.env):
-        from training.team_runs import make_team_env
+        from robolab.training.team_runs import make_team_env
 
         make_team_env(config.to_dict()).close()
         return
-    from training.policies import make_run_env
+    from robolab.training.tabular.discretize import make_run_env
 
     env = make_run_env(config.to_dict())
     try:
@@ -605,7 +573,7 @@ def _disk_full_text(err: BaseException, run: Path) -> str:
 
 def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     """Train one trial (``Trial.to_dict()``) into ``run_dir`` with ``robolab train``'s code
-    (an estimator trial: ``robolab estimate``'s, :mod:`training.estimate_sweep`); write ``trial.json`` last and return its row (status, wall time, figures). Never raises
+    (an estimator trial: ``robolab estimate``'s, :mod:`robolab.training.experiments.estimate_sweep`); write ``trial.json`` last and return its row (status, wall time, figures). Never raises
     for a failing trial: the error is the row's."""
     import robolab  # noqa: F401  (registers the envs in this process)
 
@@ -615,22 +583,21 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     row: dict[str, Any] = {"status": "failed", "error": None}
     try:
         if t.estimate:
-            from training import estimate_sweep
-
+            from robolab.training.experiments import estimate_sweep
             estimate_sweep.run(t.env, t.seed, dict(t.settings), run)
             row["status"] = "done"
         else:
             config = trial_config(t)
             if t.deep:
-                from training.deep import train_deep
+                from robolab.training.deep.run import train_deep
 
                 result = train_deep(config, progress=False, run_dir=run)
-            elif _is_team(config.env):  # one table per robot (training/team_tabular.py)
-                from training.team_tabular import train_team_tabular
+            elif _is_team(config.env):  # one table per robot (training/tabular/team.py)
+                from robolab.training.tabular.team import train_team_tabular
 
                 result = train_team_tabular(config, progress=False, run_dir=run)
             else:
-                from training.train import train_tabular
+                from robolab.training.tabular.loop import train_tabular
 
                 result = train_tabular(config, progress=False, run_dir=run)
             row["status"] = "interrupted" if result.interrupted else "done"
@@ -645,7 +612,7 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     if run.is_dir():
         with contextlib.suppress(OSError, ValueError):
             if t.estimate:
-                from training.estimate_sweep import summarize
+                from robolab.training.experiments.estimate_sweep import summarize
 
                 row |= summarize(run)
             else:
@@ -684,7 +651,7 @@ def _cell(value: Any) -> str:
 def _columns(spec: Spec) -> list[str]:
     extra: list[str] = []
     if spec.estimate:
-        from training.estimate_sweep import result_columns
+        from robolab.training.experiments.estimate_sweep import result_columns
 
         extra = result_columns(spec.envs, spec.overrides)
     return [
@@ -967,10 +934,10 @@ def _run_local(
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     if ctx.get_start_method() == "fork" and any(not t.deep and not t.estimate for t in todo):
         # Imported once here, the forked workers start warm (seconds each on a busy machine).
-        import training.policies  # noqa: F401
-        import training.train  # noqa: F401
+        import robolab.training.policies  # noqa: F401
+        import robolab.training.tabular.loop  # noqa: F401
     if ctx.get_start_method() == "fork" and any(t.estimate for t in todo):
-        from training.estimate_sweep import preload
+        from robolab.training.experiments.estimate_sweep import preload
 
         preload()
     queue = sorted(todo, key=_expected_cost, reverse=True)  # stable: product order among equals

@@ -28,7 +28,7 @@ def _random_steps(env: gym.Env, steps: int, seed: int = 0) -> list[tuple[float, 
 
 
 def test_dict_observation_space_and_values() -> None:
-    env = gym.make("robolab/Cleaner-v1")
+    env = gym.make("robolab/CleanerMaps-v0")
     space = env.observation_space
     assert isinstance(space, gym.spaces.Dict)
     assert space["maps"].shape == (12, 16, 16) and space["maps"].dtype == np.uint8
@@ -54,7 +54,7 @@ def test_checkers_pass_in_seen_mode() -> None:
 
 @pytest.mark.parametrize("observation", ["maps", "flat"])
 def test_reward_terms_add_up_and_tv_is_a_potential_difference(observation: str) -> None:
-    env = gym.make("robolab/Cleaner-v1", observation=observation, rewards={"tv": 0.3})
+    env = gym.make("robolab/CleanerMaps-v0", observation=observation, rewards={"tv": 0.3})
     _, info = env.reset(seed=1)
     start = info["total_variation"]
     rng = np.random.default_rng(1)
@@ -76,7 +76,7 @@ def test_reward_terms_add_up_and_tv_is_a_potential_difference(observation: str) 
 
 
 def test_maps_follow_the_coverage_grid() -> None:
-    env = gym.make("robolab/Cleaner-v1", sensor_noise=0.0)
+    env = gym.make("robolab/CleanerMaps-v0", sensor_noise=0.0)
     env.reset(seed=3)
     _random_steps(env, 200, seed=3)
     raw = env.unwrapped
@@ -106,7 +106,7 @@ def test_seen_mode_marks_the_cells_where_rays_end() -> None:
 
 
 def test_flat_observation_is_v0s() -> None:
-    v1 = gym.make("robolab/Cleaner-v1", observation="flat")
+    v1 = gym.make("robolab/CleanerMaps-v0", observation="flat")
     v0 = gym.make("robolab/Cleaner-v0")
     assert v1.observation_space == v0.observation_space
     a, _ = v1.reset(seed=4)
@@ -174,8 +174,8 @@ MOVES = [0, 0, 2, 0, 0, 1, 0, 3, 0, 2]
 
 
 def test_a_true_pose_estimator_changes_nothing() -> None:
-    plain = gym.make("robolab/CleanerTiles-v1").unwrapped
-    hooked = gym.make("robolab/CleanerTiles-v1").unwrapped
+    plain = gym.make("robolab/CleanerTiles-v0").unwrapped
+    hooked = gym.make("robolab/CleanerTiles-v0").unwrapped
     hooked.set_pose_estimator(_TruePose())
     a, _ = plain.reset(seed=3)
     b, info = hooked.reset(seed=3)

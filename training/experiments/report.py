@@ -14,8 +14,8 @@ What :func:`write_report` makes of a path:
 * an estimator comparison (``comparison.json``, as ``robolab estimate`` writes it): its
   settings, its table and its plots;
 * any other directory holding runs (a sweep): the ``robolab compare`` table and plots
-  (:mod:`training.stats`), one row a run, and the video of the best run's policy; an
-  estimator sweep (:mod:`training.estimate_sweep`): the comparison grouped by estimator and
+  (:mod:`robolab.training.experiments.stats`), one row a run, and the video of the best run's policy; an
+  estimator sweep (:mod:`robolab.training.experiments.estimate_sweep`): the comparison grouped by estimator and
   by each setting the sweep varies, with RMSE as the score, and its ``trials.csv``.
 
 ``robolab train ... --report`` calls :func:`write_report` on the new run; ``robolab sweep``
@@ -36,7 +36,7 @@ from typing import Any
 import yaml
 
 from robolab.fileio import atomic_write_text
-from training import runs
+from robolab.training import runs
 
 __all__ = [
     "EMBED_VIDEO_BYTES",
@@ -129,7 +129,7 @@ def record_best_video(
     """One episode of ``run``'s best policy into ``out`` (``robolab render``'s recording),
     read as ``load_policy`` reads it: code-free unless ``trust_pickles``."""
     from robolab.render import record_episodes
-    from training.policies import load_policy
+    from robolab.training.policies import load_policy
 
     config = runs.load_config(run)
     import inspect
@@ -161,8 +161,9 @@ def record_best_video(
 def _record_team_video(
     run: Path, config: dict[str, Any], out: Path, seed: int, trust_pickles: bool
 ) -> dict[str, Any]:
-    from robolab.team import team_env_id
-    from training.team_runs import make_team_env, record_team_video, team_run_policy
+    from robolab.team import record_team_video, team_env_id
+    from robolab.training.policies import team_run_policy
+    from robolab.training.team_runs import make_team_env
 
     kwargs: dict[str, Any] = {"render_mode": "rgb_array"}
     if team_env_id(config["env"]) == "TeamCleaner-v0":  # TeamGrid draws tile_pixels a tile
@@ -378,7 +379,7 @@ def _sweep_sections(
     reps: int | None = None,
     trust_pickles: bool = False,
 ):
-    from training.stats import AGGREGATE_TITLES, AGGREGATES, compare
+    from robolab.training.experiments.stats import AGGREGATE_TITLES, AGGREGATES, compare
 
     extra = {} if reps is None else {"reps": reps}  # None: compare's own default
     result = compare([folder], by=_swept_estimate_axes(folder), **extra)
@@ -430,9 +431,9 @@ def _sweep_sections(
         "profiles": "Performance profiles",
         "curves": "Learning curves",
     }
-    from training.compare_plots import png
+    from robolab.training.experiments.compare_plots import figures, png
 
-    for name, fig in result.figures().items():
+    for name, fig in figures(result).items():
         sections.append(f"<h2>{titles[name]}</h2>" + _img(png(fig), titles[name]))
     trials = [(name, t) for name, g in result.groups.items() for t in g["trials"]]
     rows = [[Path(t["path"]).name, name, t["score"]] for name, t in trials]
@@ -473,7 +474,7 @@ def write_report(
     module docstring) to ``out`` (default ``path/report.html``), atomically; returns it.
     ``reps``: bootstrap resamples of a sweep's comparison (``robolab compare --reps``; None:
     compare's default). The video of a run's policy is recorded from its code-free files
-    unless ``trust_pickles`` (:func:`training.policies.load_policy`)."""
+    unless ``trust_pickles`` (:func:`robolab.training.policies.load_policy`)."""
     folder = Path(path)
     if not folder.is_dir():
         raise FileNotFoundError(

@@ -1,6 +1,6 @@
 """The figures of ``robolab compare`` and the process that draws them.
 
-Three figures, drawn from a :class:`training.stats.Comparison` with matplotlib's Figure API
+Three figures, drawn from a :class:`robolab.training.experiments.stats.Comparison` with matplotlib's Figure API
 (no pyplot, so nothing global):
 
 * ``aggregates``: rliable's ``plot_interval_estimates`` layout, a bar per group for each
@@ -10,7 +10,7 @@ Three figures, drawn from a :class:`training.stats.Comparison` with matplotlib's
 * ``curves``: rliable's ``plot_sample_efficiency_curve`` layout, the IQM of the evaluations
   against timesteps with its band.
 
-The numbers are all computed in :mod:`training.stats`, by rliable; this module only draws.
+The numbers are all computed in :mod:`robolab.training.experiments.stats`, by rliable; this module only draws.
 It draws the layouts of rliable's ``plot_utils`` itself rather than calling them, because
 importing ``plot_utils`` imports seaborn, pyplot, scipy.stats and pandas (4.1 s in a new
 process here, beside a sweep), for lines and bands.
@@ -20,7 +20,7 @@ into a PNG took 0.7 to 1.3 s and 0.23 to 0.67 s a figure here; rliable's import 
 statistics 3.5 to 4.0 s. One after the other, that made ``robolab compare`` 6.0 to 8.3 s. A Drawer is
 a second process, started before rliable is imported: it imports matplotlib and warms its
 font and mathtext caches while this one computes, and draws each figure as soon as its
-numbers are ready (:func:`training.stats.compare`'s ``ready``), so the figures are mostly
+numbers are ready (:func:`robolab.training.experiments.stats.compare`'s ``ready``), so the figures are mostly
 done when the statistics are.
 """
 
@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from robolab.fileio import atomic_write_bytes
-from training.stats import AGGREGATE_TITLES as TITLES
-from training.stats import CONFIDENCE, _nan
-from training.stats import PLOTS as FIGURES
+from robolab.training.experiments.stats import AGGREGATE_TITLES as TITLES
+from robolab.training.experiments.stats import CONFIDENCE, _nan, check_plots
+from robolab.training.experiments.stats import PLOTS as FIGURES
 
 __all__ = ["FIGURES", "Drawer", "figure", "png"]
 
@@ -163,6 +163,27 @@ _MAKERS = {"aggregates": aggregates, "profiles": profiles, "curves": curves}
 def figure(name: str, comparison: Any):
     """The figure ``name`` (of :data:`FIGURES`) of a comparison."""
     return _MAKERS[name](comparison)
+
+
+def figures(comparison: Any, plots: Sequence[str] = FIGURES) -> dict[str, Any]:
+    """The figures named in ``plots`` (of :data:`FIGURES`) that ``comparison`` has."""
+    check_plots(plots)
+    return {p: figure(p, comparison) for p in FIGURES if p in plots and has(p, comparison)}
+
+
+def write(
+    comparison: Any, outdir: str | Path, plots: Sequence[str] = FIGURES, drawer: Any = None
+) -> dict[str, Path]:
+    """A comparison's ``compare.json``, ``compare.csv`` and the plots named in ``plots`` into
+    ``outdir``, each atomically. With a :class:`Drawer` (that :func:`compare` was handing
+    figures to), the plots are the ones it drew; without, they are drawn here."""
+    paths = comparison.write(outdir)
+    if drawer is not None:
+        return paths | drawer.finish()
+    for name, fig in figures(comparison, plots).items():
+        paths[name] = Path(outdir) / f"compare_{name}.png"
+        atomic_write_bytes(paths[name], png(fig))
+    return paths
 
 
 def has(name: str, comparison: Any) -> bool:

@@ -27,7 +27,7 @@ import numpy as np
 
 from robolab.checks import check_number
 from robolab.fileio import atomic_path
-from training.exploration import EpsilonGreedy, Greedy, step_size
+from robolab.training.tabular.exploration import EpsilonGreedy, Greedy, step_size
 
 DENSE_LIMIT = 5_000_000  # more table entries than this and Q is stored sparsely
 
@@ -82,6 +82,12 @@ class QTable:
         else:
             assert self._dense is not None
             self._dense[:] = arrays["values"]
+
+
+# planning name -> the agent class that plans so; each registers itself when defined
+# (robolab.training.tabular's __init__ imports every agent module, so a saved agent of any
+# kind loads with TabularAgent.load).
+PLANNING_AGENTS: dict[str, type[TabularAgent]] = {}
 
 
 class TabularAgent:
@@ -215,10 +221,14 @@ class TabularAgent:
         options = {k: config[k] for k in ("gamma", "alpha", "step_size_rule", "q_init", "sparse")}
         if config["algo"] == "n-step-sarsa":
             options["n"] = config["n"]
-        if config.get("planning") == "dyna":
-            from training.dyna import CoverageDynaQ  # dyna builds on this module
-
-            agent_cls = CoverageDynaQ
+        planning = config.get("planning")
+        if planning is not None:
+            if planning not in PLANNING_AGENTS:
+                raise ValueError(
+                    f"{path} was saved by a {planning!r} planning agent, which this robolab "
+                    f"does not have ({', '.join(PLANNING_AGENTS) or 'none'})"
+                )
+            agent_cls = PLANNING_AGENTS[planning]
             options["simulated_episodes"] = config["simulated_episodes"]
         options.update(kwargs)
         agent = agent_cls(config["n_states"], config["n_actions"], **options)
@@ -518,6 +528,16 @@ class OffPolicyMonteCarlo(TabularAgent):
             W /= behaviour[t]
 
 
+class GreedyTabularPolicy:
+    """The greedy policy of a Q-table: ``argmax_a Q(s, a)`` (lowest index among ties)."""
+
+    def __init__(self, agent: TabularAgent) -> None:
+        self.agent = agent
+
+    def __call__(self, obs: Any) -> int:
+        return self.agent.greedy(int(obs))
+
+
 ALGORITHMS: dict[str, type[TabularAgent]] = {
     cls.algo: cls
     for cls in (QLearning, Sarsa, ExpectedSarsa, NStepSarsa, MonteCarloControl, OffPolicyMonteCarlo)
@@ -610,6 +630,8 @@ def off_policy_mc_prediction(
 
 __all__ = [
     "ALGORITHMS",
+    "GreedyTabularPolicy",
+    "PLANNING_AGENTS",
     "ExpectedSarsa",
     "Greedy",
     "MonteCarloControl",

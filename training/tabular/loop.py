@@ -21,15 +21,22 @@ from typing import Any
 import numpy as np
 
 from robolab.fileio import DiskFullError
-from training import runs
-from training.config import ConfigError, TabularConfig, from_run_config
-from training.discretize import uses_bins
-from training.exploration import UCB, EpsilonGreedy, Greedy, Softmax, make_schedule
-from training.policies import BEST_TABLE, FINAL_TABLE, GreedyTabularPolicy, evaluate, make_run_env
-from training.tabular import TabularAgent, make_agent, read_extra
+from robolab.training import runs
+from robolab.training.config import ConfigError, TabularConfig, from_run_config
+from robolab.training.evaluate import evaluate
+from robolab.training.tabular.agents import (
+    GreedyTabularPolicy,
+    TabularAgent,
+    make_agent,
+    read_extra,
+)
+from robolab.training.tabular.discretize import make_run_env, uses_bins
+from robolab.training.tabular.exploration import UCB, EpsilonGreedy, Greedy, Softmax, make_schedule
 
 __all__ = [
+    "BEST_TABLE",
     "EVAL_COLUMNS",
+    "FINAL_TABLE",
     "EVAL_SEED",
     "METRIC_COLUMNS",
     "TrainResult",
@@ -44,6 +51,8 @@ METRIC_COLUMNS, EVAL_COLUMNS = runs.METRIC_COLUMNS, runs.EVAL_COLUMNS
 # Evaluation during training starts here (+1000 per episode): away from the seeds that
 # `robolab evaluate` uses (0, 1, ...), so choosing the best does not fit the reported number.
 EVAL_SEED = 10**6
+
+FINAL_TABLE, BEST_TABLE = "q_table.npz", "q_table_best.npz"
 
 
 @dataclass
@@ -89,7 +98,7 @@ def make_tabular_agent(config: TabularConfig, n_states: int, n_actions: int) -> 
     if config.algo == "n-step-sarsa":
         kwargs["n"] = config.n
     if config.planning != "none":
-        from training.dyna import make_planning_agent
+        from robolab.training.tabular.dyna import make_planning_agent
 
         return make_planning_agent(config, n_states, n_actions, **kwargs)
     return make_agent(config.algo, n_states, n_actions, **kwargs)

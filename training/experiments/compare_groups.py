@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from training.compare_inputs import SKIP_HINT, LeftOut, Trial
+from robolab.training.experiments.compare_inputs import SKIP_HINT, LeftOut, Trial
 
 __all__ = ["NORMALIZATIONS", "equal_runs", "group", "matrix", "normalize"]
 

@@ -1,6 +1,6 @@
 """Independent Q-learning (or any tabular learner) on a team env: one table per robot.
 
-Each robot learns alone with :mod:`training.tabular`'s learners; its teammates are part of
+Each robot learns alone with :mod:`robolab.training.tabular.agents`'s learners; its teammates are part of
 its world (Tan 1993, "independent learners"). The run directory is an ordinary one:
 ``config.yaml``, ``metrics.csv`` (one row per episode: the team's return, summed over the
 robots, and the steps, i.e. the makespan of a finished episode), ``eval.csv`` (the greedy
@@ -22,12 +22,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from training import runs
-from training.config import ConfigError, TabularConfig
-from training.tabular import TabularAgent
-from training.team_runs import make_team_env
-from training.train import TrainResult, make_explorer, make_tabular_agent
-from training.wrappers import resolve_wrapper
+from robolab.training import runs
+from robolab.training.config import ConfigError, TabularConfig
+from robolab.training.tabular.agents import TabularAgent
+from robolab.training.tabular.loop import TrainResult, make_explorer, make_tabular_agent
+from robolab.training.team_runs import make_team_env
+from robolab.training.wrappers import resolve_wrapper
 
 __all__ = [
     "BEST_PREFIX",
@@ -229,7 +229,7 @@ def load_team_agents(
 
 
 def _cfg(config: dict[str, Any]) -> TabularConfig:
-    from training.config import from_run_config
+    from robolab.training.config import from_run_config
 
     return from_run_config(config, "config.yaml")
 

@@ -20,7 +20,7 @@ measures how much the printed digits move between bootstrap seeds at those count
 and ``poi_reps`` are bounded by this machine's memory (:func:`bootstrap_bytes`: rliable keeps
 every resample's statistics), and a long bootstrap reports its progress.
 
-What is compared (:mod:`training.compare_inputs`, which reads it strictly): run directories,
+What is compared (:mod:`robolab.training.experiments.compare_inputs`, which reads it strictly): run directories,
 each scored by its final evaluation (the last row of ``eval.csv``: ``mean_return``,
 ``mean_coverage`` or ``success_rate``) or its best; estimator comparisons (``comparison.json``,
 as ``robolab estimate`` writes it, or each trial of an estimator sweep), one trial per estimator
@@ -30,7 +30,7 @@ scored (a damaged, header-only or missing ``eval.csv``, a ``nan`` score, a copy 
 run...) stops the comparison with the file and line, or with ``skip_bad`` is left out and
 listed; a sweep trial that did not finish is left out and listed.
 
-Groups (:mod:`training.compare_groups`). By default runs are grouped by env and algo
+Groups (:mod:`robolab.training.experiments.compare_groups`). By default runs are grouped by env and algo
 (estimators by estimator). ``by`` names settings (dotted keys of ``config.yaml`` such as
 ``algo_kwargs.learning_rate`` or ``env_kwargs.layout``, or columns of ``trials.csv``): runs are
 grouped by those values, and by env as well, since raw scores of different envs are not on one
@@ -65,10 +65,10 @@ from typing import Any
 import numpy as np
 
 from robolab.checks import check_in_memory, check_number
-from robolab.fileio import atomic_write_bytes, atomic_write_text
-from training import compare_groups as grouping
-from training.compare_groups import NORMALIZATIONS
-from training.compare_inputs import SCORES, LeftOut, Trial, collect, find_trials
+from robolab.fileio import atomic_write_text
+from robolab.training.experiments import compare_groups as grouping
+from robolab.training.experiments.compare_groups import NORMALIZATIONS
+from robolab.training.experiments.compare_inputs import SCORES, LeftOut, Trial, collect, find_trials
 
 __all__ = [
     "AGGREGATES",
@@ -425,37 +425,15 @@ class Comparison:
             lines += _columns(["X", "Y", "P"], rows)
         return "\n".join(lines)
 
-    def write(
-        self, outdir: str | Path, plots: Sequence[str] = PLOTS, drawer: Any = None
-    ) -> dict[str, Path]:
-        """``compare.json``, ``compare.csv`` and the plots named in ``plots`` into
-        ``outdir``, each atomically. With a :class:`training.compare_plots.Drawer` (that
-        :func:`compare` was handing figures to), the plots are the ones it drew."""
-        from training.compare_plots import png
-
+    def write(self, outdir: str | Path) -> dict[str, Path]:
+        """``compare.json`` and ``compare.csv`` into ``outdir``, each atomically (the plots:
+        :func:`robolab.training.experiments.compare_plots.write`)."""
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {"json": out / "compare.json", "csv": out / "compare.csv"}
         atomic_write_text(paths["json"], json.dumps(self.to_dict(), indent=1) + "\n")
         atomic_write_text(paths["csv"], _csv_text(self.csv_rows()))
-        if drawer is not None:
-            return paths | drawer.finish()
-        for name, figure in self.figures(plots).items():
-            paths[name] = out / f"compare_{name}.png"
-            atomic_write_bytes(paths[name], png(figure))
         return paths
-
-    # -- plots: drawn by training.compare_plots ----------------------------------------------
-    def figures(self, plots: Sequence[str] = PLOTS) -> dict[str, Any]:
-        """The figures named in ``plots`` (of :data:`PLOTS`) that this comparison has."""
-        from training import compare_plots
-
-        check_plots(plots)
-        return {
-            p: compare_plots.figure(p, self)
-            for p in PLOTS
-            if p in plots and compare_plots.has(p, self)
-        }
 
 
 def check_plots(plots: Sequence[str]) -> None:
@@ -547,16 +525,16 @@ def compare(
     learning curves seed it again for themselves); ``curves=False`` leaves the learning curves out,
     ``profiles=False`` the performance profiles.
 
-    A trial that cannot be scored is an error (:class:`training.compare_inputs.Unscorable`)
+    A trial that cannot be scored is an error (:class:`robolab.training.experiments.compare_inputs.Unscorable`)
     unless ``skip_bad``, which leaves it out: :attr:`Comparison.left_out` lists each with its
     reason, and each group says how many trials it found. ``normalize`` (one of
     :data:`NORMALIZATIONS`) pools envs as rliable's tasks on scores normalised per env,
-    ``ranges`` giving an env's ``(low, high)`` (:mod:`training.compare_groups`); without it a
+    ``ranges`` giving an env's ``(low, high)`` (:mod:`robolab.training.experiments.compare_groups`); without it a
     group never mixes envs.
 
     ``ready(name, comparison)`` is called with the comparison so far as soon as the numbers
     of plot ``name`` are in it (``"profiles"``, ``"curves"``, then ``"aggregates"``), so that a
-    :class:`training.compare_plots.Drawer` can draw it while the rest is computed.
+    :class:`robolab.training.experiments.compare_plots.Drawer` can draw it while the rest is computed.
     ``progress(message)`` hears how far a long bootstrap is (every :data:`PROGRESS_SECONDS`).
     """
     started = time.perf_counter()
