@@ -21,7 +21,6 @@ its ``train_env_kwargs`` (a kinematic twin trains; MuJoCo evaluates).
 from __future__ import annotations
 
 import functools
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -124,13 +123,6 @@ class CleaningEpisode:
             "return": self.episode_return,
             "stalled": bool(self.extra.get("stalled", False)),
         }
-
-
-def _make(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gymnasium.make``, quiet about ``Cleaner-v0`` having a v1: the followers mean v0."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", ".*is out of date", DeprecationWarning)
-        return gym.make(env_id, **kwargs)
 
 
 def _raw_cleaner(env: gym.Env) -> CleanerEnv:
@@ -287,7 +279,7 @@ def make_cleaning_env(
     if name in BUILTIN_POLICIES:
         env_id = env_id or BUILTIN_ENV
         check_layout_policy(name, env_id)
-        env = _make(env_id, layout=layout, max_episode_steps=max_steps or 10**9, **make_kwargs)
+        env = gym.make(env_id, layout=layout, max_episode_steps=max_steps or 10**9, **make_kwargs)
         return env, builtin_policy(name, env, seed=0), env_id
     run_env = _run_config(spec)["env"]
     if env_id is not None and env_id != run_env:
@@ -304,7 +296,7 @@ def make_cleaning_env(
 # -- the followers ---------------------------------------------------------------------------
 @functools.lru_cache(maxsize=16)
 def _follower(name: str, layout: Layout, goal: float) -> tuple[gym.Env, Any]:
-    env = _make(BUILTIN_ENV, layout=layout, coverage_goal=goal, max_episode_steps=10**9)
+    env = gym.make(BUILTIN_ENV, layout=layout, coverage_goal=goal, max_episode_steps=10**9)
     return env, builtin_policy(name, env, seed=0)
 
 

@@ -17,6 +17,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+import robolab
 from robolab.envs.base import MujocoEnv, ResetNeeded
 from robolab.envs.cleaner import CleanerEnv
 from robolab.envs.grid_room import GridRoomEnv
@@ -29,8 +30,6 @@ EXPECTED_WARNINGS = (
     # SB3 about images under 36 x 36 for its default CNN: CleanerMaps-v0's maps are 24 x 24 for
     # the small CNN of training/deep/extractors.py.
     "minimal resolution for an image",
-    # Gymnasium, making robolab/Cleaner-v0 now that CleanerMaps-v0 exists.
-    "is out of date",
 )
 
 
@@ -400,3 +399,37 @@ def test_the_readme_states_the_cleaners_observation_size() -> None:
     row = next(line for line in readme.splitlines() if line.startswith("| `robolab/Cleaner-v0`"))
     stated = int(re.search(r"\((\d+) numbers\)", row).group(1))
     assert stated == gym.make("robolab/Cleaner-v0").observation_space.shape[0]
+
+
+def test_no_id_warns_when_made(env_id) -> None:
+    # Gymnasium's "is out of date" (a DeprecationWarning) came from two envs under one name
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        warnings.simplefilter("error", FutureWarning)
+        gym.make(env_id).close()
+
+
+@pytest.mark.parametrize(("old", "new"), sorted(robolab.DEPRECATED_IDS.items()))
+def test_a_deprecated_id_makes_its_env_and_says_what_to_use(old, new) -> None:
+    with pytest.warns(FutureWarning, match=f"{old} is deprecated .*use {new}, the same env"):
+        env = gym.make(old)
+    made = gym.make(new)
+    assert type(env.unwrapped) is type(made.unwrapped)
+    assert env.spec.max_episode_steps == made.spec.max_episode_steps
+    assert env.observation_space == made.observation_space
+    assert env.action_space == made.action_space
+    a, _ = env.reset(seed=3)
+    b, _ = made.reset(seed=3)
+    for key in a:
+        assert np.array_equal(a[key], b[key])
+    env.close()
+    made.close()
+
+
+def test_a_run_made_under_a_deprecated_id_reads_as_its_id_now(tmp_path) -> None:
+    from robolab.training import runs
+
+    (tmp_path / "config.yaml").write_text("env: robolab/CleanerTiles-v1\nalgo: ppo\n")
+    assert runs.load_config(tmp_path)["env"] == "robolab/CleanerTiles-v0"
