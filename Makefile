@@ -13,6 +13,9 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e '.[test]'
+	@# An install made by an older robolab may leave an empty robolab/ in site-packages,
+	@# which Python would take for the package itself.
+	find $(VENV)/lib -mindepth 3 -maxdepth 3 -type d -name robolab -empty -delete
 	touch $(STAMP)
 
 demo: $(STAMP)
