@@ -9,7 +9,7 @@ Prints one JSON object per measurement, all measured in this one process, side b
 * ``cartpole_old`` / ``cleaner_top_old``: the same with the model files of git revision
   ``--old-models`` (default ``ebb8e4a``, before issue 9), read with ``git show``, so today's
   and yesterday's figures come from one run on one machine;
-* ``cli_render``: ``robolab render`` end to end (``robolab.cli.render_video``: env, policy,
+* ``cli_render``: ``robolab render`` end to end (``robolab.cli.render.record``: env, policy,
   overlays, ffmpeg H.264 encoding to an MP4 in a temporary directory), per frame written.
 
 Each case lives in its own worker process: MuJoCo's and Gymnasium's renderers each make their
@@ -102,24 +102,23 @@ class EnvCase:
 
 
 class CliCase:
-    """``robolab render`` end to end: one call of render_video per timed run."""
+    """``robolab render`` end to end: one call of its ``record`` per timed run."""
 
     def __init__(self, width: int, height: int, out: Path):
         self.width, self.height, self.out = width, height, out
 
     def run(self, frames: int) -> None:
-        from robolab.cli import render_video
+        from robolab.cli.render import record
 
         with contextlib.redirect_stderr(io.StringIO()):  # the progress bar
-            stats = render_video(
-                "robolab/CartPole-v0",
+            stats = record(
                 "lqr",
                 self.out / "video.mp4",
+                env_id="robolab/CartPole-v0",
                 episodes=1,
                 seed=0,
                 width=self.width,
                 height=self.height,
-                camera=None,
                 max_steps=frames - 1,  # the reset frame and frames - 1 steps
             )
         assert stats["frames"] == frames, stats

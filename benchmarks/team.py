@@ -42,7 +42,7 @@ import time
 from typing import Any
 
 from robolab import planning
-from robolab.controllers import TeamBounce, TeamWalkFollower, team_walks
+from robolab.controllers import TeamWalkFollower
 from robolab.envs.team_cleaner import TeamCleanerEnv
 from robolab.team import team_episode
 from robolab.training.config import resolve
@@ -160,26 +160,29 @@ def physics_followers(layout: str = "seed-office", ks: tuple[int, ...] = (1, 2, 
         _emit(**record)
 
 
-def _team_record(name: str, env: Any, policy: Any, episodes: int, seed: int) -> dict[str, Any]:
-    """``episodes`` seeded team episodes of ``policy`` in ``env``: what a table row needs."""
+def _team_record(name: str, resolved: Any, episodes: int, seed: int) -> dict[str, Any]:
+    """``robolab evaluate``'s figures of a resolved team policy over ``episodes`` seeded
+    episodes (:func:`robolab.training.tasks.evaluate_policy`): what a table row needs."""
+    from robolab.training.tasks import evaluate_policy
+
     start = time.process_time()
-    rows = [team_episode(env, policy, seed + e) for e in range(episodes)]
-    times = [r["time_to_95"] for r in rows]
-    reached = [t for t in times if t is not None]
+    result = evaluate_policy(resolved, episodes, seed)
+    times = [r["time_to_95"] for r in result["episode_metrics"]]
+    mean_t95 = result["mean_time_to_95"]
     return {
         "policy": name,
-        "env": type(env).__name__,
-        "layout": env.layout.name,
-        "robots": env.robots,
+        "env": result["env"],
+        "layout": result["layout"],
+        "robots": result["robots"],
         "episodes": episodes,
-        "mean_seconds": round(sum(r["seconds"] for r in rows) / episodes, 2),
-        "mean_coverage": round(sum(r["coverage"] for r in rows) / episodes, 4),
+        "mean_seconds": round(result["mean_seconds"], 2),
+        "mean_coverage": round(result["mean_coverage"], 4),
         "time_to_95_s": times,
-        "mean_time_to_95_s": round(sum(reached) / len(reached), 2) if reached else None,
-        "reached_95": len(reached),
-        "robot_collisions": sum(r["robot_collisions"] for r in rows),
-        "collisions": sum(r["collisions"] for r in rows),
-        "mean_team_return": round(sum(r["team_return"] for r in rows) / episodes, 2),
+        "mean_time_to_95_s": None if mean_t95 is None else round(mean_t95, 2),
+        "reached_95": result["reached_95"],
+        "robot_collisions": result["robot_collisions"],
+        "collisions": result["collisions"],
+        "mean_team_return": round(result["mean_team_return"], 2),
         "cpu_s": round(time.process_time() - start, 1),
     }
 
@@ -188,41 +191,37 @@ def team_baselines(
     layout: str, robots: int, episodes: int, seed: int = 0, max_steps: int = BASELINE_STEPS
 ) -> None:
     """The team follower and ``robots`` random-bounce robots on the wheel-speed team
-    (``TeamCleanerEnv``, ``max_steps`` control steps of 0.05 s)."""
-    env = TeamCleanerEnv(robots=robots, layout=layout, max_steps=max_steps)
-    walks = team_walks(env.layout, env.robots)
-    for name, policy, n in (
-        ("follower", TeamWalkFollower(env, walks), 1),  # deterministic but for the reset noise
-        ("bounce", TeamBounce(env, seed), episodes),
-    ):
-        _emit(benchmark="team_baseline", max_steps=max_steps, **_team_record(name, env, policy, n, seed))
+    (``robolab/TeamCleaner-v0``, ``max_steps`` control steps of 0.05 s)."""
+    from robolab.training.policies import resolve
+
+    room = {"robots": robots, "max_steps": max_steps}
+    for name, n in (("exact", 1), ("bounce", episodes)):  # the follower: only reset noise
+        resolved = resolve(name, "robolab/TeamCleaner-v0", layout=layout, env_kwargs=room)
+        label = "follower" if name == "exact" else name
+        _emit(benchmark="team_baseline", max_steps=max_steps, **_team_record(label, resolved, n, seed))
 
 
 def tile_team(
     layout: str, robots: int, episodes: int, seed: int = 0, run: str | None = None
 ) -> None:
-    """The tile team (``TeamCleanerTilesEnv``, MuJoCo) driven by a run's policy on every
-    robot; without ``run`` the shipped single cleaner (``models/pretrained/cleaner``,
+    """The tile team (``robolab/TeamCleanerTiles-v0``, MuJoCo) driven by a run's policy on
+    every robot; without ``run`` the shipped single cleaner (``pretrained:cleaner``,
     zero-shot: trained alone, never with a teammate)."""
-    from robolab.assets import models_dir
-    from robolab.envs.team_tiles import TeamCleanerTilesEnv
-    from robolab.team import TeamPolicy
-    from robolab.training.policies import DeepPolicy
+    from robolab.training.policies import resolve
 
-    source = run or str(models_dir() / "pretrained" / "cleaner")
+    source = run or "pretrained:cleaner"
     name = "learned" if run else "zero_shot"
-    policy = TeamPolicy(DeepPolicy(source, which="best", seed=seed))
-    env = TeamCleanerTilesEnv(robots=robots, layout=layout)
-    _emit(benchmark="team_tiles", source=source, **_team_record(name, env, policy, episodes, seed))
+    resolved = resolve(
+        source, "robolab/TeamCleanerTiles-v0", layout=layout, env_kwargs={"robots": robots}
+    )
+    _emit(benchmark="team_tiles", source=source, **_team_record(name, resolved, episodes, seed))
 
 
 def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
     """A team run against the team follower and random-bounce robots, on the run's env (a
     TeamCleanerTiles run: on seed-room-a and seed-office, the baselines on TeamCleanerEnv)."""
-    from robolab.team import TeamPolicy
     from robolab.training import runs
-    from robolab.training.policies import DeepPolicy
-    from robolab.training.team_runs import make_team_env
+    from robolab.training.policies import resolve
 
     config = runs.load_config(run)
     if config["env"].endswith("TeamCleanerTiles-v0"):
@@ -230,15 +229,16 @@ def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
         for layout in ROOMS:
             tile_team(layout, robots, episodes, seed, run=run)
         return
-    env = make_team_env(config)
-    policies = {
-        "learned": TeamPolicy(DeepPolicy(run, which="final", seed=seed)),
-        "follower": TeamWalkFollower(env, team_walks(env.layout, env.robots)),
-        "bounce": TeamBounce(env, seed),
-    }
-    for name, policy in policies.items():
+    own = dict(config.get("env_kwargs") or {})
+    if config.get("max_episode_steps"):
+        own["max_steps"] = config["max_episode_steps"]
+    for name, resolved in (
+        ("learned", resolve(run, which="final")),
+        ("follower", resolve("exact", config["env"], env_kwargs=own)),
+        ("bounce", resolve("bounce", config["env"], env_kwargs=own)),
+    ):
         _emit(
-            benchmark="team_learned", run=str(run), **_team_record(name, env, policy, episodes, seed)
+            benchmark="team_learned", run=str(run), **_team_record(name, resolved, episodes, seed)
         )
 
 

@@ -20,10 +20,13 @@ __all__ = [
     "LQRController",
     "RandomBounce",
     "RandomPolicy",
+    "TEAM_POLICIES",
     "TeamBounce",
+    "TeamRandom",
     "TeamWalkFollower",
     "TileWalkFollower",
     "builtin_policy",
+    "builtin_team_policy",
     "team_walks",
 ]
 
@@ -500,3 +503,42 @@ class TeamBounce:
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {a: self.bouncers[a](o) for a, o in observations.items()}
+
+
+class TeamRandom:
+    """Every robot of a team acts at random, each from its own seeded action space."""
+
+    def __init__(self, env: Any, seed: int | None = None) -> None:
+        self.spaces = {a: env.action_space(a) for a in env.possible_agents}
+        for i, space in enumerate(self.spaces.values()):
+            space.seed(None if seed is None else seed + i)
+
+    def __call__(self, observations: dict[str, Any]) -> dict[str, Any]:
+        return {a: self.spaces[a].sample() for a in observations}
+
+
+# The built-in policies of a team env: the team follower on the team walks, one random bounce a
+# robot, every robot at random.
+TEAM_POLICIES = ("exact", "bounce", "random")
+
+
+def builtin_team_policy(name: str, env: Any, seed: int | None = None) -> Any:
+    """A team env's built-in policy by name (observations dict -> actions dict): ``exact``
+    (:class:`TeamWalkFollower` on :func:`team_walks` of the env's room), ``bounce``
+    (:class:`TeamBounce`) or ``random`` (:class:`TeamRandom`)."""
+    from robolab.envs.team_grid import TeamGridEnv
+
+    if name in ("exact", "bounce") and isinstance(getattr(env, "unwrapped", env), TeamGridEnv):
+        raise ValueError(
+            f"the built-in policy {name!r} drives the cleaner teams (robolab/TeamCleaner-v0, "
+            "robolab/TeamCleanerTiles-v0); robolab/TeamGrid-v0 takes 'random' or a team run"
+        )
+    if name == "exact":
+        return TeamWalkFollower(env, team_walks(env.layout, env.robots))
+    if name == "bounce":
+        return TeamBounce(env, seed)
+    if name == "random":
+        return TeamRandom(env, seed)
+    raise ValueError(
+        f"the built-in policies of a team env are {', '.join(TEAM_POLICIES)}, not {name!r}"
+    )

@@ -39,6 +39,7 @@ __all__ = [
     "check_frame_size",
     "depth_to_rgb",
     "overlay_text",
+    "FrameWriter",
     "record_episodes",
 ]
 
@@ -367,6 +368,45 @@ def _maybe_progress(desc: str, enabled: bool) -> Iterator[Any]:
         bar.close()
 
 
+class FrameWriter:
+    """Frames of episodes into a video, each with a label and lines of text drawn over it
+    (unless ``overlay`` is False), and a progress bar on stderr (unless ``progress`` is
+    False): what :func:`record_episodes` and :func:`robolab.team.record_team_video` share."""
+
+    def __init__(
+        self, path: str | Path, fps: float, *, overlay: bool, label: str, progress: bool
+    ) -> None:
+        self.path, self.fps = Path(path), fps
+        self.overlay, self.label, self.progress = overlay, label, progress
+
+    def __enter__(self) -> FrameWriter:
+        self._stack = contextlib.ExitStack()
+        try:
+            self.video = self._stack.enter_context(VideoWriter(self.path, self.fps))
+            self.bar = self._stack.enter_context(
+                _maybe_progress(f"render {self.path.name}", self.progress)
+            )
+        except BaseException:
+            self._stack.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: Any) -> bool | None:
+        return self._stack.__exit__(*exc)
+
+    @property
+    def frames(self) -> int:
+        return self.video.frames
+
+    def write(self, frame: np.ndarray, lines: list[str]) -> None:
+        """One frame; ``lines`` under the label (the first line after it)."""
+        if self.overlay:
+            head = f"{self.label}  " if self.label else ""
+            frame = overlay_text(frame, [head + lines[0], *lines[1:]])
+        self.video.write(frame)
+        self.bar.update(1)
+
+
 def record_episodes(
     env: Any,
     policy: Callable[[np.ndarray], Any],
@@ -392,26 +432,14 @@ def record_episodes(
     fps = env.metadata.get("render_fps", 50)
     returns: list[float] = []
     lengths: list[int] = []
-    with (
-        VideoWriter(path, fps) as video,
-        _maybe_progress(f"render {Path(path).name}", progress) as bar,
-    ):
+    with FrameWriter(path, fps, overlay=overlay, label=label, progress=progress) as writer:
 
         def emit(step: int, ret: float) -> None:
             frame = env.render()
             if env.render_mode == "depth_array":
                 frame = depth_to_rgb(frame)
-            if overlay:
-                head = f"{label}  " if label else ""
-                frame = overlay_text(
-                    frame,
-                    [
-                        f"{head}episode {len(returns) + 1}/{episodes}",
-                        f"step {step}  return {ret:.1f}",
-                    ],
-                )
-            video.write(frame)
-            bar.update(1)
+            lines = [f"episode {len(returns) + 1}/{episodes}", f"step {step}  return {ret:.1f}"]
+            writer.write(frame, lines)
 
         for episode in range(episodes):
             obs, _ = env.reset(seed=None if seed is None else seed + episode)
@@ -428,5 +456,5 @@ def record_episodes(
                 done = terminated or truncated or (max_steps is not None and step >= max_steps)
             returns.append(ret)
             lengths.append(step)
-            bar.set_postfix(episode=f"{episode + 1}/{episodes}", last_return=f"{ret:.1f}")
-    return {"path": str(path), "frames": video.frames, "returns": returns, "lengths": lengths}
+            writer.bar.set_postfix(episode=f"{episode + 1}/{episodes}", last_return=f"{ret:.1f}")
+    return {"path": str(path), "frames": writer.frames, "returns": returns, "lengths": lengths}

@@ -23,6 +23,7 @@ __all__ = [
     "aec",
     "check_env_id",
     "check_env_kwargs",
+    "describe_envs",
     "env_arguments",
     "env_class",
     "make_team",
@@ -171,7 +172,9 @@ def team_episode(
     (the first step with coverage >= ``milestone``, else None) and ``team_return``; an env
     with a control step ``dt`` (TeamCleaner) adds ``seconds`` and ``time_to_<milestone>`` in
     simulated seconds (from its ``clock`` if it has one: TeamCleanerTiles' steps are moves), and one with ``collision_counts()`` its ``robot_collisions`` (each
-    contact once) and ``collisions``.
+    contact once) and ``collisions``; ``finished`` says whether every robot ended the episode
+    by its task (not a time limit), and an env that keeps ``trails()`` (TeamGrid) adds each
+    robot's ``walks``.
     """
     if hasattr(policy, "reset"):
         policy.reset()
@@ -183,8 +186,11 @@ def team_episode(
     reached_at = None
     if on_frame is not None:
         on_frame(env.render(), steps, team_return, coverage)
+    finished = False
     while env.agents and (max_steps is None or steps < max_steps):
-        obs, rewards, _, _, infos = env.step(policy(obs))
+        # a robot that has left gets no action (PettingZoo's parallel API)
+        obs, rewards, terminated, _, infos = env.step(policy({a: obs[a] for a in env.agents}))
+        finished = not env.agents and all(terminated.values())
         steps += 1
         team_return += float(sum(rewards.values()))
         coverage = max((float(i["coverage"]) for i in infos.values()), default=coverage)
@@ -209,6 +215,9 @@ def team_episode(
     if hasattr(env, "collision_counts"):
         out["robot_collisions"], out["collisions"] = env.collision_counts()
     out["team_return"] = team_return
+    out["finished"] = finished
+    if callable(getattr(env, "trails", None)):
+        out["walks"] = {a: [list(t) for t in w] for a, w in env.trails().items()}
     return out
 
 
@@ -245,38 +254,80 @@ def record_team_video(
     overlay: bool = True,
     label: str = "",
     max_steps: int | None = None,
+    progress: bool = True,
 ) -> dict[str, Any]:
     """``episodes`` of a team policy in ``env`` (made with ``render_mode="rgb_array"``) into a
-    video: each robot's trail in its colour. Returns the file, frames and each episode's
-    figures (:func:`robolab.team.team_episode`)."""
-    from robolab.render import VideoWriter, overlay_text
+    video: each robot's trail in its colour. Returns the file, frames, each episode's return
+    and figures (:func:`robolab.team.team_episode`) and the last one's coverage."""
+    from robolab.render import FrameWriter
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    frames, rows = 0, []
+    rows = []
     robots = len(env.possible_agents)
-    with VideoWriter(out, fps=env.metadata["render_fps"]) as writer:
+    fps = env.metadata["render_fps"]
+    with FrameWriter(out, fps, overlay=overlay, label=label, progress=progress) as writer:
 
         def emit(frame: np.ndarray, step: int, team_return: float, coverage: float) -> None:
-            nonlocal frames
-            if overlay:
-                head = f"{label}  " if label else ""
-                frame = overlay_text(
-                    frame,
-                    [
-                        f"{head}{robots} robots  step {step}",
-                        f"coverage {coverage:.2f}  return {team_return:.1f}",
-                    ],
-                )
-            writer.write(frame)
-            frames += 1
+            lines = [
+                f"{robots} robots  step {step}",
+                f"coverage {coverage:.2f}  return {team_return:.1f}",
+            ]
+            writer.write(frame, lines)
 
         for e in range(episodes):
             rows.append(team_episode(env, policy, seed + e, on_frame=emit, max_steps=max_steps))
     return {
         "path": str(out),
-        "frames": frames,
+        "frames": writer.frames,
         "coverage": rows[-1]["coverage"],
         "returns": [r["team_return"] for r in rows],
         "episodes": rows,
     }
+
+
+def _space_text(space: Any) -> str:
+    import gymnasium as gym
+
+    if isinstance(space, gym.spaces.Discrete):
+        return f"Discrete({space.n})"
+    if isinstance(space, gym.spaces.Box):
+        return f"Box{space.shape} {space.dtype}"
+    if isinstance(space, gym.spaces.Dict):
+        return "Dict(" + ", ".join(f"{k}: {_space_text(v)}" for k, v in space.spaces.items()) + ")"
+    return str(space)
+
+
+def describe_envs() -> list[dict[str, Any]]:
+    """One row per id robolab registers, Gymnasium's and the teams' (a team's spaces are one
+    robot's, at its default size): id, spaces, time limit, control step (``robolab envs``)."""
+    import gymnasium as gym
+
+    rows = []
+    for env_id in ENV_IDS:
+        env = gym.make(env_id)
+        rows.append(
+            {
+                "id": env_id,
+                "observation_space": _space_text(env.observation_space),
+                "action_space": _space_text(env.action_space),
+                "max_episode_steps": env.spec.max_episode_steps,
+                "control_dt": env.unwrapped.dt,
+            }
+        )
+        env.close()
+    for name in TEAM_ENVS:
+        team = make_team(name)
+        agent = team.possible_agents[0]
+        rows.append(
+            {
+                "id": f"{_PREFIX}{name}",
+                "robots": team.robots,
+                "observation_space": _space_text(team.observation_space(agent)),
+                "action_space": _space_text(team.action_space(agent)),
+                "max_episode_steps": team.max_steps,
+                "control_dt": getattr(team, "dt", None),
+            }
+        )
+        team.close()
+    return rows

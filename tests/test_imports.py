@@ -124,6 +124,13 @@ def test_the_modules_are_named_as_installed() -> None:
     assert not any(m.split(".")[0] in ("training", "estimation") for m in modules)
 
 
+def test_every_package_is_installed() -> None:
+    """pyproject's explicit package list names every folder with an __init__.py."""
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {m for m, path in project_modules().items() if path.name == "__init__.py"}
+    assert sorted(found - set(config["packages"])) == []
+
+
 def test_the_import_graph_has_no_cycle() -> None:
     graph = import_graph()
     assert sum(len(v) for v in graph.values()) > 100  # the graph was read at all

@@ -31,7 +31,6 @@ import numpy as np
 from robolab.checks import check_number
 from robolab.controllers import BUILTIN_POLICIES, builtin_policy
 from robolab.envs.cleaner import CleanerEnv
-from robolab.generate import load_layout
 from robolab.layouts import Layout
 
 __all__ = [
@@ -40,12 +39,13 @@ __all__ = [
     "FOLLOWERS",
     "STALL_SECONDS",
     "CleaningEpisode",
-    "check_layout_policy",
+    "clean",
+    "cleaning_env_kwargs",
     "evaluate_cleaning",
     "follower_episode",
     "format_cleaning",
     "is_cleaner_env",
-    "make_cleaning_env",
+    "episode_limits",
     "plot_coverage",
     "run_episode",
     "summarize",
@@ -78,6 +78,7 @@ class CleaningEpisode:
     truncated: bool
     layout: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    room: Layout | None = None  # the room played (generated rooms differ by episode)
 
     @property
     def steps(self) -> int:
@@ -188,6 +189,7 @@ def run_episode(
         truncated=bool(truncated),
         layout=raw.layout.name,
         extra={"stalled": stalled},
+        room=raw.layout,
     )
 
 
@@ -230,69 +232,6 @@ def is_cleaner_env(env_id: str) -> bool:
     return isinstance(creator, type) and issubclass(creator, CleanerEnv)
 
 
-def _run_config(spec: str | Path) -> dict[str, Any]:
-    from robolab.training import runs
-    from robolab.training.policies import run_of
-
-    return runs.load_config(run_of(spec))
-
-
-def check_layout_policy(spec: str | Path, env_id: str) -> None:
-    """ValueError unless ``spec`` can act on another layout of ``env_id``: a built-in policy,
-    or a deep run, on a cleaner env (its observation does not depend on the room)."""
-    from robolab.training.config import DEEP_ALGOS
-
-    if not is_cleaner_env(env_id):
-        raise ValueError(
-            f"--layout evaluates and renders the cleaner envs; {env_id} is not one: drop --layout"
-        )
-    if str(spec) in BUILTIN_POLICIES:
-        return
-    algo = _run_config(spec)["algo"]
-    if algo not in DEEP_ALGOS:
-        raise ValueError(
-            f"{spec} is a tabular {algo} run: its states are the tiles of the room it was "
-            "trained on, so it cannot act in another layout; drop --layout"
-        )
-
-
-def make_cleaning_env(
-    spec: str | Path,
-    layout: Layout,
-    *,
-    env_id: str | None = None,
-    which: str = "best",
-    max_steps: int | None = None,
-    trust_pickles: bool = False,
-    **make_kwargs: Any,
-) -> tuple[gym.Env, Any, str]:
-    """``(env, policy, env_id)`` for a policy on ``layout``.
-
-    A built-in policy drives ``env_id`` (default ``robolab/Cleaner-v0``) with no step limit
-    (``max_steps`` if given; :func:`evaluate_cleaning` stops it after ``BUILTIN_SECONDS``); a
-    run acts in its own env and ``env_kwargs`` with ``layout`` replaced, and its own step
-    limit (or ``max_steps``).
-    """
-    from robolab.training.policies import load_policy
-
-    name = str(spec)
-    if name in BUILTIN_POLICIES:
-        env_id = env_id or BUILTIN_ENV
-        check_layout_policy(name, env_id)
-        env = gym.make(env_id, layout=layout, max_episode_steps=max_steps or 10**9, **make_kwargs)
-        return env, builtin_policy(name, env, seed=0), env_id
-    run_env = _run_config(spec)["env"]
-    if env_id is not None and env_id != run_env:
-        raise ValueError(f"{spec} was trained on {run_env}, not {env_id}; drop --env")
-    check_layout_policy(spec, run_env)
-    if max_steps is not None:
-        make_kwargs["max_episode_steps"] = max_steps
-    env, policy = load_policy(
-        spec, run_env, which=which, trust_pickles=trust_pickles, layout=layout, **make_kwargs
-    )
-    return env, policy, run_env
-
-
 # -- the followers ---------------------------------------------------------------------------
 @functools.lru_cache(maxsize=16)
 def _follower(name: str, layout: Layout, goal: float) -> tuple[gym.Env, Any]:
@@ -310,56 +249,47 @@ def follower_episode(name: str, layout: Layout, seed: int, goal: float = 0.95) -
     return run_episode(env, policy, seed, max_seconds=BUILTIN_SECONDS, stall_seconds=STALL_SECONDS)
 
 
-def evaluate_cleaning(
-    policy: str | Path,
-    layout: str | Path | Layout,
-    episodes: int = 10,
+def episode_limits(policy: str | None, max_steps: int | None = None) -> dict[str, Any]:
+    """How a cleaning episode of a policy ends besides the env's own end: a built-in
+    (``policy`` its name) runs for at most ``BUILTIN_SECONDS`` of simulated time unless given
+    ``max_steps``, and a walk follower is stopped once stuck (``STALL_SECONDS``); a trained
+    policy, None here, ends by its env's step limit alone."""
+    builtin = policy in BUILTIN_POLICIES
+    return {
+        "max_seconds": BUILTIN_SECONDS if builtin and max_steps is None else None,
+        "stall_seconds": STALL_SECONDS if policy in FOLLOWERS else None,
+    }
+
+
+def clean(
+    env: gym.Env,
+    policy: Any,
+    episodes: int,
     seed: int = 0,
     *,
-    env_id: str | None = None,
-    which: str = "best",
+    builtin: str | None = None,
     max_steps: int | None = None,
     followers: bool = True,
     keep_episodes: bool = False,
-    max_seconds: float = BUILTIN_SECONDS,
-    trust_pickles: bool = False,
-    **make_kwargs: Any,
+    max_seconds: float | None = None,
 ) -> dict[str, Any]:
-    """Mean cleaning metrics of ``policy`` on ``layout`` over episodes ``seed .. seed+N-1``,
-    and its mean time to the goal over the followers' on the same layout and seeds.
+    """Mean cleaning metrics of ``policy`` in the cleaner ``env`` over episodes ``seed ..
+    seed+N-1``, and its mean time to the goal over the followers' on the same rooms and seeds.
 
-    ``layout`` is anything :func:`robolab.generate.load_layout` takes (``random-WxH`` is drawn
-    from ``seed``; ``random-WxH@SEED`` is that room). ``time_over_exact`` and
-    ``time_over_boustrophedon`` are None when the policy never reached the goal or the
-    follower missed it on any seed (``notes`` says which). ``keep_episodes`` adds the
-    :class:`CleaningEpisode` objects (traces) under ``"episode_objects"``; ``make_kwargs``
-    go to the policy's env (e.g. ``coverage_goal``; the followers take its goal). A built-in
-    policy runs for at most ``max_seconds`` of simulated time (``max_steps`` steps if given).
+    ``builtin`` names the built-in policy being evaluated (it sets the episodes' limits:
+    :func:`episode_limits`). ``time_over_exact`` and ``time_over_boustrophedon`` are None
+    when the policy never reached the goal or a follower missed it on any seed (``notes``
+    says which). ``keep_episodes`` adds the :class:`CleaningEpisode` objects (traces) under
+    ``"episode_objects"``. ``max_seconds`` ends every episode at that simulated time.
     """
     episodes = int(check_number("episodes", episodes, 1, integer=True))
-    room = load_layout(layout, seed=seed)
-    env, act, env_id = make_cleaning_env(
-        policy,
-        room,
-        env_id=env_id,
-        which=which,
-        max_steps=max_steps,
-        trust_pickles=trust_pickles,
-        **make_kwargs,
-    )
-    limit = max_seconds if str(policy) in BUILTIN_POLICIES and max_steps is None else None
-    stall = STALL_SECONDS if str(policy) in FOLLOWERS else None
-    try:
-        played = [
-            run_episode(env, act, seed + i, max_seconds=limit, stall_seconds=stall)
-            for i in range(episodes)
-        ]
-    finally:
-        env.close()
+    limits = episode_limits(builtin, max_steps)
+    if max_seconds is not None:
+        limits["max_seconds"] = max_seconds
+    played = [run_episode(env, policy, seed + i, **limits) for i in range(episodes)]
+    rooms = sorted({e.layout for e in played})
     result: dict[str, Any] = {
-        "policy": str(policy),
-        "env": env_id,
-        "layout": room.name,
+        "layout": rooms[0] if len(rooms) == 1 else ", ".join(rooms),
         "seed": seed,
         **summarize(played),
     }
@@ -368,7 +298,7 @@ def evaluate_cleaning(
         goal = played[0].goal
         reference = {}
         for name in FOLLOWERS:
-            ref = summarize([follower_episode(name, room, seed + i, goal) for i in range(episodes)])
+            ref = summarize([follower_episode(name, e.room, e.seed, goal) for e in played])
             reference[name] = {
                 k: ref[k]
                 for k in (
@@ -405,6 +335,65 @@ def evaluate_cleaning(
     if keep_episodes:
         result["episode_objects"] = played
     return result
+
+
+def cleaning_env_kwargs(builtin: str | None, max_steps: int | None = None) -> dict[str, Any]:
+    """The env arguments of a cleaning evaluation: a built-in policy has no step limit (its
+    episode ends by :func:`episode_limits`) unless ``max_steps``; a run keeps its own unless
+    ``max_steps`` is given."""
+    if max_steps is not None:
+        return {"max_episode_steps": max_steps}
+    return {"max_episode_steps": 10**9} if builtin in BUILTIN_POLICIES else {}
+
+
+def evaluate_cleaning(
+    policy: str | Path,
+    layout: str | Path | Layout,
+    episodes: int = 10,
+    seed: int = 0,
+    *,
+    env_id: str | None = None,
+    which: str = "best",
+    max_steps: int | None = None,
+    followers: bool = True,
+    keep_episodes: bool = False,
+    max_seconds: float | None = None,
+    trust_pickles: bool = False,
+    **make_kwargs: Any,
+) -> dict[str, Any]:
+    """:func:`clean` of any policy (:func:`robolab.training.policies.resolve`: a run, a shipped
+    or built-in policy) on ``layout``, which is anything
+    :func:`robolab.generate.load_layout` takes (``random-WxH`` is drawn from ``seed``;
+    ``random-WxH@SEED`` is that room); ``make_kwargs`` go to the policy's env (e.g.
+    ``coverage_goal``; the followers take its goal)."""
+    from robolab.training.policies import resolve
+
+    resolved = resolve(
+        policy, env_id, layout=layout, which=which, trust_pickles=trust_pickles, seed=seed
+    )
+    if not is_cleaner_env(resolved.env_id):
+        raise ValueError(
+            f"--layout evaluates and renders the cleaner envs; {resolved.env_id} is not one: "
+            "drop --layout"
+        )
+    builtin = resolved.spec if resolved.kind == "builtin" else None
+    env = resolved.make_env(**cleaning_env_kwargs(builtin, max_steps), **make_kwargs)
+    try:
+        act = resolved.make_policy(env, seed)
+        result = clean(
+            env,
+            act,
+            episodes,
+            seed,
+            builtin=builtin,
+            max_steps=max_steps,
+            followers=followers,
+            keep_episodes=keep_episodes,
+            max_seconds=max_seconds,
+        )
+    finally:
+        env.close()
+    return {**resolved.describe(), **result}
 
 
 def _fixed(value: float | None, digits: int, unit: str = "") -> str:

@@ -1,10 +1,15 @@
-"""Load any policy as ``obs -> action``, with the env it acts in, and evaluate it.
+"""What a user names as a policy, resolved in one place: the env it acts in and the policy.
 
 A policy is a built-in name (``random``, ``lqr``, ``boustrophedon``, ``exact``, ``bounce``:
-see :func:`robolab.controllers.builtin_policy`), a tabular run directory or one of its
-``.npz`` tables, or a deep (stable-baselines3) run directory. :func:`load_policy` returns the
-env the policy expects (for a tabular run, the env wrapped the way it was trained: bins,
-action levels, env arguments) and the policy.
+:func:`robolab.controllers.builtin_policy`, and on a team env
+:func:`robolab.controllers.builtin_team_policy`), a shipped policy by name
+(``pretrained:cleaner``: :func:`shipped_policies`), or a run directory that ``robolab train``
+wrote (tabular, deep or a team run of either kind) or a policy file in one.
+:func:`resolve` turns any of them into a :class:`Resolved`: the env id, how to make the env
+(the run's settings, a ``layout`` put in its place, the user's env arguments), how to make the
+policy for that env, and the task whose metrics an evaluation reports
+(:mod:`robolab.training.tasks`). ``robolab evaluate``, ``render``, ``report`` and ``sweep``
+all start here; :func:`load_policy` is ``(env, policy)`` of the same resolution.
 
 A run directory hands back its best policy by periodic greedy evaluation by default
 (``which="best"``: ``q_table_best.npz`` or ``best_policy.json``), or the one training ended
@@ -15,49 +20,59 @@ says which file that is. A deep run's policy is :class:`DeepPolicy`.
 
 A run directory may come from someone else, so reading one runs none of its code: tables are
 ``.npz`` read without pickles, a deep policy is read from its code-free files
-(:mod:`robolab.training.deep.safe_policy`), and ``env_wrapper`` may name only robolab's and the libraries'
-wrappers. SB3's pickled files (``best_model.zip``, ``*.pkl``) are read only with
-``trust_pickles=True`` (``--trust-pickles``).
+(:mod:`robolab.training.deep.safe_policy`), and ``env_wrapper`` may name only robolab's and
+the libraries' wrappers. SB3's pickled files (``best_model.zip``, ``*.pkl``) are read only
+with ``trust_pickles=True`` (``--trust-pickles``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from robolab.controllers import BUILTIN_POLICIES, builtin_policy
-from robolab.team import TeamPolicy
+from robolab.checks import did_you_mean
+from robolab.controllers import BUILTIN_POLICIES, builtin_policy, builtin_team_policy
+from robolab.layouts import Layout
+from robolab.registry import canonical_id
+from robolab.team import (
+    TeamPolicy,
+    check_env_id,
+    check_env_kwargs,
+    env_arguments,
+    make_team,
+    single_robot_env,
+)
 from robolab.training import runs
 from robolab.training.config import DEEP_ALGOS, TABULAR_ALGOS, deep_algo_class
 from robolab.training.deep.safe_policy import pickle_refusal, read_policy
-from robolab.training.evaluate import Episode, episode_success, evaluate, play
 from robolab.training.tabular.agents import GreedyTabularPolicy, TabularAgent
 from robolab.training.tabular.discretize import make_run_env
 from robolab.training.tabular.loop import BEST_TABLE, FINAL_TABLE
 from robolab.training.tabular.team import load_team_agents
-from robolab.training.team_runs import GreedyTeam
+from robolab.training.team_runs import GreedyTeam, make_team_env
 from robolab.training.wrappers import resolve_wrapper
 
 __all__ = [
-    "BEST_TABLE",
-    "FINAL_TABLE",
+    "CLEANER_ENV",
+    "PRETRAINED",
     "WHICH",
     "DeepPolicy",
-    "Episode",
-    "GreedyTabularPolicy",
+    "Resolved",
     "deep_policy_file",
-    "episode_success",
-    "evaluate",
     "load_policy",
-    "make_run_env",
-    "play",
+    "policy_path",
     "policy_source",
+    "resolve",
     "run_of",
-    "team_run_policy",
+    "shipped_policies",
 ]
+
+# Where the cleaners' built-in policies drive when a layout is given without an env.
+CLEANER_ENV = "robolab/Cleaner-v0"
 
 WHICH = ("best", "final")
 _DEEP_FILES = {"best": "best_model.zip", "final": "model.zip"}
@@ -110,6 +125,8 @@ def deep_policy_file(
 
     _check_which(which)
     run = Path(run)
+    if run.is_file():
+        return _named_deep_file(run, trust_pickles)
     choices = [(BEST_POLICY, BEST_MODEL, BEST_VECNORMALIZE)] if which == "best" else []
     for safe, pickled, norm in [*choices, (POLICY, MODEL, VECNORMALIZE)]:
         if (run / f"{safe}.json").is_file():
@@ -137,6 +154,31 @@ def deep_policy_file(
     )
 
 
+def _named_deep_file(path: Path, trust_pickles: bool) -> tuple[Path, Path | None]:
+    """A policy file a user named in a deep run: a code-free policy's JSON, or (trusted) one
+    of SB3's model zips with the statistics it was saved with."""
+    from robolab.training.deep.run import BEST_MODEL, BEST_VECNORMALIZE, MODEL, VECNORMALIZE
+
+    run = run_of(path)
+    if path.suffix == ".json":
+        return path, None
+    if path.suffix != ".zip":
+        raise ValueError(
+            f"{path} is not a policy file of the deep run {run}: give the run, or its "
+            "best_policy.json, policy.json or a checkpoint's *_policy.json"
+        )
+    if not trust_pickles:
+        raise pickle_refusal(path, run)
+    if path.parent == run:
+        norm = {BEST_MODEL: BEST_VECNORMALIZE, MODEL: VECNORMALIZE}.get(path.name, VECNORMALIZE)
+        return path, run / norm
+    for _, manifest, problem in runs.intact_checkpoints(run):
+        files = manifest["files"]
+        if problem is None and files.get("model") == path.name:
+            return path, (path.parent / files["vecnormalize"] if "vecnormalize" in files else None)
+    raise ValueError(f"{path} is not the model of an intact checkpoint of {run}")
+
+
 class DeepPolicy:
     """A deep run's policy as ``obs -> action``: normalised observations; the most likely
     action, or with the run's ``deterministic: false`` a sample (the global generators seeded
@@ -146,15 +188,24 @@ class DeepPolicy:
     normalisation statistics it was evaluated with; ``"final"`` the one training ended
     with; without either, the newest intact checkpoint (:func:`deep_policy_file`). It is
     read from the code-free files (:mod:`robolab.training.deep.safe_policy`); SB3's pickled files only
-    with ``trust_pickles``. ``policy`` is the SB3 policy network, ``path`` the file read.
+    with ``trust_pickles``; ``path`` names one of the run's policy files instead (a
+    checkpoint's, say). ``policy`` is the SB3 policy network, ``path`` the file read.
     """
 
     def __init__(
-        self, run: str | Path, which: str = "best", seed: int = 0, *, trust_pickles: bool = False
+        self,
+        run: str | Path,
+        which: str = "best",
+        seed: int = 0,
+        *,
+        trust_pickles: bool = False,
+        path: str | Path | None = None,
     ) -> None:
-        run = Path(run)
+        run = run_of(run)
         config = runs.load_config(run)
-        path, norm_path = deep_policy_file(run, which, trust_pickles=trust_pickles)
+        path, norm_path = deep_policy_file(
+            run if path is None else Path(path), which, trust_pickles=trust_pickles
+        )
         self.path = path
         if path.suffix == ".json":
             self.source: Any = read_policy(path, trusted=trust_pickles)
@@ -240,6 +291,206 @@ def run_of(spec: str | Path) -> Path:
     return run
 
 
+# -- shipped policies ----------------------------------------------------------------------------
+PRETRAINED = "pretrained:"
+
+
+def shipped_policies() -> dict[str, Path]:
+    """The policies robolab ships, by name (``pretrained:<name>``): small run directories
+    under the package's models/pretrained/, found installed or in a checkout."""
+    from robolab.assets import models_dir
+
+    folder = models_dir() / "pretrained"
+    found = (p for p in sorted(folder.iterdir()) if (p / runs.CONFIG).is_file())
+    return {p.name: p for p in found} if folder.is_dir() else {}
+
+
+def policy_path(spec: str | Path) -> Path:
+    """The path a policy name means: ``pretrained:<name>`` a shipped policy; a path that does
+    not exist here but starts ``models/`` the same path in robolab's models (the checkout's
+    ``models/pretrained/cleaner`` from any directory); anything else itself."""
+    name = str(spec)
+    if name.startswith(PRETRAINED):
+        shipped = shipped_policies()
+        key = name[len(PRETRAINED) :]
+        if key not in shipped:
+            raise FileNotFoundError(
+                f"unknown shipped policy {name!r}{did_you_mean(key, shipped)}; robolab ships "
+                f"{', '.join(PRETRAINED + k for k in shipped) or 'none'}"
+            )
+        return shipped[key]
+    path = Path(name)
+    if not path.exists() and path.parts[:1] == ("models",):
+        from robolab.assets import models_dir
+
+        inside = models_dir().joinpath(*path.parts[1:])
+        if inside.exists():
+            return inside
+    return path
+
+
+# -- resolution ----------------------------------------------------------------------------------
+@dataclass
+class Resolved:
+    """A policy that a user named, resolved: the env it acts in and how to make both.
+
+    ``kind`` is ``"builtin"``, ``"tabular"`` or ``"deep"``; ``team`` whether the env is a team
+    env (a PettingZoo ``ParallelEnv``, observations and actions by robot). ``run`` and
+    ``config`` are the run's (None for a built-in), ``policy_file`` the file the policy is read
+    from and ``which`` which of the run's policies it is. ``env_kwargs`` go over the run's own
+    (a ``layout`` given to :func:`resolve` among them).
+    """
+
+    spec: str
+    env_id: str
+    kind: str
+    team: bool
+    run: Path | None = None
+    config: dict[str, Any] | None = None
+    which: str | None = None
+    policy_file: Path | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    trust_pickles: bool = False
+
+    @property
+    def label(self) -> str:
+        """A short name for frames and tables: the built-in's name, or the run's algorithm."""
+        if self.config is None:
+            return self.spec
+        return str(self.config["algo"])
+
+    def make_env(self, **make_kwargs: Any) -> Any:
+        """The env the policy acts in: a run's env as it was evaluated in training (its
+        ``env_kwargs`` and time limit, not ``train_env_kwargs``), with :attr:`env_kwargs` and
+        ``make_kwargs`` (``render_mode``, frame size, ``max_episode_steps``...) over them."""
+        kwargs = {**self.env_kwargs, **make_kwargs}
+        own = self.config is not None and self.config["env"] == self.env_id
+        if self.team:
+            if own:
+                return make_team_env(self.config, **kwargs)
+            return make_team(self.env_id, **kwargs)
+        if self.kind == "tabular":
+            config = dict(self.config)
+            steps = kwargs.pop("max_episode_steps", None)
+            config["env_kwargs"] = {**(config.get("env_kwargs") or {}), **kwargs}
+            extra = {} if steps is None else {"max_episode_steps": steps}
+            return make_run_env(config, trusted=self.trust_pickles, **extra)
+        if self.kind == "deep":
+            config = self.config
+            kwargs = {**(config.get("env_kwargs") or {}), **kwargs}
+            if config.get("max_episode_steps"):
+                kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
+            wrap = resolve_wrapper(config.get("env_wrapper"), trusted=self.trust_pickles)
+            env = gym.make(self.env_id, **kwargs)
+            return env if wrap is None else wrap(env)
+        return gym.make(self.env_id, **kwargs)
+
+    def make_policy(self, env: Any, seed: int = 0) -> Any:
+        """The policy acting in ``env`` (an env :meth:`make_env` made): ``obs -> action``, or on
+        a team env observations dict -> actions dict. ``seed`` seeds what samples (a team's
+        built-ins, a deep policy's sampling); a single env's built-ins are seeded with 0."""
+        if self.kind == "builtin":
+            if self.team:
+                return builtin_team_policy(self.spec, env, seed)
+            return builtin_policy(self.spec, env, seed=0)
+        if self.kind == "tabular":
+            if self.team:
+                agents = load_team_agents(self.run, self.which, trust_pickles=self.trust_pickles)
+                return GreedyTeam(env, agents[1])
+            agent = TabularAgent.load(self.policy_file)
+            space, actions = env.observation_space, env.action_space
+            if agent.n_states != space.n or agent.n_actions != actions.n:
+                raise ValueError(
+                    f"{self.policy_file} has a {agent.n_states} x {agent.n_actions} table but the "
+                    f"env of its config has {space.n} states and {actions.n} actions"
+                )
+            return GreedyTabularPolicy(agent)
+        policy = DeepPolicy(
+            self.run, self.which, seed, trust_pickles=self.trust_pickles, path=self.policy_file
+        )
+        return TeamPolicy(policy) if self.team else policy
+
+    def describe(self) -> dict[str, Any]:
+        """What an evaluation's JSON says of the policy."""
+        return {
+            "policy": self.spec,
+            "env": self.env_id,
+            "which": self.which,
+            "policy_file": None if self.policy_file is None else str(self.policy_file),
+        }
+
+
+def _takes(env_id: str, name: str) -> bool:
+    return name in set(env_arguments(env_id) or ())
+
+
+def resolve(
+    spec: str | Path,
+    env_id: str | None = None,
+    *,
+    layout: Any = None,
+    env_kwargs: dict[str, Any] | None = None,
+    which: str = "best",
+    trust_pickles: bool = False,
+    seed: int = 0,
+) -> Resolved:
+    """What ``spec`` names (see the module docstring), acting in ``env_id`` if given.
+
+    A built-in acts in ``env_id`` (without one: the cleaner when a ``layout`` is given, else the
+    cart-pole). A run acts in its own env; ``env_id`` may only name that env, or a team env
+    whose robots act in the run's spaces (a single robot's policy on every robot). ``layout``
+    (a name, map or :class:`robolab.layouts.Layout`; a generated name drawn from ``seed``)
+    replaces the room, for the envs that take one and a policy that can act in another room;
+    ``env_kwargs`` are the user's env arguments, checked against the env. Every refusal is a
+    ValueError (or FileNotFoundError) that says what to change.
+    """
+    _check_which(which)
+    name = str(spec)
+    kwargs = dict(env_kwargs or {})
+    if name in BUILTIN_POLICIES:
+        env_id = env_id or (CLEANER_ENV if layout is not None else "robolab/CartPole-v0")
+        resolved = Resolved(name, canonical_id(env_id), "builtin", check_env_id(env_id) == "team")
+    else:
+        path = policy_path(name)
+        run = run_of(path)
+        config = runs.load_config(run)
+        algo = config["algo"]
+        if algo not in TABULAR_ALGOS + DEEP_ALGOS:
+            raise ValueError(f"{run} was trained with {algo!r}, which this robolab cannot load")
+        own = config["env"]
+        target = own if env_id is None else canonical_id(env_id)
+        if target != own and not (algo in DEEP_ALGOS and single_robot_env(target) == own):
+            raise ValueError(
+                f"{name} was trained on {own}, not {env_id}; drop --env or pick a matching run"
+            )
+        kind = "tabular" if algo in TABULAR_ALGOS else "deep"
+        team = check_env_id(target) == "team"
+        if kind == "tabular" and not trust_pickles:
+            resolve_wrapper(config.get("env_wrapper"), trusted=False)  # before anything imports it
+        if layout is not None and kind == "tabular":
+            raise ValueError(
+                f"{name} is a tabular {algo} run: its states are the tiles of the room it was "
+                "trained on, so it cannot act in another layout; drop --layout"
+            )
+        if kind == "tabular":
+            policy_file = None if team else policy_source(path, which)
+        else:
+            policy_file = deep_policy_file(path, which, trust_pickles=trust_pickles)[0]
+        resolved = Resolved(
+            name, target, kind, team, run, config, which, policy_file, trust_pickles=trust_pickles
+        )
+    if layout is not None:
+        if not _takes(resolved.env_id, "layout"):
+            raise ValueError(f"{resolved.env_id} takes no layout; drop --layout")
+        from robolab.generate import load_layout
+
+        kwargs["layout"] = layout if isinstance(layout, Layout) else load_layout(layout, seed=seed)
+    if kwargs:
+        check_env_kwargs(resolved.env_id, kwargs)
+    resolved.env_kwargs = kwargs
+    return resolved
+
+
 def load_policy(
     spec: str | Path,
     env_id: str | None = None,
@@ -247,59 +498,14 @@ def load_policy(
     *,
     trust_pickles: bool = False,
     **make_kwargs: Any,
-) -> tuple[gym.Env, Any]:
-    """``(env, policy)`` for a built-in name, a run directory, or a policy file.
-
-    ``which`` picks a run's ``"best"`` policy (the default) or its ``"final"`` one (see the
-    module docstring); ``make_kwargs`` go to ``gymnasium.make`` (e.g. ``render_mode``); a
-    built-in policy needs ``env_id``. A run is read as one from someone else: nothing that
-    can carry code (see the module docstring) unless ``trust_pickles``.
-    """
-    _check_which(which)
-    name = str(spec)
-    if name in BUILTIN_POLICIES:
-        if env_id is None:
-            raise ValueError(f"the built-in policy {name!r} needs an env id (--env)")
-        env = gym.make(env_id, **make_kwargs)
-        return env, builtin_policy(name, env, seed=0)
-    path = Path(name)
-    run = run_of(path)
-    config = runs.load_config(run)
-    if env_id is not None and env_id != config["env"]:
-        raise ValueError(
-            f"{run} was trained on {config['env']}, not {env_id}; drop --env or pick a matching run"
-        )
-    if config["algo"] in TABULAR_ALGOS:
-        table = policy_source(path, which)
-        assert table is not None
-        env = make_run_env(config, trusted=trust_pickles, **make_kwargs)
-        agent = TabularAgent.load(table)
-        if agent.n_states != env.observation_space.n or agent.n_actions != env.action_space.n:
-            raise ValueError(
-                f"{table} has a {agent.n_states} x {agent.n_actions} table but the env of its config "
-                f"has {env.observation_space.n} states and {env.action_space.n} actions"
-            )
-        return env, GreedyTabularPolicy(agent)
-    if config["algo"] in DEEP_ALGOS:
-        kwargs = dict(config.get("env_kwargs") or {}) | make_kwargs
-        if config.get("max_episode_steps"):
-            kwargs.setdefault("max_episode_steps", config["max_episode_steps"])
-        wrap = resolve_wrapper(config.get("env_wrapper"), trusted=trust_pickles)
-        policy = DeepPolicy(run, which=which, trust_pickles=trust_pickles)
-        env = gym.make(config["env"], **kwargs)
-        return (env if wrap is None else wrap(env)), policy
-    raise ValueError(f"{run} was trained with {config['algo']!r}, which this robolab cannot load")
-
-
-def team_run_policy(
-    run: str | Path, env: Any, which: str = "best", seed: int = 0, *, trust_pickles: bool = False
-):
-    """The team policy of a team run acting in ``env`` (observations dict -> actions dict):
-    its tables' greedy actions (a tabular run) or its shared model for every robot (deep,
-    read as :class:`robolab.training.policies.DeepPolicy` reads it: code-free unless ``trust_pickles``)."""
-    config = runs.load_config(run)
-    if config.get("algo") in DEEP_ALGOS:
-        return TeamPolicy(
-            DeepPolicy(Path(run), which=which, seed=seed, trust_pickles=trust_pickles)
-        )
-    return GreedyTeam(env, load_team_agents(run, which, trust_pickles=trust_pickles)[1])
+) -> tuple[Any, Any]:
+    """``(env, policy)`` of :func:`resolve`: ``make_kwargs`` go to the env (e.g.
+    ``render_mode``); ``layout`` among them replaces the room."""
+    layout = make_kwargs.pop("layout", None)
+    resolved = resolve(spec, env_id, layout=layout, which=which, trust_pickles=trust_pickles)
+    env = resolved.make_env(**make_kwargs)
+    try:
+        return env, resolved.make_policy(env)
+    except BaseException:
+        env.close()
+        raise

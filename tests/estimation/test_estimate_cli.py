@@ -74,7 +74,7 @@ def test_estimate_refuses_runs_that_cannot_fit_in_memory(tmp_path, capsys) -> No
 def test_estimate_mode_has_choices(tmp_path, capsys) -> None:
     import pytest
 
-    from robolab.cli import ESTIMATE_MODES
+    from robolab.cli.estimate import ESTIMATE_MODES
     from robolab.estimation.compare import MODES
 
     assert ESTIMATE_MODES == MODES

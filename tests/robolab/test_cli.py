@@ -230,7 +230,7 @@ def test_library_input_errors_are_one_line_exit_2(kind, capsys, monkeypatch) -> 
     def broken(args):
         raise _library_error(kind)
 
-    monkeypatch.setattr(cli, "cmd_envs", broken)
+    monkeypatch.setattr(cli.envs, "run", broken)
     assert main(["envs"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("robolab envs: error: ") and len(err.strip().splitlines()) == 1
@@ -251,7 +251,7 @@ def test_a_yaml_error_from_a_file_names_the_file(tmp_path, capsys, monkeypatch) 
         with bad.open() as f:
             yaml.safe_load(f)
 
-    monkeypatch.setattr(cli, "cmd_envs", broken)
+    monkeypatch.setattr(cli.envs, "run", broken)
     assert main(["envs"]) == 2
     assert f"not valid YAML: {bad}: " in capsys.readouterr().err
 
@@ -263,7 +263,7 @@ def test_bugs_stay_loud(bug, monkeypatch) -> None:
     def broken(args):
         raise bug("a bug in our code")
 
-    monkeypatch.setattr(cli, "cmd_envs", broken)
+    monkeypatch.setattr(cli.envs, "run", broken)
     with pytest.raises(bug):
         main(["envs"])
 
@@ -491,6 +491,6 @@ def test_an_os_error_names_its_file_without_an_errno(capsys, monkeypatch) -> Non
     def fail(args):
         raise NotADirectoryError(20, "Not a directory", "runs/a_file/x")
 
-    monkeypatch.setattr(cli, "cmd_plan", fail)
+    monkeypatch.setattr(cli.plan, "run", fail)
     assert main(["plan"]) == 2
     assert capsys.readouterr().err == "robolab plan: error: runs/a_file/x: Not a directory\n"

@@ -92,6 +92,11 @@ def test_team_episode_plays_a_scripted_team_to_the_end():
         "coverage": 1.0,
         "steps_to_95": 3,
         "team_return": pytest.approx(-0.55 - 0.3 - 0.55 - 0.75 + 0.75 + 1.0),
+        "finished": True,
+        "walks": {
+            "robot_0": [[2, 2], [1, 2], [1, 1], [1, 1], [1, 2], [2, 2]],
+            "robot_1": [[2, 2], [2, 2], [1, 2], [1, 3], [1, 3], [1, 2], [2, 2]],
+        },
     }
     assert [f[0] for f in frames] == [0, 1, 2, 3, 4, 5, 6]
     assert [f[2] for f in frames] == [0.25, 0.5, 0.75, 1.0, 1.0, 1.0, 1.0]

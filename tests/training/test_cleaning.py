@@ -1,6 +1,6 @@
 """Cleaning evaluation (training/cleaning.py) and ``robolab evaluate/render --layout``.
 
-Figures measured (seed 0, Cleaner-v0 physics of issue 11: 5 steps of 10 ms a control step):
+Figures measured (seed 0, Cleaner-v0: 5 physics steps of 10 ms a control step):
 on WIDE (4 x 3 free tiles) the exact-walk follower reaches 95 % at 20.35 s (407 control steps
 of 0.05 s), the boustrophedon follower at 25.85 s; on SQUARE (3 x 3) the exact walk reaches it
 at 19.75 s and boustrophedon's walk ends at 93.75 %.
@@ -22,14 +22,13 @@ from robolab.generate import load_layout
 from robolab.layouts import get_layout
 from robolab.training.cleaning import (
     CleaningEpisode,
-    check_layout_policy,
     evaluate_cleaning,
     follower_episode,
     format_cleaning,
     is_cleaner_env,
-    make_cleaning_env,
     run_episode,
 )
+from robolab.training.policies import resolve
 
 ROOM = get_layout("empty-6x6")
 WIDE = "######\n#....#\n#....#\n#....#\n##E###"
@@ -113,15 +112,15 @@ def test_ratios_against_the_followers() -> None:
 def test_which_envs_and_policies_take_another_layout(tmp_path) -> None:
     assert is_cleaner_env("robolab/CleanerTiles-v0") and is_cleaner_env("robolab/Cleaner-v0")
     assert not is_cleaner_env("robolab/GridRoom-v0") and not is_cleaner_env("robolab/Nope-v0")
-    with pytest.raises(ValueError, match="robolab/CartPole-v0 is not one: drop --layout"):
-        check_layout_policy("random", "robolab/CartPole-v0")
+    with pytest.raises(ValueError, match="robolab/CartPole-v0 takes no layout; drop --layout"):
+        resolve("random", "robolab/CartPole-v0", layout="seed-room-a")
     run = tmp_path / "tabular"
     run.mkdir()
     (run / "config.yaml").write_text(
         yaml.safe_dump({"env": "robolab/CleanerDiscrete-v0", "algo": "q-learning", "seed": 0})
     )
     with pytest.raises(ValueError, match="tabular q-learning run: its states are the tiles"):
-        check_layout_policy(str(run), "robolab/CleanerDiscrete-v0")
+        resolve(str(run), layout="seed-room-a")
 
 
 @pytest.fixture(scope="module")
@@ -162,7 +161,8 @@ def tiny_run(tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 def test_evaluate_a_run_on_another_layout_in_mujoco(tiny_run, capsys) -> None:
-    env, _, env_id = make_cleaning_env(tiny_run, load_layout("random-6x6@3"))
+    resolved = resolve(tiny_run, layout=load_layout("random-6x6@3"))
+    env, env_id = resolved.make_env(), resolved.env_id
     assert env_id == "robolab/CleanerTiles-v0"
     assert env.unwrapped.layout.name == "random-6x6@3"
     # evaluated in MuJoCo: the run's train_env_kwargs (kinematic) are not used

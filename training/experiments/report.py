@@ -126,54 +126,15 @@ def _clean(value: Any) -> Any:
 def record_best_video(
     run: Path, out: Path, seed: int = 0, *, trust_pickles: bool = False
 ) -> dict[str, Any]:
-    """One episode of ``run``'s best policy into ``out`` (``robolab render``'s recording),
-    read as ``load_policy`` reads it: code-free unless ``trust_pickles``."""
-    from robolab.render import record_episodes
-    from robolab.training.policies import load_policy
+    """One episode of ``run``'s best policy into ``out``, as ``robolab render RUN`` records
+    it (:func:`robolab.training.tasks.record_video`): read code-free unless ``trust_pickles``;
+    VIDEO_SIZE frames where the env takes a size."""
+    from robolab.training.policies import resolve
+    from robolab.training.tasks import record_video
 
-    config = runs.load_config(run)
-    import inspect
-
-    import gymnasium as gym
-
-    from robolab.team import check_env_id
-
-    if check_env_id(config["env"]) == "team":  # a PettingZoo team: training/team_runs.py
-        return _record_team_video(run, config, out, seed, trust_pickles)
-    entry = gym.spec(config["env"]).entry_point
-    if isinstance(entry, str):
-        module, _, name = entry.partition(":")
-        entry = getattr(__import__(module, fromlist=[name]), name)
-    accepted = set(inspect.signature(entry).parameters)
-    kwargs: dict[str, Any] = {"render_mode": "rgb_array"}
+    resolved = resolve(run, which="best", trust_pickles=trust_pickles)
     width, height = VIDEO_SIZE
-    if "width" in accepted and "height" in accepted:
-        kwargs |= {"width": width, "height": height}
-    env, policy = load_policy(run, which="best", trust_pickles=trust_pickles, **kwargs)
-    try:
-        return record_episodes(
-            env, policy, out, episodes=1, seed=seed, label=config["algo"], progress=False
-        )
-    finally:
-        env.close()
-
-
-def _record_team_video(
-    run: Path, config: dict[str, Any], out: Path, seed: int, trust_pickles: bool
-) -> dict[str, Any]:
-    from robolab.team import record_team_video, team_env_id
-    from robolab.training.policies import team_run_policy
-    from robolab.training.team_runs import make_team_env
-
-    kwargs: dict[str, Any] = {"render_mode": "rgb_array"}
-    if team_env_id(config["env"]) == "TeamCleaner-v0":  # TeamGrid draws tile_pixels a tile
-        kwargs["width"], kwargs["height"] = VIDEO_SIZE
-    env = make_team_env(config, **kwargs)
-    try:
-        policy = team_run_policy(run, env, "best", seed=seed, trust_pickles=trust_pickles)
-        return record_team_video(env, policy, out, seed=seed, label=config["algo"])
-    finally:
-        env.close()
+    return record_video(resolved, out, seed=seed, width=width, height=height, progress=False)
 
 
 def video_facts(video: Path) -> dict[str, Any]:
