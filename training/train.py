@@ -22,13 +22,14 @@ from robolab.training.config import (
     DEEP_ALGOS,
     TABULAR_ALGOS,
     ConfigError,
+    DeepConfig,
     from_run_config,
     parse_overrides,
     resolve,
     resolve_deep,
 )
 
-__all__ = ["ALGOS", "Trained", "resume", "train"]
+__all__ = ["ALGOS", "Trained", "check_trainable", "resume", "train", "train_config"]
 
 ALGOS = TABULAR_ALGOS + DEEP_ALGOS
 
@@ -155,31 +156,81 @@ def train(
     settings = parse_overrides(overrides) if isinstance(overrides, list) else dict(overrides or {})
     sources = {"config_file": config_file, "overrides": settings, "seed": seed}
     if algo in DEEP_ALGOS:
-        from robolab.training.deep.run import train_deep
-
         if episodes is not None:
             raise ConfigError("deep algorithms train for timesteps: use --timesteps N")
         config = resolve_deep(env_id, algo, n_timesteps=timesteps, **sources)
         _check_env(config.env, dict(config.env_kwargs or {}))
-        result = train_deep(
+        return train_config(
             config, runs_root=runs_root, progress=progress, trust_pickles=trust_pickles
         )
-        return Trained("deep", result, config.to_dict())
     if timesteps is not None:
         raise ConfigError("tabular learners train for episodes: use --episodes N")
     config = resolve(env_id, algo, episodes=episodes, **sources)
     if team_env_id(config.env) is not None:
-        from robolab.training.tabular.team import train_team_tabular
         from robolab.training.team_runs import make_team_env
 
         make_team_env(config.to_dict()).close()  # bad env arguments fail before the run
-        result = train_team_tabular(config, runs_root=runs_root, progress=progress)
+    else:
+        _check_env(config.env, dict(config.env_kwargs or {}))
+    return train_config(config, runs_root=runs_root, progress=progress)
+
+
+def train_config(
+    config: Any,
+    *,
+    runs_root: str | Path = "runs",
+    run_dir: str | Path | None = None,
+    progress: bool = True,
+    trust_pickles: bool = False,
+) -> Trained:
+    """Train resolved settings (a :class:`~robolab.training.config.TabularConfig`, a team's
+    included, or a :class:`~robolab.training.config.DeepConfig`) with their learner's loop,
+    into a new run under ``runs_root`` or into ``run_dir`` (new or empty: a sweep's trial)."""
+    where = {"runs_root": runs_root, "run_dir": run_dir, "progress": progress}
+    if isinstance(config, DeepConfig):
+        from robolab.training.deep.run import train_deep
+
+        result = train_deep(config, trust_pickles=trust_pickles, **where)
+        return Trained("deep", result, config.to_dict())
+    if team_env_id(config.env) is not None:  # one table per robot
+        from robolab.training.tabular.team import train_team_tabular
+
+        result = train_team_tabular(config, **where)
     else:
         from robolab.training.tabular.loop import train_tabular
 
-        _check_env(config.env, dict(config.env_kwargs or {}))
-        result = train_tabular(config, runs_root=runs_root, progress=progress)
+        result = train_tabular(config, **where)
     return Trained("tabular", result, config.to_dict())
+
+
+def check_trainable(config: Any) -> None:
+    """Build the env of resolved settings as training would and check that the learner can
+    act in it (a ConfigError saying what to change): a deep algorithm's action space, a
+    tabular learner's discrete observations and actions. A sweep checks every trial so."""
+    import gymnasium as gym
+
+    if isinstance(config, DeepConfig):
+        from robolab.training.deep.run import check_env_fits
+
+        check_env_fits(config)
+        return
+    if team_env_id(config.env) is not None:
+        from robolab.training.team_runs import make_team_env
+
+        make_team_env(config.to_dict()).close()
+        return
+    from robolab.training.tabular.discretize import make_run_env
+
+    env = make_run_env(config.to_dict())
+    try:
+        for what, space in (("observation", env.observation_space), ("action", env.action_space)):
+            if not isinstance(space, gym.spaces.Discrete):
+                raise ConfigError(
+                    f"{config.algo} needs a discrete {what} space (bins or a tabular env) but "
+                    f"{config.env} gives {space}; set bins, or use a deep algorithm"
+                )
+    finally:
+        env.close()
 
 
 def resume(run: str | Path, *, progress: bool = True) -> Trained:

@@ -126,6 +126,7 @@ from robolab.training.config import (
     resolve_deep,
 )
 from robolab.training.experiments.spec import MAX_TRIALS, SpecError, axis
+from robolab.training.train import check_trainable, train_config
 
 __all__ = [
     "MAX_TRIALS",
@@ -475,37 +476,9 @@ def check_trials(spec: Spec, trials: list[Trial]) -> None:
         probed.add(key)
         what = f"trial {trial.name} ({trial.algo} on {trial.env})"
         try:
-            _probe(config)
+            check_trainable(config)
         except (ValueError, TypeError) as err:
             raise SpecError(f"{what}: {' '.join(str(err).split())}") from None
-
-
-def _probe(config: Any) -> None:
-    """Build the trial's env as training would (deep: the action space fits the algorithm)."""
-    import gymnasium as gym
-
-    if config.algo in DEEP_ALGOS:
-        from robolab.training.deep.run import check_env_fits
-
-        check_env_fits(config)
-        return
-    if _is_team(config.env):
-        from robolab.training.team_runs import make_team_env
-
-        make_team_env(config.to_dict()).close()
-        return
-    from robolab.training.tabular.discretize import make_run_env
-
-    env = make_run_env(config.to_dict())
-    try:
-        for what, space in (("observation", env.observation_space), ("action", env.action_space)):
-            if not isinstance(space, gym.spaces.Discrete):
-                raise ConfigError(
-                    f"{config.algo} needs a discrete {what} space (bins or a tabular env) but "
-                    f"{config.env} gives {space}; set bins, or use a deep algorithm"
-                )
-    finally:
-        env.close()
 
 
 # -- one trial -------------------------------------------------------------------------------------
@@ -545,12 +518,6 @@ def summarize_run(run: str | Path, deep: bool | None = None) -> dict[str, Any]:
     return summary
 
 
-def _is_team(env_id: str) -> bool:
-    from robolab.team import team_env_id
-
-    return team_env_id(env_id) is not None
-
-
 def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
@@ -587,20 +554,8 @@ def run_trial(trial: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
             estimate_sweep.run(t.env, t.seed, dict(t.settings), run)
             row["status"] = "done"
         else:
-            config = trial_config(t)
-            if t.deep:
-                from robolab.training.deep.run import train_deep
-
-                result = train_deep(config, progress=False, run_dir=run)
-            elif _is_team(config.env):  # one table per robot (training/tabular/team.py)
-                from robolab.training.tabular.team import train_team_tabular
-
-                result = train_team_tabular(config, progress=False, run_dir=run)
-            else:
-                from robolab.training.tabular.loop import train_tabular
-
-                result = train_tabular(config, progress=False, run_dir=run)
-            row["status"] = "interrupted" if result.interrupted else "done"
+            trained = train_config(trial_config(t), run_dir=run, progress=False)
+            row["status"] = "interrupted" if trained.result.interrupted else "done"
     except KeyboardInterrupt:
         row["status"] = "interrupted"
     except Exception as err:  # a trial's failure is its row, not the sweep's end
