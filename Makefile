@@ -1,11 +1,12 @@
 # Two commands do all the set-up on a fresh machine: `make demo` and `make test`.
-# Each creates .venv and installs robolab (editable, with the test extras) if needed.
+# Each creates .venv and installs robolab (editable, with the test extras) if needed;
+# so does `make docs`, which builds the documentation site into docs/_build/html.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,8 +25,14 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest
 
+# Warnings are errors: a docstring that does not parse, or an env page that disagrees with its
+# env, fails the build (every problem listed, then a non-zero exit).
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
+
 bench: $(STAMP)
 	for script in benchmarks/*.py; do $(BIN)/python $$script || exit 1; done
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache dist build
+	rm -rf docs/_build docs/envs docs/api docs/commands.md

@@ -92,8 +92,7 @@ class CartPoleModels:
         H (m, n): measurement matrix of the measured sensors.
         dt: seconds per control step; frame_skip: physics steps per control step.
         gear: newtons per unit of control; actuator_id: the motor's actuator index.
-        qpos_addresses, dof_addresses: where (x, theta) and (x_dot, theta_dot) sit in
-            ``data.qpos`` and ``data.qvel``.
+        qpos_addresses, dof_addresses: where (x, theta) and (x_dot, theta_dot) sit in ``data.qpos`` and ``data.qvel``.
         linear: the full :class:`robolab.linearize.LinearModel` (MuJoCo's state order).
     """
 

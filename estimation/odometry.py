@@ -329,7 +329,7 @@ class OdometryNoise:
       variance ``wheel_slip * |d_wheel|``. Measured on the simulated cleaner along the exact
       covering walk of seed-room-a (3 x 1000 steps, noise-free sensors, timestep 10 ms): the
       centre's travel per step from the encoders differs from the true travel by 2.8e-3 m
-      rms (1.3e-3 m at the 5 ms of before issue 11: at 10 ms a wheel leaves the floor for a
+      rms (1.3e-3 m with 5 ms physics steps: at 10 ms a wheel leaves the floor for a
       physics step more often, and spins there), which this term and the skid terms cover.
     * ``gyro_step`` (rad^2 per rad of turn) and ``gyro_floor`` (rad^2): the error of the
       trapezoidal mean of two 20 Hz gyro samples as the step's mean yaw rate. The yaw rate
@@ -360,7 +360,7 @@ class OdometryNoise:
     ``gyro_floor``, a token 1e-7 rad^2. The fit is
     :func:`estimation.odometry_fit.fit_odometry_noise` (``python benchmarks/cleaner.py
     --only odometry-fit``). At 5 ms with cylinder wheels the same fit without the skid
-    terms gave the errors and terms used before issue 11 (1.3e-3 m and 3.3e-3 rad rms;
+    terms gave the errors and terms used at 5 ms (1.3e-3 m and 3.3e-3 rad rms;
     ``wheel_slip`` 6.5e-3 for 1 step, 1.1e-2 for 5).
     These defaults serve the filters, which a range update corrects every step: the short
     windows matter there. Dead reckoning integrates them for hundreds of steps, over which

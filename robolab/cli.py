@@ -426,7 +426,7 @@ def _is_team(env_id: str) -> bool:
 
 
 def _train_team(args: argparse.Namespace):
-    """Independent tabular learners, one per robot, on a team env (issue 13)."""
+    """Independent tabular learners, one per robot, on a team env."""
     from training.config import ConfigError, resolve
     from training.team_runs import make_team_env
     from training.team_tabular import train_team_tabular

@@ -118,10 +118,12 @@ def claim_run_dir(path: str | Path) -> Path:
 
 
 def lock(run: str | Path) -> DirectoryLock:
-    """The lock a process holds on ``run`` while it writes it (a second writer is refused)::
+    """The lock a process holds on ``run`` while it writes it (a second writer is refused).
 
-    with runs.lock(run):
-        ...
+    Use it as::
+
+        with runs.lock(run):
+            ...
     """
     return DirectoryLock(run, what="run")
 

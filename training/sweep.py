@@ -37,7 +37,9 @@ The sweep directory (``--out``, default ``runs/sweeps/<spec name>``) holds:
   ========================  ===================================================================
   ``index``                 the trial's place in the product (0-based; envs, algos, settings, seeds)
   ``trial``                 the run directory's name, relative to the sweep directory
-  ``env``, ``algo``, ``seed``  as in ``robolab train``
+  ``env``                   as in ``robolab train``
+  ``algo``                  as in ``robolab train``
+  ``seed``                  as in ``robolab train``
   ``<key>`` per setting     one column per override key (dotted, e.g. ``alpha``,
                             ``env_kwargs.layout``), the value as JSON (strings unquoted)
   ``overrides``             the trial's ``key=value`` words for ``robolab train``, space-separated

@@ -347,7 +347,7 @@ class Sarsa(TDAgent):
 
 
 class ExpectedSarsa(TDAgent):
-    """TD control on the expectation: target r + gamma sum_a' pi(a'|s') Q(s', a')."""
+    """TD control on the expectation: target ``r + gamma sum_a' pi(a'|s') Q(s', a')``."""
 
     algo = "expected-sarsa"
 
@@ -465,8 +465,8 @@ class OffPolicyMonteCarlo(TabularAgent):
     """Off-policy Monte Carlo control with weighted importance sampling (Sutton and Barto 5.7).
 
     Behaviour: the explorer (epsilon-greedy by default); target: greedy in Q. Backwards over
-    the episode: C(s,a) += W; Q(s,a) += W / C(s,a) (G - Q(s,a)); stop where the action was
-    not greedy; W *= 1 / b(a|s).
+    the episode: ``C(s,a) += W``; ``Q(s,a) += W / C(s,a) (G - Q(s,a))``; stop where the action
+    was not greedy; ``W *= 1 / b(a|s)``.
     """
 
     algo = "mc-off-policy"

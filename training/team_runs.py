@@ -1,4 +1,4 @@
-"""Team runs (issue 13): the env of a team run's config, its policy for the whole team, and a
+"""Team runs: the env of a team run's config, its policy for the whole team, and a
 video of it, for either kind of team run.
 
 A team run is an ordinary run directory whose ``env`` is a team id (:mod:`robolab.team`):

@@ -224,12 +224,12 @@ class CartPoleEnv(MujocoEnv):
 
     @property
     def angle_threshold(self) -> float:
-        """|theta| [rad] beyond which a balance episode terminates."""
+        """``|theta|`` [rad] beyond which a balance episode terminates."""
         return self._angle_threshold
 
     @property
     def position_threshold(self) -> float:
-        """|x| [m] beyond which an episode terminates."""
+        """``|x|`` [m] beyond which an episode terminates."""
         return self._position_threshold
 
     @property

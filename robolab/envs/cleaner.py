@@ -128,8 +128,8 @@ class CleanerEnv(MujocoEnv):
     between the centres and the clock advances by the MuJoCo durations above; a push tile
     cannot be left against its push (in MuJoCo the move times out), and moves on and off push
     tiles take their measured times. On the exact walks of seed-room-a and seed-office the twin's clock and return are
-    MuJoCo's within 1 % (49.8 against 49.75 s, 219.4 against 221.2 s to 95 %, at issue 11's
-    10 ms physics; 49.5 and 218.5 s in MuJoCo at 5 ms).
+    MuJoCo's within 1 % (49.8 against 49.75 s, 219.4 against 221.2 s to 95 %, with 10 ms
+    physics steps; 49.5 and 218.5 s in MuJoCo at 5 ms).
 
     ## Observation Space
     ``Box(-inf, inf, (8 + n + p*p,), float64)`` for ``n = rangefinders`` (default 8) and
@@ -172,7 +172,7 @@ class CleanerEnv(MujocoEnv):
     | Name                 | Type          | Default         | Meaning                                   |
     |----------------------|---------------|-----------------|-------------------------------------------|
     | `layout`             | str, Path, Layout | `"seed-room-a"` | built-in name, map text, file, Layout, or a generated room (below) |
-    | `action_type`        | str           | `"continuous"`  | `"continuous"` or `"discrete"` (macros)    |
+    | `action_type`        | str           | `"continuous"`  | `"continuous"`, `"discrete"` (macros) or `"tiles"` |
     | `tile_size`          | float         | 0.5             | tile edge (m), in [0.4, 5]                |
     | `cells_per_tile`     | int           | 4               | coverage cells along a tile edge (1 to 64) |
     | `coverage_goal`      | float         | 0.95            | fraction of free floor to clean, in (0, 1] |

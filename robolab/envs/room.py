@@ -258,7 +258,7 @@ def add_layout(spec: mujoco.MjSpec, layout: Layout, tile_size: float) -> None:
 class CoverageGrid:
     """Which parts of the floor the cleaning footprint has passed over.
 
-    The floor is split into ``cells_per_tile``^2 square cells per tile. :meth:`sweep` marks
+    The floor is split into ``cells_per_tile ** 2`` square cells per tile. :meth:`sweep` marks
     every free cell whose centre lies within the footprint radius of the segment the
     footprint centre moved along (a capsule), so coverage follows the path, not only the
     points where steps end.

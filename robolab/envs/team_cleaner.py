@@ -1,4 +1,4 @@
-"""A team of k MuJoCo cleaners in one room: a PettingZoo ``ParallelEnv`` (issue 13)."""
+"""A team of k MuJoCo cleaners in one room: a PettingZoo ``ParallelEnv``."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""A team of cleaners on tile moves with the maps observation: a PettingZoo ``ParallelEnv``
-(issue 13), every robot a ``robolab/CleanerTiles-v1`` in one shared room."""
+"""A team of cleaners on tile moves with the maps observation: a PettingZoo ``ParallelEnv``,
+every robot a ``robolab/CleanerTiles-v1`` in one shared room."""
 
 from __future__ import annotations
 

@@ -42,7 +42,7 @@ CARDINALS = (0.0, math.pi / 2, math.pi, -math.pi / 2)  # east, north, west, sout
 # dynamics="kinematic": what a tile move takes in MuJoCo, measured with the tile-move controller
 # on empty-10x10 (900 random moves; sd 0.02-0.09 s): straight on 1.26-1.30 s, a quarter turn
 # and on 1.77 s, a half turn and on 2.27 s; into a wall 0.39 s ahead, 0.94 s after a turn.
-# Re-measured at issue 11's 10 ms physics (`python benchmarks/cleaner.py --only tile-clock
+# At the 10 ms physics steps (`python benchmarks/cleaner.py --only tile-clock
 # --tile-clock-moves 600`, sd 0.02-0.1 s): 1.281, 1.768, 1.769, 2.263 s; into a wall 0.42 s
 # ahead, 0.99-1.01 s after a quarter turn (no half turn into a wall drawn; kept at 1.45 s).
 KINEMATIC_MOVE_S = {0: 1.28, 1: 1.77, 2: 1.77, 3: 2.27}

@@ -1,0 +1,129 @@
+"""The API reference, generated at build time by walking the packages.
+
+One page per package (``robolab``, ``robolab.envs``, and every package of the training and
+estimation code, wherever they are importable from: ``robolab.training`` or a top-level
+``training``), with an ``automodule`` of each of its public modules: every module whose name
+has no part starting with ``_``. A module added to a package appears without an edit here.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import pkgutil
+from pathlib import Path
+from typing import Any
+
+OUT = "api"  # the generated folder, under the docs' source directory
+# Packages documented beside robolab when they are not (yet) robolab's subpackages.
+SIBLINGS = ("training", "estimation")
+
+
+def roots(tree: Path) -> list[str]:
+    """The import names to walk: ``robolab``, and each sibling that is importable on its own
+    from ``tree`` and not as a subpackage of robolab."""
+    names = ["robolab"]
+    for sibling in SIBLINGS:
+        if importlib.util.find_spec(f"robolab.{sibling}") is not None:
+            continue
+        spec = importlib.util.find_spec(sibling)
+        origin = Path(spec.origin).resolve() if spec is not None and spec.origin else None
+        if origin is not None and tree.resolve() in origin.parents:
+            names.append(sibling)
+    return names
+
+
+def _public(name: str) -> bool:
+    return not any(part.startswith("_") for part in name.split("."))
+
+
+def packages(tree: Path) -> dict[str, list[str]]:
+    """Package -> its public modules (not subpackages), every public package under the roots."""
+    out: dict[str, list[str]] = {}
+    for root in roots(tree):
+        package = importlib.import_module(root)
+        out[root] = []
+        for info in pkgutil.walk_packages(package.__path__, root + "."):
+            if not _public(info.name):
+                continue
+            if info.ispkg:
+                out.setdefault(info.name, [])
+            else:
+                out.setdefault(info.name.rpartition(".")[0], []).append(info.name)
+    for name in out:
+        out[name].sort()
+    return out
+
+
+def _first_line(module: str) -> str:
+    doc = importlib.import_module(module).__doc__ or ""
+    line = doc.strip().split("\n\n")[0].replace("\n", " ").strip()
+    return line
+
+
+def package_page(package: str, modules: list[str]) -> str:
+    """The page of one package: its docstring, then each module's automodule."""
+    lines = [
+        f"# {package}",
+        "",
+        "```{eval-rst}",
+        f".. automodule:: {package}",
+        # The package's own members only: what it re-exports is documented in its module.
+        "   :ignore-module-all:",
+        "```",
+        "",
+    ]
+    for module in modules:
+        lines += [
+            f"## {module}",
+            "",
+            "```{eval-rst}",
+            f".. automodule:: {module}",
+            "```",
+            "",
+        ]
+    return "\n".join(lines)
+
+
+def index(found: dict[str, list[str]]) -> str:
+    lines = [
+        "# API reference",
+        "",
+        "Every public module, from its docstrings. Modules whose names start with `_` are "
+        "internal and left out.",
+        "",
+        "| package | what it holds |",
+        "| --- | --- |",
+    ]
+    for package in found:
+        summary = _first_line(package).replace("|", "\\|")
+        lines.append(f"| [`{package}`]({package}.md) | {summary} |")
+    lines += ["", "```{toctree}", ":hidden:", ""] + list(found) + ["```", ""]
+    return "\n".join(lines)
+
+
+def generate(srcdir: Path, tree: Path) -> None:
+    """Write the API pages under ``srcdir/api``; remove those of packages that are gone."""
+    from envpages import write_if_changed
+
+    out = srcdir / OUT
+    found = packages(tree)
+    written = {out / "index.md"}
+    write_if_changed(out / "index.md", index(found))
+    for package, modules in found.items():
+        path = out / f"{package}.md"
+        write_if_changed(path, package_page(package, modules))
+        written.add(path)
+    for path in out.glob("*.md"):
+        if path not in written:
+            path.unlink()
+
+
+def _on_config_inited(app: Any, config: Any) -> None:
+    srcdir = Path(app.srcdir)
+    generate(srcdir, srcdir.parent)
+
+
+def setup(app: Any) -> dict[str, Any]:
+    app.connect("config-inited", _on_config_inited)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}

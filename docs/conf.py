@@ -1,0 +1,66 @@
+"""Sphinx configuration: Furo, MyST Markdown, autodoc, and the pages generated from the code.
+
+The env pages (``envs/``), the API reference (``api/``) and the command reference (``cli.md``)
+are written at the start of every build from the installed code (``_ext/``), so they cannot
+disagree with it. Nothing is downloaded: intersphinx is off.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+ROOT = DOCS.parent
+# The tree being documented comes first, before any installed copy of it.
+sys.path[:0] = [str(ROOT), str(DOCS / "_ext")]
+
+import warnings  # noqa: E402
+
+import robolab  # noqa: E402
+
+# Python warnings of the libraries (Gymnasium's note on older env versions) are not the
+# docs' problems: they would bury the build's own.
+warnings.filterwarnings("ignore", category=DeprecationWarning)
+
+project = "robolab"
+author = "robolab developers"
+copyright = "robolab developers"
+release = version = robolab.__version__
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "mddocstrings",
+    "envpages",
+    "apipages",
+    "clipage",
+]
+
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+root_doc = "index"
+exclude_patterns = ["_build", "_ext", "_results", "Thumbs.db", ".DS_Store"]
+
+html_theme = "furo"
+html_title = "robolab"
+html_static_path = ["_static"]
+html_css_files = ["robolab.css"]
+html_show_sourcelink = False
+html_copy_source = False
+
+myst_enable_extensions = ["colon_fence", "deflist", "dollarmath", "attrs_inline"]
+myst_heading_anchors = 3
+
+autodoc_member_order = "bysource"
+autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_preserve_defaults = True
+# Document robolab's own docstrings: a method that only overrides (step, reset) keeps its
+# base's documentation there (Gymnasium's), not repeated here.
+autodoc_inherit_docstrings = False
+# Types and defaults in the signatures: most docstrings are prose, not parameter lists.
+autodoc_typehints = "signature"
+
+# Env pages render a frame of each env: small, cached across builds in _build.
+envpages_frame_size = (480, 360)
+envpages_cache = DOCS / "_build" / "envframes"

@@ -1,0 +1,315 @@
+"""The docs cannot rot: every code block of the README and the docs is checked, and the pages
+generated from the code (env pages, API reference, command reference) say what the code says.
+
+The site itself is built by ``make docs`` (warnings as errors), which ``.ci/run`` runs; these
+tests check the generators and the blocks without a build.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import yaml
+
+import robolab
+from tests import docs_blocks
+from tests.docs_blocks import ROOT, Block
+
+sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+import apipages  # noqa: E402
+import clipage  # noqa: E402
+import envpages  # noqa: E402
+
+BLOCKS = docs_blocks.all_blocks()
+PYTHON = [b for b in BLOCKS if b.lang in ("python", "py")]
+SHELL = [b for b in BLOCKS if b.lang in docs_blocks.SHELL]
+YAML = [b for b in BLOCKS if b.lang in ("yaml", "yml")]
+COMMANDS = [(b, line, words) for b in SHELL for line, words in docs_blocks.commands(b)]
+BENCHMARKS = [(b, line, w) for b, line, w in COMMANDS if docs_blocks.kind(w) == "benchmark"]
+IN_PROCESS = [c for c in COMMANDS if docs_blocks.kind(c[2]) in ("robolab", "make", "pip")]
+# A line the checker must refuse: it proves the benchmark check can fail.
+BAD_BENCHMARK = ["python", "benchmarks/tabular.py", "--no-such-flag"]
+
+
+def _ids(items: list) -> list[str]:
+    return [i.name if isinstance(i, Block) else f"{i[0].path.name}:{i[1]}" for i in items]
+
+
+def _child(jobs: list[dict], tmp: Path) -> dict[str, str | None]:
+    out = tmp / "results.json"
+    subprocess.run(
+        [sys.executable, "-m", "tests.docs_blocks", str(out)],
+        input=json.dumps(jobs),
+        text=True,
+        cwd=ROOT,
+        check=True,
+        timeout=600,
+    )
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def python_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str | None]:
+    """Every Python block, run once in one child process."""
+    jobs = [{"name": b.name, "python": docs_blocks.shrink(b.text)} for b in PYTHON]
+    jobs.append({"name": "failing", "python": "raise ValueError('a block that fails')"})
+    return _child(jobs, tmp_path_factory.mktemp("python"))
+
+
+@pytest.fixture(scope="module")
+def benchmark_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str | None]:
+    """Every benchmark command line, parsed by its script in one child process."""
+    jobs = [
+        {"name": f"{b.name}:{line}", "script": w[1], "argv": w[2:]} for b, line, w in BENCHMARKS
+    ]
+    jobs.append({"name": "bad", "script": BAD_BENCHMARK[1], "argv": BAD_BENCHMARK[2:]})
+    return _child(jobs, tmp_path_factory.mktemp("benchmarks"))
+
+
+# --- the code blocks ---------------------------------------------------------------------------
+
+
+def test_the_docs_have_blocks_of_every_kind() -> None:
+    files = {b.path.name for b in BLOCKS}
+    assert "README.md" in files and len(files) >= 5
+    assert PYTHON and SHELL and YAML and BENCHMARKS
+    kinds = {docs_blocks.kind(w) for _, _, w in COMMANDS}
+    assert {"robolab", "benchmark", "make", "pip"} <= kinds
+
+
+@pytest.mark.parametrize("block", PYTHON, ids=_ids(PYTHON))
+def test_python_block_runs(block: Block, python_results: dict[str, str | None]) -> None:
+    error = python_results[block.name]
+    assert error is None, f"{block.name}: the block fails:\n{error}"
+
+
+def test_a_failing_python_block_is_reported(python_results: dict[str, str | None]) -> None:
+    assert "a block that fails" in (python_results["failing"] or "")
+
+
+@pytest.mark.parametrize("command", IN_PROCESS, ids=_ids(IN_PROCESS))
+def test_command_line_parses(command: tuple[Block, int, list[str]]) -> None:
+    block, line, words = command
+    what = docs_blocks.kind(words)
+    if what == "robolab":
+        error = docs_blocks.check_robolab(docs_blocks.robolab_arguments(words))
+    elif what == "make":
+        error = docs_blocks.check_make(words)
+    else:
+        error = docs_blocks.check_pip(words)
+    assert error is None, f"{block.path.name}:{line}: {' '.join(words)}: {error}"
+
+
+@pytest.mark.parametrize("command", BENCHMARKS, ids=_ids(BENCHMARKS))
+def test_benchmark_line_parses(
+    command: tuple[Block, int, list[str]], benchmark_results: dict[str, str | None]
+) -> None:
+    block, line, words = command
+    error = benchmark_results[f"{block.name}:{line}"]
+    assert error is None, f"{block.path.name}:{line}: {' '.join(words)}: {error}"
+
+
+def test_the_checks_refuse_what_would_not_run(benchmark_results: dict[str, str | None]) -> None:
+    assert "unrecognized arguments: --no-such-flag" in (benchmark_results["bad"] or "")
+    assert "invalid choice" in docs_blocks.check_robolab(["trian", "--env", "x"])
+    assert "unrecognized arguments" in docs_blocks.check_robolab(["plan", "--layuot", "a"])
+    assert "--robots" in docs_blocks.check_robolab(["plan", "--robots", "two"])
+    # key=value settings are a train's, not a plan's
+    assert "alpha=0.5" in docs_blocks.check_robolab(["plan", "alpha=0.5"])
+    assert docs_blocks.check_robolab(["train", "--env", "E", "alpha=0.5", "--seed", "1"]) is None
+    assert docs_blocks.check_make(["make", "docs", "nonsense"]) == "no Makefile target nonsense"
+    assert "no extra gpu" in docs_blocks.check_pip(["pip", "install", "robolab[gpu]"])
+
+
+def test_command_lines_are_read_as_a_shell_reads_them(tmp_path: Path) -> None:
+    page = tmp_path / "page.md"
+    page.write_text(
+        "```console\n"
+        "$ robolab train --env robolab/CartPole-v0 \\\n"
+        "    --algo q-learning   # a comment\n"
+        "MUJOCO_GL=egl robolab envs | head\n"
+        "robolab evaluate RUN [--json]\n"
+        "```\n"
+    )
+    (block,) = docs_blocks.blocks(page)
+    assert docs_blocks.commands(block) == [
+        (2, ["robolab", "train", "--env", "robolab/CartPole-v0", "--algo", "q-learning"]),
+        (4, ["robolab", "envs"]),
+        (5, ["robolab", "evaluate", "RUN", "--json"]),
+    ]
+
+
+def test_a_budget_marked_for_the_test_is_the_one_that_runs() -> None:
+    code = "timesteps = 100_000  # test: 2_000\nprint(timesteps)"
+    assert docs_blocks.shrink(code) == "timesteps = 2_000\nprint(timesteps)"
+
+
+@pytest.mark.parametrize("block", YAML, ids=_ids(YAML))
+def test_yaml_block_loads(block: Block) -> None:
+    data = yaml.safe_load(block.text)
+    from training import sweep
+
+    if isinstance(data, dict) and set(data) <= set(sweep.SPEC_KEYS):
+        spec = sweep.parse_spec(data, where=block.name)
+        sweep.check_trials(spec, sweep.expand(spec))
+
+
+# --- the env pages -----------------------------------------------------------------------------
+
+ENTRIES = envpages.entries()
+
+
+def test_every_id_has_a_page_and_no_alias_does() -> None:
+    from robolab.team import TEAM_ENVS
+
+    paged = {e.env_id for e in ENTRIES}
+    old = envpages.aliases()
+    assert paged == {i for i in robolab.ENV_IDS if i not in old} | {
+        "robolab/" + n for n in TEAM_ENVS
+    }
+    assert not paged & set(old)
+    assert envpages.unlisted() == []
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=[e.name for e in ENTRIES])
+def test_env_page_says_what_a_live_env_says(entry: envpages.EnvEntry) -> None:
+    page = envpages.page(entry, frame=None)
+    assert page.problems == []
+    if entry.kind == "team":
+        env = robolab.make_team(entry.env_id)
+        agent = env.possible_agents[0]
+        spaces = [env.action_space(agent), env.observation_space(agent)]
+        steps = env.max_steps
+    else:
+        env = gym.make(entry.env_id)
+        spaces = [env.action_space, env.observation_space]
+        steps = env.spec.max_episode_steps
+    env.close()
+    for space in spaces:
+        parts = space.spaces.values() if isinstance(space, gym.spaces.Dict) else [space]
+        for part in parts:
+            assert f"`{part}`" in page.text
+    assert f"| **Episode length** | {steps} steps |" in page.text
+    # The Arguments table lists exactly the constructor's keyword arguments, in its order.
+    names = re.findall(r"^\| `(\w+)` \|", page.text.split("## Arguments")[1], flags=re.M)
+    from robolab.checks import accepted_arguments
+
+    assert names == accepted_arguments(entry.cls)
+    for p in envpages.parameters(entry.cls):
+        if p.name not in entry.kwargs and isinstance(p.default, (int, float, str)):
+            assert f"| `{p.name}` |" in page.text and envpages._value(p.default) in page.text
+
+
+def test_a_page_refuses_a_docstring_that_disagrees_with_the_code() -> None:
+    class Drifted(gym.Env):
+        """
+        ## Description
+        An env.
+
+        ## Arguments
+        | Name | Type | Default | Meaning |
+        |------|------|---------|---------|
+        | `size` | int | 3 | how big |
+        | `colour` | str | `"red"` | an argument the constructor lost |
+        """
+
+        def __init__(self, size: int = 3, speed: float = 1.0) -> None:
+            self.action_space = gym.spaces.Discrete(2)
+            self.observation_space = gym.spaces.Discrete(3)
+
+    entry = envpages.EnvEntry("robolab/Drifted-v0", "gym", f"{__name__}:Drifted")
+    problems: list[str] = []
+    table = envpages.arguments_table(entry, problems, cls=Drifted)
+    assert "| `speed` | `float` | `1.0` |" in table
+    assert any("'speed' has no row" in p for p in problems)
+    assert any("names 'colour'" in p for p in problems)
+    missing = [s for s in envpages.SECTIONS if s not in envpages.covered(["Description"])]
+    assert "Action Space" in missing and "Version History" in missing
+    assert envpages.covered(["Starting State, Episode End"]) == {"Starting State", "Episode End"}
+
+
+def test_a_deprecated_alias_gets_no_page() -> None:
+    spec = gym.spec("robolab/Cleaner-v0")
+    alias = "robolab/OldCleaner-v9"
+    gym.register(alias, entry_point=spec.entry_point, kwargs=dict(spec.kwargs))
+    try:
+        assert envpages.aliases()[alias] == "robolab/Cleaner-v0"
+        assert alias not in {e.env_id for e in envpages.entries()}
+        assert envpages.unlisted() == []
+        text = envpages.index([], envpages.aliases())
+        assert f"`{alias}`: deprecated alias of [`robolab/Cleaner-v0`](Cleaner-v0.md)" in text
+    finally:
+        del gym.registry[alias]
+    gym.register("robolab/Stray-v0", entry_point=spec.entry_point, kwargs={"layout": "empty-6x6"})
+    try:
+        assert envpages.unlisted() == ["robolab/Stray-v0"]
+    finally:
+        del gym.registry["robolab/Stray-v0"]
+
+
+def test_a_frame_is_rendered_once_and_cached(tmp_path: Path) -> None:
+    (entry,) = [e for e in ENTRIES if e.env_id == "robolab/GridRoom-v0"]
+    first = envpages.frame_file(entry, (120, 90), tmp_path, ROOT)
+    assert first.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    first.write_bytes(b"cached")  # a second call must not render again
+    assert envpages.frame_file(entry, (120, 90), tmp_path, ROOT).read_bytes() == b"cached"
+
+
+# --- the API and command references ------------------------------------------------------------
+
+
+def test_the_api_reference_has_every_public_module_and_no_private_one() -> None:
+    found = apipages.packages(ROOT)
+    documented = {m for modules in found.values() for m in modules} | set(found)
+    on_disk = set()
+    for top in apipages.roots(ROOT):
+        for path in (ROOT / top).rglob("*.py"):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            on_disk.add(".".join(parts))
+    public = {m for m in on_disk if not any(p.startswith("_") for p in m.split("."))}
+    assert documented == public
+    assert "robolab.envs.cartpole" in found["robolab.envs"]
+
+
+def test_the_command_reference_has_every_subcommand() -> None:
+    from robolab.cli import build_parser
+
+    text = clipage.page()
+    names = clipage.subcommands(build_parser())
+    assert {"train", "evaluate", "render", "estimate", "sweep", "compare", "report"} <= set(names)
+    for name in names:
+        assert f"## robolab {name}\n" in text
+
+
+# --- the project speaks of itself only ---------------------------------------------------------
+
+DIARY = re.compile(
+    r"\bissues? #?\d+|(?:^|(?<=[\s(]))#[1-9]\d{0,3}\b(?![;\w])|\b(?:this|last|previous|earlier|later|a later) session\b"
+    r"|\bload average\b",
+    flags=re.I,
+)
+
+
+def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
+    """The hand-written pages, the env docstrings their pages are made of, and every module
+    of the packages (docstrings and comments) say what the code does, not how it came to be."""
+    pages = [p for p in docs_blocks.doc_files() if p.name != "README.md"]
+    texts = {str(p.relative_to(ROOT)): p.read_text() for p in pages}
+    for entry in ENTRIES:
+        for klass in entry.cls.__mro__:
+            if klass.__module__.startswith("robolab") and klass.__doc__:
+                texts[klass.__qualname__] = inspect.getdoc(klass) or ""
+    for top in apipages.roots(ROOT):
+        for path in (ROOT / top).rglob("*.py"):
+            texts[str(path.relative_to(ROOT))] = path.read_text()
+    found = {k: [m.group(0) for m in DIARY.finditer(v)] for k, v in texts.items()}
+    assert {k: v for k, v in found.items() if v} == {}
