@@ -1,12 +1,14 @@
 """The code blocks of the README and the docs, and how each kind is checked.
 
-* ``python`` blocks run, each in a fresh namespace in a scratch directory. A block that trains
+* ``python`` blocks run, each in a fresh namespace in a scratch directory (with ``models/`` and
+  ``benchmarks/`` of the tree linked into it, as a reader in the repository sees them). A block that trains
   keeps the budget a reader would use and marks the smaller one the test runs with:
   ``timesteps = 100_000  # test: 2_000`` runs as ``timesteps = 2_000``.
 * shell blocks (``shell``, ``console``, ``bash``, ``sh`` or no language): every command line
   that calls ``robolab`` is parsed by the CLI's own parser; ``python benchmarks/X.py ARGS`` by
   the script's own parser (run up to its ``parse_args``, nothing more); ``make T`` must name a
-  target of the Makefile; ``pip install`` of robolab must name extras pyproject.toml has.
+  target of the Makefile; ``pip install`` of robolab must name extras pyproject.toml has;
+  ``ray ...`` is parsed by Ray's own command-line parser.
   ``[--flag]`` marks an optional argument and is parsed as ``--flag``; placeholders such as
   ``RUN`` or ``runs/<env>__<time>`` are arguments like any other.
 * ``yaml`` blocks load; one that is a sweep spec is checked as ``robolab sweep`` checks it.
@@ -132,10 +134,12 @@ def is_python(words: list[str]) -> bool:
 
 
 def kind(words: list[str]) -> str | None:
-    """What a command line is: ``robolab``, ``benchmark``, ``make``, ``pip`` or None (not
-    checked)."""
+    """What a command line is: ``robolab``, ``benchmark``, ``ray``, ``make``, ``pip`` or None
+    (not checked)."""
     if not words:
         return None
+    if words[0] == "ray":
+        return "ray"
     if words[0] == "robolab" or words[0].endswith("/robolab"):
         return "robolab"
     if is_python(words) and words[1:3] == ["-m", "robolab.cli"]:
@@ -213,7 +217,11 @@ class _Parsed(Exception):
 
 
 def _run_python(code: str, name: str) -> str | None:
+    """Run a block in a scratch directory that sees the tree's shipped files (``models/``,
+    ``benchmarks/``) where a reader in the repository would, and writes nowhere else."""
     with tempfile.TemporaryDirectory() as scratch:
+        for shipped in ("models", "benchmarks"):
+            os.symlink(ROOT / shipped, Path(scratch) / shipped)
         cwd = os.getcwd()
         os.chdir(scratch)
         try:
@@ -258,9 +266,28 @@ def _run_benchmark(script: str, argv: list[str]) -> str | None:
     return f"{script} ended without parsing its arguments"
 
 
+def _run_ray(argv: list[str]) -> str | None:
+    """Parse ``ray ARGV`` with Ray's own click commands, without running anything."""
+    import click
+    from ray.scripts.scripts import cli
+
+    try:
+        ctx = cli.make_context("ray", list(argv))
+        protected = getattr(ctx, "_protected_args", None)
+        if protected is None:
+            protected = ctx.protected_args
+        name, command, rest = cli.resolve_command(ctx, [*protected, *ctx.args])
+        command.make_context(name, rest, parent=ctx)
+    except click.exceptions.Exit:
+        return None
+    except click.ClickException as err:
+        return err.format_message()
+    return None
+
+
 def run_jobs(jobs: list[dict[str, Any]]) -> dict[str, str | None]:
-    """Each job's error (None: passed). Jobs: ``{"name", "python": code}`` or ``{"name",
-    "script", "argv"}``."""
+    """Each job's error (None: passed). Jobs: ``{"name", "python": code}``, ``{"name",
+    "script", "argv"}`` (a benchmark) or ``{"name", "ray": argv}``."""
     import importlib
 
     sys.path.insert(0, str(ROOT))
@@ -273,6 +300,8 @@ def run_jobs(jobs: list[dict[str, Any]]) -> dict[str, str | None]:
     for job in jobs:
         if "python" in job:
             out[job["name"]] = _run_python(job["python"], job["name"])
+        elif "ray" in job:
+            out[job["name"]] = _run_ray(job["ray"])
         else:
             out[job["name"]] = _run_benchmark(job["script"], job["argv"])
     return out

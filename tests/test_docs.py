@@ -34,8 +34,10 @@ YAML = [b for b in BLOCKS if b.lang in ("yaml", "yml")]
 COMMANDS = [(b, line, words) for b in SHELL for line, words in docs_blocks.commands(b)]
 BENCHMARKS = [(b, line, w) for b, line, w in COMMANDS if docs_blocks.kind(w) == "benchmark"]
 IN_PROCESS = [c for c in COMMANDS if docs_blocks.kind(c[2]) in ("robolab", "make", "pip")]
-# A line the checker must refuse: it proves the benchmark check can fail.
+RAY = [(b, line, w) for b, line, w in COMMANDS if docs_blocks.kind(w) == "ray"]
+# Lines the checks must refuse: they prove the checks in the child process can fail.
 BAD_BENCHMARK = ["python", "benchmarks/tabular.py", "--no-such-flag"]
+BAD_RAY = ["ray", "start", "--hed"]
 
 
 def _ids(items: list) -> list[str]:
@@ -64,13 +66,16 @@ def python_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str | 
 
 
 @pytest.fixture(scope="module")
-def benchmark_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str | None]:
-    """Every benchmark command line, parsed by its script in one child process."""
-    jobs = [
+def child_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str | None]:
+    """Every benchmark command line, parsed by its script, and every ``ray`` line, parsed by
+    Ray's parser, in one child process."""
+    jobs: list[dict] = [
         {"name": f"{b.name}:{line}", "script": w[1], "argv": w[2:]} for b, line, w in BENCHMARKS
     ]
+    jobs += [{"name": f"{b.name}:{line}", "ray": w[1:]} for b, line, w in RAY]
     jobs.append({"name": "bad", "script": BAD_BENCHMARK[1], "argv": BAD_BENCHMARK[2:]})
-    return _child(jobs, tmp_path_factory.mktemp("benchmarks"))
+    jobs.append({"name": "bad-ray", "ray": BAD_RAY[1:]})
+    return _child(jobs, tmp_path_factory.mktemp("child"))
 
 
 # --- the code blocks ---------------------------------------------------------------------------
@@ -81,7 +86,7 @@ def test_the_docs_have_blocks_of_every_kind() -> None:
     assert "README.md" in files and len(files) >= 5
     assert PYTHON and SHELL and YAML and BENCHMARKS
     kinds = {docs_blocks.kind(w) for _, _, w in COMMANDS}
-    assert {"robolab", "benchmark", "make", "pip"} <= kinds
+    assert {"robolab", "benchmark", "ray", "make", "pip"} <= kinds
 
 
 @pytest.mark.parametrize("block", PYTHON, ids=_ids(PYTHON))
@@ -107,17 +112,18 @@ def test_command_line_parses(command: tuple[Block, int, list[str]]) -> None:
     assert error is None, f"{block.path.name}:{line}: {' '.join(words)}: {error}"
 
 
-@pytest.mark.parametrize("command", BENCHMARKS, ids=_ids(BENCHMARKS))
-def test_benchmark_line_parses(
-    command: tuple[Block, int, list[str]], benchmark_results: dict[str, str | None]
+@pytest.mark.parametrize("command", BENCHMARKS + RAY, ids=_ids(BENCHMARKS + RAY))
+def test_benchmark_and_ray_line_parses(
+    command: tuple[Block, int, list[str]], child_results: dict[str, str | None]
 ) -> None:
     block, line, words = command
-    error = benchmark_results[f"{block.name}:{line}"]
+    error = child_results[f"{block.name}:{line}"]
     assert error is None, f"{block.path.name}:{line}: {' '.join(words)}: {error}"
 
 
-def test_the_checks_refuse_what_would_not_run(benchmark_results: dict[str, str | None]) -> None:
-    assert "unrecognized arguments: --no-such-flag" in (benchmark_results["bad"] or "")
+def test_the_checks_refuse_what_would_not_run(child_results: dict[str, str | None]) -> None:
+    assert "unrecognized arguments: --no-such-flag" in (child_results["bad"] or "")
+    assert "No such option '--hed'" in (child_results["bad-ray"] or "")
     assert "invalid choice" in docs_blocks.check_robolab(["trian", "--env", "x"])
     assert "unrecognized arguments" in docs_blocks.check_robolab(["plan", "--layuot", "a"])
     assert "--robots" in docs_blocks.check_robolab(["plan", "--robots", "two"])

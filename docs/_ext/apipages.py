@@ -24,13 +24,22 @@ def roots(tree: Path) -> list[str]:
     from ``tree`` and not as a subpackage of robolab."""
     names = ["robolab"]
     for sibling in SIBLINGS:
-        if importlib.util.find_spec(f"robolab.{sibling}") is not None:
+        if _in_tree(f"robolab.{sibling}", tree):
             continue
-        spec = importlib.util.find_spec(sibling)
-        origin = Path(spec.origin).resolve() if spec is not None and spec.origin else None
-        if origin is not None and tree.resolve() in origin.parents:
+        if _in_tree(sibling, tree):
             names.append(sibling)
     return names
+
+
+def _in_tree(name: str, tree: Path) -> bool:
+    """Whether ``name`` imports from ``tree`` (not from another checkout an install maps)."""
+    try:
+        spec = importlib.util.find_spec(name)
+    except ModuleNotFoundError:
+        return False
+    if spec is None or not spec.origin:
+        return False
+    return tree.resolve() in Path(spec.origin).resolve().parents
 
 
 def _public(name: str) -> bool:
@@ -55,10 +64,13 @@ def packages(tree: Path) -> dict[str, list[str]]:
     return out
 
 
-def _first_line(module: str) -> str:
+def summary(module: str) -> str:
+    """The first paragraph of a module's docstring, on one line, in MyST's syntax."""
+    from mddocstrings import rst_roles_to_myst
+
     doc = importlib.import_module(module).__doc__ or ""
-    line = doc.strip().split("\n\n")[0].replace("\n", " ").strip()
-    return line
+    first = doc.strip().split("\n\n")[0]
+    return rst_roles_to_myst(" ".join(first.split())).replace("|", "\\|")
 
 
 def package_page(package: str, modules: list[str]) -> str:
@@ -86,19 +98,21 @@ def package_page(package: str, modules: list[str]) -> str:
 
 
 def index(found: dict[str, list[str]]) -> str:
+    """Every package and its modules, each with the first paragraph of its docstring."""
     lines = [
         "# API reference",
         "",
-        "Every public module, from its docstrings. Modules whose names start with `_` are "
-        "internal and left out.",
+        "Every public module, one page per package, from the docstrings. Modules whose names "
+        "start with `_` are internal and left out.",
         "",
-        "| package | what it holds |",
-        "| --- | --- |",
     ]
-    for package in found:
-        summary = _first_line(package).replace("|", "\\|")
-        lines.append(f"| [`{package}`]({package}.md) | {summary} |")
-    lines += ["", "```{toctree}", ":hidden:", ""] + list(found) + ["```", ""]
+    for package, modules in found.items():
+        lines += [f"## {package}", "", summary(package) + f" [The page]({package}.md).", ""]
+        if modules:
+            lines += ["| module | what it holds |", "| --- | --- |"]
+            lines += [f"| {{py:mod}}`{m}` | {summary(m)} |" for m in modules]
+            lines.append("")
+    lines += ["```{toctree}", ":hidden:", ""] + list(found) + ["```", ""]
     return "\n".join(lines)
 
 

@@ -34,7 +34,8 @@ class CleanerMapsEnv(CleanerEnv):
 
     ## Action Space
     As ``CleanerEnv``: ``Box(-1, 1, (2,), float32)`` wheel speeds (``action_type="continuous"``,
-    ``robolab/Cleaner-v1``), or the macro-actions with ``action_type="discrete"``.
+    ``robolab/Cleaner-v1``), the macro-actions with ``action_type="discrete"``, or the tile moves
+    with ``action_type="tiles"`` (``robolab/CleanerTiles-v1``: ``Discrete(4)``).
 
     ## Observation Space
     ``observation="maps"`` (default): ``Dict`` with
