@@ -21,7 +21,6 @@ its ``train_env_kwargs`` (a kinematic twin trains; MuJoCo evaluates).
 from __future__ import annotations
 
 import functools
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,7 +54,7 @@ __all__ = [
 BUILTIN_ENV = "robolab/Cleaner-v0"  # where the built-in cleaner policies drive
 FOLLOWERS = ("exact", "boustrophedon")
 # Simulated seconds a built-in policy may run: what 1000 straight tile moves (1.28 s each)
-# take, the least time the tile cleaner's 1000-move limit (robolab/CleanerTiles-v1) allows.
+# take, the least time the tile cleaner's 1000-move limit (robolab/CleanerTiles-v0) allows.
 # The followers stop earlier, when their walk ends.
 BUILTIN_SECONDS = 1280.0
 # A walk follower that cleans nothing new for this long is stuck. Measured (seed 0): on
@@ -124,13 +123,6 @@ class CleaningEpisode:
             "return": self.episode_return,
             "stalled": bool(self.extra.get("stalled", False)),
         }
-
-
-def _make(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gymnasium.make``, quiet about ``Cleaner-v0`` having a v1: the followers mean v0."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", ".*is out of date", DeprecationWarning)
-        return gym.make(env_id, **kwargs)
 
 
 def _raw_cleaner(env: gym.Env) -> CleanerEnv:
@@ -239,8 +231,8 @@ def is_cleaner_env(env_id: str) -> bool:
 
 
 def _run_config(spec: str | Path) -> dict[str, Any]:
-    from training import runs
-    from training.policies import run_of
+    from robolab.training import runs
+    from robolab.training.policies import run_of
 
     return runs.load_config(run_of(spec))
 
@@ -248,7 +240,7 @@ def _run_config(spec: str | Path) -> dict[str, Any]:
 def check_layout_policy(spec: str | Path, env_id: str) -> None:
     """ValueError unless ``spec`` can act on another layout of ``env_id``: a built-in policy,
     or a deep run, on a cleaner env (its observation does not depend on the room)."""
-    from training.config import DEEP_ALGOS
+    from robolab.training.config import DEEP_ALGOS
 
     if not is_cleaner_env(env_id):
         raise ValueError(
@@ -281,13 +273,13 @@ def make_cleaning_env(
     run acts in its own env and ``env_kwargs`` with ``layout`` replaced, and its own step
     limit (or ``max_steps``).
     """
-    from training.policies import load_policy
+    from robolab.training.policies import load_policy
 
     name = str(spec)
     if name in BUILTIN_POLICIES:
         env_id = env_id or BUILTIN_ENV
         check_layout_policy(name, env_id)
-        env = _make(env_id, layout=layout, max_episode_steps=max_steps or 10**9, **make_kwargs)
+        env = gym.make(env_id, layout=layout, max_episode_steps=max_steps or 10**9, **make_kwargs)
         return env, builtin_policy(name, env, seed=0), env_id
     run_env = _run_config(spec)["env"]
     if env_id is not None and env_id != run_env:
@@ -304,7 +296,7 @@ def make_cleaning_env(
 # -- the followers ---------------------------------------------------------------------------
 @functools.lru_cache(maxsize=16)
 def _follower(name: str, layout: Layout, goal: float) -> tuple[gym.Env, Any]:
-    env = _make(BUILTIN_ENV, layout=layout, coverage_goal=goal, max_episode_steps=10**9)
+    env = gym.make(BUILTIN_ENV, layout=layout, coverage_goal=goal, max_episode_steps=10**9)
     return env, builtin_policy(name, env, seed=0)
 
 
