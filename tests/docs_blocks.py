@@ -291,11 +291,9 @@ def run_jobs(jobs: list[dict[str, Any]]) -> dict[str, str | None]:
     import importlib
 
     sys.path.insert(0, str(ROOT))
-    # The packages first, from the tree: a benchmark's folder on sys.path (benchmarks/
-    # estimation.py) must not shadow them.
-    for package in ("robolab", "training", "estimation"):
-        with contextlib.suppress(ImportError):
-            importlib.import_module(package)
+    # The packages first: a benchmark's folder on sys.path must not shadow them.
+    for package in ("robolab", "robolab.training", "robolab.estimation"):
+        importlib.import_module(package)
     out: dict[str, str | None] = {}
     for job in jobs:
         if "python" in job:

@@ -7,6 +7,7 @@ tests check the generators and the blocks without a build.
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import json
 import re
@@ -160,7 +161,7 @@ def test_a_budget_marked_for_the_test_is_the_one_that_runs() -> None:
 @pytest.mark.parametrize("block", YAML, ids=_ids(YAML))
 def test_yaml_block_loads(block: Block) -> None:
     data = yaml.safe_load(block.text)
-    from training import sweep
+    from robolab.training.experiments import sweep
 
     if isinstance(data, dict) and set(data) <= set(sweep.SPEC_KEYS):
         spec = sweep.parse_spec(data, where=block.name)
@@ -276,11 +277,13 @@ def test_the_api_reference_has_every_public_module_and_no_private_one() -> None:
     documented = {m for modules in found.values() for m in modules} | set(found)
     on_disk = set()
     for top in apipages.roots(ROOT):
-        for path in (ROOT / top).rglob("*.py"):
-            parts = path.relative_to(ROOT).with_suffix("").parts
+        folder = Path(importlib.import_module(top).__file__).parent
+        assert ROOT in folder.parents  # the tree's own code, not an installed copy
+        for path in folder.rglob("*.py"):
+            parts = path.relative_to(folder).with_suffix("").parts
             if parts[-1] == "__init__":
                 parts = parts[:-1]
-            on_disk.add(".".join(parts))
+            on_disk.add(".".join((top, *parts)))
     public = {m for m in on_disk if not any(p.startswith("_") for p in m.split("."))}
     assert documented == public
     assert "robolab.envs.cartpole" in found["robolab.envs"]
@@ -315,7 +318,7 @@ def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
             if klass.__module__.startswith("robolab") and klass.__doc__:
                 texts[klass.__qualname__] = inspect.getdoc(klass) or ""
     for top in apipages.roots(ROOT):
-        for path in (ROOT / top).rglob("*.py"):
+        for path in Path(importlib.import_module(top).__file__).parent.rglob("*.py"):
             texts[str(path.relative_to(ROOT))] = path.read_text()
     found = {k: [m.group(0) for m in DIARY.finditer(v)] for k, v in texts.items()}
     assert {k: v for k, v in found.items() if v} == {}

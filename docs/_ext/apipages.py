@@ -20,14 +20,15 @@ SIBLINGS = ("training", "estimation")
 
 
 def roots(tree: Path) -> list[str]:
-    """The import names to walk: ``robolab``, and each sibling that is importable on its own
-    from ``tree`` and not as a subpackage of robolab."""
+    """The import names to walk: ``robolab``, and each sibling package as it imports from
+    ``tree``: ``robolab.training`` (an install maps the top-level folder there) or, in a tree
+    where it is not a subpackage, ``training``."""
     names = ["robolab"]
     for sibling in SIBLINGS:
-        if _in_tree(f"robolab.{sibling}", tree):
-            continue
-        if _in_tree(sibling, tree):
-            names.append(sibling)
+        for name in (f"robolab.{sibling}", sibling):
+            if _in_tree(name, tree):
+                names.append(name)
+                break
     return names
 
 
@@ -51,7 +52,7 @@ def packages(tree: Path) -> dict[str, list[str]]:
     out: dict[str, list[str]] = {}
     for root in roots(tree):
         package = importlib.import_module(root)
-        out[root] = []
+        out.setdefault(root, [])
         for info in pkgutil.walk_packages(package.__path__, root + "."):
             if not _public(info.name):
                 continue
