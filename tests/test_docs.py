@@ -26,6 +26,7 @@ from tests.docs_blocks import ROOT, Block
 sys.path.insert(0, str(ROOT / "docs" / "_ext"))
 import apipages  # noqa: E402
 import clipage  # noqa: E402
+import envdoc  # noqa: E402
 import envpages  # noqa: E402
 
 BLOCKS = docs_blocks.all_blocks()
@@ -209,9 +210,9 @@ def test_env_page_says_what_a_live_env_says(entry: envpages.EnvEntry) -> None:
     from robolab.checks import accepted_arguments
 
     assert names == accepted_arguments(entry.cls)
-    for p in envpages.parameters(entry.cls):
+    for p in envdoc.parameters(entry.cls):
         if p.name not in entry.kwargs and isinstance(p.default, (int, float, str)):
-            assert f"| `{p.name}` |" in page.text and envpages._value(p.default) in page.text
+            assert f"| `{p.name}` |" in page.text and envdoc._value(p.default) in page.text
 
 
 def test_a_page_refuses_a_docstring_that_disagrees_with_the_code() -> None:
@@ -231,15 +232,14 @@ def test_a_page_refuses_a_docstring_that_disagrees_with_the_code() -> None:
             self.action_space = gym.spaces.Discrete(2)
             self.observation_space = gym.spaces.Discrete(3)
 
-    entry = envpages.EnvEntry("robolab/Drifted-v0", "gym", f"{__name__}:Drifted")
     problems: list[str] = []
-    table = envpages.arguments_table(entry, problems, cls=Drifted)
+    table = envdoc.arguments_table("robolab/Drifted-v0", Drifted, {}, problems)
     assert "| `speed` | `float` | `1.0` |" in table
     assert any("'speed' has no row" in p for p in problems)
     assert any("names 'colour'" in p for p in problems)
-    missing = [s for s in envpages.SECTIONS if s not in envpages.covered(["Description"])]
+    missing = [s for s in envdoc.SECTIONS if s not in envdoc.covered(["Description"])]
     assert "Action Space" in missing and "Version History" in missing
-    assert envpages.covered(["Starting State, Episode End"]) == {"Starting State", "Episode End"}
+    assert envdoc.covered(["Starting State, Episode End"]) == {"Starting State", "Episode End"}
 
 
 def test_a_deprecated_alias_gets_no_page() -> None:

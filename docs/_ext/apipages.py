@@ -119,7 +119,7 @@ def index(found: dict[str, list[str]]) -> str:
 
 def generate(srcdir: Path, tree: Path) -> None:
     """Write the API pages under ``srcdir/api``; remove those of packages that are gone."""
-    from envpages import write_if_changed
+    from pagefiles import write_if_changed
 
     out = srcdir / OUT
     found = packages(tree)

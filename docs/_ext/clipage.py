@@ -55,7 +55,7 @@ def page() -> str:
 
 
 def _on_config_inited(app: Any, config: Any) -> None:
-    from envpages import write_if_changed
+    from pagefiles import write_if_changed
 
     write_if_changed(Path(app.srcdir) / OUT, page())
 

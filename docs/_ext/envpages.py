@@ -26,30 +26,17 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import inspect
-import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from envdoc import SECTIONS, argument_rows, arguments_table, covered, sections
 from mddocstrings import rst_roles_to_myst
+from pagefiles import write_if_changed
 
 PREFIX = "robolab/"
 OUT = "envs"  # the generated folder, under the docs' source directory
-FRAME_STEPS = 12  # random actions (seed 0) before the page's frame
-SECTIONS = (
-    "Description",
-    "Action Space",
-    "Observation Space",
-    "Rewards",
-    "Starting State",
-    "Episode End",
-    "Arguments",
-    "Version History",
-)
-_HEADING = re.compile(r"^##\s+(.+?)\s*$")
-_NAME = re.compile(r"`([A-Za-z_]\w*)`")
+FRAME_STEPS = 40  # random actions (seed 0) before the page's frame
 
 
 @dataclass(frozen=True)
@@ -155,108 +142,6 @@ def unlisted() -> list[str]:
     ]
 
 
-# --- the docstring ----------------------------------------------------------------------------
-
-
-def sections(cls: type) -> list[tuple[str, str]]:
-    """The ``## Title`` sections of a class's docstring, in order (text before the first
-    heading is the start of the description)."""
-    doc = inspect.getdoc(cls) or ""
-    out: list[tuple[str, list[str]]] = [("", [])]
-    for line in doc.splitlines():
-        heading = _HEADING.match(line)
-        if heading:
-            out.append((heading.group(1), []))
-        else:
-            out[-1][1].append(line)
-    result = [(title, "\n".join(body).strip()) for title, body in out]
-    if result and result[0] == ("", ""):
-        result.pop(0)
-    return result
-
-
-def covered(titles: list[str]) -> set[str]:
-    """Which of :data:`SECTIONS` the headings cover (``Starting State, Episode End`` is two)."""
-    parts = {p.strip().lower() for t in titles for p in re.split(r",| and | / ", t)}
-    return {s for s in SECTIONS if s.lower() in parts}
-
-
-def _cells(row: str) -> list[str]:
-    row = row.strip()
-    if row.startswith("|"):
-        row = row[1:]
-    if row.endswith("|") and not row.endswith("\\|"):
-        row = row[:-1]
-    return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", row)]
-
-
-def tables(text: str) -> list[tuple[int, int, list[list[str]]]]:
-    """Markdown tables in ``text``: (first line, end line, rows of cells, header first)."""
-    lines = text.splitlines()
-    found, i = [], 0
-    while i < len(lines):
-        if (
-            lines[i].lstrip().startswith("|")
-            and i + 1 < len(lines)
-            and set(lines[i + 1].strip()) <= set("|-: ")
-            and "-" in lines[i + 1]
-        ):
-            start, rows = i, [_cells(lines[i])]
-            i += 2
-            while i < len(lines) and lines[i].lstrip().startswith("|"):
-                rows.append(_cells(lines[i]))
-                i += 1
-            found.append((start, i, rows))
-        else:
-            i += 1
-    return found
-
-
-def _argument_table(text: str) -> tuple[int, int, dict[str, dict[str, str]]] | None:
-    """The Arguments table: the first table whose header starts with Name; name -> cells."""
-    for start, end, rows in tables(text):
-        header = [h.lower() for h in rows[0]]
-        if not header or header[0] != "name":
-            continue
-        documented: dict[str, dict[str, str]] = {}
-        for row in rows[1:]:
-            cells = dict(zip(header, row + [""] * (len(header) - len(row)), strict=False))
-            for name in _NAME.findall(row[0]):
-                documented[name] = cells
-        return start, end, documented
-    return None
-
-
-def documented_arguments(cls: type) -> dict[str, dict[str, str]]:
-    """Argument name -> its row in the Arguments table of ``cls`` or, for arguments it passes
-    on (``**kwargs``), of the bases it refines."""
-    out: dict[str, dict[str, str]] = {}
-    for klass in reversed(cls.__mro__):
-        if "__doc__" not in vars(klass) or not klass.__doc__:
-            continue
-        for title, body in sections(klass):
-            if "arguments" in title.lower():
-                table = _argument_table(body)
-                if table:
-                    out.update(table[2])
-    return out
-
-
-def parameters(cls: type) -> list[inspect.Parameter]:
-    """The constructor's keyword arguments in order, following ``**kwargs`` up the bases
-    (the names are :func:`robolab.checks.accepted_arguments`')."""
-    from robolab.checks import accepted_arguments
-
-    names = accepted_arguments(cls) or []
-    found: dict[str, inspect.Parameter] = {}
-    for klass in cls.__mro__:
-        if "__init__" not in vars(klass):
-            continue
-        for p in inspect.signature(klass.__init__).parameters.values():
-            found.setdefault(p.name, p)
-    return [found[n] for n in names if n in found]
-
-
 # --- the live env ------------------------------------------------------------------------------
 
 
@@ -303,65 +188,6 @@ def space_text(space: Any) -> str:
         items = "".join(f"\n  * `{k}`: `{v}`" for k, v in space.spaces.items())
         return f"`Dict` of{items}"
     return f"`{space}`"
-
-
-def _value(value: Any) -> str:
-    if value is inspect.Parameter.empty:
-        return "required"
-    if isinstance(value, float) and math.isfinite(value) and value != round(value, 6):
-        return f"`{value:.6g}`"
-    return f"`{value!r}`"
-
-
-def _annotation(p: inspect.Parameter) -> str:
-    if p.annotation is inspect.Parameter.empty:
-        return ""
-    text = p.annotation if isinstance(p.annotation, str) else inspect.formatannotation(p.annotation)
-    return "`" + text.replace("|", "\\|") + "`"
-
-
-def _cell(text: str) -> str:
-    return text.replace("\n", " ").replace("|", "\\|").strip()
-
-
-def arguments_table(entry: EnvEntry, problems: list[str], cls: type | None = None) -> str:
-    """The constructor's arguments: name, type and default from the code, meaning from the
-    docstring. An argument without a row, or a row without an argument, is a problem.
-    ``cls`` is the env's class (default: the entry point's)."""
-    cls = entry.cls if cls is None else cls
-    rows = documented_arguments(cls)
-    params = parameters(cls)
-    taken = {p.name for p in params}
-    out = [
-        "| Name | Type | Default | Meaning |",
-        "| --- | --- | --- | --- |",
-    ]
-    for p in params:
-        row = rows.get(p.name)
-        if row is None:
-            problems.append(
-                f"{entry.env_id}: the constructor's argument {p.name!r} has no row in the "
-                f"Arguments table of {cls.__qualname__}'s docstring"
-            )
-            meaning = ""
-        else:
-            meaning = row.get("meaning") or list(row.values())[-1]
-        default = _value(p.default)
-        if p.name in entry.kwargs:
-            default = f"{_value(entry.kwargs[p.name])} (this id; the class: {default})"
-        out.append(
-            f"| `{p.name}` | {_annotation(p)} | {_cell(default)} | "
-            f"{_cell(rst_roles_to_myst(meaning))} |"
-        )
-    own = next((b for t, b in sections(cls) if "arguments" in t.lower()), "")
-    own_rows = (_argument_table(rst_roles_to_myst(own)) or (0, 0, {}))[2]
-    for name in own_rows:  # rows a base documents for its own arguments are not this env's
-        if name not in taken:
-            problems.append(
-                f"{entry.env_id}: the Arguments table of {cls.__qualname__}'s docstring names "
-                f"{name!r}, which the constructor does not take"
-            )
-    return "\n".join(out)
 
 
 # --- the page ----------------------------------------------------------------------------------
@@ -464,8 +290,8 @@ def page(entry: EnvEntry, frame: str | None) -> Page:
     for title, body in parts:
         text = rst_roles_to_myst(body)
         if "arguments" in title.lower():
-            table = _argument_table(text)
-            generated = arguments_table(entry, problems)
+            table = argument_rows(text)
+            generated = arguments_table(entry.env_id, cls, entry.kwargs, problems)
             if table is None:
                 text = generated + ("\n\n" + text if text else "")
             else:
@@ -599,17 +425,6 @@ def frame_file(entry: EnvEntry, size: tuple[int, int], cache: Path, root: Path) 
 # --- Sphinx ------------------------------------------------------------------------------------
 
 
-def write_if_changed(path: Path, data: str | bytes) -> None:
-    """Write ``path`` only when its content changes, so Sphinx rereads only what changed."""
-    raw = data.encode() if isinstance(data, str) else data
-    if path.is_file() and path.read_bytes() == raw:
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(raw)
-    tmp.replace(path)
-
-
 def generate(srcdir: Path, root: Path, size: tuple[int, int], cache: Path) -> list[str]:
     """Write the env pages and frames under ``srcdir/envs``; the problems found."""
     out = srcdir / OUT
@@ -652,15 +467,3 @@ def setup(app: Any) -> dict[str, Any]:
     app.add_config_value("envpages_cache", None, "env")
     app.connect("config-inited", _on_config_inited)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
-
-
-__all__ = [
-    "EnvEntry",
-    "Page",
-    "aliases",
-    "entries",
-    "facts",
-    "generate",
-    "page",
-    "sections",
-]
