@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import io
 import json
 import re
 import subprocess
@@ -28,6 +29,7 @@ import apipages  # noqa: E402
 import clipage  # noqa: E402
 import envdoc  # noqa: E402
 import envpages  # noqa: E402
+import mddocstrings  # noqa: E402
 
 BLOCKS = docs_blocks.all_blocks()
 PYTHON = [b for b in BLOCKS if b.lang in ("python", "py")]
@@ -322,3 +324,83 @@ def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
             texts[str(path.relative_to(ROOT))] = path.read_text()
     found = {k: [m.group(0) for m in DIARY.finditer(v)] for k, v in texts.items()}
     assert {k: v for k, v in found.items() if v} == {}
+
+
+# --- docstrings parse ------------------------------------------------------------------------
+
+
+def _docstrings(module_name: str) -> list[tuple[str, str]]:
+    """(qualified name, docstring) of a module and of the classes, functions, methods and
+    properties it defines: what autodoc renders."""
+    module = importlib.import_module(module_name)
+    found = [(module_name, module.__doc__ or "")]
+    for name, obj in vars(module).items():
+        if getattr(obj, "__module__", None) != module_name or name.startswith("_"):
+            continue
+        if inspect.isclass(obj) or inspect.isfunction(obj):
+            found.append((f"{module_name}.{name}", obj.__doc__ or ""))
+        if inspect.isclass(obj):
+            for member, value in vars(obj).items():
+                if member.startswith("_") and member != "__init__":
+                    continue
+                target = value.fget if isinstance(value, property) else value
+                if inspect.isfunction(target) or isinstance(value, property):
+                    found.append((f"{module_name}.{name}.{member}", target.__doc__ or ""))
+    return [(n, d) for n, d in found if d.strip()]
+
+
+def _rst_problems(doc: str) -> list[str]:
+    """What docutils says of a docstring as autodoc feeds it (napoleon's Google sections made
+    reST; Sphinx's cross-reference roles read as literals)."""
+    from docutils.core import publish_doctree
+    from docutils.parsers.rst import Directive, directives, roles
+    from docutils.utils import unescape
+    from sphinx.ext.napoleon import Config
+    from sphinx.ext.napoleon.docstring import GoogleDocstring
+
+    def literal(name, rawtext, text, lineno, inliner, options=None, content=None):
+        from docutils import nodes
+
+        return [nodes.literal(rawtext, unescape(text))], []
+
+    class SphinxDirective(Directive):
+        """Sphinx's object directives that napoleon writes (``.. attribute::``): the content
+        is parsed, the arguments taken as they come."""
+
+        optional_arguments = 10
+        final_argument_whitespace = True
+        option_spec = {"type": directives.unchanged, "value": directives.unchanged}
+        has_content = True
+
+        def run(self):
+            from docutils import nodes
+
+            node = nodes.container()
+            self.state.nested_parse(self.content, self.content_offset, node)
+            return [node]
+
+    for role in ("func", "class", "mod", "meth", "attr", "data", "exc", "obj", "ref", "any"):
+        roles.register_local_role(role, literal)
+        roles.register_local_role(f"py:{role}", literal)
+    for name in ("attribute", "method", "seealso", "versionadded", "versionchanged"):
+        directives.register_directive(name, SphinxDirective)
+    lines = inspect.cleandoc(doc).splitlines()
+    if mddocstrings.is_markdown(lines):
+        return []  # rendered by MyST (the env pages and their docstrings' own test)
+    text = str(GoogleDocstring(lines, Config(napoleon_use_rtype=False)))
+    stream = io.StringIO()
+    publish_doctree(
+        text, settings_overrides={"warning_stream": stream, "report_level": 2, "halt_level": 5}
+    )
+    return [line for line in stream.getvalue().splitlines() if line.strip()]
+
+
+def test_every_docstring_parses_as_the_docs_build_reads_it() -> None:
+    problems = {}
+    for package, modules in apipages.packages(ROOT).items():
+        for module in [package, *modules]:
+            for name, doc in _docstrings(module):
+                found = _rst_problems(doc)
+                if found:
+                    problems[name] = found
+    assert problems == {}
