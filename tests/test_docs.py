@@ -404,3 +404,28 @@ def test_every_docstring_parses_as_the_docs_build_reads_it() -> None:
                 if found:
                     problems[name] = found
     assert problems == {}
+
+
+# --- the guides name what the code offers ------------------------------------------------------
+
+GUIDES = ROOT / "docs" / "guides"
+
+
+@pytest.mark.parametrize(
+    ("guide", "names", "what"),
+    [
+        ("training.md", "robolab.training.config:TABULAR_ALGOS", "tabular learner"),
+        ("training.md", "robolab.training.config:DEEP_ALGOS", "deep algorithm"),
+        ("estimation.md", "robolab.estimation.filters:ESTIMATORS", "cart-pole estimator"),
+        ("estimation.md", "robolab.estimation.localization:LOCALIZERS", "cleaner localiser"),
+        ("videos.md", "robolab.controllers:BUILTIN_POLICIES", "built-in policy"),
+    ],
+)
+def test_a_guide_names_everything_of_its_kind(guide: str, names: str, what: str) -> None:
+    """A learner, estimator or policy added to the code must be added to its guide."""
+    module, _, attribute = names.partition(":")
+    text = (GUIDES / guide).read_text()
+    missing = [
+        n for n in getattr(importlib.import_module(module), attribute) if f"`{n}`" not in text
+    ]
+    assert missing == [], f"docs/guides/{guide} does not name the {what}s {missing}"
