@@ -49,7 +49,8 @@ html_css_files = ["robolab.css"]
 html_show_sourcelink = False
 html_copy_source = False
 
-myst_enable_extensions = ["colon_fence", "deflist", "dollarmath", "attrs_inline"]
+# colon_fence: ":::{figure}" blocks. No dollarmath: a "$" in prose stays a dollar sign.
+myst_enable_extensions = ["colon_fence"]
 myst_heading_anchors = 3
 
 autodoc_member_order = "bysource"
