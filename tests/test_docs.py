@@ -429,3 +429,28 @@ def test_a_guide_names_everything_of_its_kind(guide: str, names: str, what: str)
         n for n in getattr(importlib.import_module(module), attribute) if f"`{n}`" not in text
     ]
     assert missing == [], f"docs/guides/{guide} does not name the {what}s {missing}"
+
+
+# --- figures -------------------------------------------------------------------------------------
+
+_IMAGE = re.compile(r"!\[[^\]]*\]\(([^)\s]+)\)|^:::\{figure\}\s+(\S+)", flags=re.M)
+
+
+def _images(path: Path) -> list[Path]:
+    """The image files a page shows, resolved from the page's folder (an included fragment's
+    images are relative to the fragment: ``:relative-images:``)."""
+    found = []
+    for match in _IMAGE.finditer(path.read_text()):
+        target = match.group(1) or match.group(2)
+        if not target.startswith(("http:", "https:")):
+            found.append((path.parent / target).resolve())
+    return found
+
+
+def test_every_figure_exists_and_the_docs_show_every_figure_of_the_readme() -> None:
+    pages = [p for p in docs_blocks.doc_files() if p.name != "README.md"]
+    shown = {image for page in pages for image in _images(page)}
+    missing = sorted(str(p) for p in shown if not p.is_file())
+    assert missing == []
+    readme = set(_images(ROOT / "README.md"))
+    assert sorted(str(p.relative_to(ROOT)) for p in readme - shown) == []
