@@ -15,9 +15,39 @@ ROOT = DOCS.parent
 # The tree being documented comes first, before any installed copy of it.
 sys.path[:0] = [str(ROOT), str(DOCS / "_ext")]
 
+import importlib.util  # noqa: E402
 import warnings  # noqa: E402
 
 import robolab  # noqa: E402
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    tomllib = None
+
+
+def _import_from_tree() -> None:
+    """Import robolab's mapped packages (``robolab.training`` from ``training/``, ...) from this
+    tree, as an install of it does (pyproject's package-dir), even when the environment has
+    another checkout installed: the docs describe the code beside them."""
+    if tomllib is None:
+        return  # the install's own mapping stands
+    dirs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    for name, folder in dirs.items():
+        init = ROOT / folder / "__init__.py"
+        if "." not in name or not init.is_file() or name in sys.modules:
+            continue
+        spec = importlib.util.spec_from_file_location(
+            name, init, submodule_search_locations=[str(init.parent)]
+        )
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        parent, _, child = name.rpartition(".")
+        setattr(sys.modules[parent], child, module)
+
+
+_import_from_tree()
 
 # Python warnings of the libraries (Gymnasium's note on older env versions) are not the
 # docs' problems: they would bury the build's own.

@@ -191,7 +191,10 @@ def check_make(argv: list[str], root: Path = ROOT) -> str | None:
 
 
 def extras(root: Path = ROOT) -> set[str]:
-    import tomllib
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
 
     project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
     return set(project.get("optional-dependencies", {}))
