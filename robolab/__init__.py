@@ -11,9 +11,14 @@ from robolab._gl import select_gl_backend
 # MuJoCo reads MUJOCO_GL when it is imported: choose before anything imports it.
 select_gl_backend()
 
+from importlib.metadata import PackageNotFoundError, version  # noqa: E402
+
 from robolab.registry import DEPRECATED_IDS, ENV_IDS, register_envs  # noqa: E402
 
-__version__ = "0.1.0"
+try:  # the version is pyproject.toml's, as the installed metadata carries it
+    __version__ = version("robolab")
+except PackageNotFoundError:  # a source tree used without installing it
+    __version__ = "0+unknown"
 
 register_envs()
 

@@ -313,7 +313,7 @@ DIARY = re.compile(
 def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
     """The hand-written pages, the env docstrings their pages are made of, and every module
     of the packages (docstrings and comments) say what the code does, not how it came to be."""
-    pages = [p for p in docs_blocks.doc_files() if p.name != "README.md"]
+    pages = list(docs_blocks.doc_files())
     texts = {str(p.relative_to(ROOT)): p.read_text() for p in pages}
     for entry in ENTRIES:
         for klass in entry.cls.__mro__:
@@ -448,7 +448,7 @@ def _images(path: Path) -> list[Path]:
 
 
 def test_every_figure_exists_and_the_docs_show_every_figure_of_the_readme() -> None:
-    pages = [p for p in docs_blocks.doc_files() if p.name != "README.md"]
+    pages = list(docs_blocks.doc_files())
     shown = {image for page in pages for image in _images(page)}
     missing = sorted(str(p) for p in shown if not p.is_file())
     assert missing == []

@@ -34,7 +34,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from robolab.checks import did_you_mean
 from robolab.controllers import BUILTIN_POLICIES, builtin_policy, builtin_team_policy
 from robolab.layouts import Layout
 from robolab.registry import canonical_id
@@ -49,6 +48,7 @@ from robolab.team import (
 from robolab.training import runs
 from robolab.training.config import DEEP_ALGOS, TABULAR_ALGOS, deep_algo_class
 from robolab.training.deep.safe_policy import pickle_refusal, read_policy
+from robolab.training.runs import policy_path
 from robolab.training.tabular.agents import GreedyTabularPolicy, TabularAgent
 from robolab.training.tabular.discretize import make_run_env
 from robolab.training.tabular.loop import BEST_TABLE, FINAL_TABLE
@@ -58,17 +58,14 @@ from robolab.training.wrappers import resolve_wrapper
 
 __all__ = [
     "CLEANER_ENV",
-    "PRETRAINED",
     "WHICH",
     "DeepPolicy",
     "Resolved",
     "deep_policy_file",
     "load_policy",
-    "policy_path",
     "policy_source",
     "resolve",
     "run_of",
-    "shipped_policies",
 ]
 
 # Where the cleaners' built-in policies drive when a layout is given without an env.
@@ -289,44 +286,6 @@ def run_of(spec: str | Path) -> Path:
             f"cannot be a policy: give {POLICY_KINDS}"
         )
     return run
-
-
-# -- shipped policies ----------------------------------------------------------------------------
-PRETRAINED = "pretrained:"
-
-
-def shipped_policies() -> dict[str, Path]:
-    """The policies robolab ships, by name (``pretrained:<name>``): small run directories
-    under the package's models/pretrained/, found installed or in a checkout."""
-    from robolab.assets import models_dir
-
-    folder = models_dir() / "pretrained"
-    found = (p for p in sorted(folder.iterdir()) if (p / runs.CONFIG).is_file())
-    return {p.name: p for p in found} if folder.is_dir() else {}
-
-
-def policy_path(spec: str | Path) -> Path:
-    """The path a policy name means: ``pretrained:<name>`` a shipped policy; a path that does
-    not exist here but starts ``models/`` the same path in robolab's models (the checkout's
-    ``models/pretrained/cleaner`` from any directory); anything else itself."""
-    name = str(spec)
-    if name.startswith(PRETRAINED):
-        shipped = shipped_policies()
-        key = name[len(PRETRAINED) :]
-        if key not in shipped:
-            raise FileNotFoundError(
-                f"unknown shipped policy {name!r}{did_you_mean(key, shipped)}; robolab ships "
-                f"{', '.join(PRETRAINED + k for k in shipped) or 'none'}"
-            )
-        return shipped[key]
-    path = Path(name)
-    if not path.exists() and path.parts[:1] == ("models",):
-        from robolab.assets import models_dir
-
-        inside = models_dir().joinpath(*path.parts[1:])
-        if inside.exists():
-            return inside
-    return path
 
 
 # -- resolution ----------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from typing import Any
 
 import yaml
 
+from robolab.checks import did_you_mean
 from robolab.fileio import (
     DirectoryLock,
     atomic_path,
@@ -38,6 +39,9 @@ from robolab.fileio import (
 from robolab.registry import canonical_id
 
 __all__ = [
+    "PRETRAINED",
+    "policy_path",
+    "shipped_policies",
     "open_new_run",
     "CHECKPOINTS",
     "CONFIG",
@@ -222,6 +226,45 @@ def load_config(run: str | Path) -> dict[str, Any]:
         )
     config["env"] = canonical_id(config["env"])
     return config
+
+
+# -- shipped policies ------------------------------------------------------------------------------
+PRETRAINED = "pretrained:"
+
+
+def shipped_policies() -> dict[str, Path]:
+    """The policies robolab ships, by name (``pretrained:<name>``): small run directories
+    under the package's models/pretrained/, found installed or in a checkout."""
+    from robolab.assets import models_dir
+
+    folder = models_dir() / "pretrained"
+    if not folder.is_dir():
+        return {}
+    return {p.name: p for p in sorted(folder.iterdir()) if (p / CONFIG).is_file()}
+
+
+def policy_path(spec: str | Path) -> Path:
+    """The path a policy name means: ``pretrained:<name>`` a shipped policy; a path that does
+    not exist here but starts ``models/`` the same path in robolab's models (the checkout's
+    ``models/pretrained/cleaner`` from any directory); anything else itself."""
+    name = str(spec)
+    if name.startswith(PRETRAINED):
+        shipped = shipped_policies()
+        key = name[len(PRETRAINED) :]
+        if key not in shipped:
+            raise FileNotFoundError(
+                f"unknown shipped policy {name!r}{did_you_mean(key, shipped)}; robolab ships "
+                f"{', '.join(PRETRAINED + k for k in shipped) or 'none'}"
+            )
+        return shipped[key]
+    path = Path(name)
+    if not path.exists() and path.parts[:1] == ("models",):
+        from robolab.assets import models_dir
+
+        inside = models_dir().joinpath(*path.parts[1:])
+        if inside.exists():
+            return inside
+    return path
 
 
 # -- CSV logs --------------------------------------------------------------------------------------

@@ -44,6 +44,7 @@ from robolab.cli import (
     evaluate,
     export,
     plan,
+    pretrained,
     render,
     report,
     sweep,
@@ -55,7 +56,21 @@ from robolab.interrupts import Terminated, sigterm_as_interrupt
 __all__ = ["COMMANDS", "CLIError", "build_parser", "main", "run_json"]
 
 # The subcommands in the order --help lists them.
-COMMANDS = (envs, train, evaluate, render, estimate, plan, analyze, sweep, compare, report, export, demo)
+COMMANDS = (
+    envs,
+    pretrained,
+    train,
+    evaluate,
+    render,
+    estimate,
+    plan,
+    analyze,
+    sweep,
+    compare,
+    report,
+    export,
+    demo,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

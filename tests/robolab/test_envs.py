@@ -394,11 +394,13 @@ def test_the_cleaner_docs_hold_for_other_sizes(kwargs: dict) -> None:
     assert _documented_size(env) == env.observation_space.shape[0]
 
 
-def test_the_readme_states_the_cleaners_observation_size() -> None:
+def test_the_readmes_table_lists_every_id() -> None:
+    from robolab.team import TEAM_ENVS
+
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    row = next(line for line in readme.splitlines() if line.startswith("| `robolab/Cleaner-v0`"))
-    stated = int(re.search(r"\((\d+) numbers\)", row).group(1))
-    assert stated == gym.make("robolab/Cleaner-v0").observation_space.shape[0]
+    table = readme[readme.index("## Environments") :]
+    listed = re.findall(r"^\| `(robolab/[\w-]+)` \|", table, flags=re.M)
+    assert listed == [*robolab.ENV_IDS, *(f"robolab/{name}" for name in TEAM_ENVS)]
 
 
 def test_no_id_warns_when_made(env_id) -> None:

@@ -148,3 +148,56 @@ def test_wheel_in_a_fresh_venv_finds_the_models(tmp_path: Path) -> None:
         check=True,
     )
     assert json.loads(evaluated.stdout)["mean_return"] == 500.0
+    # the README's command-line quick start, from a directory outside the checkout (small
+    # budgets): shipped policies by name, the version
+    version = subprocess.run(
+        [str(venv / "bin" / "robolab"), "--version"], capture_output=True, text=True, env=env
+    )
+    assert version.stdout.strip() == f"robolab {_pyproject_version()}"
+    made: dict[str, str] = {}
+    for argv in quick_start():
+        argv = [made.get(a, a) for a in argv]
+        done = subprocess.run(
+            [str(venv / "bin" / "robolab"), *argv, "--json"],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            env=env,
+        )
+        assert done.returncode == 0, (argv, done.stderr[-2000:])
+        out = json.loads(done.stdout)
+        if argv[0] == "train":
+            made["runs/CartPole-v0__q-learning__0__<time>"] = out["run"]
+        if argv[0] == "evaluate" and argv[1] == "pretrained:cleaner":
+            assert out["task"] == "cleaning" and out["policy_file"].startswith(str(target_site))
+
+
+# The README's quick start with budgets a test can afford.
+SMALL = {"--episodes": "2", "--runs": "2", "--steps": "40"}
+MORE = {"train": ["--episodes", "30"], "render": ["--max-steps", "3"]}
+
+
+def quick_start() -> list[list[str]]:
+    """The ``robolab`` lines of the README's command-line quick start, budgets made small."""
+    import shlex
+
+    text = (REPO / "README.md").read_text()
+    section = text[text.index("## Quick start: the command line") :]
+    block = section[
+        section.index("```shell") + 8 : section.index("```", section.index("```shell") + 8)
+    ]
+    lines = []
+    for line in block.splitlines():
+        if not line.startswith("robolab "):
+            continue
+        words = shlex.split(line)[1:]
+        words = [SMALL.get(words[i - 1], w) if i else w for i, w in enumerate(words)]
+        lines.append(words + [w for w in MORE.get(words[0], []) if w not in words])
+    assert {w[0] for w in lines} >= {"train", "evaluate", "render", "estimate"}
+    return lines
+
+
+def _pyproject_version() -> str:
+    import tomllib
+
+    return tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]

@@ -32,3 +32,35 @@ def test_the_shipped_cleaner_cleans_a_room_it_never_saw() -> None:
     assert out["reached_fraction"] == 1.0
     assert out["time_over_boustrophedon"] < 1.0
     assert out["followers"]["boustrophedon"]["mean_time_to_goal"] == pytest.approx(82.9, abs=1.0)
+
+
+def test_shipped_policies_are_listed_and_reached_by_name(tmp_path, monkeypatch, capsys) -> None:
+    from robolab.cli import main
+
+    listed = run_json("pretrained")["pretrained"]
+    assert [p["name"] for p in listed] == [f"pretrained:{n}" for n in runs.shipped_policies()]
+    assert {"name": "pretrained:cleaner", "env": "robolab/CleanerTiles-v0"}.items() <= listed[
+        0
+    ].items()
+    # by name from any directory, and the checkout's path from elsewhere
+    monkeypatch.chdir(tmp_path)
+    assert runs.policy_path("pretrained:cleaner") == PRETRAINED
+    assert runs.policy_path("models/pretrained/cleaner") == PRETRAINED
+    out = run_json("evaluate", "pretrained:cleaner", "--layout", "empty-6x6", "--episodes", "1")
+    assert out["policy"] == "pretrained:cleaner" and out["task"] == "cleaning"
+    assert out["policy_file"] == str(PRETRAINED / "best_policy.json")
+    assert main(["evaluate", "pretrained:cleanr", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown shipped policy 'pretrained:cleanr' (did you mean 'cleaner'?)" in err
+    assert "robolab ships pretrained:cleaner" in err
+
+
+def test_a_report_of_a_shipped_policy_is_written_here(tmp_path, monkeypatch) -> None:
+    from robolab.training.experiments.report import write_report
+
+    monkeypatch.chdir(tmp_path)
+    page = write_report("pretrained:cleaner", video=False)
+    assert page.resolve() == (tmp_path / "cleaner-report.html").resolve()
+    text = page.read_text()
+    assert text.startswith("<!DOCTYPE html>") and "robolab/CleanerTiles-v0" in text
+    assert not (PRETRAINED / "report.html").exists()

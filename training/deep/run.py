@@ -425,13 +425,13 @@ def load_vecnormalize(path: Path, venv=None):
 # -- starting from another run's policy (init_from) ----------------------------------------------
 def _init_source(source: str | Path, trusted: bool = False) -> Path:
     """The policy file ``init_from`` names: a run directory's best policy (else its final
-    one), its code-free JSON (``best_policy.json``) or, trusted, SB3's zip; a relative path
-    that is not here is looked up beside robolab's models/."""
-    path = Path(source)
-    if not path.exists() and path.parts[:1] == ("models",):
-        from robolab.assets import models_dir
-
-        path = models_dir().joinpath(*path.parts[1:])
+    one), its code-free JSON (``best_policy.json``) or, trusted, SB3's zip; a shipped policy
+    by name (``pretrained:cleaner``) or its path in the checkout (``models/pretrained/...``,
+    from any directory: :func:`robolab.training.runs.policy_path`)."""
+    try:
+        path = runs.policy_path(source)
+    except FileNotFoundError as err:
+        raise ConfigError(f"init_from={source!r}: {err}") from None
     if path.is_dir():
         for safe, pickled in ((BEST_POLICY, BEST_MODEL), (POLICY, MODEL)):
             if (path / f"{safe}.json").is_file():

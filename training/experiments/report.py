@@ -432,11 +432,15 @@ def write_report(
     trust_pickles: bool = False,
 ) -> Path:
     """Write the report of ``path`` (a run, a sweep or an estimator comparison: see the
-    module docstring) to ``out`` (default ``path/report.html``), atomically; returns it.
+    module docstring; a shipped policy by name, ``pretrained:cleaner``) to ``out`` (default
+    ``path/report.html``; a shipped policy's: ``<name>-report.html`` here), atomically;
+    returns it.
     ``reps``: bootstrap resamples of a sweep's comparison (``robolab compare --reps``; None:
     compare's default). The video of a run's policy is recorded from its code-free files
     unless ``trust_pickles`` (:func:`robolab.training.policies.load_policy`)."""
-    folder = Path(path)
+    folder = runs.policy_path(path)
+    if out is None and str(path).startswith(runs.PRETRAINED):  # not into the installed package
+        out = Path(f"{folder.name}-report.html")
     if not folder.is_dir():
         raise FileNotFoundError(
             f"{folder} is not a directory; give a run directory, a sweep directory or a "
