@@ -49,7 +49,7 @@ KINEMATIC_MOVE_S = {0: 1.28, 1: 1.77, 2: 1.77, 3: 2.27}
 KINEMATIC_BUMP_S = {0: 0.4, 1: 1.0, 2: 1.0, 3: 1.45}
 # Refused (off the map, out through the entrance): the turn to face it and 0.25 s standing,
 # measured on seed-room-a's entrance: 0.30-0.35 s ahead, 1.2 s a quarter turn, 1.85 s a half
-# (1.95 s at 10 ms; the other refusals not re-measured).
+# (1.95 s at 10 ms; the other refusals were measured at 5 ms).
 KINEMATIC_REFUSE_S = {0: 0.3, 1: 1.2, 2: 1.2, 3: 1.95}
 # Push tiles (30 N), measured on seed-room-wind's four from every side: onto one 0.7 s
 # (reached anywhere on it); off it with the push 0.35-0.5 s straight on, 0.6 s after a turn;

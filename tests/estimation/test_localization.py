@@ -1,7 +1,7 @@
 """Localisation of the cleaner: odometry, the rangefinder model, dead reckoning, EKF and UKF.
 
 Figures measured when these tests were written (seed-room-a, the exact covering walk,
-sensor noise at the MJCF sigmas), re-measured on the physics of issue 11 (5 steps of 10 ms
+sensor noise at the MJCF sigmas), measured on the 10 ms physics (5 steps of 10 ms
 a control step, sphere wheels):
 
 * straight drive at full speed, 60 steps (1.17 m): dead-reckoning error +2.3 cm along the
@@ -132,7 +132,7 @@ def test_process_noise_is_a_covariance_that_grows_with_motion() -> None:
 
 
 def test_a_skid_widens_the_process_noise() -> None:
-    # Encoders and gyro that disagree on the turn (the wheels skid, issue 11's 10 ms
+    # Encoders and gyro that disagree on the turn (the wheels skid, the 10 ms
     # physics) widen Q by the skid terms; without the track (or agreeing) they add nothing.
     noise = OdometryNoise(wheel_skid=50.0, gyro_skid=0.5)
     r, track, dt = 0.035, 0.23, 0.05

@@ -273,7 +273,7 @@ def test_sensor_noise_scales_the_rangefinder_sigma(scale: float) -> None:
 
 def test_the_fast_step_is_plain_mj_step_with_the_same_sensordata() -> None:
     # The env skips sensors in all but the last physics step of a control step (speed,
-    # issue 11); the state and sensordata must stay those of mj_step(nstep=frame_skip).
+    # the 10 ms physics); the state and sensordata must stay those of mj_step(nstep=frame_skip).
     env = _cleaner(sensor_noise=0.0)
     env.reset(seed=3)
     twin = mujoco.MjData(env.model)

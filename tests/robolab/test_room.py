@@ -90,7 +90,7 @@ def test_sweep_marks_the_cells_within_the_radius_of_the_segment() -> None:
 
 
 def test_sweep_of_a_few_cells_is_the_numpy_sweep(monkeypatch: pytest.MonkeyPatch) -> None:
-    # sweep tests up to _FEW_CELLS candidate cells in Python floats (speed, issue 11); the
+    # sweep tests up to _FEW_CELLS candidate cells in Python floats (for speed); the
     # cells it cleans must be exactly those of the NumPy path, on random short and long
     # segments, on and off the map.
     import robolab.envs.room as room

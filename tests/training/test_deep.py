@@ -266,7 +266,7 @@ def test_bad_settings_and_bad_resumes(tmp_path, capsys) -> None:
     assert "no longer fits the env" in capsys.readouterr().err
 
 
-# -- issue 9: runs you can trust ---------------------------------------------------------------------
+# -- runs you can trust: settings checked, damaged files named ---------------------------------------------------------------------
 def _one_line_error(capsys, argv: list[str]) -> str:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()

@@ -58,7 +58,7 @@ def test_train_with_settings_between_options_then_render_and_report(tmp_path, ca
 
     room = tmp_path / "small.txt"
     room.write_text(SMALL)
-    # The command: key=value settings before and after --algo.
+    # key=value settings before and after --algo, as a user may type them
     argv = ["train", "--env", "robolab/TeamCleaner-v0", "env_kwargs.robots=2", "--algo", "ppo"]
     argv += ["n_timesteps=64", f"env_kwargs.layout={room}", "env_kwargs.max_steps=20"]
     argv += ["n_envs=1", "n_steps=32", "batch_size=32", "n_epochs=1"]

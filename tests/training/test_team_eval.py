@@ -1,4 +1,4 @@
-"""Periodic evaluations of team PPO runs (issue 13): eval.csv, best_model.zip, and the commands
+"""Periodic evaluations of team PPO runs: eval.csv, best_model.zip, and the commands
 that read them (evaluate, sweep's trials.csv, compare, report)."""
 
 from __future__ import annotations
