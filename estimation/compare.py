@@ -98,6 +98,7 @@ from robolab.sensors import SensorModel
 
 __all__ = [
     "CLEANER_ENV",
+    "CLEANER_POLICIES",
     "DEFAULT_BURN_IN",
     "DEFAULT_ENV",
     "DEFAULT_ESTIMATORS",
@@ -553,6 +554,8 @@ def compare(
 
 
 CLEANER_ENV = "robolab/Cleaner-v0"
+# The built-in policies the cleaner's comparison drives (robolab.controllers).
+CLEANER_POLICIES = ("exact", "bounce")
 CLEANER_STATE_NAMES = ("px", "py", "heading")
 CLEANER_STATE_UNITS = ("m", "m", "rad")
 
@@ -565,45 +568,85 @@ def compare_cleaner(
     noise_scale: float = 1.0,
     seed: int = 0,
     progress: Progress | None = None,
+    *,
+    policy: str = "exact",
+    start: str = "known",
+    kidnap_at: float | None = None,
 ) -> ComparisonResult:
     """Compare the cleaner's localisation estimators (:mod:`robolab.estimation.localization`) over
-    ``runs`` runs x ``steps`` steps of the covering walk on ``layout``, scored like the
-    cart-pole's (:func:`score_estimates`, heading error wrapped to [-pi, pi)).
+    ``runs`` runs x ``steps`` steps on ``layout``, scored like the cart-pole's
+    (:func:`score_estimates`, heading error wrapped to [-pi, pi)).
 
-    Open loop: the walk follower steers from the true pose; every estimator watches the
-    same readings. Run ``j`` has seed ``seed + j``. The averages leave out t = 0 only (the
-    filters start from the reset's own prior, so there is no transient to skip).
+    Open loop: the ``policy`` (``"exact"``, the covering walk, or ``"bounce"``) steers from
+    the true pose; every estimator watches the same readings. Run ``j`` has seed
+    ``seed + j``. ``start`` and ``kidnap_at`` are
+    :func:`~robolab.estimation.localization.run_localization`'s: with an unknown start or a
+    kidnapping each estimator's result also holds its ``localisation`` scores (the share of
+    runs localised within 5 cm and 3 degrees for good, and how soon). The averages leave out
+    t = 0 only (from a known start the filters start from the reset's own prior, so there is
+    no transient to skip).
 
     Raises:
         ValueError: an unknown estimator (the message lists them), runs or steps < 1, a
-            bad noise_scale or seed.
+            bad noise_scale, seed, policy, start or kidnap time.
     """
-    from robolab.estimation.localization import LOCALIZERS, run_localization
+    from robolab.estimation.localization import LOCALIZERS, canonical_localizers, run_localization
 
-    names = _check_common(estimators, LOCALIZERS, runs, steps, seed, noise_scale)
+    if isinstance(estimators, str):
+        estimators = [s.strip() for s in estimators.split(",") if s.strip()]
+    names = _check_common(
+        canonical_localizers(estimators), LOCALIZERS, runs, steps, seed, noise_scale
+    )
+    if policy not in CLEANER_POLICIES:
+        raise ValueError(
+            f"unknown policy {policy!r}: the cleaner's comparison drives "
+            f"{' or '.join(CLEANER_POLICIES)}"
+        )
     runs, steps, seed, noise_scale = int(runs), int(steps), int(seed), float(noise_scale)
     say = progress or (lambda message: None)
     started = time.perf_counter()
-    say(f"compare_cleaner: {layout}, {runs} x {steps} steps, {', '.join(names)}")
+    case = _cleaner_case(start, kidnap_at)
+    say(f"compare_cleaner: {layout}, {runs} x {steps} steps, {', '.join(names)}{case}")
     out = run_localization(
-        layout, steps=steps, seed=seed, estimators=names, runs=runs, noise_scale=noise_scale
+        layout,
+        steps=steps,
+        seed=seed,
+        estimators=names,
+        runs=runs,
+        noise_scale=noise_scale,
+        policy=policy,
+        start=start,
+        kidnap_at=kidnap_at,
     )
     burn = 1
     results: dict[str, EstimatorResult] = {}
+    walk = "covering walk" if policy == "exact" else "random bounce"
     notes = [
-        f"the {runs} runs follow the same covering walk, so at a given step they see much the "
+        f"the {runs} runs follow the same {walk}, so at a given step they see much the "
         "same walls and their NEES are correlated: the per-step ANEES band, drawn for "
         "independent runs, is stricter than it looks (anees_steps_inside falls as runs grow "
-        "even for a consistent filter)",
+        "even for a consistent filter)"
+        if policy == "exact" and start != "random"
+        else f"each run drives its own {walk}",
         "skipped counts range readings not used (dropped, unstable or gated); "
         "skipped_updates counts rejected updates or predictions",
     ]
+    if case:
+        notes.append(
+            f"{case.strip('; ')}: RMSE and ANEES are over every step, the search included; "
+            "'localised' counts the runs whose error falls below 5 cm and 3 degrees and "
+            "stays there to the end"
+        )
     for name in names:
         res = out["estimators"][name]["scores"]
         if res.diverged_runs:
             notes.append(f"{name}: the estimate became non-finite in {res.diverged_runs} run(s)")
         results[name] = res
-        say(f"compare_cleaner: {name}: ANEES {_fixed(res.anees)}, {res.us_per_step:.1f} us/step")
+        msg = f"compare_cleaner: {name}: ANEES {_fixed(res.anees)}, {res.us_per_step:.1f} us/step"
+        if res.localisation is not None:
+            loc = res.localisation
+            msg += f", localised {loc['localised']}/{loc['runs']}"
+        say(msg)
     return ComparisonResult(
         env_id=f"{CLEANER_ENV} ({out['layout']})",
         mode="open-loop",
@@ -624,13 +667,26 @@ def compare_cleaner(
         seconds=time.perf_counter() - started,
         state_names=CLEANER_STATE_NAMES,
         state_units=CLEANER_STATE_UNITS,
-        controller_label="walk follower on the true pose",
+        controller_label=f"{'walk follower' if policy == 'exact' else 'random bounce'} on the true pose",
         setting_line=(
-            f"readings: wheel encoders, gyro z, rangefinders; covering walk; burn-in {burn} "
+            f"readings: wheel encoders, gyro z, rangefinders; {walk}{case}; burn-in {burn} "
             f"step ({burn * float(out['dt']):g} s); bands: two-sided "
             f"{100 * CONFIDENCE:.0f} % chi-square (runs correlated, see notes)"
         ),
+        case={"policy": policy, "start": start, "kidnap_at": kidnap_at},
     )
+
+
+def _cleaner_case(start: str, kidnap_at: float | None) -> str:
+    """The cleaner comparison's case in words ("" for a known start without kidnapping)."""
+    words = {
+        "known": "",
+        "unknown": "; start unknown to the estimators",
+        "random": "; robot put at a random pose, unknown to the estimators",
+    }.get(start, f"; start {start}")
+    if kidnap_at is not None:
+        words += f"; kidnapped at {kidnap_at:g} s"
+    return words
 
 
 def _lmmse_check(

@@ -31,6 +31,10 @@ The estimators (names for :func:`make_estimator` in brackets):
   points) through MuJoCo's step.
 * :class:`LinearMMSEWindow` ("lmmse"): the linear MMSE estimate of the current state from the
   last k readings and controls, ``a = C_Y^-1 C_YZ`` learned from simulated trajectories.
+* :class:`ParticleFilter` ("pf"): the bootstrap particle filter on the Kalman filter's own
+  linear-Gaussian model. There the Kalman filter is the exact MMSE estimator, so the
+  particle filter's error must approach the Kalman filter's as the particles grow: a check
+  of a Monte Carlo estimator against theory.
 
 Covariance updates use the Joseph form ``P = (I - K H) P (I - K H)^T + K R K^T`` (valid for
 any gain, and positive semi-definite by construction) and every P is symmetrised after it.
@@ -47,6 +51,7 @@ from typing import Any
 import filterpy.kalman
 import numpy as np
 import scipy.linalg
+import scipy.stats
 
 from robolab.checks import check_number
 from robolab.estimation.bayes import empirical_covariances, linear_mmse
@@ -62,6 +67,7 @@ from robolab.estimation.models import (
     check_control,
     simulate,
 )
+from robolab.estimation.resampling import effective_sample_size, normalise, systematic_resample
 from robolab.sensors import SensorModel
 
 __all__ = [
@@ -71,13 +77,14 @@ __all__ = [
     "FiniteDifference",
     "KalmanFilter",
     "LinearMMSEWindow",
+    "ParticleFilter",
     "SteadyStateKalmanFilter",
     "UnscentedKalmanFilter",
     "joseph_update",
     "make_estimator",
 ]
 
-ESTIMATORS = ("fd", "kf", "sskf", "ekf", "ukf", "lmmse")
+ESTIMATORS = ("fd", "kf", "sskf", "ekf", "ukf", "lmmse", "pf")
 
 
 # -- shared equations -----------------------------------------------------------------------
@@ -491,6 +498,158 @@ class UnscentedKalmanFilter(_Gaussian):
         self.nis = nis(y, S)
 
 
+# Added to the particle filter's P: far below any variance of the cart-pole's estimates.
+_PF_P_FLOOR = 1e-14
+# The most stages of progressive correction in one update.
+_PF_MAX_STAGES = 50
+# The particle filter's consistency gate on the predicted NIS, by the readings used: the
+# chi-square 0.999 quantile (a consistent filter passes it 999 times in 1000).
+_PF_NIS_GATE = {k: float(scipy.stats.chi2.ppf(0.999, k)) for k in range(1, 9)}
+
+
+# -- particle filter --------------------------------------------------------------------------
+class ParticleFilter(_Gaussian):
+    """The bootstrap particle filter (sequential importance resampling) on the linear model.
+
+    N particles ``x_i`` with weights ``w_i``. Predict: ``x_i = F x_i + B u + v_i`` with
+    ``v_i ~ N(0, Q)`` drawn through Q's eigendecomposition (Q may be singular: the force
+    disturbance's has rank 1). Update: ``w_i *= exp(-(z - H x_i)^T R^-1 (z - H x_i) / 2)``
+    over the finite readings, normalised; ``x = sum_i w_i x_i``,
+    ``P = sum_i w_i (x_i - x)(x_i - x)^T``. Systematic resampling
+    (:func:`robolab.estimation.resampling.systematic_resample`) when the effective sample size falls
+    below ``resample_below`` N. The NIS is that of the predicted moments,
+    ``y = z - H x_prior``, ``S = H P_prior H^T + R``. ``particles`` is N (default 1000);
+    ``seed`` seeds the filter's generator (:meth:`seed` reseeds it).
+    """
+
+    name = "pf"
+
+    def __init__(
+        self,
+        models: CartPoleModels,
+        R: np.ndarray,
+        Q: np.ndarray,
+        *,
+        particles: int = 1000,
+        resample_below: float = 0.5,
+        regularise: bool = True,
+        bandwidth: float | None = None,
+        inflate: bool = True,
+        seed: Any = None,
+    ) -> None:
+        super().__init__(models, R, Q)
+        self.particles = check_number("particles", particles, 1, integer=True)
+        self.regularise = bool(regularise)
+        self.inflate = bool(inflate)
+        self.inflated = 0
+        # Silverman's bandwidth for a Gaussian kernel in n dimensions
+        self.bandwidth = (
+            (4.0 / (self.particles * (self.n + 2))) ** (1.0 / (self.n + 4))
+            if bandwidth is None
+            else bandwidth
+        )
+        self.resample_below = check_number("resample_below", resample_below, 0, 1)
+        self.F, self.B = models.A, models.B[:, 0]
+        # v = L e, e ~ N(0, I): L L^T = Q from the eigendecomposition (Q is semi-definite)
+        vals, vecs = np.linalg.eigh(self.Q)
+        keep = vals > 1e-12 * max(float(vals.max(initial=0.0)), 1e-300)
+        self._L = vecs[:, keep] * np.sqrt(vals[keep])
+        self._R_inv = np.linalg.inv(self.R)
+        self.rng = np.random.default_rng(seed)
+        self._X = np.zeros((self.particles, self.n))
+        self._w = np.full(self.particles, 1.0 / self.particles)
+
+    def seed(self, seed: Any) -> None:
+        """Reseed the filter's generator (``numpy.random.default_rng(seed)``)."""
+        self.rng = np.random.default_rng(seed)
+
+    def _moments(self) -> None:
+        # x = sum w_i x_i;  P = sum w_i (x_i - x)(x_i - x)^T
+        self._x = self._w @ self._X
+        e = self._X - self._x
+        # a floor, so that a set of few distinct particles still has an invertible P
+        self._P = (e * self._w[:, None]).T @ e + _PF_P_FLOOR * np.eye(self.n)
+
+    def _reset(self) -> None:
+        C = np.linalg.cholesky(self._P)
+        self._X = self._x + self.rng.standard_normal((self.particles, self.n)) @ C.T
+        self._w = np.full(self.particles, 1.0 / self.particles)
+        self._moments()
+
+    def _propagate(self, u: float) -> None:
+        # x_i = F x_i + B u + v_i,  v_i ~ N(0, Q)
+        noise = self.rng.standard_normal((self.particles, self._L.shape[1])) @ self._L.T
+        self._X = self._X @ self.F.T + u * self.B + noise
+        self._moments()
+
+    def _measure(self, z: np.ndarray, mask: np.ndarray) -> None:
+        R, H = self._rows(mask)
+        R_inv = self._R_inv if self._full else np.linalg.inv(R)
+        z = z[mask]
+        # y = z - H x_prior, S = H P_prior H^T + R: the NIS of the predicted moments
+        y = z - H @ self._x
+        self.nis = nis(y, H @ self._P @ H.T + R)
+        k = len(y)
+        if self.inflate and self.nis > _PF_NIS_GATE[k]:
+            # the reading lies far outside the predicted spread: the cloud has lost the state
+            # (too few particles for a thin posterior); widen it about its mean until the
+            # reading fits (NIS = k), so that the update can pull it back
+            self._X = self._x + math.sqrt(self.nis / k) * (self._X - self._x)
+            self.inflated += 1
+        n = self.particles
+        log_w = np.log(np.maximum(self._w, 1e-300))
+        left = 1.0  # the share of the reading's log-likelihood not yet applied
+        for _ in range(_PF_MAX_STAGES):
+            # log L_i = -(z - H x_i)^T R^-1 (z - H x_i) / 2
+            r = z - self._X @ H.T
+            log_lik = -0.5 * np.einsum("ij,jk,ik->i", r, R_inv, r)
+            w, _ = normalise(log_w + left * log_lik)
+            if effective_sample_size(w) >= self.resample_below * n:
+                break
+            # progressive correction: apply the largest share that keeps the effective
+            # sample size at resample_below N, resample, move the copies apart, go on
+            share = self._share(log_w, log_lik, left)
+            self._w, _ = normalise(log_w + share * log_lik)
+            self._moments()
+            self._resample()
+            log_w = np.log(self._w)
+            left -= share
+        self._w = w
+        self._moments()
+        if effective_sample_size(self._w) < self.resample_below * n:
+            self._resample()
+
+    def _share(self, log_w: np.ndarray, log_lik: np.ndarray, left: float) -> float:
+        """The largest share in (0, left) of the log-likelihood (bisection) after which the
+        effective sample size is still resample_below N."""
+        lo, hi = 0.0, left
+        target = self.resample_below * self.particles
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            w, _ = normalise(log_w + mid * log_lik)
+            if effective_sample_size(w) >= target:
+                lo = mid
+            else:
+                hi = mid
+        return max(lo, 1e-12 * left)
+
+    def _resample(self) -> None:
+        """Systematic resampling; with ``regularise``, the copies moved apart by Liu and
+        West's kernel shrinkage, which keeps the weighted mean and covariance."""
+        X = self._X[systematic_resample(self._w, self.rng)]
+        if self.regularise:
+            # x_i = x + a (x_i - x) + h C e_i,  a^2 + h^2 = 1,  C C^T = P
+            h = self.bandwidth
+            n = self.particles
+            gain = n / (n - 1.0) if n > 1 else 1.0
+            a = math.sqrt(max(gain - h * h, 0.0))
+            C = np.linalg.cholesky(self._P)
+            e = self.rng.standard_normal(X.shape)
+            X = self._x + a * (X - self._x) + h * (e @ C.T)
+        self._X = X
+        self._w = np.full(self.particles, 1.0 / self.particles)
+
+
 # -- linear MMSE over a window ----------------------------------------------------------------
 class LinearMMSEWindow(CartPoleEstimator):
     """The linear MMSE estimate of the current state from the last k readings and controls.
@@ -658,13 +817,14 @@ def make_estimator(
     Q: np.ndarray | None = None,
     **kw: Any,
 ) -> Estimator:
-    """An estimator by name ("fd", "kf", "sskf", "ekf", "ukf", "lmmse") for ``models``
+    """An estimator by name ("fd", "kf", "sskf", "ekf", "ukf", "lmmse", "pf") for ``models``
     measuring ``sensors``.
 
     ``R = sensors.noise_covariance()``; ``Q = models.process_noise(sigma_force)`` unless
-    given (Q is for the Kalman filters; "fd" and "lmmse" have no Q). Further keywords go to
-    the estimator's class (``alpha, beta, kappa`` for "ukf"; ``k, use_controls, training,
-    runs, steps, reset_noise, observer, seed`` for "lmmse").
+    given (Q is for the Kalman filters and the particle filter; "fd" and "lmmse" have no
+    Q). Further keywords go to the estimator's class (``alpha, beta, kappa`` for "ukf"; ``k,
+    use_controls, training, runs, steps, reset_noise, observer, seed`` for "lmmse";
+    ``particles, resample_below, seed`` for "pf").
     """
     if name not in ESTIMATORS:
         raise ValueError(f"unknown estimator {name!r}: the estimators are {', '.join(ESTIMATORS)}")
@@ -685,5 +845,6 @@ def make_estimator(
         "sskf": SteadyStateKalmanFilter,
         "ekf": ExtendedKalmanFilter,
         "ukf": UnscentedKalmanFilter,
+        "pf": ParticleFilter,
     }[name]
     return cls(models, R, Q, **kw)

@@ -13,55 +13,77 @@ heading 0 facing +x, counter-clockwise positive, wrapped to ``[-pi, pi)``).
   motion model is :mod:`robolab.estimation.odometry`'s, the measurement model
   :class:`robolab.estimation.rangefinder.RangeModel`; range readings are gated one by one
   (:class:`robolab.estimation.rangefinder.RangeGate`).
-* **Runner** (:func:`run_localization`): drives the continuous cleaner along a covering walk,
-  feeds every estimator the same noisy readings and scores them with
-  :func:`robolab.estimation.metrics.score_estimates` (RMSE, ANEES with its 95 % band, ANIS, us/step).
+* **Runner** (:func:`run_localization`): drives the continuous cleaner along a covering walk
+  (or random bounce), feeds every estimator the same noisy readings and scores them with
+  :func:`robolab.estimation.metrics.score_estimates` (RMSE, ANEES with its 95 % band, ANIS, us/step);
+  from a start the estimators are not told, or after the robot is kidnapped, also with
+  :func:`robolab.estimation.metrics.localisation_scores` (how many runs found the robot, how soon).
+  :class:`robolab.estimation.particle.ParticleLocalization` (``"pf"``) is among the estimators.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from robolab.checks import check_number
 from robolab.estimation.estimator import EstimateError, Estimator
+from robolab.estimation.metrics import localisation_scores, rmse, score_estimates
 from robolab.estimation.metrics import nees as nees_of
-from robolab.estimation.metrics import rmse, score_estimates
 from robolab.estimation.odometry import (
+    STATE_NAMES,
     CleanerGeometry,
     OdometryNoise,
     as_cleaner,
     check_odometry,
-    nominal_geometry,
     odometry_input,
     odometry_jacobians,
     odometry_step,
     read_sensors,
     residual_x,
+    robot_settings,
     state_mean,
 )
-from robolab.estimation.rangefinder import RangeGate, RangeModel
+from robolab.estimation.particle import ParticleLocalization
+from robolab.estimation.rangefinder import RangeGate, RangeModel, check_ranges
 from robolab.geometry import wrap_angle
 from robolab.layouts import Layout
 
 __all__ = [
+    "DEFAULT_LOCALIZERS",
+    "GLOBAL_TARGET",
+    "KIDNAP_TARGET",
     "LOCALIZERS",
+    "LOCALIZER_ALIASES",
+    "STARTS",
     "STATE_NAMES",
     "DeadReckoning",
     "EKFLocalization",
     "UKFLocalization",
+    "canonical_localizers",
     "make_localizer",
     "run_localization",
     "start_pose",
 ]
 
-LOCALIZERS = ("dr", "ekf", "ukf")
-STATE_NAMES = ("px", "py", "heading")
+LOCALIZERS = ("dr", "ekf", "ukf", "pf")
+# What the runner and the cleaner's comparison run unless told: the Kalman family.
+DEFAULT_LOCALIZERS = ("dr", "ekf", "ukf")
+# Other names of the localisers (the pose sources of robolab.estimation.observe).
+LOCALIZER_ALIASES = {"dead-reckoning": "dr"}
+# What the estimators are told of the start (run_localization's start).
+STARTS = ("known", "unknown", "random")
+# The targets the localisation scores count against (s): global localisation, kidnapping.
+GLOBAL_TARGET = 30.0
+KIDNAP_TARGET = 60.0
 STATE_DIM = 3
+# Streams of a run's seed for the placements of the robot and for estimators that draw.
+_PLACE_STREAM = 0x504C4143  # "PLAC"
+_ESTIMATOR_STREAM = 0x45535449  # "ESTI"
 
 
 def _is_covariance(P: np.ndarray) -> bool:
@@ -123,16 +145,9 @@ class _Localizer(Estimator):
         use_gyro: bool = True,
     ) -> None:
         super().__init__(STATE_DIM)
-        if None in (dt, wheel_radius, track, range_sigma):
-            nominal = nominal_geometry()
-            dt = nominal.dt if dt is None else dt
-            wheel_radius = nominal.wheel_radius if wheel_radius is None else wheel_radius
-            track = nominal.track if track is None else track
-            range_sigma = nominal.range_sigma if range_sigma is None else range_sigma
-        self.dt = check_number("dt", dt, 0, low_open=True)
-        self.wheel_radius = check_number("wheel_radius", wheel_radius, 0, low_open=True)
-        self.track = check_number("track", track, 0, low_open=True)
-        self.range_sigma = check_number("range_sigma", range_sigma, 0, low_open=True)
+        self.dt, self.wheel_radius, self.track, self.range_sigma = robot_settings(
+            dt, wheel_radius, track, range_sigma
+        )
         self.range_model = range_model
         self.noise = self.default_noise() if noise is None else noise
         if gate is None:
@@ -159,12 +174,7 @@ class _Localizer(Estimator):
     def for_env(cls, env: Any, **kwargs: Any) -> _Localizer:
         """An estimator with the env's geometry, control step and rangefinder model."""
         raw = as_cleaner(env)
-        geometry = CleanerGeometry.from_env(raw)
-        kwargs.setdefault("dt", geometry.dt)
-        kwargs.setdefault("wheel_radius", geometry.wheel_radius)
-        kwargs.setdefault("track", geometry.track)
-        # A noise-free MJCF (sigma 0) would make R singular: then the nominal sigma.
-        kwargs.setdefault("range_sigma", geometry.range_sigma or nominal_geometry().range_sigma)
+        kwargs = {**CleanerGeometry.from_env(raw).localizer_settings(), **kwargs}
         return cls(RangeModel.from_env(raw), **kwargs)
 
     # -- the interface's hooks ---------------------------------------------------------------
@@ -194,24 +204,7 @@ class _Localizer(Estimator):
 
     # -- helpers -------------------------------------------------------------------------------
     def _check_z(self, z: Any) -> np.ndarray | None:
-        if z is None:
-            return None
-        try:
-            z = np.asarray(z, dtype=float)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"z must be an array of range readings, got {z!r}") from err
-        n = self.n_rays
-        if n is None:
-            if z.ndim != 1:
-                raise ValueError(f"z must be a 1-D array of range readings, got shape {z.shape}")
-            return z
-        if z.shape != (n,):
-            raise ValueError(
-                f"z must hold {n} range readings (one per rangefinder), got shape {z.shape}"
-            )
-        if np.any(np.isinf(z)):
-            raise ValueError("z holds inf; mark a missing reading with NaN")
-        return z
+        return check_ranges(z, self.n_rays)
 
     def _checked_predict(self, odo: tuple[float, float, float]) -> None:
         """The prediction, refused (ValueError, the state unchanged) if it is not finite."""
@@ -486,21 +479,39 @@ class UKFLocalization(_FilterpyLocalizer):
         self._finish_update(kf, x, P)
 
 
-_CLASSES: dict[str, type[_Localizer]] = {
+_CLASSES: dict[str, type[Any]] = {
     "dr": DeadReckoning,
     "ekf": EKFLocalization,
     "ukf": UKFLocalization,
+    "pf": ParticleLocalization,
 }
 
 
-def _localizer_class(name: str) -> type[_Localizer]:
+def canonical_localizers(names: Sequence[str] | str) -> tuple[str, ...]:
+    """Localiser names (a sequence or a comma-separated string) with aliases replaced
+    (``"dead-reckoning"`` is ``"dr"``); ValueError naming any unknown one."""
+    if isinstance(names, str):
+        names = [s.strip() for s in names.split(",") if s.strip()]
+    out = tuple(LOCALIZER_ALIASES.get(n, n) for n in names)
+    unknown = [n for n in out if n not in _CLASSES]
+    if unknown:
+        raise ValueError(
+            f"unknown estimator(s) {', '.join(map(repr, unknown))}: the estimators are "
+            f"{', '.join(LOCALIZERS)} (dead-reckoning is dr)"
+        )
+    return out
+
+
+def _localizer_class(name: str) -> type[Any]:
+    name = LOCALIZER_ALIASES.get(name, name)
     if name not in _CLASSES:
         raise ValueError(f"unknown estimator {name!r}; the estimators are {', '.join(LOCALIZERS)}")
     return _CLASSES[name]
 
 
-def make_localizer(name: str, env: Any, **kwargs: Any) -> _Localizer:
-    """``"dr"``, ``"ekf"`` or ``"ukf"`` for a cleaner env (its geometry and rangefinders)."""
+def make_localizer(name: str, env: Any, **kwargs: Any) -> Estimator:
+    """``"dr"``, ``"ekf"``, ``"ukf"`` or ``"pf"`` (:class:`~robolab.estimation.particle.ParticleLocalization`)
+    for a cleaner env (its geometry and rangefinders)."""
     return _localizer_class(name).for_env(env, **kwargs)
 
 
@@ -546,7 +557,7 @@ def run_localization(
     layout: str | Layout = "seed-room-a",
     steps: int = 400,
     seed: int = 0,
-    estimators: Sequence[str] = LOCALIZERS,
+    estimators: Sequence[str] = DEFAULT_LOCALIZERS,
     policy: str = "exact",
     *,
     runs: int = 1,
@@ -555,18 +566,37 @@ def run_localization(
     dropout: float = 0.0,
     outliers: float = 0.0,
     estimator_kwargs: Mapping[str, Mapping[str, Any]] | None = None,
+    start: str = "known",
+    kidnap_at: float | None = None,
+    on_step: Callable[[int, int, np.ndarray, Mapping[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Drive the continuous cleaner and localise it with every estimator on the same readings.
 
     Each run ``j`` (seed ``seed + j``) resets ``robolab/Cleaner-v0`` on ``layout`` (sensor
     noise off in the env), follows the built-in ``policy`` (``"exact"``: the minimum
-    covering walk; the policy steers from the true pose) for ``steps`` control steps, and
-    reads the sensors with :func:`~robolab.estimation.odometry.read_sensors` (noise ``noise_scale``
-    x the MJCF sigmas, from ``numpy.random.default_rng(seed + j)``). Each reading is dropped (NaN) with
-    probability ``dropout`` and replaced by an unmapped obstacle's return (uniform between 0
-    and the true range) with probability ``outliers``. Every estimator starts from the pose
-    the env's reset aims for (the entrance centre, facing in) with ``P0`` (default: the
-    variance of the reset's uniform +-``reset_noise_scale`` noise, ``s^2 / 3``, on all three).
+    covering walk; ``"bounce"``: random bounce; both steer from the true pose) for ``steps``
+    control steps, and reads the sensors with :func:`~robolab.estimation.odometry.read_sensors`
+    (noise ``noise_scale`` x the MJCF sigmas, from ``numpy.random.default_rng(seed + j)``).
+    Each reading is dropped (NaN) with probability ``dropout`` and replaced by an unmapped
+    obstacle's return (uniform between 0 and the true range) with probability ``outliers``.
+
+    ``start`` says what the estimators know of the start (:data:`STARTS`): ``"known"``
+    (default): the robot starts where the env's reset puts it (the entrance centre, facing
+    in) and every estimator starts from that pose with ``P0`` (default: the variance of the
+    reset's uniform +-``reset_noise_scale`` noise, ``s^2 / 3``, on all three);
+    ``"unknown"``: the robot starts there but the estimators are not told
+    (:func:`robolab.estimation.placement.reset_unknown`: the particle filter from the uniform belief
+    over the free floor, the others from its mean and covariance); ``"random"``: as
+    ``"unknown"``, and the robot is put at a random free pose first
+    (:func:`robolab.estimation.placement.random_free_pose`; with the exact walk it drives on along
+    the walk from the tile it is put on). ``kidnap_at`` (s): at that time the robot is
+    picked up and put down at a random free pose on another tile, and no estimator is told.
+    With either, the exact walk starts again whenever it ends, and the result gains a
+    ``localisation`` entry per estimator (:func:`robolab.estimation.metrics.localisation_scores`,
+    from the start or from the kidnapping). Random draws for the placements and of the
+    particle filter come from streams of the run's seed apart from the sensor noise's.
+    ``on_step(run, t, true_pose, estimators)``, if given, is called after every step (``t``
+    from 1) with the estimators by name: to watch them (the particles of a particle filter).
 
     Returns a dict: ``true`` (runs, steps + 1, 3) poses; ``estimators[name]`` with ``x``
     (runs, steps + 1, 3), ``P`` (runs, steps + 1, 3, 3), ``nees`` (runs, steps + 1), ``nis``
@@ -584,25 +614,41 @@ def run_localization(
     """
     from robolab.controllers import TileWalkFollower, builtin_policy
     from robolab.estimation.metrics import check_memory
+    from robolab.estimation.placement import (
+        LoopingWalk,
+        place_robot,
+        random_free_pose,
+        reset_unknown,
+    )
 
     noise_scale = check_number("noise_scale", noise_scale, 0)
-    if isinstance(estimators, str):
-        estimators = (estimators,)
-    unknown = [e for e in estimators if e not in _CLASSES]
-    if unknown or not estimators:
-        raise ValueError(
-            f"unknown estimator(s) {unknown}; choose from {', '.join(LOCALIZERS)}"
-            if unknown
-            else "no estimators given"
-        )
+    estimators = canonical_localizers(estimators)
+    if not estimators:
+        raise ValueError("no estimators given")
     dropout = check_number("dropout", dropout, 0, 1)
     outliers = check_number("outliers", outliers, 0, 1)
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {', '.join(STARTS)}, got {start!r}")
     # per run and step: the true pose, and each estimator's x, P and NIS
     runs, steps = check_memory(runs, steps, 3 + len(estimators) * (3 + 9 + 2))
-    estimator_kwargs = dict(estimator_kwargs or {})
+    estimator_kwargs = {
+        canonical_localizers([k])[0]: v for k, v in dict(estimator_kwargs or {}).items()
+    }
 
     env = walk_env(layout, steps)
     raw = env.unwrapped
+    kidnap_step = None
+    if kidnap_at is not None:
+        kidnap_at = check_number("kidnap_at (s)", kidnap_at, 0, low_open=True)
+        kidnap_step = int(round(kidnap_at / raw.dt))
+        if kidnap_step >= steps:
+            env.close()
+            raise ValueError(
+                f"kidnap_at = {kidnap_at} s is at step {kidnap_step}, not before the run's end "
+                f"({steps} steps of {raw.dt} s = {steps * raw.dt:g} s): kidnap earlier or "
+                "run longer"
+            )
+    lost = start != "known" or kidnap_step is not None
     geometry = CleanerGeometry.from_env(raw)
     s0 = raw.reset_noise_scale
     P_start = np.diag([max(s0, 1e-3) ** 2 / 3.0] * 3) if P0 is None else np.asarray(P0, float)
@@ -632,6 +678,7 @@ def run_localization(
     for j in range(runs):
         run_seed = seed + j
         rng = np.random.default_rng(run_seed)
+        placing = np.random.default_rng([run_seed, _PLACE_STREAM])
         obs, _ = env.reset(seed=run_seed)
         if walk is not None:  # the covering walks are planned once (0.2 s), then replayed
             drive = walk
@@ -639,13 +686,29 @@ def run_localization(
         else:
             drive = builtin_policy(policy, env, seed=run_seed)
             if isinstance(drive, TileWalkFollower):
-                walk = drive
+                walk = drive = LoopingWalk(drive) if lost else drive
+        if start == "random":
+            pose, tile = random_free_pose(raw, placing)
+            obs = place_robot(raw, pose, obs)
+            if isinstance(drive, LoopingWalk):
+                drive.jump(tile)
         reading = read_sensors(raw, rng, noise_scale)
         true[j, 0] = (*raw.robot_position(), raw.robot_heading())
         for name, est in ests.items():
-            est.reset(x_start, P_start)
+            if hasattr(est, "seed"):  # estimators that draw: one stream per run
+                est.seed([run_seed, _ESTIMATOR_STREAM])
+            if start == "known":
+                est.reset(x_start, P_start)
+            else:
+                reset_unknown(est, raw)
             xs[name][j, 0], Ps[name][j, 0] = est.x, est.P
         for t in range(steps):
+            if t == kidnap_step:
+                pose, tile = random_free_pose(raw, placing, avoid=raw.robot_tile())
+                obs = place_robot(raw, pose, obs)
+                reading = read_sensors(raw, rng, noise_scale)
+                if isinstance(drive, LoopingWalk):
+                    drive.jump(tile)
             obs, _, terminated, truncated, info = env.step(drive(obs))
             if "physics_warning" in info:
                 raise RuntimeError(f"run {j}, step {t}: {info['physics_warning']}")
@@ -666,9 +729,11 @@ def run_localization(
                 xs[name][j, t + 1], Ps[name][j, t + 1] = x, P
                 if est.nis is not None:
                     nis[name][j, t + 1], nis_dof[name][j, t + 1] = est.nis, est.nis_dof
+            if on_step is not None:
+                on_step(j, t + 1, true[j, t + 1], ests)
         for name, est in ests.items():
             for key in counters[name]:
-                counters[name][key] += getattr(est, key)
+                counters[name][key] += getattr(est, key, 0)  # the PF gates nothing
     env.close()
 
     result: dict[str, Any] = {
@@ -679,6 +744,9 @@ def run_localization(
         "seeds": [seed + j for j in range(runs)],
         "dt": raw.dt,
         "noise_scale": noise_scale,
+        "start": start,
+        "kidnap_at": kidnap_at,
+        "kidnap_step": kidnap_step,
         "true": true,
         "estimators": {},
     }
@@ -703,6 +771,13 @@ def run_localization(
             diverged=diverged,
             errors=err,
         )
+        if lost:
+            scores.localisation = localisation_scores(
+                err,
+                raw.dt,
+                from_step=kidnap_step or 0,
+                target_seconds=KIDNAP_TARGET if kidnap_step is not None else GLOBAL_TARGET,
+            )
         used = nis_dof[name] > 0
         rmse_ = rmse(err, 1)
         result["estimators"][name] = {
@@ -724,5 +799,6 @@ def run_localization(
             ),
             **counters[name],
             "us_per_step": scores.us_per_step,
+            "localisation": scores.localisation,
         }
     return result

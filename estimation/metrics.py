@@ -13,6 +13,9 @@ localisation) is scored by it, into an :class:`EstimatorResult`.
   the fraction of steps inside the band is reported.
 * NIS ``y^T S^-1 y`` (:func:`nis`) averaged, with the band of the mean of R
   chi-square(m_eff) variables, m_eff the mean number of readings per update.
+* Localisation from an unknown or lost pose (:func:`localisation_scores`): the share of runs
+  whose pose error falls within a tolerance and stays there to the end, and how long that
+  took.
 """
 
 from __future__ import annotations
@@ -33,7 +36,10 @@ __all__ = [
     "EstimatorResult",
     "EstimatorRun",
     "chi2_band",
+    "LOCALISED_HEADING",
+    "LOCALISED_POSITION",
     "jsonable",
+    "localisation_scores",
     "nees",
     "nis",
     "predicted_rmse",
@@ -42,6 +48,9 @@ __all__ = [
 ]
 
 CONFIDENCE = 0.95
+# A pose estimate counts as localised within these of the truth (m, rad).
+LOCALISED_POSITION = 0.05
+LOCALISED_HEADING = math.radians(3.0)
 
 
 # -- the measures -------------------------------------------------------------------------------
@@ -80,6 +89,60 @@ def chi2_band(runs: int, dof: float, confidence: float = CONFIDENCE) -> tuple[fl
     a = 1.0 - confidence
     lo, hi = scipy.stats.chi2.ppf([a / 2, 1 - a / 2], runs * dof) / runs
     return (float(lo), float(hi))
+
+
+def localisation_scores(
+    errors: np.ndarray,
+    dt: float,
+    *,
+    from_step: int = 0,
+    target_seconds: float | None = None,
+    position_tol: float = LOCALISED_POSITION,
+    heading_tol: float = LOCALISED_HEADING,
+) -> dict[str, Any]:
+    """How soon the estimate found the robot and kept it, per run.
+
+    ``errors`` (R, T + 1, 3): truth minus estimate ``(x, y, heading)`` (heading wrapped). A
+    run is *localised* from step ``t >= from_step`` if at every step from ``t`` to the end
+    the position error is below ``position_tol`` and the heading error below
+    ``heading_tol``; its time is ``(t - from_step) dt``, the first such ``t``.
+
+    Returns ``runs``, ``from_seconds``, the tolerances (``position_tol`` m,
+    ``heading_tol_deg``), ``localised`` (runs) and ``localised_fraction``, ``seconds`` (per
+    run; None if not localised), ``median_seconds`` and ``max_seconds`` over the runs
+    localised (None if none), with ``target_seconds``: ``within_target`` and
+    ``within_target_fraction``; and ``curve`` (T + 1 - from_step,), the share of runs
+    localised (for good) at each step.
+    """
+    e = np.asarray(errors, dtype=float)[:, from_step:]
+    ok = (np.hypot(e[..., 0], e[..., 1]) < position_tol) & (np.abs(e[..., 2]) < heading_tol)
+    # held[r, t]: ok at t and at every later step
+    held = np.flip(np.logical_and.accumulate(np.flip(ok, axis=1), axis=1), axis=1)
+    localised = held[:, -1]
+    first = np.argmax(held, axis=1)
+    seconds = [float(f * dt) if good else None for f, good in zip(first, localised, strict=True)]
+    found = [s for s in seconds if s is not None]
+    runs = len(seconds)
+    out: dict[str, Any] = {
+        "runs": runs,
+        "from_seconds": from_step * dt,
+        "position_tol": position_tol,
+        "heading_tol_deg": math.degrees(heading_tol),
+        "localised": len(found),
+        "localised_fraction": len(found) / runs if runs else math.nan,
+        "median_seconds": float(np.median(found)) if found else None,
+        "max_seconds": max(found) if found else None,
+        "target_seconds": target_seconds,
+        "within_target": None,
+        "within_target_fraction": None,
+        "seconds": seconds,
+        "curve": held.mean(axis=0) if runs else np.zeros(0),
+    }
+    if target_seconds is not None:
+        within = sum(s <= target_seconds for s in found)
+        out["within_target"] = within
+        out["within_target_fraction"] = within / runs if runs else math.nan
+    return out
 
 
 def jsonable(value: Any) -> Any:
@@ -125,6 +188,8 @@ class EstimatorResult:
         balanced_fraction, balanced_runs: closed loop only (None in open loop).
         lmmse: for "lmmse", ``{k, theoretical_mse, empirical_mse, ratio, ratio_se,
             training_runs, training_steps, training_loop, use_controls}``.
+        localisation: from an unknown start or after a kidnapping, the
+            :func:`localisation_scores` of the runs (None otherwise).
         rmse_t: (T + 1, n) RMSE over the runs scored at each step; anees_t: (T + 1,).
         example_truth, example_x, example_sigma: (T + 1, n) of the first run, for plots
             (sigma = sqrt diag P).
@@ -155,6 +220,7 @@ class EstimatorResult:
     balanced_fraction: float | None = None
     balanced_runs: int | None = None
     lmmse: dict[str, Any] | None = None
+    localisation: dict[str, Any] | None = None
 
     def to_dict(self, state_names: Sequence[str]) -> dict[str, Any]:
         """The scalar scores (no time series), JSON-serialisable (NaN as None)."""
@@ -183,6 +249,8 @@ class EstimatorResult:
             for key in ("theoretical_mse", "empirical_mse", "ratio", "ratio_se"):
                 lm[key] = _named(lm[key], state_names)
             out["lmmse"] = lm
+        if self.localisation is not None:
+            out["localisation"] = {k: v for k, v in self.localisation.items() if k != "curve"}
         return jsonable(out)
 
 

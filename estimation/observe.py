@@ -22,8 +22,9 @@ trained and measured on what a robot could know:
 * :class:`CleanerPoseEstimate` (``robolab/Cleaner-v0``, continuous): the pose entries
   (x, y, cos and sin of the heading) are the localiser's estimate from wheel encoders, gyro
   and rangefinders (:mod:`robolab.estimation.localization`), by ``pose_source``: ``"true"`` (the
-  simulator's pose: the unwrapped env's observation, unchanged), ``"ekf"``, ``"ukf"`` or
-  ``"dead-reckoning"`` (also ``"dr"``). What changes with an estimated pose:
+  simulator's pose: the unwrapped env's observation, unchanged), ``"ekf"``, ``"ukf"``,
+  ``"pf"`` (the particle filter, :mod:`robolab.estimation.particle`) or ``"dead-reckoning"`` (also
+  ``"dr"``). What changes with an estimated pose:
 
   - body velocities (entries 4-6): the odometry's, as the robot knows them: forward
     ``r (d_left + d_right) / (2 dt)``, leftward 0 (the model has no side slip), yaw rate
@@ -45,6 +46,18 @@ trained and measured on what a robot could know:
   drawn there. ``pose_source="true"`` installs nothing (the env's own observation). The
   reward, ``info["coverage"]`` and the episode end stay the truth's. The kinematic twin
   (``dynamics="kinematic"``) has no sensors: with an estimated pose it is refused.
+
+What the localiser is told of the start is ``start``: ``"known"`` (the pose the env's reset
+aims for, with the variance of its noise: the Kalman filters' and dead reckoning's default)
+or ``"unknown"`` (the particle filter's default: it starts from the uniform belief over the
+free floor and every heading and finds the robot itself, global localisation; a Kalman
+filter would start from that belief's mean and covariance,
+:func:`robolab.estimation.placement.reset_unknown`). With an unknown start the robot marks floor
+as cleaned in its own coverage map only while its belief is narrow (position standard
+deviation under :data:`SURE_STD`, 10 cm): a spread belief's mean jumps across the room as the
+filter settles, and the robot cannot know it cleaned along that jump. Told the start, it
+maps at every step, whatever the belief's spread: dead reckoning's belief widens past 10 cm
+on a long drive, and a localiser that started where the robot is has no jump to skip.
 
 Both keep the truth in ``info`` (the cart-pole's ``info["state"]``; the cleaner's
 ``info["pose_true"]`` as ``(x, y, heading)``) and add the estimate and its error:
@@ -80,12 +93,15 @@ from robolab.estimation.filters import make_estimator
 from robolab.estimation.localization import make_localizer, scaled_noise, start_pose
 from robolab.estimation.models import DEFAULT_SIGMA_FORCE, ENCODERS, CartPoleModels
 from robolab.estimation.odometry import CleanerGeometry, odometry_input, read_sensors
+from robolab.estimation.placement import reset_unknown
 from robolab.geometry import wrap_angle
 from robolab.sensors import SensorModel
 
 __all__ = [
     "CARTPOLE_SOURCES",
     "POSE_SOURCES",
+    "STARTS",
+    "SURE_STD",
     "CartPoleEstimate",
     "CleanerPoseEstimate",
     "DeadReckoningPose",
@@ -97,13 +113,55 @@ __all__ = [
 ]
 
 CARTPOLE_SOURCES = ("kf", "sskf", "ekf", "ukf", "fd", "raw")
-POSE_SOURCES = ("true", "ekf", "ukf", "dead-reckoning", "dr")
-# Mixed into the reset seed so the wrapper's noise differs from the env's own stream.
+POSE_SOURCES = ("true", "ekf", "ukf", "pf", "dead-reckoning", "dr")
+# What a localiser is told of the start; None takes the source's default (unknown for pf).
+STARTS = ("known", "unknown")
+# A belief with a position standard deviation below this (m) is sure enough to map from.
+SURE_STD = 0.1
+# Mixed into the reset seed so the wrapper's noise differs from the env's own stream, and
+# the localiser's own draws (the particle filter's) from both.
 _OBSERVE_STREAM = 0x4F425356  # "OBSV"
+_ESTIMATOR_STREAM = 0x45535449  # "ESTI"
 
 
 def _seed_sequence(seed: int) -> list[int]:
     return [int(seed), _OBSERVE_STREAM]
+
+
+def _estimator_stream(seed: Any) -> list[int]:
+    """The localiser's own stream of ``seed`` (an int or a sequence of ints)."""
+    entropy = [int(v) for v in np.atleast_1d(seed)]
+    return [*entropy, _ESTIMATOR_STREAM]
+
+
+def _start_of(pose_source: str, start: str | None) -> str:
+    """The start a localiser of ``pose_source`` is told (``start``, or the source's own)."""
+    if start is None:
+        return "unknown" if pose_source == "pf" else "known"
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {', '.join(STARTS)} or None, got {start!r}")
+    return start
+
+
+def _reset_localizer(estimator: Any, raw: CleanerEnv, start: str, x0: Any, seed: Any) -> None:
+    """Reset ``estimator`` for an episode: seeded if it draws, from ``x0`` with the
+    variance of the env's reset noise, or knowing nothing."""
+    if seed is not None and hasattr(estimator, "seed"):
+        estimator.seed(seed)
+    if start == "unknown":
+        reset_unknown(estimator, raw)
+        return
+    s0 = raw.reset_noise_scale
+    estimator.reset(np.asarray(x0, dtype=float), np.diag([max(s0, 1e-3) ** 2 / 3.0] * 3))
+
+
+def _sure(estimator: Any, start: str) -> bool:
+    """Whether the belief is narrow enough to map from: always when told the start, else
+    while the position's standard deviation is under SURE_STD."""
+    if start == "known":
+        return True
+    P = estimator.P
+    return bool(P[0, 0] + P[1, 1] < 2.0 * SURE_STD**2)
 
 
 class CartPoleEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -225,10 +283,13 @@ class CleanerPoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
     Args:
         env: ``robolab/Cleaner-v0`` (continuous wheel speeds: the localiser steps once per
             control step).
-        pose_source: ``"true"``, ``"ekf"`` (default), ``"ukf"``, ``"dead-reckoning"`` / ``"dr"``.
+        pose_source: ``"true"``, ``"ekf"`` (default), ``"ukf"``, ``"pf"``,
+            ``"dead-reckoning"`` / ``"dr"``.
         noise_scale: factor on the MJCF noise of the encoders, gyro and rangefinders the
             localiser reads (> 0); its noise model is scaled the same way.
         seed: seeds the sensor noise before the first seeded reset.
+        start: ``"known"`` or ``"unknown"`` (see the module notes); None (default): unknown
+            for ``"pf"``, known for the others.
     """
 
     def __init__(
@@ -237,9 +298,10 @@ class CleanerPoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
         pose_source: str = "ekf",
         noise_scale: float = 1.0,
         seed: int | None = None,
+        start: str | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
-            self, pose_source=pose_source, noise_scale=noise_scale, seed=seed
+            self, pose_source=pose_source, noise_scale=noise_scale, seed=seed, start=start
         )
         gym.Wrapper.__init__(self, env)
         raw = env.unwrapped
@@ -254,8 +316,10 @@ class CleanerPoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         self.noise_scale = check_number("noise_scale", noise_scale, 0.0, low_open=True)
         self.pose_source = pose_source
+        self.start = _start_of(pose_source, start)
         self._raw = raw
         self._rng = np.random.default_rng(seed)
+        self._estimator_seed: Any = None if seed is None else _estimator_stream(seed)
         self._geometry = CleanerGeometry.from_env(raw)
         self.estimator = (
             None if pose_source == "true" else _scaled_localizer(pose_source, raw, self.noise_scale)
@@ -318,14 +382,17 @@ class CleanerPoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
             self._rng = np.random.default_rng(_seed_sequence(seed))
+            self._estimator_seed = _estimator_stream(seed)
         # read in every mode, so the env's trajectory and the noise streams do not depend on it
         self._reading = read_sensors(self._raw, self._rng, self.noise_scale)
         self._believed.reset()
         if self.estimator is not None:
-            s0 = self._raw.reset_noise_scale
             x0 = start_pose(self._raw)
-            self.estimator.reset(x0, np.diag([max(s0, 1e-3) ** 2 / 3.0] * 3))
-            self._believed.sweep(x0[0], x0[1], x0[0], x0[1])
+            _reset_localizer(self.estimator, self._raw, self.start, x0, self._estimator_seed)
+            self._estimator_seed = None  # reseeded by the next seeded reset only
+            if _sure(self.estimator, self.start):
+                x = self.estimator.x
+                self._believed.sweep(x[0], x[1], x[0], x[1])
         return self._observe(obs, info, None)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -346,7 +413,8 @@ class CleanerPoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 assert self._last_obs is not None
                 return self._last_obs.copy(), reward, terminated, True, info
             after = self.estimator.x
-            self._believed.sweep(before[0], before[1], after[0], after[1])
+            if _sure(self.estimator, self.start):
+                self._believed.sweep(before[0], before[1], after[0], after[1])
         obs, info = self._observe(obs, info, odo)
         return obs, reward, terminated, truncated, info
 
@@ -382,27 +450,40 @@ class LocalizerPose:
 
     ``reset(env, start)`` reads the sensors and resets the localiser to ``start`` (the pose
     the env's reset aims for) with the variance of the reset's uniform noise, ``s^2 / 3`` on
-    all three (as :class:`CleanerPoseEstimate`); ``update(env)`` reads the sensors after a
-    control step and steps the localiser with the odometry input and the ranges. The
-    localiser is built for the env's room and rebuilt when the room changes (random rooms).
-    If a step fails (:class:`robolab.estimation.estimator.EstimateError`) the belief stays where it
-    was and ``failed`` says why (the wrapper ends the episode).
+    all three (as :class:`CleanerPoseEstimate`), or, with ``start="unknown"``, to knowing
+    nothing (:func:`robolab.estimation.placement.reset_unknown`); ``update(env)`` reads the sensors
+    after a control step and steps the localiser with the odometry input and the ranges.
+    ``sure`` says whether the belief is narrow enough to map from (the env sweeps the
+    robot's own coverage map only then). The localiser is built for the env's room and
+    rebuilt when the room changes (random rooms). If a step fails
+    (:class:`robolab.estimation.estimator.EstimateError`) the belief stays where it was and
+    ``failed`` says why (the wrapper ends the episode).
 
     Args:
-        pose_source: ``"ekf"``, ``"ukf"``, ``"dead-reckoning"`` / ``"dr"``.
+        pose_source: ``"ekf"``, ``"ukf"``, ``"pf"``, ``"dead-reckoning"`` / ``"dr"``.
         noise_scale: factor on the MJCF noise of the sensors the localiser reads (> 0).
-        seed: seeds the sensor noise (:meth:`seed` reseeds it).
+        seed: seeds the sensor noise and the localiser's own draws (:meth:`seed` reseeds
+            them).
+        start: ``"known"``, ``"unknown"`` or None (unknown for ``"pf"``, else known).
     """
 
-    def __init__(self, pose_source: str = "ekf", noise_scale: float = 1.0, seed: Any = None):
+    def __init__(
+        self,
+        pose_source: str = "ekf",
+        noise_scale: float = 1.0,
+        seed: Any = None,
+        start: str | None = None,
+    ):
         if pose_source not in POSE_SOURCES or pose_source == "true":
             sources = [s for s in POSE_SOURCES if s != "true"]
             raise ValueError(
                 f"pose_source must be one of {', '.join(sources)}, got {pose_source!r}"
             )
         self.pose_source = pose_source
+        self.start = _start_of(pose_source, start)
         self.noise_scale = check_number("noise_scale", noise_scale, 0.0, low_open=True)
         self._rng = np.random.default_rng(seed)
+        self._estimator_seed: Any = None if seed is None else _estimator_stream(seed)
         self.estimator: Any = None
         self._layout: Any = None  # the room the localiser was built for
         self._reading: dict[str, Any] | None = None
@@ -410,6 +491,12 @@ class LocalizerPose:
 
     def seed(self, seed: Any) -> None:
         self._rng = np.random.default_rng(seed)
+        self._estimator_seed = _estimator_stream(seed)
+
+    @property
+    def sure(self) -> bool:
+        """Whether the belief is narrow enough to map from (:data:`SURE_STD`)."""
+        return _sure(self.estimator, self.start)
 
     def bind(self, raw: CleanerEnv) -> None:
         """Build the localiser for ``raw``'s robot and room (``reset`` does it when the
@@ -430,10 +517,8 @@ class LocalizerPose:
         ):
             self.bind(env)
         self._reading = read_sensors(env, self._rng, self.noise_scale)
-        s0 = env.reset_noise_scale
-        self.estimator.reset(
-            np.asarray(start, dtype=float), np.diag([max(s0, 1e-3) ** 2 / 3.0] * 3)
-        )
+        _reset_localizer(self.estimator, env, self.start, start, self._estimator_seed)
+        self._estimator_seed = None  # reseeded by the next seed() only
         self.failed = None
         return self.pose
 
@@ -464,10 +549,13 @@ class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     Args:
         env: a cleaner with ``action_type="tiles"`` and MuJoCo dynamics (wrapped or not).
-        pose_source: ``"true"``, ``"ekf"`` (default), ``"ukf"``, ``"dead-reckoning"`` / ``"dr"``.
+        pose_source: ``"true"``, ``"ekf"`` (default), ``"ukf"``, ``"pf"``,
+            ``"dead-reckoning"`` / ``"dr"``.
         noise_scale: factor on the MJCF noise of the encoders, gyro and rangefinders the
             localiser reads (> 0); its noise model is scaled the same way.
         seed: seeds the sensor noise before the first seeded reset.
+        start: ``"known"`` or ``"unknown"`` (see the module notes); None (default): unknown
+            for ``"pf"``, known for the others.
     """
 
     def __init__(
@@ -476,9 +564,10 @@ class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
         pose_source: str = "ekf",
         noise_scale: float = 1.0,
         seed: int | None = None,
+        start: str | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
-            self, pose_source=pose_source, noise_scale=noise_scale, seed=seed
+            self, pose_source=pose_source, noise_scale=noise_scale, seed=seed, start=start
         )
         gym.Wrapper.__init__(self, env)
         raw = env.unwrapped
@@ -494,7 +583,9 @@ class TilePoseEstimate(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.pose_source = pose_source
         self._raw = raw
         self.localizer = (
-            None if pose_source == "true" else LocalizerPose(pose_source, noise_scale, seed)
+            None
+            if pose_source == "true"
+            else LocalizerPose(pose_source, noise_scale, seed, start=start)
         )
         raw.set_pose_estimator(self.localizer)  # the kinematic twin refuses an estimator
         if self.localizer is not None:

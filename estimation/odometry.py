@@ -40,6 +40,7 @@ from robolab.sensors import SensorModel
 
 __all__ = [
     "ODOMETRY_KEYS",
+    "STATE_NAMES",
     "CleanerGeometry",
     "OdometryNoise",
     "as_cleaner",
@@ -48,14 +49,18 @@ __all__ = [
     "odometry_input",
     "odometry_jacobians",
     "odometry_step",
+    "odometry_steps",
     "process_noise",
     "read_sensors",
     "residual_x",
+    "robot_settings",
     "state_mean",
 ]
 
 # The odometry input, in this order when given as an array.
 ODOMETRY_KEYS = ("d_left", "d_right", "gyro_z")
+# The cleaner's state, x = [px, py, heading] (m, m, rad).
+STATE_NAMES = ("px", "py", "heading")
 
 
 # -- the robot ----------------------------------------------------------------------------------
@@ -119,6 +124,16 @@ class CleanerGeometry:
         """How far out on the rim the rangefinders sit (m)."""
         return float(np.hypot(*self.range_sites[0]))
 
+    def localizer_settings(self) -> dict[str, float]:
+        """``dt``, ``wheel_radius``, ``track`` and ``range_sigma`` for a localiser of this
+        robot (a noise-free MJCF's range sigma 0 would make R singular: then the nominal one)."""
+        return {
+            "dt": self.dt,
+            "wheel_radius": self.wheel_radius,
+            "track": self.track,
+            "range_sigma": self.range_sigma or nominal_geometry().range_sigma,
+        }
+
 
 @functools.cache
 def nominal_geometry() -> CleanerGeometry:
@@ -130,6 +145,25 @@ def nominal_geometry() -> CleanerGeometry:
         return CleanerGeometry.from_env(env)
     finally:
         env.close()
+
+
+def robot_settings(
+    dt: float | None, wheel_radius: float | None, track: float | None, range_sigma: float | None
+) -> tuple[float, float, float, float]:
+    """``(dt, wheel_radius, track, range_sigma)`` checked (> 0), each None taken from
+    :func:`nominal_geometry`."""
+    if None in (dt, wheel_radius, track, range_sigma):
+        nominal = nominal_geometry()
+        dt = nominal.dt if dt is None else dt
+        wheel_radius = nominal.wheel_radius if wheel_radius is None else wheel_radius
+        track = nominal.track if track is None else track
+        range_sigma = nominal.range_sigma if range_sigma is None else range_sigma
+    return (
+        check_number("dt", dt, 0, low_open=True),
+        check_number("wheel_radius", wheel_radius, 0, low_open=True),
+        check_number("track", track, 0, low_open=True),
+        check_number("range_sigma", range_sigma, 0, low_open=True),
+    )
 
 
 # -- the state -----------------------------------------------------------------------------------
@@ -278,6 +312,37 @@ def odometry_step(
             wrap_angle(x[2] + dtheta),
         )
     )
+
+
+def odometry_steps(
+    x: np.ndarray,
+    d_left: Any,
+    d_right: Any,
+    gyro_z: Any,
+    dt: float,
+    radius: float,
+    track: float,
+    use_gyro: bool = True,
+    lateral: Any = 0.0,
+) -> np.ndarray:
+    """:func:`odometry_step` for many poses at once: ``x`` (N, 3), the inputs floats or (N,)
+    arrays (one draw of the input noise per particle), plus a sideways slip ``lateral`` (m,
+    along the mid-heading's normal, the fourth noise input of :func:`odometry_jacobians`).
+    Returns a new (N, 3) array, headings wrapped."""
+    ds = radius * 0.5 * (np.asarray(d_left) + np.asarray(d_right))
+    if use_gyro:
+        dtheta = np.asarray(gyro_z) * dt
+    else:
+        dtheta = radius * (np.asarray(d_right) - np.asarray(d_left)) / track
+    half = 0.5 * dtheta
+    chord = ds * np.sinc(half / math.pi)  # ds sin(a) / a, a = dtheta / 2
+    mid = x[:, 2] + half
+    cm, sm = np.cos(mid), np.sin(mid)
+    out = np.empty_like(x)
+    out[:, 0] = x[:, 0] + chord * cm - lateral * sm
+    out[:, 1] = x[:, 1] + chord * sm + lateral * cm
+    out[:, 2] = wrap_angle(x[:, 2] + dtheta)
+    return out
 
 
 def odometry_jacobians(

@@ -22,7 +22,30 @@ from robolab.envs.room import OBSTACLE_HEIGHT, WALL_HEIGHT
 from robolab.estimation.odometry import CleanerGeometry, as_cleaner, nominal_geometry
 from robolab.layouts import NO_ENTRY, WALL, Layout, get_layout
 
-__all__ = ["RangeGate", "RangeModel", "RayHits", "layout_boxes"]
+__all__ = ["RangeGate", "RangeModel", "RayHits", "check_ranges", "layout_boxes"]
+
+
+def check_ranges(z: Any, n_rays: int | None) -> np.ndarray | None:
+    """Range readings ``z`` (m) as a float array of ``n_rays`` entries (any 1-D size for
+    None), or None for None; ValueError naming what is wrong (a wrong size, inf: a missing
+    reading is NaN)."""
+    if z is None:
+        return None
+    try:
+        z = np.asarray(z, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"z must be an array of range readings, got {z!r}") from err
+    if n_rays is None:
+        if z.ndim != 1:
+            raise ValueError(f"z must be a 1-D array of range readings, got shape {z.shape}")
+        return z
+    if z.shape != (n_rays,):
+        raise ValueError(
+            f"z must hold {n_rays} range readings (one per rangefinder), got shape {z.shape}"
+        )
+    if np.any(np.isinf(z)):
+        raise ValueError("z holds inf; mark a missing reading with NaN")
+    return z
 
 
 def layout_boxes(

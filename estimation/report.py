@@ -4,7 +4,9 @@
 :class:`~robolab.estimation.metrics.EstimatorResult` per estimator and its notes. It has
 ``to_dict()`` (JSON-serialisable), ``table()`` (fixed-width text) and ``write(outdir)``:
 ``comparison.json``, ``comparison.csv``, ``timeseries.csv``, ``estimates.png``,
-``rmse_vs_time.png``, ``anees_vs_time.png``, each written atomically
+``rmse_vs_time.png``, ``anees_vs_time.png`` (and, when the estimators had to find the robot,
+``localised_vs_time.png``: the share of runs localised for good against time), each written
+atomically
 (:func:`robolab.fileio.atomic_write_bytes`). Plots use matplotlib's ``Figure`` API (no
 pyplot state), so they work headless and in threads.
 """
@@ -30,6 +32,18 @@ from robolab.fileio import atomic_write_bytes, check_output
 __all__ = ["PLOTTED_ESTIMATORS", "STATE_UNITS", "ComparisonResult"]
 
 STATE_UNITS = ("m", "rad", "m/s", "rad/s")
+# The localisation scores written to comparison.csv.
+_LOCALISATION_KEYS = (
+    "runs",
+    "from_seconds",
+    "localised",
+    "localised_fraction",
+    "median_seconds",
+    "max_seconds",
+    "target_seconds",
+    "within_target",
+    "within_target_fraction",
+)
 # Line styles by estimator, so that estimators with the same curve (kf, ekf, ukf) all show.
 _STYLES = ("-", "--", "-.", ":")
 # The estimators drawn in estimates.png unless chosen.
@@ -63,6 +77,13 @@ class ComparisonResult:
     # table's second line in place of the cart-pole's readings / force / burn-in line.
     controller_label: str | None = None
     setting_line: str | None = None
+    # The cleaner's case (policy, start, kidnap time), or None for the cart-pole.
+    case: dict[str, Any] | None = None
+
+    @property
+    def localising(self) -> bool:
+        """Whether the estimators had to find the robot (their results hold localisation)."""
+        return any(r.localisation is not None for r in self.estimators.values())
 
     @property
     def controller(self) -> str:
@@ -96,6 +117,7 @@ class ComparisonResult:
             "confidence": CONFIDENCE,
             "seconds": self.seconds,
             "notes": list(self.notes),
+            "case": self.case,
             "estimators": {
                 name: r.to_dict(self.state_names) for name, r in self.estimators.items()
             },
@@ -104,6 +126,11 @@ class ComparisonResult:
             out["timeseries"] = jsonable(
                 {
                     name: {"rmse": r.rmse_t.tolist(), "anees": r.anees_t.tolist()}
+                    | (
+                        {"localised": r.localisation["curve"].tolist()}
+                        if r.localisation is not None
+                        else {}
+                    )
                     for name, r in self.estimators.items()
                 }
             )
@@ -169,10 +196,40 @@ class ComparisonResult:
                     f"  {s:<10} {_num(lm['theoretical_mse'][i])}  {_num(lm['empirical_mse'][i])}"
                     f"  ratio {_fixed(lm['ratio'][i], 3)} +- {_fixed(lm['ratio_se'][i], 3)}"
                 )
+        if self.localising:
+            lines.append("")
+            lines.extend(self._localisation_lines())
         if self.notes:
             lines.append("")
             lines.extend(f"note: {n}" for n in self.notes)
         return "\n".join(lines)
+
+    def _localisation_lines(self) -> list[str]:
+        """The localisation block of the table: per estimator, the runs localised for good
+        (within the target), the median and longest time to it."""
+        first = next(r.localisation for r in self.estimators.values() if r.localisation)
+        since = "the start" if not first["from_seconds"] else f"{first['from_seconds']:g} s"
+        target = first["target_seconds"]
+        lines = [
+            f"localised (error < {100 * first['position_tol']:g} cm and "
+            f"{first['heading_tol_deg']:g} deg to the end), time from {since}:"
+        ]
+        for name, r in self.estimators.items():
+            loc = r.localisation
+            if loc is None:
+                continue
+            text = f"  {name:<6} {loc['localised']}/{loc['runs']} ({100 * loc['localised_fraction']:.0f} %)"
+            if target is not None:
+                text += (
+                    f", within {target:g} s {loc['within_target']}/{loc['runs']} "
+                    f"({100 * loc['within_target_fraction']:.0f} %)"
+                )
+            if loc["median_seconds"] is not None:
+                text += (
+                    f"; median {loc['median_seconds']:.2f} s, longest {loc['max_seconds']:.2f} s"
+                )
+            lines.append(text)
+        return lines
 
     # -- files -------------------------------------------------------------------------
     def comparison_rows(self) -> list[dict[str, Any]]:
@@ -218,6 +275,9 @@ class ComparisonResult:
                 for key in ("theoretical_mse", "empirical_mse", "ratio", "ratio_se"):
                     for i, s in enumerate(self.state_names):
                         add(name, f"lmmse_{key}", float(r.lmmse[key][i]), s)
+            if r.localisation is not None:
+                for key in _LOCALISATION_KEYS:
+                    add(name, f"localisation_{key}", r.localisation[key])
         return rows
 
     def timeseries_rows(self) -> list[dict[str, Any]]:
@@ -233,8 +293,18 @@ class ComparisonResult:
                 row["anees"] = _csv_value(r.anees_t[t])
                 row["anees_band_low"], row["anees_band_high"] = _csv_value(lo), _csv_value(hi)
                 row["runs_scored"] = r.runs_scored
+                if self.localising:
+                    row["localised"] = _csv_value(self._localised_at(r, t))
                 rows.append(row)
         return rows
+
+    def _localised_at(self, r: EstimatorResult, t: int) -> float:
+        """The share of runs localised for good at step t (NaN before the count starts)."""
+        if r.localisation is None:
+            return math.nan
+        k = t - round(r.localisation["from_seconds"] / self.dt)
+        curve = r.localisation["curve"]
+        return float(curve[k]) if 0 <= k < len(curve) else math.nan
 
     def write(
         self, outdir: str | os.PathLike, *, plot: Sequence[str] | None = None
@@ -266,6 +336,9 @@ class ComparisonResult:
         atomic_write_bytes(paths["estimates"], _png(self._plot_estimates(chosen)))
         atomic_write_bytes(paths["rmse_vs_time"], _png(self._plot_rmse()))
         atomic_write_bytes(paths["anees_vs_time"], _png(self._plot_anees()))
+        if self.localising:
+            paths["localised_vs_time"] = out / "localised_vs_time.png"
+            atomic_write_bytes(paths["localised_vs_time"], _png(self._plot_localised()))
         return paths
 
     # -- plots -------------------------------------------------------------------------
@@ -361,6 +434,39 @@ class ComparisonResult:
         ax.grid(alpha=0.3)
         ax.legend(fontsize="small", loc="upper right")
         ax.set_title(f"{self._title()}: NEES averaged over the runs", fontsize="medium")
+        return fig
+
+    def _plot_localised(self):
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(10, 4.0), layout="constrained")
+        ax = fig.subplots()
+        first = None
+        for k, (name, r) in enumerate(self.estimators.items()):
+            loc = r.localisation
+            if loc is None:
+                continue
+            first = first or loc
+            t = np.arange(len(loc["curve"])) * self.dt
+            label = f"{name} ({loc['localised']}/{loc['runs']} localised)"
+            ax.step(
+                t, 100 * loc["curve"], where="post", color=f"C{k}", ls=_STYLES[k % 4], label=label
+            )
+        if first is not None and first["target_seconds"] is not None:
+            ax.axvline(first["target_seconds"], color="0.5", lw=0.8, ls=":", label="target")
+        since = "start" if first is None or not first["from_seconds"] else "kidnapping"
+        ax.set_xlabel(f"time since the {since} [s]")
+        ax.set_ylabel("runs localised for good [%]")
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small", loc="lower right")
+        tol = (
+            ""
+            if first is None
+            else f": error < {100 * first['position_tol']:g} cm and "
+            f"{first['heading_tol_deg']:g} deg from then to the end"
+        )
+        ax.set_title(f"{self._title()}{tol}", fontsize="medium")
         return fig
 
 

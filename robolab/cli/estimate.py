@@ -6,12 +6,18 @@ import argparse
 from typing import Any
 
 import robolab
-from robolab.cli.common import add_json, log, print_written
+from robolab.cli.common import CLIError, add_json, log, print_written
 from robolab.fileio import check_output
 
 # robolab.estimation.compare.MODES, spelt out so that building the parser imports no estimation code
 # (tests/estimation/test_estimate_cli.py checks that they agree).
 ESTIMATE_MODES = ("open-loop", "closed-loop")
+# robolab.estimation.compare.CLEANER_POLICIES and robolab.estimation.localization.STARTS, likewise.
+ESTIMATE_POLICIES = ("exact", "bounce")
+ESTIMATE_STARTS = ("known", "unknown", "random")
+# The options of the cleaner's comparison alone: flag -> compare_cleaner's keyword.
+CLEANER_OPTIONS = {"--policy": "policy", "--start": "start", "--kidnap-at": "kidnap_at"}
+CLEANER = "robolab/Cleaner-v0"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,8 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--estimators",
         default=None,
-        help="comma-separated: fd, kf, sskf, ekf, ukf, lmmse on the cart-pole (default "
-        "kf,ukf,lmmse,fd); dr, ekf, ukf on robolab/Cleaner-v0 (default all three)",
+        help="comma-separated: fd, kf, sskf, ekf, ukf, lmmse, pf on the cart-pole (default "
+        "kf,ukf,lmmse,fd); dr (dead-reckoning), ekf, ukf, pf on robolab/Cleaner-v0 (default "
+        "dr,ekf,ukf)",
     )
     p.add_argument("--runs", type=int, default=50, help="Monte Carlo runs")
     p.add_argument("--steps", type=int, default=500, help="control steps per run")
@@ -44,6 +51,28 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="lmmse sees only readings (stable in closed loop)",
     )
     p.add_argument("--layout", default="seed-room-a", help="room layout (robolab/Cleaner-v0)")
+    p.add_argument(
+        "--policy",
+        default=None,
+        choices=ESTIMATE_POLICIES,
+        help="robolab/Cleaner-v0: the robot drives the exact covering walk (default) or a "
+        "random bounce",
+    )
+    p.add_argument(
+        "--start",
+        default=None,
+        choices=ESTIMATE_STARTS,
+        help="robolab/Cleaner-v0: the estimators are told the true start (known, default), are "
+        "not told it (unknown), or the robot is also put at a random free pose (random)",
+    )
+    p.add_argument(
+        "--kidnap-at",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="robolab/Cleaner-v0: move the robot to a random free pose at this time, "
+        "without telling the estimators",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/estimate", help="directory for the CSV, JSON and plots")
     add_json(p)
@@ -68,11 +97,20 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "progress": None if args.json else log,
     }
-    if args.env == "robolab/Cleaner-v0":
+    # The cleaner's options, those given (unset ones take compare_cleaner's defaults).
+    cleaner = {
+        key: getattr(args, key)
+        for key in CLEANER_OPTIONS.values()
+        if getattr(args, key) is not None
+    }
+    if args.env == CLEANER:
         from robolab.estimation.compare import compare_cleaner
 
-        result = compare_cleaner(args.layout, **chosen)
+        result = compare_cleaner(args.layout, **chosen, **cleaner)
     else:
+        if cleaner:
+            given = [flag for flag, key in CLEANER_OPTIONS.items() if key in cleaner]
+            raise CLIError(f"{', '.join(given)} only apply to --env {CLEANER}, not {args.env}")
         if args.sigma_force is not None:
             chosen["sigma_force"] = args.sigma_force
         result = compare(

@@ -78,7 +78,10 @@ class PoseEstimator(Protocol):
     without the reset noise: what the robot knows); ``update(env)`` after every control
     step. Both return the believed pose ``(x, y, heading)``. The estimator reads what it
     needs from ``env`` (its sensors, ``env.data``) and must not change the simulation. It
-    is copied and pickled with the env, so it keeps no reference to it.
+    is copied and pickled with the env, so it keeps no reference to it. It may also have a
+    ``sure`` attribute: while that is False (a belief still spread over the room, as a
+    particle filter's that was not told the start) the robot's own coverage map is not
+    swept, since the robot cannot know where it cleaned.
     """
 
     def reset(self, env: CleanerEnv, start: Pose) -> Pose: ...
@@ -416,6 +419,11 @@ class CleanerEnv(MujocoEnv):
         return self._reset_noise_scale
 
     @property
+    def push_force(self) -> float:
+        """The force (N) a push tile applies to the robot while its centre is over it."""
+        return self._push_force
+
+    @property
     def coverage_goal(self) -> float:
         """The fraction of the free floor an episode must clean to end (terminated)."""
         return self._coverage_goal
@@ -624,7 +632,8 @@ class CleanerEnv(MujocoEnv):
             bx, by, _ = self._belief
             grid = self._observed_coverage()
             grid.reset()
-            grid.sweep(bx, by, bx, by)
+            if getattr(self._pose_estimator, "sure", True):
+                grid.sweep(bx, by, bx, by)
 
     def _get_obs(self) -> np.ndarray:
         x, y = self.robot_position()
@@ -713,7 +722,8 @@ class CleanerEnv(MujocoEnv):
             bx0, by0, _ = self._belief
             self._set_belief(self._pose_estimator.update(self))
             bx1, by1, _ = self._belief
-            self.coverage_believed.sweep(bx0, by0, bx1, by1)
+            if getattr(self._pose_estimator, "sure", True):
+                self.coverage_believed.sweep(bx0, by0, bx1, by1)
         return None
 
     def _sweep(self, x0: float, y0: float, x1: float, y1: float, terms: dict[str, float]) -> int:

@@ -40,6 +40,27 @@ def test_estimate_cleaner_localisation(tmp_path, capsys) -> None:
         assert (tmp_path / name).is_file(), name
 
 
+def test_estimate_cleaner_global_localisation_and_kidnapping(tmp_path, capsys) -> None:
+    # the robot put at a random pose, the estimators not told; then a known start and a
+    # kidnapping
+    argv = ["--env", "robolab/Cleaner-v0", "--estimators", "pf,ekf,dead-reckoning"]
+    argv += ["--runs", "1", "--steps", "40", "--policy", "bounce", "--out", str(tmp_path / "a")]
+    table = _estimate(capsys, *argv, "--start", "random")
+    assert "robot put at a random pose, unknown to the estimators" in table
+    assert "localised (error < 5 cm and 3 deg to the end), time from the start:" in table
+    assert "pf     1/1 (100 %), within 30 s 1/1 (100 %)" in table
+    assert "ekf    0/1" in table and "dr     0/1" in table
+    assert (tmp_path / "a" / "localised_vs_time.png").is_file()
+    argv[-1] = str(tmp_path / "b")
+    result = json.loads(_estimate(capsys, *argv, "--kidnap-at", "1", "--json"))
+    assert result["case"] == {"policy": "bounce", "start": "known", "kidnap_at": 1.0}
+    loc = result["estimators"]["pf"]["localisation"]
+    assert loc["from_seconds"] == 1.0 and loc["target_seconds"] == 60.0 and loc["runs"] == 1
+    rows = (tmp_path / "b" / "comparison.csv").read_text()
+    assert "pf,localisation_localised_fraction," in rows
+    assert "localised" in (tmp_path / "b" / "timeseries.csv").read_text().splitlines()[0]
+
+
 def test_estimate_refuses_bad_input(tmp_path, capsys) -> None:
     assert main(["estimate", "--estimators", "kf,magic", "--out", str(tmp_path)]) == 2
     assert "magic" in capsys.readouterr().err
@@ -60,6 +81,18 @@ def test_estimate_refuses_bad_input(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "'kf'" in err and "dr" in err and "ukf" in err
     assert main(["estimate", "--runs", "0", "--out", str(tmp_path)]) == 2
+    # a kidnapping after the run's end is refused with the times
+    cleaner = ["estimate", "--env", "robolab/Cleaner-v0", "--steps", "20", "--out", str(tmp_path)]
+    assert main([*cleaner, "--kidnap-at", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "robolab estimate: error: kidnap_at = 5.0 s is at step 100" in err and "1 s" in err
+    assert main([*cleaner, "--kidnap-at", "-1"]) == 2
+    assert "kidnap_at" in capsys.readouterr().err
+    # the cleaner's options are refused on the cart-pole, not ignored
+    assert main(["estimate", "--start", "random", "--kidnap-at", "3", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("robolab estimate: error: --start, --kidnap-at only apply to --env ")
+    assert "robolab/Cleaner-v0, not robolab/CartPoleContinuous-v0" in err
 
 
 def test_estimate_refuses_runs_that_cannot_fit_in_memory(tmp_path, capsys) -> None:
@@ -78,6 +111,11 @@ def test_estimate_mode_has_choices(tmp_path, capsys) -> None:
     from robolab.estimation.compare import MODES
 
     assert ESTIMATE_MODES == MODES
+    from robolab.cli.estimate import ESTIMATE_POLICIES, ESTIMATE_STARTS
+    from robolab.estimation.compare import CLEANER_POLICIES
+    from robolab.estimation.localization import STARTS
+
+    assert ESTIMATE_POLICIES == CLEANER_POLICIES and ESTIMATE_STARTS == STARTS
     with pytest.raises(SystemExit) as exit_:
         main(["estimate", "--mode", "closed", "--out", str(tmp_path)])
     assert exit_.value.code == 2

@@ -473,7 +473,7 @@ def test_filters_need_a_range_model_and_valid_settings() -> None:
     with pytest.raises(ValueError, match="track"):
         UKFLocalization(model, track=-1.0)
     with pytest.raises(ValueError, match="unknown estimator"):
-        run_localization(steps=2, estimators=("pf",))
+        run_localization(steps=2, estimators=("gps",))
 
 
 def test_ukf_handles_the_heading_across_pi() -> None:
@@ -552,4 +552,4 @@ def test_dead_reckoning_has_its_own_noise_terms() -> None:
         2 * CleanerGeometry.from_env(raw).encoder_sigma
     )
     with pytest.raises(ValueError, match="unknown estimator"):
-        scaled_noise("pf", CleanerGeometry.from_env(raw), 1.0)
+        scaled_noise("gps", CleanerGeometry.from_env(raw), 1.0)

@@ -341,3 +341,47 @@ def test_random_rooms_rebuild_the_localiser() -> None:
     assert first.shape != second.shape or not np.array_equal(first, second)
     _, _, _, _, info = env.step(0)
     assert info["position_error"] < 0.02
+
+
+# -- the particle filter, not told the start -------------------------------------------------
+def test_the_cleaner_on_a_particle_filter_finds_itself_and_maps_only_when_sure() -> None:
+    env = CleanerPoseEstimate(gym.make("robolab/Cleaner-v0"), pose_source="pf")
+    assert env.start == "unknown"
+    obs, info = env.reset(seed=2)
+    # the uniform belief: its mean anywhere, its spread the room's; nothing mapped yet
+    assert info["position_error"] > 0.3 and info["estimate_std"][0] > 0.5
+    assert info["coverage_believed"] == 0.0
+    errors = []
+    for _ in range(60):
+        obs, _, terminated, truncated, info = env.step(_drive(obs))
+        errors.append(info["position_error"])
+    # measured (seed 2): within 1 cm after 0.35 s, 2.4 mm at the end
+    assert max(errors[-40:]) < 0.02
+    assert abs(info["coverage_believed"] - info["coverage"]) < 0.02
+    # seeded: the same episode again; told the start, the filter starts there
+    again = CleanerPoseEstimate(gym.make("robolab/Cleaner-v0"), pose_source="pf")
+    _, first = again.reset(seed=2)
+    assert first["estimate"] == pytest.approx(_run_first(env, 2)["estimate"])
+    told = CleanerPoseEstimate(gym.make("robolab/Cleaner-v0"), pose_source="pf", start="known")
+    _, info = told.reset(seed=2)
+    assert info["position_error"] < 0.05 and info["coverage_believed"] > 0
+    with pytest.raises(ValueError, match="start must be one of"):
+        CleanerPoseEstimate(gym.make("robolab/Cleaner-v0"), pose_source="pf", start="maybe")
+
+
+def _run_first(env: gym.Env, seed: int) -> dict:
+    return env.reset(seed=seed)[1]
+
+
+def test_tiles_on_a_particle_filter_not_told_the_start() -> None:
+    env = _tiles("pf")
+    assert env.localizer.start == "unknown"
+    _, info = env.reset(seed=0)
+    raw = env.unwrapped
+    # the spread belief is not sure: the robot's own coverage map stays empty
+    assert not env.localizer.sure and raw.coverage_believed.fraction == 0.0
+    _, infos = _tile_episode(env, _walk_moves("seed-room-a", 1)[:6])
+    errors = np.array([i["position_error"] for i in infos[1:]])
+    # measured (seed 0): 3.5 mm at the end of the first move, 4.9 mm at worst after it
+    assert errors.max() < 0.03 and env.localizer.sure
+    assert abs(infos[-1]["coverage_believed"] - infos[-1]["coverage"]) < 0.05

@@ -126,6 +126,27 @@ def test_estimator_comparison_report(tmp_path):
     assert set(data["comparison"]["estimators"]) == {"kf", "fd"}
 
 
+def test_localisation_comparison_report(tmp_path):
+    # robolab estimate on the cleaner from an unknown start: the page shows how many runs
+    # each estimator localised and the plot of runs localised against time
+    from robolab.estimation.compare import compare_cleaner
+
+    folder = tmp_path / "estimate"
+    result = compare_cleaner(
+        "seed-room-a", "pf,dead-reckoning", runs=1, steps=30, start="random", policy="bounce"
+    )
+    result.write(folder)
+    page = report.write_report(folder)
+    text = page.read_text()
+    assert_self_contained(text)
+    assert text.count("<img ") == 4  # estimates, RMSE, ANEES and runs localised against time
+    assert "median s to localise" in text and "Runs localised against time" in text
+    data = page_data(page)
+    pf = data["comparison"]["estimators"]["pf"]["localisation"]
+    assert pf["runs"] == 1 and pf["localised"] == 1
+    assert data["comparison"]["estimators"]["dr"]["localisation"]["localised"] == 0
+
+
 def test_cli_report_and_train_report(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "is not a directory" in capsys.readouterr().err

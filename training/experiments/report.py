@@ -251,6 +251,7 @@ _ESTIMATE_PLOTS = (
     ("estimates.png", "Estimates"),
     ("rmse_vs_time.png", "RMSE against time"),
     ("anees_vs_time.png", "ANEES against time"),
+    ("localised_vs_time.png", "Runs localised against time"),
 )
 
 
@@ -260,14 +261,28 @@ def _estimate_sections(folder: Path, page: Path):
     units = data.get("state_units") or [""] * len(names)
     heads = ["estimator", *[f"RMSE {n} [{u}]" for n, u in zip(names, units, strict=False)]]
     heads += ["ANEES", "ANEES inside band", "us/step", "balanced"]
+    estimators = data.get("estimators") or {}
+    # from an unknown start or after a kidnapping: how many runs found the robot, how soon
+    localising = any(isinstance(r.get("localisation"), dict) for r in estimators.values())
+    if localising:
+        heads += ["localised", "within target", "median s to localise", "longest s"]
     rows = []
-    for name, r in (data.get("estimators") or {}).items():
+    for name, r in estimators.items():
         rmse = r.get("rmse") or {}
-        rows.append(
+        row = (
             [name, *[_num(rmse.get(n)) for n in names]]
             + [_num(r.get("anees")), r.get("anees_inside"), _num(r.get("us_per_step"))]
             + [_num(r.get("balanced_fraction"))]
         )
+        if localising:
+            loc = r.get("localisation") or {}
+            row += [
+                _share(loc.get("localised"), loc.get("runs")),
+                _share(loc.get("within_target"), loc.get("runs")),
+                _num(loc.get("median_seconds")),
+                _num(loc.get("max_seconds")),
+            ]
+        rows.append(row)
     settings = [
         [k, v] for k, v in data.items() if not isinstance(v, (dict, list)) and k != "seconds"
     ]
@@ -293,6 +308,11 @@ def _estimate_sections(folder: Path, page: Path):
 
 def _num(v: Any) -> Any:
     return math.nan if v is None else v
+
+
+def _share(count: Any, runs: Any) -> str:
+    """``"k/n"`` of runs, or "-" when there is no count."""
+    return "-" if count is None or runs is None else f"{count}/{runs}"
 
 
 # -- a sweep ------------------------------------------------------------------------------------------
