@@ -22,13 +22,17 @@ measurement, all in this process.
 * ``tiles``: the tile cleaner (``robolab/CleanerTiles-v0``, MuJoCo) acting on its own pose
   estimate (:class:`robolab.estimation.observe.TilePoseEstimate`: the localiser runs every control
   step, the tile moves steer by it, the robot's coverage map and maps are its own) with
-  ``pose_source`` ``true``, ``ekf``, ``dead-reckoning`` on each layout. The policy is
+  ``pose_source`` ``true``, ``ekf``, ``dead-reckoning`` and ``pf`` on each layout
+  (``--sources`` to choose). The particle filter is not told the start (it starts from the
+  uniform belief over the free floor and finds the robot itself); the others are. The policy is
   ``--tiles-policy``: a run directory (its best policy, its env config with the layout
   replaced; the episode ends at the run's coverage goal or its time limit), or by default
   ``exact``, the exact minimum covering walk driven as tile moves (:class:`WalkMoves`,
   ``coverage_goal=1`` so it runs to the end of the walk). Per layout and source: coverage at
   the end (true, and believed), simulated seconds to 95 % true coverage (None if never), the
-  position error at the end of each move (mean, max; m), collisions, moves.
+  position error at the end of each move (mean, max, after the first move; m), collisions,
+  moves. Every line is also appended to ``benchmarks/results/estimates.jsonl`` with the
+  date, commit, machine and command (``benchmarks/_record.py``).
 
 Measured (2026-12-16, 2 loaded cores):
 
@@ -95,7 +99,6 @@ Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only cartpole``
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import tempfile
 import time
@@ -103,6 +106,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _record import record
 
 import robolab  # noqa: F401
 from robolab import planning
@@ -117,14 +121,14 @@ CARTPOLE_MODES = {
     "raw": "robolab.estimation.observe:RawObservation",
     "kf": "robolab.estimation.observe:KalmanObservation",
 }
-POSE_SOURCES = ("true", "ekf", "dead-reckoning")
+POSE_SOURCES = ("true", "ekf", "dead-reckoning", "pf")
 # The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
 # machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
 PLAN_SECONDS = 1800.0
 
 
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
+def _emit(**line: object) -> None:
+    record("estimates", **line)
 
 
 def bench_cartpole(
@@ -225,9 +229,11 @@ def run_cleaner(
     }
 
 
-def bench_cleaner(layouts: list[str], policy: str, seeds: int, max_steps: int | None) -> None:
+def bench_cleaner(
+    layouts: list[str], policy: str, seeds: int, max_steps: int | None, sources: list[str]
+) -> None:
     for layout in layouts:
-        for source in POSE_SOURCES:
+        for source in sources:
             for seed in range(seeds):
                 _emit(**run_cleaner(layout, source, policy, seed, max_steps))
 
@@ -331,6 +337,7 @@ def run_tiles(
         "simulated_seconds": round(float(raw.data.time), 2),
         "position_error_mean": float(np.mean(errors)) if errors else 0.0,
         "position_error_max": float(np.max(errors)) if errors else 0.0,
+        "position_error_first_move": float(errors[0]) if errors else 0.0,
         "collisions": int(info["collisions"]),
         "estimate_failed": info.get("estimate_failed"),
         "wall_seconds": round(time.perf_counter() - t0, 1),
@@ -338,10 +345,14 @@ def run_tiles(
 
 
 def bench_tiles(
-    layouts: list[str], policy: str | None, seeds: int, max_moves: int | None = None
+    layouts: list[str],
+    policy: str | None,
+    seeds: int,
+    max_moves: int | None = None,
+    sources: tuple[str, ...] = POSE_SOURCES,
 ) -> None:
     for layout in layouts:
-        for source in POSE_SOURCES:
+        for source in sources:
             for seed in range(seeds):
                 _emit(**run_tiles(layout, source, policy, seed, max_moves))
 
@@ -366,16 +377,28 @@ def main() -> None:
     parser.add_argument(
         "--tiles-max-moves", type=int, default=None, help="tile cleaner time limit (moves)"
     )
+    parser.add_argument(
+        "--sources",
+        default=",".join(POSE_SOURCES),
+        help="cleaner pose sources (pf starts knowing nothing of the start; the rest are told)",
+    )
     args = parser.parse_args()
+    sources = args.sources.split(",")
     if args.only in (None, "tiles"):
         import torch
 
         torch.set_num_threads(1)
         bench_tiles(
-            args.layouts.split(","), args.tiles_policy, args.cleaner_seeds, args.tiles_max_moves
+            args.layouts.split(","),
+            args.tiles_policy,
+            args.cleaner_seeds,
+            args.tiles_max_moves,
+            sources,
         )
     if args.only in (None, "cleaner"):
-        bench_cleaner(args.layouts.split(","), args.policy, args.cleaner_seeds, args.max_steps)
+        bench_cleaner(
+            args.layouts.split(","), args.policy, args.cleaner_seeds, args.max_steps, sources
+        )
     if args.only in (None, "cartpole"):
         modes = args.modes.split(",")
         unknown = [m for m in modes if m not in CARTPOLE_MODES]

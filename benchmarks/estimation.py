@@ -1,4 +1,4 @@
-"""State estimators on the cart-pole (issue: estimation), one JSON object per measurement,
+"""State estimators on the cart-pole, one JSON object per measurement,
 all measured in this one process.
 
 * ``timing``: microseconds per step (``predict(u)`` + ``update(z)``) of each estimator of
@@ -12,14 +12,24 @@ all measured in this one process.
   balanced, and for the LMMSE its empirical / theoretical MSE.
   In closed loop the LMMSE is also run without the controls in its window
   (``use_controls: false``): with them, its window holds its own past estimates.
-* ``target``: the issue's targets, each with its value and whether it is met: KF and UKF
+* ``pf_cost`` (``--only pf``): the cleaner's particle filter against the EKF and UKF on
+  seed-room-a (the exact walk from the known start, ``--pf-runs`` x 400 steps): RMSE,
+  ANEES and microseconds per step with 1,000 and 10,000 particles, each with the likelihood
+  field and with the ray-cast likelihood, and with KLD-sampling (the default).
+* ``pf_ratio`` (``--only pf``): the cart-pole's particle filter against the Kalman filter
+  (the exact MMSE estimator of the linear-Gaussian model) on the comparison's runs, open
+  loop: RMSE(PF) / RMSE(KF) per component and ANEES at 100, 1,000 and 10,000 particles.
+* ``target``: the targets, each with its value and whether it is met: KF and UKF
   ANEES inside the band at noise 1 (open loop); LQR + KF balances >= 95 % of the closed-loop
   runs at noise 1; the LMMSE's empirical MSE within 5 % of its theoretical value (open loop,
   noise 1, every component; its Monte Carlo standard error is given beside it), on the
   comparison's runs and on ``--lmmse-runs`` (200) runs with as many training runs.
 
 The default (50 runs x 500 steps, six estimators, four noise scales, both modes) takes about
-three minutes. Run: ``python benchmarks/estimation.py`` (``--help`` for the options).
+three minutes; ``--only pf`` (the particle filters) about ten. Every line is also appended
+to ``benchmarks/results/estimation.jsonl`` with the date, commit, machine and command
+(``benchmarks/_record.py``). Run: ``python benchmarks/estimation.py`` (``--help`` for the
+options).
 """
 
 from __future__ import annotations
@@ -37,7 +47,6 @@ if isinstance(sys.modules.get("estimation"), type(sys)) and not hasattr(
     del sys.modules["estimation"]  # imported as this script's module name
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 
@@ -50,12 +59,28 @@ import numpy as np  # noqa: E402
 import robolab  # noqa: E402, F401  (registers the ids)
 from robolab.estimation.compare import DEFAULT_ENV, compare  # noqa: E402
 from robolab.estimation.filters import ESTIMATORS, make_estimator  # noqa: E402
-from robolab.estimation.models import ENCODERS, CartPoleModels, simulate  # noqa: E402
+from robolab.estimation.models import ENCODERS, STATE_NAMES, CartPoleModels, simulate  # noqa: E402
 from robolab.sensors import SensorModel  # noqa: E402
 
 
-def _emit(**record: object) -> None:
-    print(json.dumps(record, allow_nan=False), flush=True)
+def _load_record():
+    """benchmarks/_record.py's ``record`` (this directory is off sys.path: loaded by its path)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_record", os.path.join(_HERE, "_record.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.record
+
+
+_RECORD = None
+
+
+def _emit(**line: object) -> None:
+    global _RECORD
+    if _RECORD is None:
+        _RECORD = _load_record()
+    _RECORD("estimation", **line)
 
 
 def _best(run, repeats: int) -> float:
@@ -130,6 +155,77 @@ def timing(env_id: str, estimators: list[str], runs: int, steps: int, repeats: i
     env.close()
 
 
+def pf_cost(runs: int, seed: int) -> None:
+    """The cleaner's particle filter beside the EKF and UKF (seed-room-a, the exact walk)."""
+    from robolab.estimation.localization import run_localization
+
+    cases = [("ekf", {}), ("ukf", {}), ("pf", {})]
+    for n in (1_000, 10_000):
+        for likelihood in ("field", "raycast"):
+            cases.append(("pf", {"particles": n, "likelihood": likelihood}))
+    for name, kw in cases:
+        out = run_localization(
+            "seed-room-a",
+            steps=400,
+            runs=runs,
+            seed=seed,
+            estimators=(name,),
+            estimator_kwargs={name: kw},
+        )
+        r = out["estimators"][name]
+        _emit(
+            measurement="pf_cost",
+            estimator=name,
+            particles=kw.get("particles", "kld" if name == "pf" else None),
+            likelihood=kw.get("likelihood", "field" if name == "pf" else None),
+            runs=runs,
+            steps=400,
+            rmse_position_mm=round(1e3 * r["rmse_position"], 3),
+            rmse_heading_mrad=round(1e3 * r["rmse_heading"], 3),
+            anees=round(r["anees"], 3),
+            anees_band=[round(b, 3) for b in r["anees_band"]],
+            us_per_step=round(r["us_per_step"], 1),
+        )
+
+
+def pf_ratio(env_id: str, runs: int, steps: int, seed: int) -> None:
+    """The cart-pole's particle filter against the Kalman filter on the same readings."""
+    from robolab.estimation.compare import DEFAULT_BURN_IN, derived_seeds, run_estimator
+    from robolab.estimation.metrics import chi2_band
+
+    env = gym.make(env_id)
+    models = CartPoleModels(env)
+    sensors = SensorModel(models.model, names=ENCODERS)
+    traj = simulate(models, sensors, runs, steps, seed=derived_seeds(seed)[0])
+    x0, P0 = models.initial_belief()
+    burn = min(DEFAULT_BURN_IN, steps // 2)
+    kf = run_estimator(make_estimator("kf", models, sensors), traj, x0, P0)
+    band = chi2_band(runs, models.n)
+    for n in (100, 1_000, 10_000):
+        est = make_estimator("pf", models, sensors, particles=n, seed=seed)
+        start = time.perf_counter()
+        pf = run_estimator(est, traj, x0, P0)
+        seconds = time.perf_counter() - start
+        ratio = pf.rmse(burn) / kf.rmse(burn)
+        anees = pf.anees(burn)
+        _emit(
+            measurement="pf_ratio",
+            particles=n,
+            runs=runs,
+            steps=steps,
+            burn_in=burn,
+            rmse_ratio={s: round(float(v), 4) for s, v in zip(STATE_NAMES, ratio, strict=True)},
+            worst_ratio=round(float(ratio.max()), 4),
+            anees=round(anees, 3),
+            kf_anees=round(kf.anees(burn), 3),
+            anees_band=[round(b, 3) for b in band],
+            anees_inside=bool(band[0] <= anees <= band[1]),
+            inflated=est.inflated,
+            us_per_step=round(1e6 * seconds / (runs * steps), 1),
+        )
+    env.close()
+
+
 def _rounded(d: dict[str, float | None], digits: int = 6) -> dict[str, float | None]:
     return {k: (None if v is None else float(f"{v:.{digits}g}")) for k, v in d.items()}
 
@@ -137,7 +233,8 @@ def _rounded(d: dict[str, float | None], digits: int = 6) -> dict[str, float | N
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default=DEFAULT_ENV)
-    parser.add_argument("--estimators", default=",".join(ESTIMATORS))
+    # the particle filter has its own part (--only pf)
+    parser.add_argument("--estimators", default=",".join(e for e in ESTIMATORS if e != "pf"))
     parser.add_argument("--runs", type=int, default=50, help="Monte Carlo runs per comparison")
     parser.add_argument("--steps", type=int, default=500, help="control steps per run")
     parser.add_argument("--noise-scales", default="0.5,1,2,4")
@@ -147,6 +244,10 @@ def main() -> None:
         "--lmmse-runs", type=int, default=200, help="runs (and training runs) of the LMMSE check"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--only", choices=("kalman", "pf"), default=None, help="one part (default both)"
+    )
+    parser.add_argument("--pf-runs", type=int, default=3, help="runs of the cleaner's pf_cost")
     args = parser.parse_args()
     estimators = [s.strip() for s in args.estimators.split(",") if s.strip()]
     scales = [float(s) for s in args.noise_scales.split(",")]
@@ -166,6 +267,12 @@ def main() -> None:
         numpy=np.__version__,
     )
     started = time.perf_counter()
+    if args.only in (None, "pf"):
+        pf_cost(args.pf_runs, args.seed)
+        pf_ratio(args.env, args.runs, args.steps, args.seed)
+        if args.only == "pf":
+            _emit(measurement="total", seconds=round(time.perf_counter() - started, 1))
+            return
     timing(args.env, estimators, args.timing_runs, args.steps, args.repeats, args.seed)
 
     at_one: dict[str, object] = {}
