@@ -33,8 +33,10 @@ test: lint
 docs: $(STAMP)
 	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
 
+# Every benchmark script (the _*.py beside them are their helpers); each appends its JSON lines
+# to benchmarks/results/<script>.jsonl.
 bench: $(STAMP)
-	for script in benchmarks/*.py; do $(BIN)/python $$script || exit 1; done
+	for script in benchmarks/[!_]*.py; do $(BIN)/python $$script || exit 1; done
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache dist build

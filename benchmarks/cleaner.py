@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import statistics
 import subprocess
 import sys
@@ -41,6 +40,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import mujoco
+from _record import add_arguments, record
 
 import robolab  # noqa: F401  (registers the ids)
 from robolab import planning
@@ -54,10 +54,6 @@ EXACT_BEFORE_ISSUE_11 = {"seed-room-a": 53.1, "seed-office": 239.2}
 # The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
 # machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
 PLAN_SECONDS = 1800.0
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _seconds_per_step(env: gym.Env, actions: list, seed: int, clock=time.perf_counter) -> float:
@@ -102,8 +98,8 @@ def _bench_cleaner_steps(env_id: str, steps: int, seed: int) -> None:
         data.ctrl[:] = a * scale
         mujoco.mj_step(model, data, nstep=raw.frame_skip)
     bare_rate = steps / (time.perf_counter() - start)
-    _emit(
-        benchmark="cleaner",
+    record(
+        "cleaner",
         measurement="cleaner_steps",
         env=env_id,
         layout="seed-room-a",
@@ -189,8 +185,8 @@ def bench_side_by_side(
                     times[side].append(_cpu_us(envs[side], actions, seed))
             old, new = (statistics.median(times[s]) for s in ("baseline", "this"))
             unit = "move" if tiles else "step"
-            _emit(
-                benchmark="cleaner",
+            record(
+                "cleaner",
                 measurement="cleaner_side_by_side",
                 env=env_id,
                 layout="seed-room-a",
@@ -214,8 +210,8 @@ def bench_gridroom_steps(steps: int, seed: int) -> None:
     for observation in ("position", "neighbours"):
         env = gym.make("robolab/GridRoom-v0", observation=observation)
         rate, _ = _random_steps_per_second(env, steps, seed)
-        _emit(
-            benchmark="cleaner",
+        record(
+            "cleaner",
             measurement="gridroom_steps",
             env="robolab/GridRoom-v0",
             observation=observation,
@@ -230,8 +226,8 @@ def bench_planner() -> None:
         calm = layout.without_push_tiles()
         exact = planning.exact_coverage(calm)
         sweep = planning.boustrophedon(calm)
-        _emit(
-            benchmark="cleaner",
+        record(
+            "cleaner",
             measurement="planner",
             layout=name,
             push_tiles_removed=layout.has_push_tiles,
@@ -292,8 +288,8 @@ def bench_baselines(
                     "seconds_before_issue_11": before,
                     "time_over_before_issue_11": round(result["simulated_seconds"] / before, 4),
                 }
-            _emit(
-                benchmark="cleaner",
+            record(
+                "cleaner",
                 measurement="baseline",
                 layout=layout,
                 policy=name,
@@ -345,8 +341,8 @@ def bench_tile_clock(moves: int, seed: int) -> None:
                 samples.setdefault(("refuse", move), []).append(seconds)
     env.close()
     for (outcome, move), values in sorted(samples.items()):
-        _emit(
-            benchmark="cleaner",
+        record(
+            "cleaner",
             measurement="tile_clock",
             outcome=outcome,
             move=move,
@@ -360,7 +356,7 @@ def bench_odometry_fit(seed: int) -> None:
     from robolab.estimation.odometry_fit import fit_odometry_noise
 
     fit = fit_odometry_noise("seed-room-a", steps=1000, runs=3, seed=seed)
-    _emit(benchmark="cleaner", measurement="odometry_fit", layout="seed-room-a", **fit.as_dict())
+    record("cleaner", measurement="odometry_fit", layout="seed-room-a", **fit.as_dict())
 
 
 def main() -> None:
@@ -389,6 +385,7 @@ def main() -> None:
         help="run one part only: the side-by-side speed, the followers' times (all three, "
         "or the exact one), or the odometry noise fit",
     )
+    add_arguments(parser)
     args = parser.parse_args()
     layouts = tuple(args.layouts.split(","))
     if unknown := [name for name in layouts if name not in EPISODE_LIMITS]:

@@ -26,11 +26,11 @@ Run: ``python benchmarks/cleaner_maps.py`` (``--only steps,maps,terms,update,ppo
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import gymnasium as gym
 import numpy as np
+from _record import add_arguments, record
 
 import robolab  # noqa: F401  (registers the ids)
 from robolab.controllers import builtin_policy
@@ -41,10 +41,6 @@ VARIANTS = {
     "v1_maps_seen": ("robolab/CleanerMaps-v0", {"obstacles": "seen"}),
     "v1_flat": ("robolab/CleanerMaps-v0", {"observation": "flat"}),
 }
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def bench_env_steps(steps: int, seed: int, block: int = 500) -> None:
@@ -65,8 +61,8 @@ def bench_env_steps(steps: int, seed: int, block: int = 500) -> None:
             wall[name] += time.perf_counter() - t
             cpu[name] += time.process_time() - c
     for name in envs:
-        _emit(
-            benchmark="cleaner_maps",
+        record(
+            "cleaner_maps",
             measurement="env_steps",
             variant=name,
             env=VARIANTS[name][0],
@@ -108,8 +104,8 @@ def bench_maps_call(steps: int, seed: int) -> None:
     for iy, ix in news:
         maps.add_cleaned(iy, ix)
     add = (time.process_time() - t) / len(news)
-    _emit(
-        benchmark="cleaner_maps",
+    record(
+        "cleaner_maps",
         measurement="maps_call",
         shape=list(env.observation_space["maps"].shape),
         calls=len(poses),
@@ -136,8 +132,8 @@ def bench_reward_terms(seed: int) -> None:
                     magnitudes[k] = magnitudes.get(k, 0.0) + abs(v)
             if getattr(policy, "finished", False) and not terminated:
                 break
-        _emit(
-            benchmark="cleaner_maps",
+        record(
+            "cleaner_maps",
             measurement="reward_terms",
             layout="seed-room-a",
             policy=name,
@@ -186,8 +182,8 @@ def bench_update_cost(sizes: list[int], repeats: int = 10) -> None:
             cpu[size] += time.process_time() - c
     for size in nets:
         step = cpu[size] / (4 * repeats)
-        _emit(
-            benchmark="cleaner_maps",
+        record(
+            "cleaner_maps",
             measurement="update_cost",
             map_shape=[12, size, size],
             cpu_ms_per_gradient_step=round(step * 1e3, 2),
@@ -221,8 +217,8 @@ def bench_ppo_speed(steps: int, seed: int, sizes: list[int]) -> None:
         t, c = time.perf_counter(), time.process_time()
         model.learn(steps)
         wall, cpu = time.perf_counter() - t, time.process_time() - c
-        _emit(
-            benchmark="cleaner_maps",
+        record(
+            "cleaner_maps",
             measurement="ppo_speed",
             map_shape=list(venv.observation_space["maps"].shape),
             timesteps=int(model.num_timesteps),
@@ -249,8 +245,8 @@ def bench_smoke(steps: int, episode: int, seed: int) -> None:
         def _on_step(self) -> bool:
             for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
                 if done:
-                    _emit(
-                        benchmark="cleaner_maps",
+                    record(
+                        "cleaner_maps",
                         measurement="smoke",
                         timesteps=int(self.num_timesteps),
                         coverage=round(info["coverage"], 4),
@@ -286,6 +282,7 @@ def main() -> None:
     parser.add_argument("--smoke-steps", type=int, default=200_000)
     parser.add_argument("--smoke-episode", type=int, default=1500, help="control steps")
     parser.add_argument("--seed", type=int, default=0)
+    add_arguments(parser)
     args = parser.parse_args()
     only = set(args.only.split(","))
     if "steps" in only:

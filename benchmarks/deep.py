@@ -23,12 +23,13 @@ Run: ``python benchmarks/deep.py --only continuous --algos ppo --seeds 5``.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from _record import add_arguments, record
 
 from robolab.cli import run_json
 from robolab.training import runs
@@ -45,10 +46,6 @@ TARGETS = {
     "swingup": [("robolab/CartPoleSwingup-v0", "sac", 100_000, 700.0)],
 }
 EVALUATE_EPISODES = 20
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _spread(values: list[float]) -> dict[str, float | None]:
@@ -90,8 +87,8 @@ def bench_target(env_id: str, algo: str, budget: int, bar: float, seeds: range, 
         scores.append(evaluated["mean_return"])
         if hit is not None:
             reached_steps.append(hit["timesteps"])
-        _emit(
-            benchmark="deep",
+        record(
+            "deep",
             measurement="seed",
             env=env_id,
             algo=algo,
@@ -105,8 +102,8 @@ def bench_target(env_id: str, algo: str, budget: int, bar: float, seeds: range, 
             run_best_eval_return=max((e["mean_return"] for e in evals), default=None),
             train_seconds=round(seconds, 1),
         )
-    _emit(
-        benchmark="deep",
+    record(
+        "deep",
         measurement="target",
         env=env_id,
         algo=algo,
@@ -133,8 +130,8 @@ def bench_cleaner(seeds: int, root: str, minutes: float) -> None:
             "robolab/Cleaner-v0", "ppo", seed, 1_000_000, root, 5
         )
         time_ratio = learned["mean_length"] / follower["mean_length"]
-        _emit(
-            benchmark="deep",
+        record(
+            "deep",
             measurement="cleaner",
             algo="ppo",
             seed=seed,
@@ -163,6 +160,7 @@ def main() -> None:
     parser.add_argument(
         "--runs", default=None, help="where the runs go (default: a temporary directory)"
     )
+    add_arguments(parser)
     args = parser.parse_args()
     root = args.runs or tempfile.mkdtemp(prefix="robolab-bench-deep-")
     chosen = args.only.split(",")

@@ -18,19 +18,15 @@ run on a shared machine). Run: ``python benchmarks/env_step.py`` or ``make bench
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 
 import gymnasium as gym
 import mujoco
 import numpy as np
+from _record import add_arguments, record
 
 import robolab  # noqa: F401  (registers the ids)
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _best_rate(run, steps: int, repeats: int) -> float:
@@ -47,6 +43,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100_000, help="env steps per timed run")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs; the best is kept")
     parser.add_argument("--seed", type=int, default=0)
+    add_arguments(parser)
     args = parser.parse_args()
     steps, repeats = args.steps, args.repeats
 
@@ -144,8 +141,8 @@ def main() -> None:
     lengths = {k: steps / max(1, int(ends.sum())) for k in ("make", "unwrapped", "bare_physics")}
     lengths |= {k: steps / max(1, sum(peer_ends)) for k in ("peer", "peer_bare_physics")}
     for key, rate in rates.items():
-        _emit(
-            benchmark="env_step",
+        record(
+            "env_step",
             measurement=key,
             what=names[key],
             steps_per_second=round(rate),
@@ -161,23 +158,23 @@ def main() -> None:
         ("make", "bare_physics", "robolab/CartPole-v0"),
         ("peer", "peer_bare_physics", "InvertedPendulum-v5"),
     ):
-        _emit(
-            benchmark="env_step",
+        record(
+            "env_step",
             measurement="overhead_above_bare_physics",
             env=name,
             microseconds_per_step=round(1e6 / rates[env_key] - 1e6 / rates[bare_key], 3),
         )
     cost_ratio = rates["bare_physics"] / rates["unwrapped"]
     speed_ratio = rates["make"] / rates["peer"]
-    _emit(
-        benchmark="env_step",
+    record(
+        "env_step",
         measurement="unwrapped_cost_over_bare_physics",
         value=round(cost_ratio, 3),
         target="<= 1.5",
         met=cost_ratio <= 1.5,
     )
-    _emit(
-        benchmark="env_step",
+    record(
+        "env_step",
         measurement="make_speed_over_InvertedPendulum-v5",
         value=round(speed_ratio, 3),
         target=">= 2.0",

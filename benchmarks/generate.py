@@ -28,23 +28,19 @@ Run: ``python benchmarks/generate.py`` (or ``make bench``); ``--rooms 50`` for a
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from _record import add_arguments, record
 
 import robolab  # noqa: F401  (registers the ids)
 from robolab import planning
 from robolab.envs.room import build_room
 from robolab.generate import GenerationStats, LayoutSource, generate_layout
 from robolab.layouts import NO_ENTRY, PUSH, WALL, Layout
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _summary(values: list[float]) -> dict[str, float]:
@@ -73,8 +69,8 @@ def bench_rate(rooms: int) -> list[tuple[Layout, GenerationStats]]:
         total.held_out += s.held_out
         total.placements += s.placements
         total.undone += s.undone
-    _emit(
-        benchmark="generate",
+    record(
+        "generate",
         measurement="rate",
         rooms=rooms,
         seconds=round(seconds, 3),
@@ -119,7 +115,7 @@ def bench_rooms(
             except planning.PlanningError as err:  # the time limit ran out
                 rec.update(exact_moves=None, optimal=False, exact_error=str(err))
         records.append(rec)
-        _emit(benchmark="generate", measurement="room", **rec)
+        record("generate", measurement="room", **rec)
 
     def column(key: str) -> list[float]:
         return [r[key] for r in records if r.get(key) is not None]
@@ -145,7 +141,7 @@ def bench_rooms(
         dist["boustrophedon_over_exact"] = _summary(
             [round(r["boustrophedon_moves"] / r["exact_moves"], 3) for r in solved]
         )
-    _emit(benchmark="generate", measurement="distribution", rooms=n, **dist)
+    record("generate", measurement="distribution", rooms=n, **dist)
 
 
 def _ms(values: list[float]) -> dict[str, float]:
@@ -185,8 +181,8 @@ def bench_reset(resets: int, seed: int = 0, steps: int = 1000) -> None:
             env.reset()
     step_cpu = (time.process_time() - c) / steps
     env.close()
-    _emit(
-        benchmark="generate",
+    record(
+        "generate",
         measurement="reset",
         env="robolab/Cleaner-v0",
         layout="random",
@@ -211,6 +207,7 @@ def main() -> None:
     parser.add_argument(
         "--only", choices=("rooms", "reset"), help="rooms: rate, rooms and distribution"
     )
+    add_arguments(parser)
     args = parser.parse_args()
     if args.only in (None, "rooms"):
         rooms = bench_rate(args.rooms)

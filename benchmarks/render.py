@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import json
 import multiprocessing
 import platform
 import statistics
@@ -41,16 +40,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import gymnasium as gym
+from _record import add_arguments, record
 
 import robolab
 from robolab import assets
 
 REPO = Path(__file__).resolve().parent.parent
 MODEL_FILES = ("cartpole.xml", "cleaner.xml", "room.xml")
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _old_models(revision: str, into: Path) -> Path:
@@ -173,6 +169,7 @@ def main() -> None:
         default=",".join(CASES),
         help="comma-separated cases (inverted_pendulum is always measured: ratios need it)",
     )
+    add_arguments(parser)
     args = parser.parse_args()
     names = ["inverted_pendulum"] + [
         c for c in args.cases.split(",") if c and c != "inverted_pendulum"
@@ -214,8 +211,8 @@ def main() -> None:
     for name in names:
         fps = [args.frames / t for t in walls[name]]
         ratios = [p / t for t, p in zip(walls[name], walls["inverted_pendulum"], strict=True)]
-        _emit(
-            benchmark="render",
+        record(
+            "render",
             case=name,
             frames_per_s=round(statistics.median(fps), 2),
             frames_per_s_all=[round(f, 2) for f in fps],

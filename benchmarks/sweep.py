@@ -54,16 +54,13 @@ import time
 from pathlib import Path
 
 import yaml
+from _record import add_arguments, record
 
 from robolab.cli import run_json
 from robolab.training import runs
 from robolab.training.experiments.sweep import TRIAL_FILE, local_ray_head, read_trials
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _spec(path: Path, episodes: int, seeds: int) -> Path:
@@ -104,7 +101,8 @@ def _overhead_ms(out: Path, wall: float, workers: int, trials: int) -> float:
 def bench_local(spec: Path, tmp: Path, trials: int) -> None:
     one, t1 = _sweep(spec, tmp / "one", "--workers", "1")
     two, t2 = _sweep(spec, tmp / "two", "--workers", "2")
-    _emit(
+    record(
+        "sweep",
         measurement="local_pool",
         trials=trials,
         sequential_seconds=round(t1, 2),
@@ -124,7 +122,8 @@ def bench_ray(spec: Path, tmp: Path, trials: int) -> None:
         _sweep(spec, tmp / "two", "--workers", "2")
     with local_ray_head(num_cpus=2) as address:
         summary, wall = _sweep(spec, tmp / "ray", "--address", address)
-    _emit(
+    record(
+        "sweep",
         measurement="ray",
         trials=trials,
         seconds=round(wall, 2),
@@ -163,7 +162,8 @@ def bench_resume(spec: Path, tmp: Path, trials: int, episodes: int) -> None:
         r["status"] == "done" and len(runs.read_csv(out / r["trial"] / runs.METRICS)) == episodes
         for r in rows
     )
-    _emit(
+    record(
+        "sweep",
         measurement="resume",
         trials=trials,
         done_when_killed=len(done_before),
@@ -262,7 +262,8 @@ def bench_compare(tmp: Path, repeat: int = 3) -> None:
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         result = json.loads(done.stdout)
         cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        _emit(
+        record(
+            "sweep",
             measurement="compare",
             plots=plots,
             groups=len(result["groups"]),
@@ -323,7 +324,8 @@ def bench_stability(tmp: Path) -> None:
         values = boot.apply(metrics.probability_of_improvement, 4 * POI_REPS)
         poi = {str(r): _chunk_spread(values, r) for r in (300, 600, POI_REPS)}
     iqm = metrics.aggregate_iqm(scores["q-learning"])
-    _emit(
+    record(
+        "sweep",
         measurement="stability",
         what="std between bootstrap seeds of the 95 % interval's [low, high] at reps resamples",
         iqm_std_of_ends=spread,
@@ -342,6 +344,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--repeat", type=int, default=3, help="compare: runs of each variant")
+    add_arguments(parser)
     args = parser.parse_args()
     trials = 2 * args.seeds
     with tempfile.TemporaryDirectory(prefix="robolab-bench-sweep-") as tmp:

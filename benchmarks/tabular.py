@@ -21,13 +21,13 @@ Run: ``python benchmarks/tabular.py`` (or ``make bench``); ``--only cartpole`` f
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _record import add_arguments, record
 
 import robolab  # noqa: F401
 from robolab import planning
@@ -39,10 +39,6 @@ from robolab.training.tabular.discretize import make_run_env
 from robolab.training.tabular.loop import make_tabular_agent, run_episode
 
 TARGET = 475.0
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def bench_cartpole(seeds: int, runs_root: Path) -> None:
@@ -69,8 +65,8 @@ def bench_cartpole(seeds: int, runs_root: Path) -> None:
         eval_seconds = time.perf_counter() - start
         best = train["best_eval"] or {}
         figures.append(result["mean_return"])
-        _emit(
-            benchmark="tabular",
+        record(
+            "tabular",
             measurement="cartpole_q_learning",
             command=f"robolab train --env robolab/CartPole-v0 --algo q-learning --episodes 1000 "
             f"--seed {seed}; robolab evaluate RUN --episodes 100",
@@ -89,8 +85,8 @@ def bench_cartpole(seeds: int, runs_root: Path) -> None:
             target=f">= {TARGET:g}",
             met=result["mean_return"] >= TARGET,
         )
-    _emit(
-        benchmark="tabular",
+    record(
+        "tabular",
         measurement="cartpole_q_learning_summary",
         seeds=list(range(seeds)),
         greedy_mean_return_100=figures,
@@ -150,8 +146,8 @@ def bench_gridroom(episodes: int, seed: int) -> None:
         _, _, _, best, _, seconds = _learn_grid(layout, episodes, seed)
         optimum = planning.exact_coverage(layout).moves
         ratio = None if best is None else best / optimum
-        _emit(
-            benchmark="tabular",
+        record(
+            "tabular",
             measurement="gridroom_coverage",
             layout=layout,
             algo="q-learning",
@@ -171,8 +167,8 @@ def bench_gridroom(episodes: int, seed: int) -> None:
         m for m in (_greedy_moves(env, agent, seed=10**6 + i) for i in range(100)) if m is not None
     ]
     optimum = planning.exact_coverage(get_layout("seed-room-wind").without_push_tiles()).moves
-    _emit(
-        benchmark="tabular",
+    record(
+        "tabular",
         measurement="gridroom_wind",
         layout="seed-room-wind",
         push_prob=0.5,
@@ -189,8 +185,8 @@ def bench_bandits(seed: int) -> None:
     start = time.perf_counter()
     result = run_testbed(seed=seed)
     seconds = time.perf_counter() - start
-    _emit(
-        benchmark="tabular",
+    record(
+        "tabular",
         measurement="bandit_testbed",
         agents=list(result),
         runs=2000,
@@ -210,10 +206,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--grid-episodes", type=int, default=12000)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--runs", default=None, help="keep the cart-pole runs here (default: a temp dir)")
+    parser.add_argument(
+        "--runs", default=None, help="keep the cart-pole runs here (default: a temp dir)"
+    )
     parser.add_argument(
         "--only", choices=("bandits", "cartpole", "gridroom"), default=None, help="one part"
     )
+    add_arguments(parser)
     args = parser.parse_args()
     if args.only in (None, "bandits"):
         bench_bandits(args.seed)

@@ -22,9 +22,10 @@ Run: ``python benchmarks/tabular_coverage.py [--seeds 3]``.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
+
+from _record import add_arguments, record
 
 import robolab  # noqa: F401
 from robolab import planning
@@ -37,10 +38,6 @@ from robolab.training.tabular.loop import train_tabular
 
 ROOMS = ("seed-room-a", "seed-room-b")
 TARGET = 1.1
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _moves(n_tiles: int, mean_return: float, reward_move: float, reward_revisit: float) -> int:
@@ -71,8 +68,8 @@ def bench(room: str, seed: int, root: str) -> None:
         if first_optimal is None and moves == optimum:
             first_optimal = (int(row["episode"]), row["wall_time"])
     moves = int(walk["mean_length"]) if walk["success_rate"] == 1.0 else None
-    _emit(
-        benchmark="tabular_coverage",
+    record(
+        "tabular_coverage",
         measurement="gridroom_coverage_run",
         layout=room,
         seed=seed,
@@ -99,6 +96,7 @@ def bench(room: str, seed: int, root: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 per room")
+    add_arguments(parser)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as root:
         for room in ROOMS:

@@ -36,10 +36,11 @@ to measure against the follower and random bounce).
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from typing import Any
+
+from _record import add_arguments, record
 
 from robolab import planning
 from robolab.controllers import TeamWalkFollower
@@ -58,10 +59,6 @@ FOLLOWER_PLAN_SECONDS = 600.0
 BASELINE_STEPS = 6000
 
 
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
-
-
 def bench_plans(rooms: list[str], team_sizes: list[int]) -> dict[tuple[str, int], int]:
     makespans = {}
     for room in rooms:
@@ -72,7 +69,8 @@ def bench_plans(rooms: list[str], team_sizes: list[int]) -> dict[tuple[str, int]
             # Speedup over one robot: against the single-robot optimum each plan computes.
             single = plan.certificate["single_robot_moves"]
             makespans[room, k] = plan.makespan
-            _emit(
+            record(
+                "team",
                 bench="team_plan",
                 layout=room,
                 robots=k,
@@ -102,7 +100,8 @@ def bench_learning(seeds: int) -> None:
             result = train_team_tabular(config, runs_root=root, progress=False)
             seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
             ev = evaluate_team_run(result.run, seed=0, time_limit=TIME_LIMIT)
-        _emit(
+        record(
+            "team",
             bench="team_q_learning",
             layout="seed-room-a",
             robots=2,
@@ -151,13 +150,13 @@ def physics_follower(layout: str, robots: int, seed: int = 0) -> dict[str, Any]:
 def physics_followers(layout: str = "seed-office", ks: tuple[int, ...] = (1, 2, 3)) -> None:
     one = None
     for k in ks:
-        record = physics_follower(layout, k)
+        line = physics_follower(layout, k)
         if k == 1:
-            one = record["time_to_95_s"]
-        if one and record["time_to_95_s"]:
-            record["speedup"] = round(one / record["time_to_95_s"], 3)
-            record["ideal_speedup"] = k
-        _emit(**record)
+            one = line["time_to_95_s"]
+        if one and line["time_to_95_s"]:
+            line["speedup"] = round(one / line["time_to_95_s"], 3)
+            line["ideal_speedup"] = k
+        record("team", **line)
 
 
 def _team_record(name: str, resolved: Any, episodes: int, seed: int) -> dict[str, Any]:
@@ -198,7 +197,12 @@ def team_baselines(
     for name, n in (("exact", 1), ("bounce", episodes)):  # the follower: only reset noise
         resolved = resolve(name, "robolab/TeamCleaner-v0", layout=layout, env_kwargs=room)
         label = "follower" if name == "exact" else name
-        _emit(benchmark="team_baseline", max_steps=max_steps, **_team_record(label, resolved, n, seed))
+        record(
+            "team",
+            benchmark="team_baseline",
+            max_steps=max_steps,
+            **_team_record(label, resolved, n, seed),
+        )
 
 
 def tile_team(
@@ -214,7 +218,12 @@ def tile_team(
     resolved = resolve(
         source, "robolab/TeamCleanerTiles-v0", layout=layout, env_kwargs={"robots": robots}
     )
-    _emit(benchmark="team_tiles", source=source, **_team_record(name, resolved, episodes, seed))
+    record(
+        "team",
+        benchmark="team_tiles",
+        source=source,
+        **_team_record(name, resolved, episodes, seed),
+    )
 
 
 def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
@@ -237,8 +246,11 @@ def physics_learned(run: str, episodes: int = 3, seed: int = 0) -> None:
         ("follower", resolve("exact", config["env"], env_kwargs=own)),
         ("bounce", resolve("bounce", config["env"], env_kwargs=own)),
     ):
-        _emit(
-            benchmark="team_learned", run=str(run), **_team_record(name, resolved, episodes, seed)
+        record(
+            "team",
+            benchmark="team_learned",
+            run=str(run),
+            **_team_record(name, resolved, episodes, seed),
         )
 
 
@@ -255,12 +267,15 @@ def main() -> None:
     parser.add_argument("--layout", default="seed-office", help="follower: the layout")
     parser.add_argument("--run", default=None, help="a TeamCleaner run directory to measure too")
     parser.add_argument("--episodes", type=int, default=3, help="--run, zeroshot: episodes")
+    add_arguments(parser)
     args = parser.parse_args()
     groups = set(args.only.split(",")) - {""}  # --only "" --run RUN: the run alone
     known = {"plan", "learn", "follower", "zeroshot", "baselines"}
     unknown = groups - known
     if unknown:
-        parser.error(f"unknown --only groups {sorted(unknown)}; choose from {', '.join(sorted(known))}")
+        parser.error(
+            f"unknown --only groups {sorted(unknown)}; choose from {', '.join(sorted(known))}"
+        )
     if "plan" in groups:
         bench_plans(args.rooms, args.robots)
     if "learn" in groups:
