@@ -166,7 +166,7 @@ def bench_side_by_side(
 
     with tempfile.TemporaryDirectory(prefix="robolab-baseline-") as tmp:
         for env_id, (module, cls, kwargs) in _SIDE_BY_SIDE.items():
-            tiles = env_id.endswith("Tiles-v1")
+            tiles = kwargs.get("action_type") == "tiles"
             ref = tiles_baseline if tiles else baseline
             n = tile_moves if tiles else steps
             old_pkg = _import_baseline(ref, Path(tmp))
