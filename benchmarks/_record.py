@@ -134,7 +134,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def record(script: str, **measurement: Any) -> dict[str, Any]:
     """Print ``measurement`` with :func:`context` as one JSON line and, unless recording is
     off (:func:`enabled`), append it to ``results/<script>.jsonl`` (the file is replaced
-    whole, never left half-written)."""
+    whole, never left half-written). The context's fields come last and win: a command a
+    measurement ran goes under a name of its own (``train_command``)."""
     line = json.dumps({"benchmark": script, **measurement, **context()})
     print(line, flush=True)
     if enabled():

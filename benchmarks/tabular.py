@@ -68,7 +68,7 @@ def bench_cartpole(seeds: int, runs_root: Path) -> None:
         record(
             "tabular",
             measurement="cartpole_q_learning",
-            command=f"robolab train --env robolab/CartPole-v0 --algo q-learning --episodes 1000 "
+            robolab_command=f"robolab train --env robolab/CartPole-v0 --algo q-learning --episodes 1000 "
             f"--seed {seed}; robolab evaluate RUN --episodes 100",
             seed=seed,
             greedy_mean_return_100=result["mean_return"],
