@@ -539,8 +539,558 @@ CLEANER_MAPS = Page(
 )
 
 
+# --- generate --------------------------------------------------------------------------------
+
+
+def _range(field: str, unit: str = "") -> Any:
+    """``{"min", "median", "max"}`` as ``min to max (median m)``."""
+
+    def value(line: Mapping[str, Any]) -> str:
+        v = get(line, field)
+        if not isinstance(v, Mapping) or v.get("min") is None:
+            return "-"
+        out = f"{sig(v['min'])} to {sig(v['max'])}{unit}"
+        return out + (f" (median {sig(v['median'])})" if v.get("median") is not None else "")
+
+    return value
+
+
+def _median_and_worst(field: str) -> Any:
+    def value(line: Mapping[str, Any]) -> str:
+        v = get(line, field)
+        if not isinstance(v, Mapping) or v.get("median") is None:
+            return "-"
+        return f"{times()(v['median'])} (median), {times()(v['max'])} at worst"
+
+    return value
+
+
+def _ms(field: str) -> Any:
+    return lambda line: "-" if get(line, field) is None else f"{sig(get(line, field))} ms"
+
+
+GENERATE = Page(
+    "generate",
+    (
+        Table(
+            "rooms",
+            title="The rooms drawn",
+            where={"measurement": "distribution"},
+            key=("measurement",),
+            transpose=True,
+            columns=(
+                Column("rooms", "rooms", num()),
+                Column("tiles a side", lambda line: _range("width")(line)),
+                Column("free tiles", _range("free_tiles"), history=True),
+                Column("with a corridor", "share_with_corridor", percent(0), history=True),
+                Column("with no-entry tiles", "share_with_no_entry_tiles", percent(0)),
+                Column("with push tiles", "share_with_push_tiles", percent(0)),
+                Column(
+                    "exact walks proven optimal",
+                    lambda line: (
+                        None
+                        if line.get("exact_tried") is None
+                        else f"{line.get('exact_proven_optimal')} of {line['exact_tried']}"
+                    ),
+                    history=True,
+                ),
+                Column("exact walks, moves", _range("exact_moves")),
+                Column("moves a free tile (median)", "exact_moves_per_free_tile.median", sig),
+                Column("boustrophedon / exact walk", _median_and_worst("boustrophedon_over_exact")),
+            ),
+        ),
+        Table(
+            "rate",
+            title="Drawing rooms",
+            where={"measurement": "rate"},
+            key=("measurement",),
+            columns=(
+                Column("rooms", "rooms", num()),
+                Column("rooms/s", "rooms_per_second", sig, history=True),
+                Column("draws rejected", "draws_rejected_fraction", percent(1)),
+                Column("of them matching a test room", "rejected_as_test_room", num()),
+                Column("placements undone", "placements_undone_fraction", percent(1)),
+            ),
+        ),
+        Table(
+            "reset",
+            title="A reset into a new generated room",
+            where={"measurement": "reset"},
+            key=("measurement",),
+            transpose=True,
+            columns=(
+                Column("resets", "resets", num()),
+                Column("a reset, CPU (median)", _ms("reset_cpu_ms.median"), history=True),
+                Column("a reset, wall (median)", _ms("reset_wall_ms.median")),
+                Column("drawing the room, CPU (median)", _ms("room_cpu_ms.median")),
+                Column("building its model, CPU (median)", _ms("model_cpu_ms.median")),
+                Column("a step, CPU us", "step_cpu_us", sig),
+                Column("a reset / 3000 steps, CPU", "reset_over_3000_steps", percent(1)),
+            ),
+        ),
+    ),
+)
+
+
+# --- team ------------------------------------------------------------------------------------
+
+
+def _time_to_95(line: Mapping[str, Any]) -> str:
+    """Mean simulated time to 95 % with its range over the episodes that reached it."""
+    mean = line.get("mean_time_to_95_s")
+    if mean is None:
+        return "never"
+    times_ = [t for t in line.get("time_to_95_s") or [] if t is not None]
+    low_high = (min(times_), max(times_)) if len(times_) > 1 else line.get("time_to_95_range_s")
+    text_ = f"{sig(mean)} s"
+    if low_high and low_high[0] != low_high[1]:
+        text_ += f" ({sig(low_high[0])} to {sig(low_high[1])})"
+    return text_
+
+
+def _reached(line: Mapping[str, Any]) -> str:
+    if line.get("reached_95") is None:
+        return "-"
+    return f"{line['reached_95']} of {line.get('episodes', '?')}"
+
+
+TEAM_POLICIES = {
+    ("team_tiles", "zero_shot"): "the shipped policy on every robot, zero-shot",
+    ("team_tiles", "learned"): "PPO from the shipped policy",
+    ("team_learned", "learned"): "PPO on wheel speeds",
+    ("team_learned", "follower"): "team follower",
+    ("team_learned", "bounce"): "random-bounce robots",
+    ("team_baseline", "follower"): "team follower",
+    ("team_baseline", "bounce"): "random-bounce robots",
+    ("single_cleaner", "pretrained:cleaner"): "the shipped cleaner alone",
+}
+
+
+def _team_who(line: Mapping[str, Any]) -> str:
+    name = TEAM_POLICIES.get((line.get("benchmark"), line.get("policy")), line.get("policy"))
+    if line.get("run_budget"):
+        name += f", {line['run_budget']} timesteps"
+    elif line.get("run_timesteps"):
+        name += f", {line['run_timesteps']:,} timesteps"
+    robots = line.get("robots", "?")
+    where = f"{robots} robot{'' if robots == 1 else 's'}"
+    return f"{name} ({where}, `{line['env']}`)" if line.get("env") else f"{name} ({where})"
+
+
+def _walks(line: Mapping[str, Any]) -> str:
+    return text(line.get("walk_moves"))
+
+
+def _speedup(line: Mapping[str, Any]) -> str:
+    if line.get("speedup") is None:
+        return "-"
+    return f"{num(2)(line['speedup'])} ({line.get('ideal_speedup', '?')})"
+
+
+TEAM_EPISODES = ("team_tiles", "team_baseline", "single_cleaner")
+TEAM = Page(
+    "team",
+    (
+        Table(
+            "follower",
+            title="The team follower",
+            where={"benchmark": "team_follower"},
+            key=("layout", "robots"),
+            columns=(
+                Column("layout", "layout"),
+                Column("robots", "robots"),
+                Column("walk moves", _walks),
+                Column("time to 95 %", "time_to_95_s", as_written(" s"), history=True),
+                Column("speedup (ideal)", _speedup),
+                Column("robot-robot collisions", "robot_collisions", num()),
+                Column("all collisions", "collisions", num()),
+            ),
+        ),
+        Table(
+            "wheels",
+            title="Parameter-shared PPO on wheel speeds",
+            where={"benchmark": "team_learned"},
+            key=("policy", "layout", "run_timesteps"),
+            columns=(
+                Column("team", _team_who),
+                Column("layout", "layout"),
+                Column("episodes", "episodes"),
+                Column("coverage", "mean_coverage", num(3), history=True),
+                Column("time to 95 %", _time_to_95),
+                Column("robot-robot collisions", "robot_collisions", num()),
+                Column("all collisions", "collisions", num()),
+                Column("team return", "mean_team_return", sig),
+            ),
+        ),
+        Table(
+            "tiles",
+            title="The single learned cleaner on every robot",
+            where={"benchmark": TEAM_EPISODES},
+            key=("benchmark", "policy", "layout", "run_budget"),
+            order=lambda line: (
+                TEAM_EPISODES.index(line["benchmark"]),
+                line.get("run_budget") or "",
+                line["layout"] != "seed-room-a",
+            ),
+            columns=(
+                Column("team", _team_who),
+                Column("layout", "layout"),
+                Column("coverage", "mean_coverage", num(3), history=True),
+                Column("time to 95 %: mean (range)", _time_to_95, history=True),
+                Column("reached 95 %", _reached),
+                Column("robot-robot collisions", "robot_collisions", num()),
+                Column("all collisions", "collisions", num()),
+            ),
+        ),
+        Table(
+            "plan",
+            title="The exact team plan",
+            where={"bench": "team_plan"},
+            key=("layout", "robots"),
+            columns=(
+                Column("layout", "layout"),
+                Column("robots", "robots"),
+                Column("makespan (moves)", "makespan", num(), history=True),
+                Column("walks", _walks),
+                Column("bound", "lower_bound", num(), history=True),
+                Column(
+                    "gap",
+                    lambda line: (
+                        "proven optimal" if line.get("optimal") else num(2)(line.get("gap"))
+                    ),
+                ),
+                Column(
+                    "solve time (CPU)",
+                    lambda line: (
+                        f"{num(1)(line.get('seconds'))} s ({num(1)(line.get('cpu_seconds'))} s)"
+                    ),
+                ),
+                Column("method", "method"),
+                Column("speedup over one robot (ideal k)", _speedup),
+            ),
+        ),
+        Table(
+            "q-learning",
+            title="Independent Q-learning on the grid twin",
+            where={"bench": "team_q_learning"},
+            key=("layout", "robots", "seed"),
+            columns=(
+                Column("layout", "layout"),
+                Column("robots", "robots"),
+                Column("seed", "seed"),
+                Column("episodes", "episodes", num()),
+                Column("covers the room", "finished"),
+                Column("makespan", "makespan", num(), history=True),
+                Column("exact team plan", "plan_makespan", num()),
+                Column("makespan / plan", "makespan_ratio", times()),
+                Column("train, CPU s", "train_cpu_seconds", num(1)),
+            ),
+        ),
+    ),
+)
+
+
+# --- sweep -----------------------------------------------------------------------------------
+
+ALGO_NAMES = {"q-learning": "Q-learning", "sarsa": "SARSA"}
+
+
+def _interval(field: str) -> Any:
+    """``{"value", "low", "high"}`` as ``value [low, high]``."""
+
+    def value(line: Mapping[str, Any]) -> str:
+        v = get(line, field)
+        if not isinstance(v, Mapping) or v.get("value") is None:
+            return "-"
+        return f"{sig(v['value'])} [{sig(v['low'])}, {sig(v['high'])}]"
+
+    return value
+
+
+def _quartiles(line: Mapping[str, Any]) -> str:
+    v = line.get("timesteps_to_target")
+    if not isinstance(v, Mapping) or v.get("median") is None:
+        return "-"
+    return f"{sig(v['median'])} [{sig(v['q25'])}, {sig(v['q75'])}]"
+
+
+def _wall_per_trial(line: Mapping[str, Any]) -> str:
+    v = line.get("wall_seconds_per_trial")
+    if not isinstance(v, Mapping) or v.get("median") is None:
+        return "-"
+    out = f"{sig(v['median'])} s"
+    return out + (f" ({sig(v['min'])} to {sig(v['max'])})" if v.get("min") is not None else "")
+
+
+def _algo_env(line: Mapping[str, Any]) -> str:
+    algo = ALGO_NAMES.get(line["algo"], str(line["algo"]).upper())
+    return f"{algo}, `{str(line['env']).removeprefix('robolab/')}`"
+
+
+def _over_repeats(lines: list[dict[str, Any]]) -> dict[str, Any]:
+    """Repeats of ``robolab compare`` in one run: the range and median of their times, and
+    how many were under the target (lines that already hold a range pass as they are)."""
+    if len(lines) == 1 and isinstance(lines[0].get("command_seconds"), Mapping):
+        return lines[0]
+    import statistics
+
+    def summary(key: str) -> dict[str, float]:
+        values = [li[key] for li in lines if li.get(key) is not None]
+        if not values:
+            return {}
+        return {"min": min(values), "max": max(values), "median": statistics.median(values)}
+
+    target = lines[0].get("target_seconds")
+    return {
+        **lines[-1],
+        "repeats": len(lines),
+        "command_seconds": summary("command_seconds"),
+        "command_cpu_seconds": summary("command_cpu_seconds"),
+        "statistics_seconds": summary("statistics_seconds"),
+        "under_target": None
+        if target is None
+        else sum(li["command_seconds"] < target for li in lines),
+    }
+
+
+def _seconds_range(field: str, median: bool = False) -> Any:
+    def value(line: Mapping[str, Any]) -> str:
+        v = get(line, field)
+        if not isinstance(v, Mapping) or v.get("min") is None:
+            return "-"
+        out = f"{num(2)(v['min'])} to {num(2)(v['max'])} s"
+        if median and v.get("median") is not None:
+            out += f", median {num(2)(v['median'])} s"
+        return out
+
+    return value
+
+
+def _under(line: Mapping[str, Any]) -> str:
+    if line.get("under_target") is None:
+        return "-"
+    return f"{line['under_target']} of {line.get('repeats', '?')}"
+
+
+def _std_of_ends(field: str) -> Any:
+    """The standard deviations of the interval's ends by resamples: ``500: 2.0 to 2.0``."""
+
+    def value(line: Mapping[str, Any]) -> str:
+        v = get(line, field)
+        if not isinstance(v, Mapping):
+            return "-"
+        return "; ".join(f"{reps}: {sig(ends[0])} and {sig(ends[1])}" for reps, ends in v.items())
+
+    return value
+
+
+SWEEP = Page(
+    "sweep",
+    (
+        Table(
+            "learning",
+            title="The learners across 10 seeds",
+            where={"measurement": "learning"},
+            key=("algo", "env"),
+            columns=(
+                Column("algorithm, env", _algo_env),
+                Column("seeds", "seeds"),
+                Column("IQM, best evaluation", _interval("iqm_best"), history=True),
+                Column("IQM, final evaluation", _interval("iqm_final"), history=True),
+                Column("mean, final", _interval("mean_final")),
+                Column(
+                    "seeds reaching 475",
+                    lambda line: f"{line['seeds_reaching_target']} of {line['seeds']}",
+                ),
+                Column("timesteps to 475, median [q25, q75]", _quartiles),
+                Column("wall per trial, median", _wall_per_trial),
+            ),
+        ),
+        Table(
+            "local",
+            title="Workers and Ray",
+            where={"measurement": ("local_pool", "ray")},
+            key=("measurement", "trials"),
+            columns=(
+                Column(
+                    "run",
+                    lambda line: (
+                        {"local_pool": "local pool", "ray": "a Ray head on 127.0.0.1"}[
+                            line["measurement"]
+                        ]
+                        + f", {line['trials']} trials"
+                    ),
+                ),
+                Column(
+                    "2 workers",
+                    lambda line: line.get("pool_2_workers_seconds", line.get("seconds")),
+                    as_written(" s"),
+                    history=True,
+                ),
+                Column("one after another", "sequential_seconds", as_written(" s")),
+                Column("ratio", "ratio", times(), history=True),
+                Column(
+                    "overhead a trial",
+                    lambda line: line.get(
+                        "pool_overhead_ms_per_trial", line.get("overhead_ms_per_trial")
+                    ),
+                    as_written(" ms"),
+                ),
+                Column(
+                    "same metrics.csv",
+                    lambda line: line.get("same_metrics", line.get("same_metrics_as_local")),
+                ),
+                Column("load average", "load_average.0", num(1)),
+                Column(
+                    "target",
+                    lambda line: (
+                        None if "target_ratio" not in line else f"<= {line['target_ratio']}"
+                    ),
+                ),
+                Column("met", "met", met),
+            ),
+        ),
+        Table(
+            "resume",
+            title="Killed and run again",
+            where={"measurement": "resume"},
+            key=("trials",),
+            columns=(
+                Column("trials", "trials"),
+                Column("done when killed", "done_when_killed"),
+                Column("kept untouched", "kept_untouched", history=True),
+                Column("ran on the rerun", "ran_on_rerun"),
+                Column("each remaining trial ran once", "each_remaining_ran_once"),
+                Column("lost", "lost", history=True),
+            ),
+        ),
+        Table(
+            "compare",
+            title="How long robolab compare takes",
+            where={"measurement": "compare"},
+            key=("plots",),
+            combine=_over_repeats,
+            order=lambda line: line["plots"] == "none",
+            columns=(
+                Column("plots", "plots", code),
+                Column("repeats", "repeats"),
+                Column("the command", _seconds_range("command_seconds", median=True), history=True),
+                Column("under 5 s", _under, history=True),
+                Column("its CPU", _seconds_range("command_cpu_seconds")),
+                Column("of which the statistics", _seconds_range("statistics_seconds")),
+            ),
+        ),
+        Table(
+            "stability",
+            title="How far the printed ends move between bootstrap seeds",
+            where={"measurement": "stability"},
+            key=("measurement",),
+            transpose=True,
+            columns=(
+                Column(
+                    "IQM of one group (printed to its third digit), std of the ends by resamples",
+                    _std_of_ends("iqm_std_of_ends.q-learning"),
+                ),
+                Column("its printed resolution", "iqm_printed_resolution", sig),
+                Column(
+                    "P(X > Y), std of the ends by resamples",
+                    _std_of_ends(
+                        "probability_of_improvement_std_of_ends.expected-sarsa|q-learning"
+                    ),
+                ),
+                Column("its printed resolution", "probability_printed_resolution", sig),
+            ),
+        ),
+    ),
+)
+
+
+# --- markov ----------------------------------------------------------------------------------
+
+MARKOV_NAMES = {
+    "greedy_q_learning": "greedy Q-learning",
+    "random_generated_wind": "`random`",
+    "random_maze": "`random` to the exit",
+    "random_seed_room_wind": "`random`",
+    "random_table_seed_room_wind": "a random table (one move per tile)",
+}
+
+
+def _exact(line: Mapping[str, Any]) -> str:
+    if line.get("refused"):
+        return "refused: more than " + f"{line.get('max_states', 0):,} states"
+    if line.get("p_never") == 1.0:
+        loops = line.get("loops") or []
+        return f"never: {len(loops)} loops, " + ", ".join(
+            f"{loop['states']} states with probability {sig(loop['probability'])}" for loop in loops
+        )
+    out = f"{num(2)(line.get('expected_moves'))}, sd {num(2)(line.get('std_moves'))}"
+    if line.get("p_terminated") is not None and line["p_terminated"] < 1.0:
+        out += (
+            f"; {num(2)(line.get('expected_length'))} within the limit "
+            f"({percent(2)(line['p_terminated'])} finish)"
+        )
+    return out
+
+
+def _episodes(line: Mapping[str, Any]) -> str:
+    if line.get("mc_loop_fractions"):
+        return " and ".join(percent(1)(f) for f in line["mc_loop_fractions"]) + " end in them"
+    out = f"{num(2)(line.get('mc_mean_length'))} +- {num(2)(line.get('mc_se'))}"
+    if line.get("mc_terminated") is not None and line["mc_terminated"] < 1.0:
+        out += f" ({percent(1)(line['mc_terminated'])} finish)"
+    if line.get("no_limit_mean_moves") is not None:
+        out += (
+            f"; with no limit {num(2)(line['no_limit_mean_moves'])} +- "
+            f"{num(2)(line['no_limit_se'])}"
+        )
+    return out
+
+
+MARKOV = Page(
+    "markov",
+    (
+        Table(
+            "chains",
+            where={"measurement": tuple(MARKOV_NAMES)},
+            key=("measurement",),
+            order=lambda line: list(MARKOV_NAMES).index(line["measurement"]),
+            columns=(
+                Column("policy", _label(MARKOV_NAMES, "measurement")),
+                Column("layout", "layout"),
+                Column("limit", "time_limit", num()),
+                Column(
+                    "states",
+                    lambda line: None if line.get("refused") else line.get("states"),
+                    num(),
+                ),
+                Column("exact: moves to finish", _exact),
+                Column("episodes", "mc_episodes", num()),
+                Column("episodes: mean moves", _episodes),
+                Column("z", "z", sig),
+                Column("chi-square p", "chi2_pvalue", num(3)),
+                Column("target", "target"),
+                Column("met", "met", met),
+            ),
+        ),
+    ),
+)
+
+
 PAGES: dict[str, Page] = {
-    page.script: page for page in (ENV_STEP, RENDER, DEEP, CLEANER, TABULAR, CLEANER_MAPS)
+    page.script: page
+    for page in (
+        ENV_STEP,
+        RENDER,
+        DEEP,
+        CLEANER,
+        TABULAR,
+        CLEANER_MAPS,
+        GENERATE,
+        TEAM,
+        SWEEP,
+        MARKOV,
+    )
 }
 
 

@@ -324,6 +324,12 @@ class Table:
     script: str | None = None
     order: Callable[[Mapping[str, Any]], Any] | None = None
     when: Callable[[Mapping[str, Any]], bool] | None = None
+    # one row (the newest), written as a column of "what | figure": for a measurement with
+    # many figures
+    transpose: bool = False
+    # the lines of one run that share a key (repeats of one measurement) made into the row's
+    # line: for a median and range over the repeats
+    combine: Callable[[list[dict[str, Any]]], dict[str, Any]] | None = None
 
     def takes(self, line: Mapping[str, Any]) -> bool:
         for name, wanted in self.where.items():
@@ -343,6 +349,8 @@ class Table:
                     found.setdefault(self.row_key(line), []).append((line, run))
         rows = []
         for key, measured in found.items():
+            if self.combine is not None:
+                measured = self._combined(measured)
             line, run = measured[-1]
             # what it replaced: the newest figure measured on other code (a run again on
             # the same commit is the same measurement renewed)
@@ -356,13 +364,24 @@ class Table:
             rows.sort(key=lambda r: self.order(r.line))
         return rows
 
+    def _combined(
+        self, measured: list[tuple[dict[str, Any], Run]]
+    ) -> list[tuple[dict[str, Any], Run]]:
+        by_run: dict[int, tuple[list[dict[str, Any]], Run]] = {}
+        for line, run in measured:
+            by_run.setdefault(run.index, ([], run))[0].append(line)
+        assert self.combine is not None
+        return [(self.combine(lines), run) for lines, run in by_run.values()]
+
     def render(self, runs: Sequence[Run]) -> str | None:
         """The table in Markdown and the lines that say where its figures come from; None
         when no line of ``runs`` belongs to it."""
         rows = self.rows(runs)
         if not rows:
             return None
-        with_history = any(r.earlier for r in rows)
+        if self.transpose:
+            return self._render_transposed(max(rows, key=lambda r: r.run.index))
+        with_history = any(c.history for c in self.columns) and any(r.earlier for r in rows)
         several = len({r.run.index for r in rows}) > 1
         header: list[str] = []
         for c in self.columns:
@@ -396,6 +415,24 @@ class Table:
         out.append("")
         out.append("\n\n".join(notes))
         return "\n".join(out)
+
+    def _render_transposed(self, row: Row) -> str:
+        history = row.earlier is not None and any(c.history for c in self.columns)
+        header = ["what", "figure"] + (["before"] if history else [])
+        out = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+        for c in self.columns:
+            cells = [_cell(c.header), c.cell(row.line, row.run)]
+            if history:
+                if c.history and row.earlier is not None:
+                    line, run = row.earlier
+                    cells.append(f"{c.cell(line, run)} ({run.label()})")
+                else:
+                    cells.append("")
+            out.append("| " + " | ".join(cells) + " |")
+        notes = [row.run.caption()]
+        if history and row.earlier is not None:
+            notes.append(f"Before: {row.earlier[1].caption(labelled=True)}")
+        return "\n".join([*out, "", "\n\n".join(notes)])
 
 
 @dataclass(frozen=True)
