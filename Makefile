@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench docs clean
+.PHONY: demo test lint bench results docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,11 @@ docs: $(STAMP)
 # to benchmarks/results/<script>.jsonl.
 bench: $(STAMP)
 	for script in benchmarks/[!_]*.py; do $(BIN)/python $$script || exit 1; done
+
+# The results tables of docs/_results/ and the README's headline block, from the JSON lines the
+# benchmarks appended to benchmarks/results/ (tests/test_results.py fails when they differ).
+results: $(STAMP)
+	$(BIN)/python benchmarks/_tables.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache dist build

@@ -338,6 +338,9 @@ CLEANER = Page(
                 Column("reached 95 %", "reached_goal"),
                 Column("simulated time", "simulated_seconds", as_written(" s"), history=True),
                 Column("time / exact walk", "time_over_exact", times()),
+                Column(
+                    "time / the 5 ms physics (`a1c5be7`)", "time_over_before_issue_11", times(3)
+                ),
                 Column("collisions", "collisions", num()),
             ),
         ),
@@ -907,6 +910,30 @@ SWEEP = Page(
             ),
         ),
         Table(
+            "improvement",
+            title="Probability of improvement",
+            where={"measurement": "probability_of_improvement"},
+            key=("env", "x", "y", "evaluation"),
+            columns=(
+                Column("env", "env", code),
+                Column(
+                    "P(X > Y)",
+                    lambda line: (
+                        f"P({ALGO_NAMES.get(line['x'], line['x'].upper())} > "
+                        f"{ALGO_NAMES.get(line['y'], line['y'].upper())})"
+                    ),
+                ),
+                Column("by the evaluation", "evaluation"),
+                Column(
+                    "value [95 % interval]",
+                    lambda line: (
+                        f"{num(2)(line['value'])} [{num(2)(line['low'])}, {num(2)(line['high'])}]"
+                    ),
+                    history=True,
+                ),
+            ),
+        ),
+        Table(
             "local",
             title="Workers and Ray",
             where={"measurement": ("local_pool", "ray")},
@@ -1096,6 +1123,124 @@ PAGES: dict[str, Page] = {
 
 # --- the README's headline ------------------------------------------------------------------
 
+HEADLINE_LAYOUTS = ("seed-room-a", "seed-office")
+
+
+def _seconds(value: Any) -> str:
+    return "never" if value is None else f"{sig(value)} s"
+
+
+def _follower(policy: str) -> Any:
+    """A follower's simulated time to 95 % on the headline layouts (``cleaner.py``)."""
+
+    def figure(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+        found = [
+            newest(runs, measurement="baseline", policy=policy, layout=la)
+            for la in HEADLINE_LAYOUTS
+        ]
+        if None in found:
+            return None
+        times_ = [
+            _seconds(line.get("simulated_seconds") if line.get("reached_goal") else None)
+            for line, _ in found
+        ]
+        return " / ".join(times_), [run for _, run in found]
+
+    return figure
+
+
+def _learned_cleaners(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+    """The learned cleaners' time to 95 % (median over seeds) on the headline layouts, from the
+    newest ``summary`` line of each policy and layout of ``learn_cleaner.py``."""
+    summaries: dict[tuple[str, str], tuple[dict[str, Any], Run]] = {}
+    for run in runs:
+        for line in run.lines:
+            if line.get("measurement") == "summary" and line.get("layout") in HEADLINE_LAYOUTS:
+                summaries[(line.get("policy"), line["layout"])] = (line, run)
+    policies = list(dict.fromkeys(policy for policy, _ in summaries))
+    parts, used = [], []
+    for policy in policies:
+        found = [summaries.get((policy, la)) for la in HEADLINE_LAYOUTS]
+        if None in found:
+            continue
+        times_ = [_seconds(get(line, "mean_time_to_goal.median")) for line, _ in found]
+        parts.append(f"`{policy}` {' / '.join(times_)}")
+        used += [run for _, run in found]
+    return ("; ".join(parts), used) if parts else None
+
+
+def _learners(env: str, field: str) -> Any:
+    """The IQM over seeds of every learner swept on ``env`` (``sweep.py``'s learning lines)."""
+
+    def figure(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+        rows: dict[str, tuple[dict[str, Any], Run]] = {}
+        for run in runs:
+            for line in run.lines:
+                if line.get("measurement") == "learning" and line.get("env") == env:
+                    rows[line["algo"]] = (line, run)
+        if not rows:
+            return None
+        ranked = sorted(rows.values(), key=lambda lr: -(get(lr[0], f"{field}.value") or 0))
+        text_ = ", ".join(
+            f"{ALGO_NAMES.get(line['algo'], line['algo'].upper())} {sig(get(line, f'{field}.value'))}"
+            for line, _ in ranked
+        )
+        seeds = {line.get("seeds") for line, _ in ranked}
+        return f"{text_} ({'/'.join(map(str, seeds))} seeds)", [run for _, run in ranked]
+
+    return figure
+
+
+def _tabular_cartpole(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+    found = newest(runs, measurement="cartpole_q_learning", seed=0)
+    if found is None:
+        return None
+    run = found[1]
+    lines = [li for li in run.lines if li.get("measurement") == "cartpole_q_learning"]
+    scores = [li["greedy_mean_return_100"] for li in lines]
+    met_ = sum(bool(li.get("met")) for li in lines)
+    return (
+        f"{', '.join(num(1)(x) for x in scores)}: {met_} of {len(lines)} seeds reach 475",
+        [run],
+    )
+
+
+def _estimators(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+    """RMSE of the cart-pole's velocities from its encoders at the MJCF noise, open loop
+    (``estimation.py``'s comparison lines)."""
+    rows: dict[str, tuple[dict[str, Any], Run]] = {}
+    for run in runs:
+        for line in run.lines:
+            if (
+                line.get("measurement") == "comparison"
+                and line.get("noise_scale") == 1.0
+                and line.get("mode") == "open-loop"
+                and line.get("estimator") in ("kf", "fd")
+            ):
+                rows[line["estimator"]] = (line, run)
+    if not rows:
+        return None
+    names = {"kf": "Kalman filter", "fd": "finite differences"}
+    parts = [
+        f"{names[e]} {sig(get(rows[e][0], 'rmse.x_dot'))} m/s and "
+        f"{sig(get(rows[e][0], 'rmse.theta_dot'))} rad/s"
+        for e in ("kf", "fd")
+        if e in rows
+    ]
+    return "; ".join(parts), [run for _, run in rows.values()]
+
+
+def _optimum(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+    found = newest(runs, measurement="planner", layout="seed-office")
+    if found is None:
+        return None
+    line, run = found
+    return (
+        f"{line['optimum_moves']} moves (proven: {text(line.get('proven_optimal'))}) against "
+        f"the boustrophedon's {line['boustrophedon_moves']}",
+        [run],
+    )
+
 
 def _env_step_speed(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     found = newest(runs, measurement="make_speed_over_InvertedPendulum-v5")
@@ -1107,10 +1252,40 @@ def _env_step_speed(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
 
 HEADLINE: tuple[Headline, ...] = (
     Headline(
+        "learned cleaners, time to 95 % of seed-room-a / seed-office (median over seeds)",
+        "learn_cleaner",
+        _learned_cleaners,
+    ),
+    Headline(
+        "exact-walk follower, time to 95 % of seed-room-a / seed-office (MuJoCo)",
+        "cleaner",
+        _follower("exact"),
+    ),
+    Headline("boustrophedon follower, the same", "cleaner", _follower("boustrophedon")),
+    Headline("exact minimum covering walk of seed-office", "cleaner", _optimum),
+    Headline(
+        "`CartPole-v0` learners, IQM of the last evaluation",
+        "sweep",
+        _learners("robolab/CartPole-v0", "iqm_final"),
+    ),
+    Headline(
+        "`CartPoleContinuous-v0` learners, IQM of the last evaluation",
+        "sweep",
+        _learners("robolab/CartPoleContinuous-v0", "iqm_final"),
+    ),
+    Headline(
+        "Q-learning on `CartPole-v0`, 1000 episodes: `robolab evaluate` over 100 episodes",
+        "tabular",
+        _tabular_cartpole,
+    ),
+    Headline(
+        "cart-pole velocities from its encoders, RMSE (open loop, MJCF noise)",
+        "estimation",
+        _estimators,
+    ),
+    Headline(
         '`gymnasium.make("robolab/CartPole-v0")` against `InvertedPendulum-v5`',
         "env_step",
         _env_step_speed,
     ),
 )
-
-__all__ = ["HEADLINE", "PAGES", "percent", "spread", "text"]
