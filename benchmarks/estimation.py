@@ -1,6 +1,8 @@
-"""State estimators on the cart-pole (issue: estimation), one JSON object per measurement,
-all measured in this one process.
+"""State estimators on the cart-pole, one JSON object per measurement (stdout and
+``benchmarks/results/estimation.jsonl``), all measured in this one process.
 
+* ``config``: what was run (env, estimators, runs, steps, noise scales, seed) and the versions
+  of MuJoCo, filterpy and NumPy.
 * ``timing``: microseconds per step (``predict(u)`` + ``update(z)``) of each estimator of
   :mod:`robolab.estimation.filters` on the same readings and controls (LQR on the true state, noise
   scale 1), next to a bare ``filterpy.kalman.KalmanFilter`` (``predict(u)`` + ``update(z)``)
@@ -12,50 +14,39 @@ all measured in this one process.
   balanced, and for the LMMSE its empirical / theoretical MSE.
   In closed loop the LMMSE is also run without the controls in its window
   (``use_controls: false``): with them, its window holds its own past estimates.
-* ``target``: the issue's targets, each with its value and whether it is met: KF and UKF
-  ANEES inside the band at noise 1 (open loop); LQR + KF balances >= 95 % of the closed-loop
-  runs at noise 1; the LMMSE's empirical MSE within 5 % of its theoretical value (open loop,
-  noise 1, every component; its Monte Carlo standard error is given beside it), on the
-  comparison's runs and on ``--lmmse-runs`` (200) runs with as many training runs.
+* ``target``: each target with its value and whether it is met: KF and UKF ANEES inside the
+  band at noise 1 (open loop); LQR + KF balances >= 95 % of the closed-loop runs at noise 1;
+  the LMMSE's empirical MSE within 5 % of its theoretical value (open loop, noise 1, every
+  component; its Monte Carlo standard error is given beside it), on the comparison's runs and
+  on ``--lmmse-runs`` (200) runs with as many training runs.
+* ``total``: the wall seconds of the whole.
 
-The default (50 runs x 500 steps, six estimators, four noise scales, both modes) takes about
-three minutes. Run: ``python benchmarks/estimation.py`` (``--help`` for the options).
+The default (50 runs x 500 steps, six estimators, four noise scales, both modes) takes a few
+minutes on two cores. Run: ``python benchmarks/estimation.py`` (``--help`` for the options;
+``--noise-scales 1`` for the figures at the MJCF noise alone).
 """
 
 from __future__ import annotations
 
-import os
-import sys
+import argparse
+import time
 
-# Run as a script, this file's directory comes first on sys.path, and "estimation" would be
-# this file (benchmarks/estimation.py) instead of the package: drop that entry.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
-if isinstance(sys.modules.get("estimation"), type(sys)) and not hasattr(
-    sys.modules["estimation"], "__path__"
-):
-    del sys.modules["estimation"]  # imported as this script's module name
+import filterpy
+import filterpy.kalman
+import gymnasium as gym
+import mujoco
+import numpy as np
+from _record import add_arguments, record
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-
-import filterpy  # noqa: E402
-import filterpy.kalman  # noqa: E402
-import gymnasium as gym  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-import robolab  # noqa: E402, F401  (registers the ids)
-from robolab.estimation.compare import DEFAULT_ENV, compare  # noqa: E402
-from robolab.estimation.filters import ESTIMATORS, make_estimator  # noqa: E402
-from robolab.estimation.models import ENCODERS, CartPoleModels, simulate  # noqa: E402
-from robolab.sensors import SensorModel  # noqa: E402
+import robolab  # noqa: F401  (registers the ids)
+from robolab.estimation.compare import DEFAULT_ENV, compare
+from robolab.estimation.filters import ESTIMATORS, make_estimator
+from robolab.estimation.models import ENCODERS, CartPoleModels, simulate
+from robolab.sensors import SensorModel
 
 
-def _emit(**record: object) -> None:
-    print(json.dumps(record, allow_nan=False), flush=True)
+def _emit(**measurement: object) -> None:
+    record("estimation", **measurement)
 
 
 def _best(run, repeats: int) -> float:
@@ -147,6 +138,7 @@ def main() -> None:
         "--lmmse-runs", type=int, default=200, help="runs (and training runs) of the LMMSE check"
     )
     parser.add_argument("--seed", type=int, default=0)
+    add_arguments(parser)
     args = parser.parse_args()
     estimators = [s.strip() for s in args.estimators.split(",") if s.strip()]
     scales = [float(s) for s in args.noise_scales.split(",")]
@@ -159,8 +151,6 @@ def main() -> None:
         steps=args.steps,
         noise_scales=scales,
         seed=args.seed,
-        python=platform.python_version(),
-        machine=platform.machine(),
         mujoco=mujoco.__version__,
         filterpy=filterpy.__version__,
         numpy=np.__version__,
@@ -193,7 +183,7 @@ def main() -> None:
                 results += list(alt.estimators.items())
             for name, r in results:
                 d = r.to_dict(res.state_names)
-                record = {
+                line = {
                     "measurement": "comparison",
                     "noise_scale": scale,
                     "mode": mode,
@@ -211,11 +201,11 @@ def main() -> None:
                     "balanced_fraction": r.balanced_fraction,
                 }
                 if name == "lmmse":
-                    record["use_controls"] = d["lmmse"]["use_controls"]
+                    line["use_controls"] = d["lmmse"]["use_controls"]
                 if r.lmmse is not None:
-                    record["lmmse_mse_ratio"] = _rounded(d["lmmse"]["ratio"], 4)
-                    record["lmmse_mse_ratio_se"] = _rounded(d["lmmse"]["ratio_se"], 2)
-                _emit(**record)
+                    line["lmmse_mse_ratio"] = _rounded(d["lmmse"]["ratio"], 4)
+                    line["lmmse_mse_ratio_se"] = _rounded(d["lmmse"]["ratio_se"], 2)
+                _emit(**line)
 
     if "open-loop" in at_one:
         open_loop = at_one["open-loop"]
