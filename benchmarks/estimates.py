@@ -1,5 +1,5 @@
-"""Learning and acting from estimates, not the truth (issue 11, part 5), one JSON object per
-measurement, all in this process.
+"""Learning and acting from estimates, not the truth, one JSON object per measurement (stdout
+and ``benchmarks/results/estimates.jsonl``), all in this process.
 
 * ``cartpole_observe``: per observation mode and seed, what a user gets from
   ``robolab train --env robolab/CartPole-v0 --algo q-learning --episodes E --seed S
@@ -8,18 +8,19 @@ measurement, all in this process.
   same observation mode it was trained in): ``raw`` (``RawObservation``: the encoder
   readings with finite-difference velocities), ``kf`` (``KalmanObservation``: the Kalman
   filter's estimate from the same readings) and ``true`` (no wrapper: the simulator's
-  state, for reference). The settings are the README's (tabular.yaml) but for ``episodes``.
-  A summary line per mode follows (mean and the per-seed greedy returns).
-* ``cleaner_pose_source``: on each layout, a policy (``--policy``: a built-in such as
+  state, for reference). The settings are the Training guide's (tabular.yaml) but for
+  ``episodes``. A ``cartpole_observe_summary`` line per mode follows (the mean and the
+  per-seed greedy returns). ``--only cartpole``.
+* ``cleaner_pose_source`` (``--only cleaner``): on each layout, a policy (``--policy``: a built-in such as
   ``exact``, the follower of the exact minimum covering walk, which steers from the pose in
   its observation; or a run directory, whose env is then wrapped the same way) driven with
   the pose from ``true``, ``ekf`` and ``dead-reckoning``
   (:class:`robolab.estimation.observe.CleanerPoseEstimate`), ``coverage_goal=1`` so the episode
   runs until the walk ends or the time limit (``--max-steps``; the registered 3000 steps
-  of 0.05 s end the exact walk of seed-office before it is done): coverage at the end, seconds to 95 %
-  coverage (None if never), pose RMSE (position m, heading rad) over the episode, final
-  position error, collisions.
-* ``tiles``: the tile cleaner (``robolab/CleanerTiles-v0``, MuJoCo) acting on its own pose
+  of 0.05 s end the exact walk of seed-office before it is done): coverage at the end,
+  seconds to 95 % coverage (None if never), pose RMSE (position m, heading rad) over the
+  episode, final position error, collisions.
+* ``tiles_pose_source`` (``--only tiles``): the tile cleaner (``robolab/CleanerTiles-v0``, MuJoCo) acting on its own pose
   estimate (:class:`robolab.estimation.observe.TilePoseEstimate`: the localiser runs every control
   step, the tile moves steer by it, the robot's coverage map and maps are its own) with
   ``pose_source`` ``true``, ``ekf``, ``dead-reckoning`` on each layout. The policy is
@@ -30,72 +31,13 @@ measurement, all in this process.
   the end (true, and believed), simulated seconds to 95 % true coverage (None if never), the
   position error at the end of each move (mean, max; m), collisions, moves.
 
-Measured (2026-12-16, 2 loaded cores):
-
-* ``--only cleaner --layouts seed-room-a`` and ``--only cleaner --layouts seed-office
-  --max-steps 6000``, the ``exact`` follower, seed 0 (coverage at the end; seconds to 95 %;
-  position / heading RMSE; collisions):
-
-  ==============  =======================================  =========================================
-  pose_source     seed-room-a (35-tile walk)               seed-office (145-tile walk)
-  ==============  =======================================  =========================================
-  true            0.964; 53.95 s; -; 0                     0.965; 243.7 s; -; 0
-  ekf             0.960; 54.15 s; 3.7 mm / 5.5 mrad; 0     0.961; 243.85 s; 3.7 mm / 4.9 mrad; 0
-  dead-reckoning  0.899; never; 68 mm / 32 mrad; 2         0.889; never; 62 mm / 36 mrad; 10
-  ==============  =======================================  =========================================
-
-  Re-measured on issue 11's physics (10 ms x 5, sphere wheels; dead reckoning's own noise
-  terms).
-
-  With the registered 3000-step limit the office walk is cut at 0.583 (true), 0.585 (ekf),
-  0.510 (dead reckoning).
-* ``--only tiles --cleaner-seeds 3`` (the exact walk as tile moves, ``coverage_goal=1``,
-  seeds 0, 1, 2; MuJoCo tile moves; coverage at the end, true / believed; simulated seconds
-  to 95 %; position error at the ends of the moves, mean / max; collisions):
-
-  ==============  ===============================================  ===============================================
-  pose_source     seed-room-a (35-tile walk, 34 moves)             seed-office (145-tile walk, 144 moves)
-  ==============  ===============================================  ===============================================
-  true            0.964 / 0.964; 49.5 s; -; 0                      0.965 / 0.965; 218.5-220.4 s; -; 0
-  ekf             0.964 / 0.964; 49.4-49.8 s; 1.8-2.3 / 4.4-6.5 mm; 0   0.965 / 0.965; 218.8-219.1 s; 2.1-2.2 / 5.8-8.1 mm; 0
-  dead-reckoning  0.726-0.861 / 0.819-0.962; never; 90-402 / 166-823 mm; 22-43   0.206-0.607 / 0.374-0.751; never; 0.56-1.50 / 1.76-2.91 m; 182-288
-  ==============  ===============================================  ===============================================
-
-  The EKF robot drives the walk as the one that knows its pose (the same coverage, within
-  0.3 s); dead reckoning drifts (most where the bumper meets a wall: the wheels slip), its
-  moves end against walls, and it believes it cleaned 0.1-0.17 more than it did. CPU
-  (``time.process_time`` over seed-room-a's walk, seed 0, on the loaded 2-core machine):
-  33 ms a move with the true pose, 101 ms with the EKF, 56 ms with dead reckoning (about
-  31 control steps a move: the EKF adds about 2.2 ms a control step, 3.1 x the CPU).
-* ``--only tiles --tiles-policy /work/runs/B/CleanerTiles-v1__ppo__0__20261216-154550
-  --tiles-max-moves 300`` (a PPO run of 300k timesteps trained on seed-room-a itself, so
-  not a held-out figure; its best policy, sampled with seed 0; seed 0; same columns):
-  seed-room-a true 0.972 / 0.972, 49.45 s (34 moves), 0 collisions; ekf 0.972 / 0.972,
-  49.6 s (34 moves), 1.8 / 6.3 mm, 0 collisions; dead-reckoning 0.954 / 0.982, 159.1 s (95
-  moves), 318 / 2582 mm, 52 collisions. seed-office (not seen in training), 300 moves,
-  never 95 %: true 0.180, 9 collisions; ekf 0.217 / 0.217, 2.3 / 38 mm, 15 collisions;
-  dead-reckoning 0.185 / 0.188, 292 / 559 mm, 13 collisions (the sampled policy's paths
-  differ once the poses differ, so 0.18 against 0.22 is the policy's spread, not the EKF's).
-* ``--only cartpole --episodes 300 --eval-episodes 20 --seeds 3`` (greedy mean return of
-  the run's best policy, seeds 0, 1, 2): true 500, 500, 500; raw 191.6, 410.3, 483.4
-  (mean 361.8); kf 217.2, 235.6, 500.0 (mean 317.6). At this budget the learner does not
-  gain from the filter although its velocities are 6-9x closer to the truth (rms, LQR on
-  the continuous cart-pole, 200 steps, seed 0); the seeds spread more than the modes differ.
-* ``--only cartpole --modes kf,raw --episodes 1000 --eval-episodes 20 --seeds 3`` (the
-  README's budget): kf 500.0, 235.6, 500.0 (mean 411.9; seed 1's best evaluation came
-  early and was never beaten); raw 480.4, 486.3, 485.5 (mean 484.1). Raw readings give
-  the steadier learner here, the filter the only perfect scores: 3 seeds of 20 greedy
-  episodes do not separate the two; more seeds (rliable's intervals) would.
-
-Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only cartpole``,
-``--only cleaner`` or ``--only tiles`` (``--tiles-policy RUN``) for one part; ``--episodes``, ``--seeds``, ``--eval-episodes``,
-``--layouts`` to size it.
+Run: ``python benchmarks/estimates.py`` (or ``make bench``); ``--only`` for one part;
+``--episodes``, ``--seeds``, ``--eval-episodes``, ``--layouts`` to size it.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import tempfile
 import time
@@ -103,6 +45,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from _record import add_arguments, record
 
 import robolab  # noqa: F401
 from robolab import planning
@@ -119,12 +62,13 @@ CARTPOLE_MODES = {
 }
 POSE_SOURCES = ("true", "ekf", "dead-reckoning")
 # The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
-# machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
+# machine and can take longer than builtin_policy's 60 s on a loaded one; the walk does not
+# depend on the limit.
 PLAN_SECONDS = 1800.0
 
 
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
+def _emit(**measurement: object) -> None:
+    record("estimates", **measurement)
 
 
 def bench_cartpole(
@@ -144,7 +88,7 @@ def bench_cartpole(
             result = run_json("evaluate", summary["run"], "--episodes", str(eval_episodes))
             returns.append(result["mean_return"])
             _emit(
-                bench="cartpole_observe",
+                measurement="cartpole_observe",
                 observe=mode,
                 seed=seed,
                 episodes=episodes,
@@ -156,7 +100,7 @@ def bench_cartpole(
                 eval_seconds=round(time.perf_counter() - t0, 1),
             )
         _emit(
-            bench="cartpole_observe_summary",
+            measurement="cartpole_observe_summary",
             observe=mode,
             seeds=seeds,
             episodes=episodes,
@@ -205,7 +149,7 @@ def run_cleaner(
         done = terminated or truncated or bool(getattr(policy, "finished", False))
     err = np.array(errors) if errors else None  # None: the true pose, nothing estimated
     return {
-        "bench": "cleaner_pose_source",
+        "measurement": "cleaner_pose_source",
         "layout": layout,
         "pose_source": source,
         "policy": policy_spec,
@@ -318,7 +262,7 @@ def run_tiles(
             t95 = float(raw.data.time)
         done = terminated or truncated
     return {
-        "bench": "tiles_pose_source",
+        "measurement": "tiles_pose_source",
         "layout": layout,
         "pose_source": source,
         "policy": policy_spec or "exact",
@@ -366,6 +310,7 @@ def main() -> None:
     parser.add_argument(
         "--tiles-max-moves", type=int, default=None, help="tile cleaner time limit (moves)"
     )
+    add_arguments(parser)
     args = parser.parse_args()
     if args.only in (None, "tiles"):
         import torch
