@@ -33,10 +33,14 @@ test: lint
 docs: $(STAMP)
 	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
 
-# Every benchmark script (the _*.py beside them are their helpers); each appends its JSON lines
-# to benchmarks/results/<script>.jsonl.
+# Every benchmark script (the _*.py beside them are their helpers; report_screenshot.py
+# photographs a report page named on its command line); each appends its JSON lines to
+# benchmarks/results/<script>.jsonl.
 bench: $(STAMP)
-	for script in benchmarks/[!_]*.py; do $(BIN)/python $$script || exit 1; done
+	for script in benchmarks/[!_]*.py; do \
+		case $$script in */report_screenshot.py) continue;; esac; \
+		$(BIN)/python $$script || exit 1; \
+	done
 
 # The results tables of docs/_results/ and the README's headline block, from the JSON lines the
 # benchmarks appended to benchmarks/results/ (tests/test_results.py fails when they differ).

@@ -1,6 +1,7 @@
-"""The learned cleaner (issue 11): what ``robolab train`` + ``robolab evaluate --layout`` hand back.
+"""The learned cleaner: what ``robolab train`` + ``robolab evaluate --layout`` hand back.
 
-One JSON object per measurement on stdout (progress on stderr), in groups (``--only``):
+One JSON object per measurement on stdout and in ``benchmarks/results/learn_cleaner.jsonl``
+(progress on stderr), in groups (``--only``):
 
 * ``baselines``: the exact-walk follower, the boustrophedon follower and random bounce in
   ``robolab/Cleaner-v0`` on each test layout (seed-room-a, seed-room-b, seed-room-wind,
@@ -12,8 +13,9 @@ One JSON object per measurement on stdout (progress on stderr), in groups (``--o
   ppo --seed S [--timesteps T] [overrides] --json`` (its wall time), then ``robolab evaluate
   RUN --layout L --episodes N --json`` on each test layout (in MuJoCo, never the run's
   kinematic training twin). ``--runs DIR...`` evaluates given runs instead of training (their
-  train time: the wall time of the last episode in ``metrics.csv``). Then per training rooms
-  and layout the median and range over seeds, and the targets: trained on generated rooms
+  train time: the wall time of the last episode in ``metrics.csv``). Then a
+  ``learned_summary`` line per training rooms and layout: the median and range over seeds,
+  and the targets: trained on generated rooms
   within 3,000,000 timesteps and 45 minutes, on seed-room-a coverage >= 0.95 and time to 95 %
   <= 1.0x boustrophedon (stretch <= 1.2x exact), elsewhere coverage >= 0.90 within the step
   limit.
@@ -33,13 +35,14 @@ evaluations: a run is evaluated with its own step limit).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from _record import add_arguments, record
 
 from robolab.cli import run_json
 
@@ -65,8 +68,8 @@ FIELDS = (
 )
 
 
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
+def _emit(**measurement: object) -> None:
+    record("learn_cleaner", **measurement)
 
 
 def _log(message: str) -> None:
@@ -98,7 +101,6 @@ def bench_baselines(episodes: int, layouts: list[str]) -> None:
             start = time.perf_counter()
             result = _evaluate(name, layout, episodes, "--env", "robolab/Cleaner-v0")
             _emit(
-                benchmark="learn_cleaner",
                 measurement="baseline",
                 policy=name,
                 env="robolab/Cleaner-v0",
@@ -121,6 +123,7 @@ def _train(seed: int, rooms: str, timesteps: int | None, overrides: list[str], r
 
 def _trained_on(run: str) -> str:
     from robolab.training import runs
+
     layout = str((runs.load_config(run).get("env_kwargs") or {}).get("layout", "seed-room-a"))
     return "generated" if layout.startswith("random") else layout
 
@@ -130,6 +133,7 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
     jobs: list[tuple[str, int | None, str, dict[str, Any]]] = []  # rooms, seed, run, training
     if args.runs:
         from robolab.training import runs
+
         for run in args.runs:
             config = runs.load_config(run)
             rows = runs.read_csv(Path(run) / runs.METRICS)  # the run's own clock
@@ -155,7 +159,6 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
             record = {"trained_on": rooms, "seed": seed, "run": run, "layout": layout, **info}
             table.setdefault((rooms, layout), []).append(record | result)
             _emit(
-                benchmark="learn_cleaner",
                 measurement="learned",
                 env=ENV,
                 algo="ppo",
@@ -192,7 +195,6 @@ def bench_learned(args: argparse.Namespace, root: str) -> list[str]:
         elif rooms == "generated":
             target = {"target": "coverage >= 0.90", "met": coverage >= 0.90}
         _emit(
-            benchmark="learn_cleaner",
             measurement="learned_summary",
             env=ENV,
             algo="ppo",
@@ -248,7 +250,6 @@ def bench_plot(
         panels[layout] = curves
     path = plot_coverage(panels, figure, title="coverage against simulated time")
     _emit(
-        benchmark="learn_cleaner",
         measurement="plot",
         path=str(path),
         learned_run=run,
@@ -278,6 +279,7 @@ def main() -> None:
         "--bounce-seconds", type=float, default=None, help="plot: random bounce's sim time"
     )
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="training settings")
+    add_arguments(parser)
     args = parser.parse_args()
     args.layouts = args.layouts.split(",")
     chosen = args.only.split(",")

@@ -35,7 +35,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
-from _record import record
+from _record import add_arguments, record
 
 import robolab  # noqa: F401
 from robolab.cli import run_json
@@ -252,6 +252,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10_000)
     parser.add_argument("--run", default=None, help="a Q-learning run on seed-room-wind to analyse")
     parser.add_argument("--only", choices=PARTS, default=None, help="one part")
+    add_arguments(parser)
     args = parser.parse_args()
     if args.only in (None, "greedy"):
         bench_greedy(args.episodes, args.run)

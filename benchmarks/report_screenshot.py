@@ -10,8 +10,10 @@ It opens the page in headless chromium through selenium and chromium-driver (as
 pixels, keeps the top of the page (title, comparison table, the first plots), scales it to
 ``--scale-to`` pixels wide and stores it as a palette PNG (``--colours``), which keeps a page of
 text and flat plots sharp at a small size. It refuses a blank page (no console errors, every
-image decoded, some contrast) and a file over ``--max-kb``. One JSON object on stdout: the
-file, its size in pixels and bytes.
+image decoded, some contrast) and a file over ``--max-kb``. One JSON object on stdout and in
+``benchmarks/results/report_screenshot.jsonl``: the file, its size in pixels and bytes, with
+when, on which commit and by which command it was taken. ``make bench`` skips this script: it
+photographs a page named on its command line.
 
 Needs: ``apt-get install chromium chromium-driver``, ``pip install selenium pillow``.
 """
@@ -20,9 +22,10 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import shutil
 from pathlib import Path
+
+from _record import add_arguments, record
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = ("/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome")
@@ -101,6 +104,7 @@ def main() -> None:
     parser.add_argument("--scale-to", type=int, default=900, help="PNG width in pixels")
     parser.add_argument("--colours", type=int, default=128, help="PNG palette size")
     parser.add_argument("--max-kb", type=float, default=300.0)
+    add_arguments(parser)
     args = parser.parse_args()
     data, size = shrink(screenshot(args.page, args.width, args.height), args.scale_to, args.colours)
     if len(data) > 1024 * args.max_kb:
@@ -111,7 +115,16 @@ def main() -> None:
     from robolab.fileio import atomic_write_bytes
 
     atomic_write_bytes(args.out, data)
-    print(json.dumps({"file": str(args.out), "pixels": list(size), "bytes": len(data)}))
+    out = args.out.resolve()
+    shown = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    record(
+        "report_screenshot",
+        measurement="figure",
+        file=str(shown),
+        page=str(args.page),
+        pixels=list(size),
+        bytes=len(data),
+    )
 
 
 if __name__ == "__main__":
