@@ -22,21 +22,49 @@ from _tables import Column, Page, Table  # noqa: E402
 
 
 def test_every_generated_table_is_what_the_committed_results_give() -> None:
-    out, _ = _tables.generated()
-    stale = [
-        str(p.relative_to(ROOT)) for p, t in out.items() if not p.is_file() or p.read_text() != t
-    ]
+    """The docs' tables and the README's headline block are what `make results` makes."""
+    out, skipped = _tables.generated()
+    assert skipped == []
+    assert ROOT / "README.md" in out
+    stale = [str(p.relative_to(ROOT)) for p in _tables.stale(out)]
     assert stale == [], "run `make results` and commit what it writes"
 
 
-def test_every_generated_page_has_its_results_and_every_result_file_its_page() -> None:
-    generated = {p.stem for p in _tables.DOCS_RESULTS.glob("*.md") if _tables.is_generated(p)}
-    specified = {s for s, page in _pages.PAGES.items() if page.render() is not None}
-    assert generated == specified
-    # a results file nobody turns into a table is a measurement nobody sees
+def test_every_results_file_has_a_page_and_every_page_is_generated() -> None:
+    # a results file nobody turns into a table is a measurement nobody sees: declare its page
+    # in benchmarks/_pages.py (see its docstring)
     shown = {s for page in _pages.PAGES.values() for s in page.scripts}
-    handwritten = {"learn_cleaner", "estimation", "estimates", "localisation"}
-    assert {p.stem for p in _tables.RESULTS.glob("*.jsonl")} - shown - handwritten == set()
+    unshown = {p.stem for p in _tables.RESULTS.glob("*.jsonl")} - shown
+    assert unshown == set(), "results files without a page in benchmarks/_pages.py"
+    generated = {p.stem for p in _tables.DOCS_RESULTS.glob("*.md") if _tables.is_generated(p)}
+    assert generated == set(_pages.PAGES)
+    # and every page is on the results page
+    results_page = _tables.RESULTS_PAGE.read_text()
+    assert [s for s in _pages.PAGES if f"_results/{s}.md" not in results_page] == []
+
+
+def test_every_benchmark_script_records_through_the_one_writer() -> None:
+    for path in sorted((ROOT / "benchmarks").glob("[!_]*.py")):
+        text = path.read_text()
+        assert "from _record import add_arguments, record" in text, path.name
+        assert "add_arguments(parser)" in text, f"{path.name}: no --no-record"
+        # its lines go through record(), never printed by the script itself
+        assert "json.dumps" not in text, path.name
+
+
+def test_a_table_that_differs_from_its_results_is_found(tmp_path: Path) -> None:
+    results, pages_dir = tmp_path / "results", tmp_path / "pages"
+    results.mkdir()
+    pages_dir.mkdir()
+    _write(results, "s", [_line("t", measurement="speed", env="A", rate=100, cost=0.5)])
+    pages = {"s": Page("s", (TABLE,))}
+    out, _ = _tables.generated(results, pages_dir, tmp_path / "README.md", pages, ())
+    for path, text in out.items():
+        path.write_text(text)
+    assert _tables.stale(out) == []
+    page = pages_dir / "s.md"
+    page.write_text(page.read_text().replace("| A | 100 |", "| A | 120 |"))
+    assert _tables.stale(out) == [page]
 
 
 def test_every_committed_line_says_when_where_and_how() -> None:
@@ -92,6 +120,24 @@ def test_a_bad_line_is_named_by_file_and_line(tmp_path: Path) -> None:
     path.write_text("[1, 2]\n")
     with pytest.raises(_tables.ResultsError, match=r"x\.jsonl:1: a JSON object"):
         _tables.read_lines(path)
+
+
+def test_make_results_names_the_damaged_line_and_writes_nothing(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    results, pages_dir = tmp_path / "results", tmp_path / "pages"
+    results.mkdir()
+    pages_dir.mkdir()
+    monkeypatch.setattr(_tables, "RESULTS", results)
+    monkeypatch.setattr(_tables, "DOCS_RESULTS", pages_dir)
+    monkeypatch.setattr(_tables, "README", tmp_path / "README.md")
+    good = json.dumps(_line("t", measurement="baseline", policy="exact", layout="seed-office"))
+    (results / "cleaner.jsonl").write_text(good + "\n" + good[:-9] + "\n")
+    assert _tables.main([]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("make results: error: ")
+    assert "cleaner.jsonl:2: not a JSON line" in err and "Traceback" not in err
+    assert list(pages_dir.iterdir()) == []
 
 
 # --- rows and history ------------------------------------------------------------------------
@@ -156,14 +202,21 @@ def test_figures_from_a_run_that_was_not_kept_say_so() -> None:
     assert "| A | 100 | 80 (2026-12-24, `c0`, not re-run) | - |" in text
 
 
-def test_no_line_no_table_and_no_results_no_page(tmp_path: Path) -> None:
+def test_a_table_not_measured_yet_says_how_to_measure_it(tmp_path: Path) -> None:
     assert TABLE.render(_runs(_line("t", measurement="other"))) is None
-    page = Page("nothing", (TABLE,))
-    assert page.render(tmp_path) is None
+    part = Table("p", where={"measurement": "part"}, key=(), columns=(), command="python b.py -p")
+    page = Page("nothing", (TABLE, part))
+    assert not page.measured(tmp_path)
+    text = page.render(tmp_path)
+    assert (
+        "<!-- table t -->\nNot measured yet: `python benchmarks/nothing.py` measures it "
+        "(into `benchmarks/results/nothing.jsonl`).\n<!-- /table t -->"
+    ) in text
+    assert "Not measured yet: `python b.py -p`" in text
     out, skipped = _tables.generated(
         tmp_path, tmp_path / "pages", tmp_path / "README.md", {"nothing": page}, ()
     )
-    assert out == {} and "left as it is" in skipped[0]
+    assert out == {tmp_path / "pages" / "nothing.md": text} and skipped == []
 
 
 def test_a_page_is_its_tables_between_markers(tmp_path: Path) -> None:
@@ -240,8 +293,28 @@ def test_a_readme_without_markers_is_left_alone_with_a_message(tmp_path: Path) -
     assert any("no <!-- results:headline -->" in s for s in skipped)
     readme.write_text(f"# robolab\n\n{START}\n{END}\n")
     out, _ = _tables.generated(tmp_path, tmp_path, readme, {}, _pages.HEADLINE)
-    assert "| no results recorded yet |" in out[readme]
-    assert "[Results](docs/results.md)" in out[readme]
+    # no results: every row says what measures it, and nothing is made up
+    rows = [li for li in out[readme].splitlines() if li.startswith("| [")]
+    assert len(rows) == len(_pages.HEADLINE)
+    assert all("| not measured yet: `python benchmarks/" in row for row in rows)
+    assert "Measured" not in out[readme]
+
+
+def test_headings_give_the_anchors_github_gives_them(tmp_path: Path) -> None:
+    assert (
+        _tables.github_anchor("Stepping the envs (`benchmarks/env_step.py`)")
+        == "stepping-the-envs-benchmarksenv_steppy"
+    )
+    assert (
+        _tables.github_anchor("The cleaner: speed, exact optima")
+        == "the-cleaner-speed-exact-optima"
+    )
+    page = tmp_path / "results.md"
+    page.write_text("# Results\n\n(x)=\n## Speed (`benchmarks/env_step.py`)\n\ntext\n")
+    assert _tables.sections(page) == {"env_step": "speed-benchmarksenv_steppy"}
+    row = _tables.Headline("speed", "cleaner", lambda runs: None)
+    with pytest.raises(_tables.ResultsError, match="no heading naming `benchmarks/cleaner.py`"):
+        _tables.headline([row], tmp_path, page)
 
 
 def _write(folder: Path, script: str, lines: list[dict]) -> None:
@@ -249,14 +322,28 @@ def _write(folder: Path, script: str, lines: list[dict]) -> None:
 
 
 def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> None:
-    summary = {"measurement": "summary", "policy": "unknown", "mode": "deterministic"}
+    summary = {"measurement": "learned_summary", "trained_on": "generated", "seeds": [0, 1, 2]}
     _write(
         tmp_path,
         "learn_cleaner",
         [
-            _line("t0", **summary, layout="seed-room-a", mean_time_to_goal={"median": 80.0}),
-            _line("t1", **summary, layout="seed-room-a", mean_time_to_goal={"median": 71.0}),
-            _line("t1", **summary, layout="seed-office", mean_time_to_goal={"median": 438.5}),
+            _line("t0", "c0", **summary, layout="seed-room-a", mean_time_to_goal={"median": 80.0}),
+            _line(
+                "t1",
+                **summary,
+                layout="seed-room-a",
+                mean_time_to_goal={"median": 71.0},
+                time_over_boustrophedon={"median": 0.86},
+            ),
+            _line(
+                "t1",
+                **summary,
+                layout="seed-office",
+                mean_time_to_goal={"median": 438.5},
+                time_over_boustrophedon={"median": 1.09},
+            ),
+            # trained on one room: not the headline's figure
+            _line("t1", **{**summary, "trained_on": "seed-room-a"}, layout="seed-room-a"),
         ],
     )
     comparison = {"measurement": "comparison", "noise_scale": 1.0, "mode": "open-loop"}
@@ -278,11 +365,25 @@ def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> No
         ],
     )
     text = _tables.headline(_pages.HEADLINE, tmp_path)
-    assert "| `unknown` 71 s / 438.5 s |" in text.replace("71.0", "71")
+    rows = {li.split("](")[0].lstrip("| ["): li for li in text.splitlines() if li.startswith("| [")}
+    learned = next(v for k, v in rows.items() if k.startswith("learned cleaner"))
+    assert "| 71 s / 438.5 s (0.86x / 1.09x the boustrophedon follower's; median of 3 seeds) |" in (
+        learned
+    )
+    assert "(docs/results.md#learning-to-clean-benchmarkslearn_cleanerpy)" in learned
     assert "Kalman filter 0.0255 m/s and 0.0381 rad/s; finite differences 0.141 m/s" in text
-    assert "| 53.95 s / 243.7 s | 2026-12-24, `abc1234` |" in text
-    # no results of a benchmark: its row is left out, not made up
-    assert "boustrophedon" not in text and "IQM" not in text
+    exact = next(v for k, v in rows.items() if k.startswith("exact-walk follower"))
+    assert exact.endswith("| 53.95 s / 243.7 s | 2 |")
+    # each run once, numbered, with when, the machine, the commit and the command
+    notes = [li for li in text.splitlines() if li[:3] in ("1. ", "2. ", "3. ")]
+    assert notes[1] == (
+        "2. Measured 2026-12-24 09:00 UTC on 2 cores (CPU X), commit `abc1234`: `python b.py`."
+    )
+    assert len(notes) == 3
+    # no results of a benchmark: its row says what measures it, no figure is made up
+    bous = next(v for k, v in rows.items() if k.startswith("boustrophedon"))
+    assert bous.endswith("| not measured yet: `python benchmarks/cleaner.py` | - |")
+    assert "IQM of the last evaluation](docs/results.md#sweeps" in text
 
 
 # --- the writer ------------------------------------------------------------------------------
