@@ -4,6 +4,41 @@ Each :class:`~_tables.Table` names the lines it takes (``where``), the fields th
 (``key``) and its columns, each a JSON field of those lines (or a function of the line) and how
 it is written. The words of a row label come from the measurement's own fields; what a figure
 means is said in ``docs/results.md``, around the tables.
+
+Adding a benchmark's tables:
+
+1. The script records each measurement with ``record("<script>", measurement="<kind>", ...)``
+   from ``_record.py`` and gives its parser ``add_arguments`` (``--no-record``).
+2. Here, a :class:`~_tables.Page` named after the script with a table per kind of line, and
+   the page in :data:`PAGES`::
+
+       TRAIN_OVERHEAD = Page(
+           "train_overhead",
+           (
+               Table(
+                   "steps",
+                   where={"measurement": "overhead"},
+                   key=("env", "algo"),
+                   columns=(
+                       Column("env", "env", code),
+                       Column("algorithm", "algo"),
+                       Column("overhead a step", "overhead_us", num(1, " us"), history=True),
+                   ),
+               ),
+           ),
+       )
+
+   ``history=True`` puts beside a figure the one it replaced (measured on another commit).
+3. A section of ``docs/results.md`` whose heading names ``benchmarks/<script>.py`` and includes
+   ``_results/<script>.md`` (whole, or one table between ``<!-- table NAME -->`` and
+   ``<!-- /table NAME -->``), with the prose that says what the figures mean.
+4. ``make results`` writes ``docs/_results/<script>.md``: a table whose lines are not in the
+   results yet says so, with the command that measures it (``Table.command``, or the script
+   with its defaults). ``tests/test_results.py`` fails while a results file has no page or a
+   page differs from what its results give.
+
+A row of the README's headline is a :class:`~_tables.Headline` in :data:`HEADLINE`: what it
+shows, the results file and a function from that file's runs to the figure.
 """
 
 from __future__ import annotations
@@ -1104,6 +1139,339 @@ MARKOV = Page(
 )
 
 
+# --- estimation ------------------------------------------------------------------------------
+
+ESTIMATOR_NAMES = {
+    "fd": "finite differences",
+    "kf": "Kalman filter",
+    "sskf": "steady-state KF",
+    "ekf": "EKF",
+    "ukf": "UKF",
+    "lmmse": "LMMSE",
+    "filterpy.KalmanFilter": "bare `filterpy.kalman.KalmanFilter`",
+}
+
+
+def _estimator(line: Mapping[str, Any]) -> str:
+    name = ESTIMATOR_NAMES.get(line["estimator"], f"`{line['estimator']}`")
+    if line.get("use_controls") is False:
+        name += ", on the readings alone"
+    elif line["estimator"] == "lmmse":
+        name += ", readings and controls"
+    return name
+
+
+def _estimator_order(line: Mapping[str, Any]) -> Any:
+    names = list(ESTIMATOR_NAMES)
+    return (
+        line.get("noise_scale") or 0,
+        line.get("mode") != "open-loop",
+        names.index(line["estimator"]) if line["estimator"] in names else len(names),
+        line.get("use_controls") is False,
+    )
+
+
+def _anees(line: Mapping[str, Any]) -> str:
+    band = line.get("anees_band") or [None, None]
+    if line.get("anees") is None:
+        return "-"
+    inside = "" if line.get("anees_inside") else ", outside"
+    return f"{sig(line['anees'])} [{sig(band[0])}, {sig(band[1])}]{inside}"
+
+
+def _target_value(line: Mapping[str, Any]) -> str:
+    if line.get("worst_deviation") is not None:
+        ratios = dict(zip(line.get("components", []), line.get("ratio", []), strict=True))
+        return (
+            f"worst {percent(1)(line['worst_deviation'])} off over {line.get('runs')} runs "
+            f"(empirical / theoretical MSE: {_named(ratios, 3)})"
+        )
+    if line.get("band") is not None:
+        return f"{sig(line.get('value'))} in [{sig(line['band'][0])}, {sig(line['band'][1])}]"
+    return sig(line.get("value"))
+
+
+ESTIMATION = Page(
+    "estimation",
+    (
+        Table(
+            "comparison",
+            title="The cart-pole's state from its encoders",
+            where={"measurement": "comparison"},
+            key=("noise_scale", "mode", "estimator", "use_controls"),
+            order=_estimator_order,
+            columns=(
+                Column("noise scale", "noise_scale", sig),
+                Column("mode", "mode"),
+                Column("estimator", _estimator),
+                Column("RMSE x_dot [m/s]", "rmse.x_dot", sig, history=True),
+                Column("RMSE theta_dot [rad/s]", "rmse.theta_dot", sig, history=True),
+                Column("ANEES [95 % band]", _anees),
+                Column("us a step", "us_per_step", sig),
+                Column("runs balanced", "balanced_fraction", percent(0)),
+                Column("runs", "runs"),
+            ),
+        ),
+        Table(
+            "timing",
+            title="The cost of a step (predict + update)",
+            where={"measurement": "timing"},
+            key=("estimator",),
+            order=lambda line: (
+                list(ESTIMATOR_NAMES).index(line["estimator"])
+                if line["estimator"] in ESTIMATOR_NAMES
+                else len(ESTIMATOR_NAMES)
+            ),
+            columns=(
+                Column("estimator", _estimator),
+                Column("us a step", "us_per_step", num(1), history=True),
+                Column("over the bare filterpy KF", "vs_filterpy", times()),
+                Column("steps timed", "steps", num()),
+            ),
+        ),
+        Table(
+            "targets",
+            title="Targets",
+            where={"measurement": "target"},
+            key=("target", "measured_on"),
+            columns=(
+                Column("target", "target"),
+                Column("measured on", "measured_on"),
+                Column("value", _target_value),
+                Column("met", "met", met),
+            ),
+        ),
+    ),
+)
+
+
+# --- estimates -------------------------------------------------------------------------------
+
+POSE_SOURCES = {"true": "the simulator's truth", "ekf": "EKF", "dead-reckoning": "dead reckoning"}
+
+
+def _thousandths(field: str) -> Any:
+    """A field in m or rad as mm or mrad."""
+    return lambda line: None if get(line, field) is None else get(line, field) * 1000
+
+
+def _pose_order(line: Mapping[str, Any]) -> Any:
+    source = line.get("pose_source")
+    return (
+        line.get("layout") != "seed-room-a",
+        line.get("layout"),
+        str(line.get("policy")),
+        list(POSE_SOURCES).index(source) if source in POSE_SOURCES else 3,
+        line.get("seed"),
+    )
+
+
+def _to_95(line: Mapping[str, Any]) -> str:
+    value = line.get("seconds_to_95")
+    return "never" if value is None else f"{sig(value)} s"
+
+
+ESTIMATES = Page(
+    "estimates",
+    (
+        Table(
+            "cleaner",
+            title="A policy steering from each pose source",
+            where={"measurement": "cleaner_pose_source"},
+            key=("layout", "policy", "pose_source", "seed"),
+            order=_pose_order,
+            command="python benchmarks/estimates.py --only cleaner",
+            columns=(
+                Column("layout", "layout"),
+                Column("policy", _label(POLICY_NAMES, "policy")),
+                Column("pose source", _label(POSE_SOURCES, "pose_source")),
+                Column("seed", "seed"),
+                Column("steps", "steps", num()),
+                Column("coverage", "coverage", num(3), history=True),
+                Column("time to 95 %", _to_95, history=True),
+                Column("position RMSE, mm", _thousandths("rmse_position"), num(1)),
+                Column("heading RMSE, mrad", _thousandths("rmse_heading"), num(1)),
+                Column("collisions", "collisions", num()),
+            ),
+        ),
+        Table(
+            "tiles",
+            title="The tile cleaner on its own localiser",
+            where={"measurement": "tiles_pose_source"},
+            key=("layout", "policy", "pose_source", "seed"),
+            order=_pose_order,
+            command="python benchmarks/estimates.py --only tiles",
+            columns=(
+                Column("layout", "layout"),
+                Column("policy", _label({"exact": "the exact walk as tile moves"}, "policy")),
+                Column("pose source", _label(POSE_SOURCES, "pose_source")),
+                Column("seed", "seed"),
+                Column("moves", "moves", num()),
+                Column(
+                    "coverage: true / believed",
+                    lambda line: (
+                        f"{num(3)(line.get('coverage'))} / {num(3)(line.get('coverage_believed'))}"
+                    ),
+                    history=True,
+                ),
+                Column("time to 95 %", _to_95, history=True),
+                Column(
+                    "position error at a move's end, mm: mean / max",
+                    lambda line: (
+                        "-"
+                        if line.get("pose_source") == "true"
+                        else f"{num(1)(1000 * line['position_error_mean'])} / "
+                        f"{num(1)(1000 * line['position_error_max'])}"
+                    ),
+                ),
+                Column("collisions", "collisions", num()),
+            ),
+        ),
+        Table(
+            "cartpole",
+            title="Q-learning on the truth, on raw readings, on the Kalman estimate",
+            where={"measurement": "cartpole_observe_summary"},
+            key=("observe", "episodes"),
+            order=lambda line: (
+                ["true", "raw", "kf"].index(line["observe"])
+                if line["observe"] in ("true", "raw", "kf")
+                else 3
+            ),
+            command="python benchmarks/estimates.py --only cartpole",
+            columns=(
+                Column(
+                    "observation",
+                    _label(
+                        {
+                            "true": "the simulator's state",
+                            "raw": "raw readings (`RawObservation`)",
+                            "kf": "the Kalman estimate (`KalmanObservation`)",
+                        },
+                        "observe",
+                    ),
+                ),
+                Column("training episodes", "episodes", num()),
+                Column("seeds", "seeds"),
+                Column("mean return", "mean_return", num(1), history=True),
+                Column(
+                    "each seed", lambda line: ", ".join(num(1)(r) for r in line.get("returns", []))
+                ),
+            ),
+        ),
+    ),
+)
+
+
+# --- learn_cleaner ---------------------------------------------------------------------------
+
+LEARN_LAYOUTS = ("seed-room-a", "seed-room-b", "seed-room-wind", "seed-office")
+
+
+def _learn_order(line: Mapping[str, Any]) -> Any:
+    layout = line.get("layout")
+    return (
+        line.get("trained_on") != "generated",
+        str(line.get("trained_on")),
+        LEARN_LAYOUTS.index(layout) if layout in LEARN_LAYOUTS else len(LEARN_LAYOUTS),
+        str(line.get("policy")),
+        line.get("seed") if line.get("seed") is not None else -1,
+    )
+
+
+def _learn_target(line: Mapping[str, Any]) -> str:
+    if line.get("target") is None:
+        return "-"
+    verdict = met(line.get("met"))
+    if line.get("stretch_met") is not None:
+        verdict += f"; the stretch {met(line['stretch_met'])}"
+    return f"{line['target']}: {verdict}"
+
+
+LEARN_CLEANER = Page(
+    "learn_cleaner",
+    (
+        Table(
+            "learned",
+            title="PPO on tile moves, evaluated in MuJoCo: median over seeds (min to max)",
+            where={"measurement": "learned_summary"},
+            key=("trained_on", "layout"),
+            order=_learn_order,
+            command="python benchmarks/learn_cleaner.py --only learned",
+            columns=(
+                Column("trained on", lambda line: f"{line['trained_on']} rooms"),
+                Column("layout", "layout"),
+                Column("seeds", "seeds"),
+                Column("coverage", "mean_coverage", spread(3), history=True),
+                Column("time to 95 %, s", "mean_time_to_goal", spread(1), history=True),
+                Column("/ boustrophedon", "time_over_boustrophedon", spread(2)),
+                Column("/ exact walk", "time_over_exact", spread(2)),
+                Column("training, s", "train_seconds", spread()),
+                Column("target", _learn_target),
+            ),
+        ),
+        Table(
+            "seeds",
+            title="Each seed",
+            where={"measurement": "learned"},
+            key=("trained_on", "seed", "layout"),
+            order=_learn_order,
+            command="python benchmarks/learn_cleaner.py --only learned",
+            columns=(
+                Column("trained on", lambda line: f"{line['trained_on']} rooms"),
+                Column("seed", "seed"),
+                Column("layout", "layout"),
+                Column("episodes", "episodes"),
+                Column("coverage", "mean_coverage", num(3), history=True),
+                Column("reached 95 %", "reached_fraction", percent(0)),
+                Column("time to 95 %", "mean_time_to_goal", as_written(" s"), history=True),
+                Column("timesteps", "timesteps", num()),
+                Column("training, s", "train_seconds", num()),
+            ),
+        ),
+        Table(
+            "baselines",
+            title="The followers and random bounce in `Cleaner-v0`",
+            where={"measurement": "baseline"},
+            key=("policy", "layout"),
+            order=lambda line: (
+                list(POLICY_NAMES).index(line["policy"]) if line["policy"] in POLICY_NAMES else 3,
+                LEARN_LAYOUTS.index(line["layout"]) if line["layout"] in LEARN_LAYOUTS else 4,
+            ),
+            command="python benchmarks/learn_cleaner.py --only baselines",
+            columns=(
+                Column("policy", _label(POLICY_NAMES, "policy")),
+                Column("layout", "layout"),
+                Column("episodes", "episodes"),
+                Column("coverage", "mean_coverage", num(3), history=True),
+                Column("reached 95 %", "reached_fraction", percent(0)),
+                Column("time to 95 %", "mean_time_to_goal", as_written(" s"), history=True),
+            ),
+        ),
+    ),
+)
+
+
+# --- report_screenshot -----------------------------------------------------------------------
+
+REPORT_SCREENSHOT = Page(
+    "report_screenshot",
+    (
+        Table(
+            "figure",
+            title="The screenshot of a report page",
+            where={"measurement": "figure"},
+            key=("file",),
+            command="python benchmarks/report_screenshot.py REPORT.html",
+            columns=(
+                Column("file", "file", code),
+                Column("page", "page", code),
+                Column("pixels", lambda line: " x ".join(map(str, line.get("pixels", [])))),
+                Column("KB", lambda line: line["bytes"] / 1024, num(0), history=True),
+            ),
+        ),
+    ),
+)
+
 PAGES: dict[str, Page] = {
     page.script: page
     for page in (
@@ -1117,6 +1485,10 @@ PAGES: dict[str, Page] = {
         TEAM,
         SWEEP,
         MARKOV,
+        ESTIMATION,
+        ESTIMATES,
+        LEARN_CLEANER,
+        REPORT_SCREENSHOT,
     )
 }
 
@@ -1149,24 +1521,24 @@ def _follower(policy: str) -> Any:
     return figure
 
 
-def _learned_cleaners(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
-    """The learned cleaners' time to 95 % (median over seeds) on the headline layouts, from the
-    newest ``summary`` line of each policy and layout of ``learn_cleaner.py``."""
-    summaries: dict[tuple[str, str], tuple[dict[str, Any], Run]] = {}
-    for run in runs:
-        for line in run.lines:
-            if line.get("measurement") == "summary" and line.get("layout") in HEADLINE_LAYOUTS:
-                summaries[(line.get("policy"), line["layout"])] = (line, run)
-    policies = list(dict.fromkeys(policy for policy, _ in summaries))
-    parts, used = [], []
-    for policy in policies:
-        found = [summaries.get((policy, la)) for la in HEADLINE_LAYOUTS]
-        if None in found:
-            continue
-        times_ = [_seconds(get(line, "mean_time_to_goal.median")) for line, _ in found]
-        parts.append(f"`{policy}` {' / '.join(times_)}")
-        used += [run for _, run in found]
-    return ("; ".join(parts), used) if parts else None
+def _learned_cleaner(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+    """The learned cleaner's time to 95 % on the headline layouts, median over seeds, and its
+    ratio to the boustrophedon follower: the newest ``learned_summary`` lines of
+    ``learn_cleaner.py`` for the policies trained on generated rooms."""
+    found = [
+        newest(runs, measurement="learned_summary", trained_on="generated", layout=la)
+        for la in HEADLINE_LAYOUTS
+    ]
+    if None in found:
+        return None
+    times_ = " / ".join(_seconds(get(line, "mean_time_to_goal.median")) for line, _ in found)
+    ratios = " / ".join(times(2)(get(line, "time_over_boustrophedon.median")) for line, _ in found)
+    seeds = {len(line.get("seeds") or []) for line, _ in found}
+    return (
+        f"{times_} ({ratios} the boustrophedon follower's; median of "
+        f"{'/'.join(map(str, sorted(seeds)))} seeds)",
+        [run for _, run in found],
+    )
 
 
 def _learners(env: str, field: str) -> Any:
@@ -1182,17 +1554,18 @@ def _learners(env: str, field: str) -> Any:
             return None
         ranked = sorted(rows.values(), key=lambda lr: -(get(lr[0], f"{field}.value") or 0))
         text_ = ", ".join(
-            f"{ALGO_NAMES.get(line['algo'], line['algo'].upper())} {sig(get(line, f'{field}.value'))}"
+            f"{ALGO_NAMES.get(line['algo'], line['algo'].upper())} "
+            f"{sig(get(line, f'{field}.value'))}"
             for line, _ in ranked
         )
-        seeds = {line.get("seeds") for line, _ in ranked}
+        seeds = sorted({line.get("seeds") for line, _ in ranked})
         return f"{text_} ({'/'.join(map(str, seeds))} seeds)", [run for _, run in ranked]
 
     return figure
 
 
 def _tabular_cartpole(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
-    found = newest(runs, measurement="cartpole_q_learning", seed=0)
+    found = newest(runs, measurement="cartpole_q_learning")
     if found is None:
         return None
     run = found[1]
@@ -1208,26 +1581,20 @@ def _tabular_cartpole(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
 def _estimators(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     """RMSE of the cart-pole's velocities from its encoders at the MJCF noise, open loop
     (``estimation.py``'s comparison lines)."""
-    rows: dict[str, tuple[dict[str, Any], Run]] = {}
-    for run in runs:
-        for line in run.lines:
-            if (
-                line.get("measurement") == "comparison"
-                and line.get("noise_scale") == 1.0
-                and line.get("mode") == "open-loop"
-                and line.get("estimator") in ("kf", "fd")
-            ):
-                rows[line["estimator"]] = (line, run)
-    if not rows:
-        return None
     names = {"kf": "Kalman filter", "fd": "finite differences"}
+    found = {
+        e: newest(runs, measurement="comparison", noise_scale=1.0, mode="open-loop", estimator=e)
+        for e in names
+    }
+    found = {e: f for e, f in found.items() if f is not None}
+    if not found:
+        return None
     parts = [
-        f"{names[e]} {sig(get(rows[e][0], 'rmse.x_dot'))} m/s and "
-        f"{sig(get(rows[e][0], 'rmse.theta_dot'))} rad/s"
-        for e in ("kf", "fd")
-        if e in rows
+        f"{names[e]} {sig(get(line, 'rmse.x_dot'))} m/s and "
+        f"{sig(get(line, 'rmse.theta_dot'))} rad/s"
+        for e, (line, _) in found.items()
     ]
-    return "; ".join(parts), [run for _, run in rows.values()]
+    return "; ".join(parts), [run for _, run in found.values()]
 
 
 def _optimum(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
@@ -1252,9 +1619,10 @@ def _env_step_speed(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
 
 HEADLINE: tuple[Headline, ...] = (
     Headline(
-        "learned cleaners, time to 95 % of seed-room-a / seed-office (median over seeds)",
+        "learned cleaner (PPO on generated rooms), time to 95 % of seed-room-a / seed-office",
         "learn_cleaner",
-        _learned_cleaners,
+        _learned_cleaner,
+        command="python benchmarks/learn_cleaner.py --only learned",
     ),
     Headline(
         "exact-walk follower, time to 95 % of seed-room-a / seed-office (MuJoCo)",
@@ -1282,6 +1650,7 @@ HEADLINE: tuple[Headline, ...] = (
         "cart-pole velocities from its encoders, RMSE (open loop, MJCF noise)",
         "estimation",
         _estimators,
+        command="python benchmarks/estimation.py --noise-scales 1",
     ),
     Headline(
         '`gymnasium.make("robolab/CartPole-v0")` against `InvertedPendulum-v5`',
