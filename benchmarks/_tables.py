@@ -127,16 +127,18 @@ class Run:
             return "on a machine not recorded"
         return f"on {cores or '?'} cores ({cpu or 'CPU not recorded'})"
 
-    def caption(self, labelled: bool = False) -> str:
-        """When, where, which commit and which command (after the run's label when the table
-        shows several runs)."""
+    def caption(self, labelled: bool = False, label: str | None = None) -> str:
+        """When, where, which commit and which command (after the run's label, or ``label``,
+        when the table shows several runs)."""
         command = f"`{self.command}`" if self.command else "a command not recorded"
+        labelled = labelled or label is not None
+        label = self.label() if label is None else label
         if self.source:
             text = f"{self.source}; {self.where()}: {command}."
-            return f"{self.label()}: {text}" if labelled else f"Not re-run: {text}"
+            return f"{label}: {text}" if labelled else f"Not re-run: {text}"
         when = _when(self.date)
         if labelled:
-            return f"{self.label()}: measured {when} {self.where()}: {command}."
+            return f"{label}: measured {when} {self.where()}: {command}."
         return f"Measured {when} {self.where()}, commit `{self.commit or '?'}`: {command}."
 
     def code_commit(self) -> str | None:
@@ -320,6 +322,15 @@ class Row:
     earlier: tuple[dict[str, Any], Run] | None
 
 
+def _labels(runs: Sequence[Run]) -> dict[int, str]:
+    """{run index: label} of the runs a table shows; numbered when two runs share a day and
+    a commit, so that each row's run can be told."""
+    labels = {run.index: run.label() for run in runs}
+    if len(set(labels.values())) < len(labels):
+        labels = {i: f"{label} ({n})" for n, (i, label) in enumerate(labels.items(), start=1)}
+    return labels
+
+
 def _before(column: Column, row: Row) -> str:
     """The figure a row's newest one replaced, with its run's day and commit; ``-`` when the
     row has none or the earlier line did not measure this column."""
@@ -407,7 +418,9 @@ class Table:
         if self.transpose:
             return self._render_transposed(max(rows, key=lambda r: r.run.index))
         with_history = any(c.history for c in self.columns) and any(r.earlier for r in rows)
-        several = len({r.run.index for r in rows}) > 1
+        shown = sorted({r.run.index: r.run for r in rows}.values(), key=lambda r: r.index)
+        several = len(shown) > 1
+        labels = _labels(shown)
         header: list[str] = []
         for c in self.columns:
             header.append(c.header)
@@ -423,14 +436,13 @@ class Table:
                 if c.history and with_history:
                     cells.append(_before(c, row))
             if several:
-                cells.append(row.run.label())
+                cells.append(labels[row.run.index])
             out.append("| " + " | ".join(cells) + " |")
-        shown = sorted({r.run.index: r.run for r in rows}.values(), key=lambda r: r.index)
         before = sorted(
             {r.earlier[1].index: r.earlier[1] for r in rows if r.earlier}.values(),
             key=lambda r: r.index,
         )
-        notes = [run.caption(labelled=several) for run in shown]
+        notes = [run.caption(label=labels[run.index] if several else None) for run in shown]
         if with_history:
             notes += [f"Before: {run.caption(labelled=True)}" for run in before]
         out.append("")

@@ -193,6 +193,18 @@ def test_a_run_again_on_the_same_commit_renews_a_figure_without_history() -> Non
     assert ": before" not in TABLE.render(runs[1:])
 
 
+def test_two_runs_of_one_day_and_commit_are_told_apart() -> None:
+    runs = _runs(
+        _line("t1", measurement="speed", env="A", rate=1, command="python b.py --only A"),
+        _line("t2", measurement="speed", env="B", rate=2, command="python b.py --only B"),
+    )
+    text = TABLE.render(runs)
+    assert "| A | 1 | - | 2026-12-24, `abc1234` (1) |" in text
+    assert "| B | 2 | - | 2026-12-24, `abc1234` (2) |" in text
+    assert "2026-12-24, `abc1234` (2): measured 2026-12-24 09:00 UTC" in text
+    assert text.count("`python b.py --only B`") == 1
+
+
 def test_figures_from_a_run_that_was_not_kept_say_so() -> None:
     source = "README.md at commit c0 (2026-12-10): measured then, its JSON lines were not kept"
     old = _line(None, "c0", measurement="speed", env="A", rate=80, source=source, machine=None)
