@@ -374,7 +374,12 @@ CLEANER = Page(
                 Column("simulated time", "simulated_seconds", as_written(" s"), history=True),
                 Column("time / exact walk", "time_over_exact", times()),
                 Column(
-                    "time / the 5 ms physics (`a1c5be7`)", "time_over_before_issue_11", times(3)
+                    "time / the 5 ms physics (`a1c5be7`)",
+                    # also under the name the lines of commit bb5c02a give it
+                    lambda line: line.get(
+                        "time_over_5ms_physics", line.get("time_over_before_issue_11")
+                    ),
+                    times(3),
                 ),
                 Column("collisions", "collisions", num()),
             ),
@@ -1002,7 +1007,7 @@ SWEEP = Page(
                     "same metrics.csv",
                     lambda line: line.get("same_metrics", line.get("same_metrics_as_local")),
                 ),
-                Column("load average", "load_average.0", num(1)),
+                Column("1-min load", "load_average.0", num(1)),
                 Column(
                     "target",
                     lambda line: (

@@ -1,14 +1,15 @@
 """Cleaner and GridRoom: step speed, coverage planners, and the physical baselines.
 
-Prints one JSON object per measurement, all measured in this one process:
+One JSON object per measurement (stdout and ``benchmarks/results/cleaner.jsonl``), all
+measured in this one process:
 
-* ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and ``robolab/CleanerMaps-v0``
-  under random actions, next to the bare physics (``mj_step(nstep=frame_skip)`` with the same
+* ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and
+  ``robolab/CleanerMaps-v0`` under random actions, next to the bare physics (``mj_step(nstep=frame_skip)`` with the same
   controls) and the ratio;
 * ``cleaner_side_by_side``: CPU us/step of ``Cleaner-v0`` and ``CleanerMaps-v0`` (random wheel
   speeds) and of ``CleanerTiles-v0`` (random tile moves, in MuJoCo) in this checkout and in an
-  older commit's code (``--baseline``, default ``a1c5be7``: main before issue 11's speed work;
-  ``--tiles-baseline``, default ``4c6db17``: the first main with tile moves), both loaded in
+  older commit's code (``--baseline``, default ``a1c5be7``: the 5 ms physics with cylinder
+  wheels; ``--tiles-baseline``, default ``4c6db17``: the first commit with tile moves), both loaded in
   this one process (the old ``robolab`` package is extracted with ``git archive`` under
   another name) and timed in interleaved rounds on the same actions, with the ratio;
 * ``gridroom_steps``: steps/s of ``gymnasium.make("robolab/GridRoom-v0")`` under random actions;
@@ -17,8 +18,8 @@ Prints one JSON object per measurement, all measured in this one process:
 * ``baseline``: on ``seed-room-a`` and ``seed-office``, the boustrophedon follower, the
   exact-walk follower and random bounce driving the MuJoCo cleaner: coverage reached and
   simulated time to the coverage goal (0.95), and the ratio of each to the exact follower;
-  the exact follower's also against its time before issue 11 changed the physics
-  (``EXACT_BEFORE_ISSUE_11``: 53.1 s and 239.2 s at 5 ms with cylinder wheels);
+  the exact follower's also against its time on the 5 ms physics with cylinder wheels of
+  ``a1c5be7`` (``EXACT_ON_5MS_PHYSICS``), which the 10 ms physics must keep within 2 %;
 * ``odometry_fit`` (``--only odometry-fit``): the slip terms of
   ``robolab.estimation.odometry.OdometryNoise`` fitted along seed-room-a's exact walk
   (:func:`robolab.estimation.odometry_fit.fit_odometry_noise`), the numbers its docstring quotes.
@@ -48,11 +49,12 @@ from robolab.controllers import TileWalkFollower, builtin_policy
 from robolab.layouts import BUILTIN, get_layout
 
 EPISODE_LIMITS = {"seed-room-a": 3000, "seed-office": 12000}  # control steps of 0.05 s
-# The exact follower's simulated seconds to 95 % on main a1c5be7 (timestep 5 ms x 10,
-# cylinder wheels): the physics of issue 11 must keep them within 2 %.
-EXACT_BEFORE_ISSUE_11 = {"seed-room-a": 53.1, "seed-office": 239.2}
+# The exact follower's simulated seconds to 95 % at commit a1c5be7 (timestep 5 ms x 10,
+# cylinder wheels): the 10 ms physics with sphere wheels must keep them within 2 %.
+EXACT_ON_5MS_PHYSICS = {"seed-room-a": 53.1, "seed-office": 239.2}
 # The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
-# machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
+# machine and can take longer than builtin_policy's 60 s on a loaded one; the walk does not
+# depend on the limit.
 PLAN_SECONDS = 1800.0
 
 
@@ -283,10 +285,10 @@ def bench_baselines(
         for name, result in results.items():
             extra = {}
             if name == "exact":
-                before = EXACT_BEFORE_ISSUE_11[layout]
+                before = EXACT_ON_5MS_PHYSICS[layout]
                 extra = {
-                    "seconds_before_issue_11": before,
-                    "time_over_before_issue_11": round(result["simulated_seconds"] / before, 4),
+                    "seconds_on_5ms_physics": before,
+                    "time_over_5ms_physics": round(result["simulated_seconds"] / before, 4),
                 }
             record(
                 "cleaner",

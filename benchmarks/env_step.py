@@ -8,7 +8,7 @@ Prints one JSON object per measurement, all measured in this one process:
   the same controls, reset (``mj_resetData``) at the same steps as the env's episodes ended;
 * ``peer``: ``gymnasium.make("InvertedPendulum-v5")``, random actions;
 
-then the ratios, with the targets of issue 2: unwrapped / bare <= 1.5 and
+then the ratios, with their targets: unwrapped / bare <= 1.5 and
 make(robolab) / make(InvertedPendulum-v5) >= 2 in steps per second.
 
 Each figure is the best of ``--repeats`` timed runs of ``--steps`` steps (the least-disturbed

@@ -7,8 +7,8 @@ Prints one JSON object per measurement, all measured in this one process, side b
 * ``cartpole``: the same with ``robolab/CartPole-v0`` (camera ``fixed``);
 * ``cleaner_top``: ``robolab/Cleaner-v0`` (camera ``top``, its painted floor and trail);
 * ``cartpole_old`` / ``cleaner_top_old``: the same with the model files of git revision
-  ``--old-models`` (default ``ebb8e4a``, before issue 9), read with ``git show``, so today's
-  and yesterday's figures come from one run on one machine;
+  ``--old-models`` (default ``ebb8e4a``, the scenes before they were drawn for software GL),
+  read with ``git show``, so the two models' figures come from one run on one machine;
 * ``cli_render``: ``robolab render`` end to end (``robolab.cli.render.record``: env, policy,
   overlays, ffmpeg H.264 encoding to an MP4 in a temporary directory), per frame written.
 
@@ -21,7 +21,7 @@ median over repeats of frames per second (wall clock), of the CPU time per frame
 process and its GL threads), and of the ratio to ``inverted_pendulum`` in the same repeat.
 
 Run: ``python benchmarks/render.py`` (or ``make bench``); ``--frames`` and ``--repeats`` trade
-time for steadiness. Targets of issue 9: ``cartpole`` ratio >= 1.0, ``cleaner_top`` >= 2x
+time for steadiness. Targets: ``cartpole`` ratio >= 1.0, ``cleaner_top`` >= 2x
 ``cleaner_top_old``.
 """
 

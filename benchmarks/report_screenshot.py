@@ -1,6 +1,6 @@
-"""The README's screenshot of a ``robolab report`` page, taken in headless Debian chromium.
+"""The Experiments guide's screenshot of a ``robolab report`` page, in headless Debian chromium.
 
-Usage (the README's figure)::
+Usage (the guide's figure)::
 
     robolab report /work/runs/sweeps/learning-tabular --out /tmp/stats3/report.html
     python benchmarks/report_screenshot.py /tmp/stats3/report.html

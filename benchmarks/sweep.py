@@ -1,4 +1,4 @@
-"""Sweep targets (issue 12), one JSON object per measurement, through ``robolab sweep`` itself.
+"""Sweep targets, one JSON object per measurement, through ``robolab sweep`` itself.
 
 The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x 10 seeds
 (``--episodes`` each, default 200, one greedy evaluation every 50 episodes).
@@ -37,7 +37,8 @@ The trials: 20 tabular trials, Q-learning and SARSA on ``robolab/CartPole-v0`` x
   figure for several ``reps`` costs one run.
 
 Run: ``python benchmarks/sweep.py`` (or ``make bench``); ``--only local,ray,resume,compare``.
-The machine's load average is reported with each figure: on a shared machine it moves them.
+Each line carries the machine's 1, 5 and 15-minute load (``load_average``): on a shared
+machine it moves the figures.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
-"""Tabular learning targets (issue 4), one JSON object per measurement, all in this process.
+"""Tabular learning targets, one JSON object per measurement, all in this process.
 
-* ``cartpole_q_learning``: per seed (0..4), what a user gets from the README's command,
+* ``cartpole_q_learning``: per seed (0..4), what a user gets from the Training guide's command,
   ``robolab train --env robolab/CartPole-v0 --algo q-learning --episodes 1000 --seed S``
   followed by ``robolab evaluate RUN --episodes 100``, run through ``robolab.cli.main``
   itself: the greedy mean return over 100 episodes of the policy the run hands back (its
@@ -45,7 +45,7 @@ def bench_cartpole(seeds: int, runs_root: Path) -> None:
     figures = []
     for seed in range(seeds):
         start = time.perf_counter()
-        # The README's command, word for word (plus where runs go and --json).
+        # The Training guide's command, word for word (plus where runs go and --json).
         train = run_json(
             "train",
             "--env",

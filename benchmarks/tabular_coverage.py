@@ -1,4 +1,4 @@
-"""GridRoom coverage with the shipped defaults (issue 11), one JSON object per measurement.
+"""GridRoom coverage with the shipped defaults, one JSON object per measurement.
 
 ``gridroom_coverage_run``: per room (``seed-room-a``, ``seed-room-b``) and seed, the run that
 ``robolab train --env robolab/GridRoom-v0 --algo q-learning env_kwargs.layout=ROOM

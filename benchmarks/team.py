@@ -1,4 +1,4 @@
-"""The team of cleaners (issue 13): one JSON object per measurement, in groups (``--only``).
+"""The team of cleaners: one JSON object per measurement, in groups (``--only``).
 
 ``team_plan``: :func:`robolab.planning.team_coverage` (what ``robolab plan --layout L
 --robots k --json`` runs) for k = 1, 2, 3 on seed-room-a and seed-office with a 120 s limit:
