@@ -305,14 +305,38 @@ def test_the_command_reference_has_every_subcommand() -> None:
 
 DIARY = re.compile(
     r"\bissues? #?\d+|(?:^|(?<=[\s(]))#[1-9]\d{0,3}\b(?![;\w])|\b(?:this|last|previous|earlier|later|a later) session\b"
-    r"|\bload average\b",
+    r"|\bload average\b|\b(?:the|an?|this|that) issue(?:'s|s)?\b|\bissue\s*:|\bre-measured\b",
     flags=re.I,
 )
 
 
+@pytest.mark.parametrize(
+    "narrated",
+    [
+        "re-measured on issue 11's physics",
+        "State estimators (issue: estimation)",
+        "``target``: the issue's targets",
+        "what this issue asks for",
+        "see #12 for the plan",
+        "as the previous session left it",
+        "Re-measured at load average 5",
+    ],
+)
+def test_the_narration_check_finds_the_work_told_as_a_story(narrated: str) -> None:
+    assert DIARY.search(narrated), narrated
+
+
+@pytest.mark.parametrize(
+    "plain", ["the lines of commit bb5c02a", "its 1-min load", "``load_average``", "tile #0x1f"]
+)
+def test_the_narration_check_lets_plain_text_be(plain: str) -> None:
+    assert DIARY.search(plain) is None, plain
+
+
 def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
-    """The hand-written pages, the env docstrings their pages are made of, and every module
-    of the packages (docstrings and comments) say what the code does, not how it came to be."""
+    """The hand-written pages, the env docstrings their pages are made of, every module of
+    the packages and every benchmark script (docstrings and comments) say what the code
+    does, not how it came to be."""
     pages = list(docs_blocks.doc_files())
     texts = {str(p.relative_to(ROOT)): p.read_text() for p in pages}
     for entry in ENTRIES:
@@ -322,6 +346,10 @@ def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
     for top in apipages.roots(ROOT):
         for path in Path(importlib.import_module(top).__file__).parent.rglob("*.py"):
             texts[str(path.relative_to(ROOT))] = path.read_text()
+    benchmarks = sorted((ROOT / "benchmarks").glob("*.py"))
+    assert len(benchmarks) > 10
+    for path in benchmarks:
+        texts[str(path.relative_to(ROOT))] = path.read_text()
     found = {k: [m.group(0) for m in DIARY.finditer(v)] for k, v in texts.items()}
     assert {k: v for k, v in found.items() if v} == {}
 
