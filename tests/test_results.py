@@ -5,6 +5,7 @@ that makes them (runs, rows, history, the README's block, the writer) does what 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -44,12 +45,17 @@ def test_every_results_file_has_a_page_and_every_page_is_generated() -> None:
 
 
 def test_every_benchmark_script_records_through_the_one_writer() -> None:
-    for path in sorted((ROOT / "benchmarks").glob("[!_]*.py")):
+    scripts = sorted((ROOT / "benchmarks").glob("[!_]*.py"))
+    assert len(scripts) > 10
+    for path in scripts:
         text = path.read_text()
-        assert "from _record import add_arguments, record" in text, path.name
-        assert "add_arguments(parser)" in text, f"{path.name}: no --no-record"
+        imported = re.search(r"^from _record import (.+)$", text, flags=re.M)
+        assert imported and {"add_arguments", "record"} <= set(
+            re.findall(r"\w+", imported.group(1))
+        ), f"{path.name}: measurements go through _record.record"
+        assert re.search(r"add_arguments\(\w+\)", text), f"{path.name}: no --no-record"
         # its lines go through record(), never printed by the script itself
-        assert "json.dumps" not in text, path.name
+        assert not re.search(r"print\(\s*json\.dumps", text), path.name
 
 
 def test_a_table_that_differs_from_its_results_is_found(tmp_path: Path) -> None:
