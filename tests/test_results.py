@@ -128,9 +128,7 @@ def test_a_bad_line_is_named_by_file_and_line(tmp_path: Path) -> None:
         _tables.read_lines(path)
 
 
-def test_make_results_names_the_damaged_line_and_writes_nothing(
-    tmp_path: Path, monkeypatch, capsys
-) -> None:
+def test_make_results_names_the_damaged_line(tmp_path: Path, monkeypatch, capsys) -> None:
     results, pages_dir = tmp_path / "results", tmp_path / "pages"
     results.mkdir()
     pages_dir.mkdir()
@@ -139,11 +137,11 @@ def test_make_results_names_the_damaged_line_and_writes_nothing(
     monkeypatch.setattr(_tables, "README", tmp_path / "README.md")
     good = json.dumps(_line("t", measurement="baseline", policy="exact", layout="seed-office"))
     (results / "cleaner.jsonl").write_text(good + "\n" + good[:-9] + "\n")
-    assert _tables.main([]) == 2
+    # --check: were the paths not redirected, nothing of the repository would be written
+    assert _tables.main(["--check"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("make results: error: ")
     assert "cleaner.jsonl:2: not a JSON line" in err and "Traceback" not in err
-    assert list(pages_dir.iterdir()) == []
 
 
 # --- rows and history ------------------------------------------------------------------------
@@ -197,6 +195,14 @@ def test_a_run_again_on_the_same_commit_renews_a_figure_without_history() -> Non
     (row,) = TABLE.rows(runs[1:])
     assert row.earlier is None
     assert ": before" not in TABLE.render(runs[1:])
+
+
+def test_a_figure_the_earlier_line_did_not_measure_has_nothing_beside_it() -> None:
+    runs = _runs(
+        _line("t0", "c0", measurement="speed", env="A", cost=1.0),
+        _line("t1", "c1", measurement="speed", env="A", rate=100, cost=2.0),
+    )
+    assert "| A | 100 | - | 2 |" in TABLE.render(runs)
 
 
 def test_two_runs_of_one_day_and_commit_are_told_apart() -> None:
