@@ -66,6 +66,12 @@ from _tables import (
 )
 
 
+def _rank(known: Sequence[Any] | Mapping[Any, Any], value: Any) -> int:
+    """Where ``value`` stands in ``known`` (a row order); what is not there comes last."""
+    known = list(known)
+    return known.index(value) if value in known else len(known)
+
+
 def _label(names: Mapping[str, str], field: str) -> Any:
     """A column of a label chosen by the value of ``field`` (the value itself if unnamed)."""
     return lambda line: names.get(get(line, field), get(line, field))
@@ -1167,11 +1173,10 @@ def _estimator(line: Mapping[str, Any]) -> str:
 
 
 def _estimator_order(line: Mapping[str, Any]) -> Any:
-    names = list(ESTIMATOR_NAMES)
     return (
         line.get("noise_scale") or 0,
         line.get("mode") != "open-loop",
-        names.index(line["estimator"]) if line["estimator"] in names else len(names),
+        _rank(ESTIMATOR_NAMES, line["estimator"]),
         line.get("use_controls") is False,
     )
 
@@ -1222,11 +1227,7 @@ ESTIMATION = Page(
             title="The cost of a step (predict + update)",
             where={"measurement": "timing"},
             key=("estimator",),
-            order=lambda line: (
-                list(ESTIMATOR_NAMES).index(line["estimator"])
-                if line["estimator"] in ESTIMATOR_NAMES
-                else len(ESTIMATOR_NAMES)
-            ),
+            order=lambda line: _rank(ESTIMATOR_NAMES, line["estimator"]),
             columns=(
                 Column("estimator", _estimator),
                 Column("us a step", "us_per_step", num(1), history=True),
@@ -1261,14 +1262,20 @@ def _thousandths(field: str) -> Any:
 
 
 def _pose_order(line: Mapping[str, Any]) -> Any:
-    source = line.get("pose_source")
     return (
         line.get("layout") != "seed-room-a",
         line.get("layout"),
         str(line.get("policy")),
-        list(POSE_SOURCES).index(source) if source in POSE_SOURCES else 3,
+        _rank(POSE_SOURCES, line.get("pose_source")),
         line.get("seed"),
     )
+
+
+OBSERVATIONS = {
+    "true": "the simulator's state",
+    "raw": "raw readings (`RawObservation`)",
+    "kf": "the Kalman estimate (`KalmanObservation`)",
+}
 
 
 def _to_95(line: Mapping[str, Any]) -> str:
@@ -1337,24 +1344,10 @@ ESTIMATES = Page(
             title="Q-learning on the truth, on raw readings, on the Kalman estimate",
             where={"measurement": "cartpole_observe_summary"},
             key=("observe", "episodes"),
-            order=lambda line: (
-                ["true", "raw", "kf"].index(line["observe"])
-                if line["observe"] in ("true", "raw", "kf")
-                else 3
-            ),
+            order=lambda line: _rank(OBSERVATIONS, line["observe"]),
             command="python benchmarks/estimates.py --only cartpole",
             columns=(
-                Column(
-                    "observation",
-                    _label(
-                        {
-                            "true": "the simulator's state",
-                            "raw": "raw readings (`RawObservation`)",
-                            "kf": "the Kalman estimate (`KalmanObservation`)",
-                        },
-                        "observe",
-                    ),
-                ),
+                Column("observation", _label(OBSERVATIONS, "observe")),
                 Column("training episodes", "episodes", num()),
                 Column("seeds", "seeds"),
                 Column("mean return", "mean_return", num(1), history=True),
@@ -1377,7 +1370,7 @@ def _learn_order(line: Mapping[str, Any]) -> Any:
     return (
         line.get("trained_on") != "generated",
         str(line.get("trained_on")),
-        LEARN_LAYOUTS.index(layout) if layout in LEARN_LAYOUTS else len(LEARN_LAYOUTS),
+        _rank(LEARN_LAYOUTS, layout),
         str(line.get("policy")),
         line.get("seed") if line.get("seed") is not None else -1,
     )
@@ -1439,8 +1432,8 @@ LEARN_CLEANER = Page(
             where={"measurement": "baseline"},
             key=("policy", "layout"),
             order=lambda line: (
-                list(POLICY_NAMES).index(line["policy"]) if line["policy"] in POLICY_NAMES else 3,
-                LEARN_LAYOUTS.index(line["layout"]) if line["layout"] in LEARN_LAYOUTS else 4,
+                _rank(POLICY_NAMES, line["policy"]),
+                _rank(LEARN_LAYOUTS, line["layout"]),
             ),
             command="python benchmarks/learn_cleaner.py --only baselines",
             columns=(
