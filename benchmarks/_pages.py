@@ -1365,6 +1365,11 @@ ESTIMATES = Page(
 LEARN_LAYOUTS = ("seed-room-a", "seed-room-b", "seed-room-wind", "seed-office")
 
 
+def _seconds_or_never(value: Any) -> str:
+    """Simulated seconds to the goal; None: the goal was not reached."""
+    return "never" if value is None else as_written(" s")(value)
+
+
 def _learn_order(line: Mapping[str, Any]) -> Any:
     layout = line.get("layout")
     return (
@@ -1421,7 +1426,7 @@ LEARN_CLEANER = Page(
                 Column("episodes", "episodes"),
                 Column("coverage", "mean_coverage", num(3), history=True),
                 Column("reached 95 %", "reached_fraction", percent(0)),
-                Column("time to 95 %", "mean_time_to_goal", as_written(" s"), history=True),
+                Column("time to 95 %", "mean_time_to_goal", _seconds_or_never, history=True),
                 Column("timesteps", "timesteps", num()),
                 Column("training, s", "train_seconds", num()),
             ),
@@ -1442,7 +1447,7 @@ LEARN_CLEANER = Page(
                 Column("episodes", "episodes"),
                 Column("coverage", "mean_coverage", num(3), history=True),
                 Column("reached 95 %", "reached_fraction", percent(0)),
-                Column("time to 95 %", "mean_time_to_goal", as_written(" s"), history=True),
+                Column("time to 95 %", "mean_time_to_goal", _seconds_or_never, history=True),
             ),
         ),
     ),
