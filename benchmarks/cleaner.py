@@ -1,14 +1,15 @@
 """Cleaner and GridRoom: step speed, coverage planners, and the physical baselines.
 
-Prints one JSON object per measurement, all measured in this one process:
+One JSON object per measurement (stdout and ``benchmarks/results/cleaner.jsonl``), all
+measured in this one process:
 
-* ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and ``robolab/CleanerMaps-v0``
-  under random actions, next to the bare physics (``mj_step(nstep=frame_skip)`` with the same
+* ``cleaner_steps``: steps/s and CPU us/step of ``robolab/Cleaner-v0`` and
+  ``robolab/CleanerMaps-v0`` under random actions, next to the bare physics (``mj_step(nstep=frame_skip)`` with the same
   controls) and the ratio;
 * ``cleaner_side_by_side``: CPU us/step of ``Cleaner-v0`` and ``CleanerMaps-v0`` (random wheel
   speeds) and of ``CleanerTiles-v0`` (random tile moves, in MuJoCo) in this checkout and in an
-  older commit's code (``--baseline``, default ``a1c5be7``: main before issue 11's speed work;
-  ``--tiles-baseline``, default ``4c6db17``: the first main with tile moves), both loaded in
+  older commit's code (``--baseline``, default ``a1c5be7``: the 5 ms physics with cylinder
+  wheels; ``--tiles-baseline``, default ``4c6db17``: the first commit with tile moves), both loaded in
   this one process (the old ``robolab`` package is extracted with ``git archive`` under
   another name) and timed in interleaved rounds on the same actions, with the ratio;
 * ``gridroom_steps``: steps/s of ``gymnasium.make("robolab/GridRoom-v0")`` under random actions;
@@ -17,8 +18,8 @@ Prints one JSON object per measurement, all measured in this one process:
 * ``baseline``: on ``seed-room-a`` and ``seed-office``, the boustrophedon follower, the
   exact-walk follower and random bounce driving the MuJoCo cleaner: coverage reached and
   simulated time to the coverage goal (0.95), and the ratio of each to the exact follower;
-  the exact follower's also against its time before issue 11 changed the physics
-  (``EXACT_BEFORE_ISSUE_11``: 53.1 s and 239.2 s at 5 ms with cylinder wheels);
+  the exact follower's also against its time on the 5 ms physics with cylinder wheels of
+  ``a1c5be7`` (``EXACT_ON_5MS_PHYSICS``), which the 10 ms physics must keep within 2 %;
 * ``odometry_fit`` (``--only odometry-fit``): the slip terms of
   ``robolab.estimation.odometry.OdometryNoise`` fitted along seed-room-a's exact walk
   (:func:`robolab.estimation.odometry_fit.fit_odometry_noise`), the numbers its docstring quotes.
@@ -31,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import statistics
 import subprocess
 import sys
@@ -41,6 +41,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import mujoco
+from _record import add_arguments, record
 
 import robolab  # noqa: F401  (registers the ids)
 from robolab import planning
@@ -48,16 +49,13 @@ from robolab.controllers import TileWalkFollower, builtin_policy
 from robolab.layouts import BUILTIN, get_layout
 
 EPISODE_LIMITS = {"seed-room-a": 3000, "seed-office": 12000}  # control steps of 0.05 s
-# The exact follower's simulated seconds to 95 % on main a1c5be7 (timestep 5 ms x 10,
-# cylinder wheels): the physics of issue 11 must keep them within 2 %.
-EXACT_BEFORE_ISSUE_11 = {"seed-room-a": 53.1, "seed-office": 239.2}
+# The exact follower's simulated seconds to 95 % at commit a1c5be7 (timestep 5 ms x 10,
+# cylinder wheels): the 10 ms physics with sphere wheels must keep them within 2 %.
+EXACT_ON_5MS_PHYSICS = {"seed-room-a": 53.1, "seed-office": 239.2}
 # The exact walk's MILP under a wall-clock limit: seed-office's proof takes 0.4 s on an idle
-# machine but ran past builtin_policy's 60 s on the loaded one; the walk does not depend on it.
+# machine and can take longer than builtin_policy's 60 s on a loaded one; the walk does not
+# depend on the limit.
 PLAN_SECONDS = 1800.0
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _seconds_per_step(env: gym.Env, actions: list, seed: int, clock=time.perf_counter) -> float:
@@ -102,8 +100,8 @@ def _bench_cleaner_steps(env_id: str, steps: int, seed: int) -> None:
         data.ctrl[:] = a * scale
         mujoco.mj_step(model, data, nstep=raw.frame_skip)
     bare_rate = steps / (time.perf_counter() - start)
-    _emit(
-        benchmark="cleaner",
+    record(
+        "cleaner",
         measurement="cleaner_steps",
         env=env_id,
         layout="seed-room-a",
@@ -170,7 +168,7 @@ def bench_side_by_side(
 
     with tempfile.TemporaryDirectory(prefix="robolab-baseline-") as tmp:
         for env_id, (module, cls, kwargs) in _SIDE_BY_SIDE.items():
-            tiles = env_id.endswith("Tiles-v1")
+            tiles = kwargs.get("action_type") == "tiles"
             ref = tiles_baseline if tiles else baseline
             n = tile_moves if tiles else steps
             old_pkg = _import_baseline(ref, Path(tmp))
@@ -189,8 +187,8 @@ def bench_side_by_side(
                     times[side].append(_cpu_us(envs[side], actions, seed))
             old, new = (statistics.median(times[s]) for s in ("baseline", "this"))
             unit = "move" if tiles else "step"
-            _emit(
-                benchmark="cleaner",
+            record(
+                "cleaner",
                 measurement="cleaner_side_by_side",
                 env=env_id,
                 layout="seed-room-a",
@@ -214,8 +212,8 @@ def bench_gridroom_steps(steps: int, seed: int) -> None:
     for observation in ("position", "neighbours"):
         env = gym.make("robolab/GridRoom-v0", observation=observation)
         rate, _ = _random_steps_per_second(env, steps, seed)
-        _emit(
-            benchmark="cleaner",
+        record(
+            "cleaner",
             measurement="gridroom_steps",
             env="robolab/GridRoom-v0",
             observation=observation,
@@ -230,8 +228,8 @@ def bench_planner() -> None:
         calm = layout.without_push_tiles()
         exact = planning.exact_coverage(calm)
         sweep = planning.boustrophedon(calm)
-        _emit(
-            benchmark="cleaner",
+        record(
+            "cleaner",
             measurement="planner",
             layout=name,
             push_tiles_removed=layout.has_push_tiles,
@@ -287,13 +285,13 @@ def bench_baselines(
         for name, result in results.items():
             extra = {}
             if name == "exact":
-                before = EXACT_BEFORE_ISSUE_11[layout]
+                before = EXACT_ON_5MS_PHYSICS[layout]
                 extra = {
-                    "seconds_before_issue_11": before,
-                    "time_over_before_issue_11": round(result["simulated_seconds"] / before, 4),
+                    "seconds_on_5ms_physics": before,
+                    "time_over_5ms_physics": round(result["simulated_seconds"] / before, 4),
                 }
-            _emit(
-                benchmark="cleaner",
+            record(
+                "cleaner",
                 measurement="baseline",
                 layout=layout,
                 policy=name,
@@ -345,8 +343,8 @@ def bench_tile_clock(moves: int, seed: int) -> None:
                 samples.setdefault(("refuse", move), []).append(seconds)
     env.close()
     for (outcome, move), values in sorted(samples.items()):
-        _emit(
-            benchmark="cleaner",
+        record(
+            "cleaner",
             measurement="tile_clock",
             outcome=outcome,
             move=move,
@@ -360,7 +358,7 @@ def bench_odometry_fit(seed: int) -> None:
     from robolab.estimation.odometry_fit import fit_odometry_noise
 
     fit = fit_odometry_noise("seed-room-a", steps=1000, runs=3, seed=seed)
-    _emit(benchmark="cleaner", measurement="odometry_fit", layout="seed-room-a", **fit.as_dict())
+    record("cleaner", measurement="odometry_fit", layout="seed-room-a", **fit.as_dict())
 
 
 def main() -> None:
@@ -389,6 +387,7 @@ def main() -> None:
         help="run one part only: the side-by-side speed, the followers' times (all three, "
         "or the exact one), or the odometry noise fit",
     )
+    add_arguments(parser)
     args = parser.parse_args()
     layouts = tuple(args.layouts.split(","))
     if unknown := [name for name in layouts if name not in EPISODE_LIMITS]:

@@ -7,8 +7,8 @@ Prints one JSON object per measurement, all measured in this one process, side b
 * ``cartpole``: the same with ``robolab/CartPole-v0`` (camera ``fixed``);
 * ``cleaner_top``: ``robolab/Cleaner-v0`` (camera ``top``, its painted floor and trail);
 * ``cartpole_old`` / ``cleaner_top_old``: the same with the model files of git revision
-  ``--old-models`` (default ``ebb8e4a``, before issue 9), read with ``git show``, so today's
-  and yesterday's figures come from one run on one machine;
+  ``--old-models`` (default ``ebb8e4a``, the scenes before they were drawn for software GL),
+  read with ``git show``, so the two models' figures come from one run on one machine;
 * ``cli_render``: ``robolab render`` end to end (``robolab.cli.render.record``: env, policy,
   overlays, ffmpeg H.264 encoding to an MP4 in a temporary directory), per frame written.
 
@@ -21,7 +21,7 @@ median over repeats of frames per second (wall clock), of the CPU time per frame
 process and its GL threads), and of the ratio to ``inverted_pendulum`` in the same repeat.
 
 Run: ``python benchmarks/render.py`` (or ``make bench``); ``--frames`` and ``--repeats`` trade
-time for steadiness. Targets of issue 9: ``cartpole`` ratio >= 1.0, ``cleaner_top`` >= 2x
+time for steadiness. Targets: ``cartpole`` ratio >= 1.0, ``cleaner_top`` >= 2x
 ``cleaner_top_old``.
 """
 
@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import json
 import multiprocessing
 import platform
 import statistics
@@ -41,16 +40,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import gymnasium as gym
+from _record import add_arguments, record
 
 import robolab
 from robolab import assets
 
 REPO = Path(__file__).resolve().parent.parent
 MODEL_FILES = ("cartpole.xml", "cleaner.xml", "room.xml")
-
-
-def _emit(**record: object) -> None:
-    print(json.dumps(record), flush=True)
 
 
 def _old_models(revision: str, into: Path) -> Path:
@@ -173,6 +169,7 @@ def main() -> None:
         default=",".join(CASES),
         help="comma-separated cases (inverted_pendulum is always measured: ratios need it)",
     )
+    add_arguments(parser)
     args = parser.parse_args()
     names = ["inverted_pendulum"] + [
         c for c in args.cases.split(",") if c and c != "inverted_pendulum"
@@ -214,8 +211,8 @@ def main() -> None:
     for name in names:
         fps = [args.frames / t for t in walls[name]]
         ratios = [p / t for t, p in zip(walls[name], walls["inverted_pendulum"], strict=True)]
-        _emit(
-            benchmark="render",
+        record(
+            "render",
             case=name,
             frames_per_s=round(statistics.median(fps), 2),
             frames_per_s_all=[round(f, 2) for f in fps],
