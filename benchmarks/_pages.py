@@ -1185,7 +1185,10 @@ def _anees(line: Mapping[str, Any]) -> str:
     band = line.get("anees_band") or [None, None]
     if line.get("anees") is None:
         return "-"
-    inside = "" if line.get("anees_inside") else ", outside"
+    inside = line.get("anees_inside")
+    if inside is None and None not in band:  # a line that gives the band alone
+        inside = band[0] <= line["anees"] <= band[1]
+    inside = "" if inside else ", outside"
     return f"{sig(line['anees'])} [{sig(band[0])}, {sig(band[1])}]{inside}"
 
 
@@ -1199,6 +1202,18 @@ def _target_value(line: Mapping[str, Any]) -> str:
     if line.get("band") is not None:
         return f"{sig(line.get('value'))} in [{sig(line['band'][0])}, {sig(line['band'][1])}]"
     return sig(line.get("value"))
+
+
+def _localiser(line: Mapping[str, Any]) -> str:
+    """EKF, UKF, or the particle filter with its count (KLD-sampling or fixed) and likelihood."""
+    if line["estimator"] != "pf":
+        return ESTIMATOR_NAMES.get(line["estimator"], line["estimator"])
+    count = line.get("particles")
+    count = "KLD-sampling" if count == "kld" else f"{num()(count)} particles"
+    likelihood = {"field": "likelihood field", "raycast": "ray casting"}.get(
+        line.get("likelihood"), str(line.get("likelihood"))
+    )
+    return f"particle filter, {count}, {likelihood}"
 
 
 ESTIMATION = Page(
@@ -1236,6 +1251,44 @@ ESTIMATION = Page(
             ),
         ),
         Table(
+            "pf_cost",
+            title="The cleaner's localisers from the known start (seed-room-a, the exact walk)",
+            where={"measurement": "pf_cost"},
+            key=("estimator", "particles", "likelihood"),
+            order=lambda line: (
+                _rank(("ekf", "ukf", "pf"), line["estimator"]),
+                line.get("particles") != "kld",
+                str(line.get("particles")),
+                line.get("likelihood") != "field",
+            ),
+            command="python benchmarks/estimation.py --only pf",
+            columns=(
+                Column("localiser", _localiser),
+                Column("position RMSE", "rmse_position_mm", num(2, " mm"), history=True),
+                Column("heading RMSE", "rmse_heading_mrad", num(1, " mrad")),
+                Column("ANEES [95 % band]", _anees),
+                Column("us a step", "us_per_step", num(), history=True),
+                Column("runs x steps", lambda line: f"{line['runs']} x {line['steps']}"),
+            ),
+        ),
+        Table(
+            "pf_ratio",
+            title="The cart-pole's particle filter against the Kalman filter (open loop)",
+            where={"measurement": "pf_ratio"},
+            key=("particles",),
+            order=lambda line: line["particles"],
+            command="python benchmarks/estimation.py --only pf",
+            columns=(
+                Column("particles", "particles", num()),
+                Column("RMSE(PF) / RMSE(KF)", "rmse_ratio", lambda v: _named(v, 3)),
+                Column("worst component", "worst_ratio", num(3), history=True),
+                Column("ANEES [95 % band]", _anees),
+                Column("KF ANEES", "kf_anees", sig),
+                Column("us a step", "us_per_step", num()),
+                Column("runs x steps", lambda line: f"{line['runs']} x {line['steps']}"),
+            ),
+        ),
+        Table(
             "targets",
             title="Targets",
             where={"measurement": "target"},
@@ -1253,7 +1306,12 @@ ESTIMATION = Page(
 
 # --- estimates -------------------------------------------------------------------------------
 
-POSE_SOURCES = {"true": "the simulator's truth", "ekf": "EKF", "dead-reckoning": "dead reckoning"}
+POSE_SOURCES = {
+    "true": "the simulator's truth",
+    "ekf": "EKF",
+    "dead-reckoning": "dead reckoning",
+    "pf": "particle filter, not told the start",
+}
 
 
 def _thousandths(field: str) -> Any:
@@ -1354,6 +1412,125 @@ ESTIMATES = Page(
                 Column(
                     "each seed", lambda line: ", ".join(num(1)(r) for r in line.get("returns", []))
                 ),
+            ),
+        ),
+    ),
+)
+
+
+# --- localisation ----------------------------------------------------------------------------
+
+LOCALISATION_POLICIES = {"bounce": "random bounce", "exact": "the exact walk"}
+LOCALISATION_TARGETS = {"global": (30.0, 0.95), "kidnap": (60.0, 0.90)}
+
+
+def _share(key: str) -> Any:
+    """``within_target`` or ``localised`` of a line as ``n/runs (p %)``."""
+
+    def of(line: Mapping[str, Any]) -> str:
+        if line.get(key) is None:
+            return "-"
+        return f"{line[key]}/{line['runs']} ({percent(0)(line[f'{key}_fraction'])})"
+
+    return of
+
+
+def _other(estimator: str, key: str) -> Any:
+    """The same figure of another estimator measured in the same run (the same case, layout
+    and policy)."""
+
+    def of(line: Mapping[str, Any], run: Sequence[Mapping[str, Any]]) -> str:
+        for other in run:
+            if other.get("estimator") == estimator and all(
+                other.get(f) == line.get(f) for f in ("measurement", "layout", "policy")
+            ):
+                return _share(key)(other)
+        return "-"
+
+    return of
+
+
+def _localised_target(line: Mapping[str, Any]) -> str:
+    seconds, share = LOCALISATION_TARGETS[line["measurement"]]
+    return met(line.get("within_target_fraction", 0.0) >= share)
+
+
+def _found_table(case: str) -> Table:
+    seconds, share = LOCALISATION_TARGETS[case]
+    what = "localised" if case == "global" else "recovered"
+    return Table(
+        case,
+        title=(
+            "Global localisation: the start not told (times from the start)"
+            if case == "global"
+            else "Kidnapping: carried to a random free pose (times from the kidnapping)"
+        ),
+        where={"measurement": case, "estimator": "pf"},
+        key=("layout", "policy"),
+        order=lambda line: (_rank(LOCALISATION_POLICIES, line["policy"]), line["layout"]),
+        command=f"python benchmarks/localisation.py --only {case}",
+        columns=(
+            Column("layout", "layout"),
+            Column("policy", _label(LOCALISATION_POLICIES, "policy")),
+            Column(f"PF {what} within {seconds:g} s", _share("within_target"), history=True),
+            Column(f"PF {what} by the end", _share("localised")),
+            Column("PF median", "median_seconds", num(2, " s")),
+            Column("PF longest", "max_seconds", num(2, " s")),
+            Column(f"EKF within {seconds:g} s", _other("ekf", "within_target"), with_run=True),
+            Column(
+                f"dead reckoning within {seconds:g} s",
+                _other("dr", "within_target"),
+                with_run=True,
+            ),
+            Column(f"target: {100 * share:.0f} % within {seconds:g} s", _localised_target),
+        ),
+    )
+
+
+def _position_rmse_mm(line: Mapping[str, Any]) -> Any:
+    rmse = line.get("rmse") or {}
+    if rmse.get("px") is None or rmse.get("py") is None:
+        return None
+    return 1000 * (rmse["px"] ** 2 + rmse["py"] ** 2) ** 0.5
+
+
+def _over_ekf(line: Mapping[str, Any], run: Sequence[Mapping[str, Any]]) -> Any:
+    for other in run:
+        if (
+            other.get("estimator") == "ekf"
+            and other.get("measurement") == "tracking"
+            and other.get("layout") == line.get("layout")
+        ):
+            mine, ekf = _position_rmse_mm(line), _position_rmse_mm(other)
+            return None if mine is None or not ekf else mine / ekf
+    return None
+
+
+LOCALISATION = Page(
+    "localisation",
+    (
+        _found_table("global"),
+        _found_table("kidnap"),
+        Table(
+            "tracking",
+            title="Tracking from the known start, the exact walk",
+            where={"measurement": "tracking"},
+            key=("layout", "estimator"),
+            order=lambda line: (
+                line["layout"],
+                _rank(("pf", "ekf", "ukf", "dr"), line["estimator"]),
+            ),
+            command="python benchmarks/localisation.py --only tracking",
+            columns=(
+                Column("layout", "layout"),
+                Column(
+                    "estimator",
+                    _label({"pf": "particle filter", "dr": "dead reckoning"}, "estimator"),
+                ),
+                Column("position RMSE", _position_rmse_mm, num(1, " mm"), history=True),
+                Column("over the EKF's", _over_ekf, times(2), with_run=True),
+                Column("ANEES [95 % band]", _anees),
+                Column("us a step", "us_per_step", num()),
             ),
         ),
     ),
@@ -1490,6 +1667,7 @@ PAGES: dict[str, Page] = {
         MARKOV,
         ESTIMATION,
         ESTIMATES,
+        LOCALISATION,
         LEARN_CLEANER,
         REPORT_SCREENSHOT,
     )

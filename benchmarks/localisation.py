@@ -28,7 +28,7 @@ One JSON object per estimator and case (and a ``target`` line per case), printed
 appended to ``benchmarks/results/localisation.jsonl`` by ``benchmarks/_record.py`` (with the
 date, the commit, the machine and the script's command), the ``robolab estimate`` command it
 ran under ``robolab_command``. ``--workers`` runs that many commands at once (processes).
-``--table`` prints the docs' table from the latest lines of that file. Run:
+``make results`` makes the docs' tables of that file. Run:
 ``nice -n 10 python benchmarks/localisation.py`` (``--only global``, ``--layouts seed-office``,
 ``--runs 10`` to size it).
 """
@@ -43,7 +43,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _record import RESULTS, record
+from _record import RESULTS, add_arguments, record
 
 # Global localisation and kidnapping leave the UKF out (it fails as the EKF does, at twice
 # the cost); tracking has all four.
@@ -277,110 +277,6 @@ def bench_figure(seeds: int, seed: int) -> None:
     )
 
 
-_POLICY_WORDS = {"bounce": "random bounce", "exact": "the exact walk"}
-
-
-def _command(line: dict) -> str:
-    """A line's ``robolab estimate`` command (``robolab_command``; ``command`` on a line that
-    names no script command beside it)."""
-    return line.get("robolab_command") or line["command"]
-
-
-def _found_tables(last: dict[tuple, dict], case: str) -> list[str]:
-    """A table per policy measured for ``case`` (global or kidnap): per layout, the particle
-    filter's runs localised within the target, by the end, the median and longest time, and
-    the EKF's and dead reckoning's runs within the target."""
-    c = CASES[case]
-    what = "localised" if case == "global" else "recovered"
-    since = "the start" if case == "global" else "the kidnapping"
-    out = []
-    for policy in _POLICY_WORDS:
-        rows = {k[1]: r for k, r in last.items() if k[0] == case and k[2] == policy}
-        if not rows:
-            continue
-        first = next(iter(rows.values()))
-        layout = first["layout"]
-        command = _command(first).replace(f"--layout {layout}", "--layout LAYOUT")
-        out += [
-            f"**{'Global localisation' if case == 'global' else 'Kidnapping'}, "
-            f"{_POLICY_WORDS[policy]}** (times from {since}):",
-            "",
-            "```shell",
-            command,
-            "```",
-            "",
-            f"| layout | PF {what} within {c['target']:g} s | PF {what} by the end "
-            f"| PF median | PF longest | EKF within {c['target']:g} s "
-            f"| dead reckoning within {c['target']:g} s "
-            f"| PF: {100 * c['share']:.0f} % within {c['target']:g} s |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
-        ]
-
-        def share(r: dict | None, key: str) -> str:
-            if r is None:
-                return "-"
-            frac = r[f"{key}_fraction"]
-            return f"{r[key]}/{r['runs']} ({100 * frac:.0f} %)"
-
-        def seconds(v: float | None) -> str:
-            return "-" if v is None else f"{v:.2f} s"
-
-        for lay in rows:
-            pf, ekf, dr = (last.get((case, lay, policy, e)) for e in ("pf", "ekf", "dr"))
-            if pf is None:
-                continue
-            out.append(
-                f"| {lay} | {share(pf, 'within_target')} | {share(pf, 'localised')} "
-                f"| {seconds(pf['median_seconds'])} | {seconds(pf['max_seconds'])} "
-                f"| {share(ekf, 'within_target')} | {share(dr, 'within_target')} "
-                f"| {'met' if pf['within_target_fraction'] >= c['share'] else 'not met'} |"
-            )
-        out.append("")
-    return out
-
-
-def _tracking_table(last: dict[tuple, dict]) -> list[str]:
-    """Per layout: the particle filter's and the EKF's position RMSE and ANEES from the known
-    start along the exact walk."""
-    rows = {k[1]: r for k, r in last.items() if k[0] == "tracking" and k[3] == "pf"}
-    if not rows:
-        return []
-    first = next(iter(rows.values()))
-    command = _command(first).replace(f"--layout {first['layout']}", "--layout LAYOUT")
-    out = [
-        "**Tracking from the known start, the exact walk:**",
-        "",
-        "```shell",
-        command,
-        "```",
-        "",
-        "| layout | PF position RMSE | EKF position RMSE | PF / EKF | PF ANEES | band "
-        "| PF within 20 % of the EKF, ANEES in the band |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for lay, pf in rows.items():
-        ekf = last.get(("tracking", lay, "exact", "ekf"))
-        mm = [1e3 * math.hypot(r["rmse"]["px"], r["rmse"]["py"]) for r in (pf, ekf) if r]
-        ratio = mm[0] / mm[1] if len(mm) == 2 else None
-        lo, hi = pf["anees_band"]
-        met = ratio is not None and ratio <= 1.2 and pf["anees_inside"]
-        out.append(
-            f"| {lay} | {mm[0]:.1f} mm | {f'{mm[1]:.1f} mm' if ekf else '-'} "
-            f"| {'-' if ratio is None else f'{ratio:.2f}'} | {pf['anees']:.3g} "
-            f"| [{lo:.3g}, {hi:.3g}] | {'met' if met else 'not met'} |"
-        )
-    return [*out, ""]
-
-
-def table(path: Path) -> str:
-    """The docs' markdown tables from the latest line per measurement in ``path``: global
-    localisation and kidnapping per policy, and tracking, each with its command."""
-    last = latest(path)
-    lines = [*_found_tables(last, "global"), *_found_tables(last, "kidnap")]
-    lines += _tracking_table(last)
-    return "\n".join(lines).rstrip("\n")
-
-
 def main() -> None:
     from robolab.layouts import BUILTIN
 
@@ -393,13 +289,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--figure-seeds", type=int, default=20)
-    parser.add_argument(
-        "--table", action="store_true", help="print the docs' table from the results file"
-    )
+    add_arguments(parser)
     args = parser.parse_args()
-    if args.table:
-        print(table(RESULTS_FILE))
-        return
     started = time.perf_counter()
     cases = list(CASES) if args.only is None else [c for c in CASES if c == args.only]
     for case in cases:

@@ -475,23 +475,6 @@ def _images(path: Path) -> list[Path]:
     return found
 
 
-def test_the_localisation_tables_are_what_the_committed_results_give() -> None:
-    """docs/_results/localisation.md shows what ``benchmarks/localisation.py --table`` prints
-    from benchmarks/results/localisation.jsonl, between its two markers."""
-    printed = subprocess.run(
-        [sys.executable, "benchmarks/localisation.py", "--table"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=300,
-    ).stdout
-    assert "| seed-office |" in printed  # the committed results were read
-    page = (ROOT / "docs" / "_results" / "localisation.md").read_text()
-    start, end = "<!-- localisation:tables -->", "<!-- /localisation:tables -->"
-    assert page[page.index(start) + len(start) : page.index(end)].strip() == printed.strip()
-
-
 def test_every_figure_exists_and_the_docs_show_every_figure_of_the_readme() -> None:
     pages = list(docs_blocks.doc_files())
     shown = {image for page in pages for image in _images(page)}
