@@ -526,41 +526,28 @@ def prune_checkpoints(run: Path, keep: int) -> None:
 
 # -- plots ---------------------------------------------------------------------------------------
 def plot_learning_curve(run: Path, title: str, x: str = "episode") -> Path:
-    """``learning_curve.png``: episode returns, their running mean, and greedy evaluations."""
-    import numpy as np
-    from matplotlib.figure import Figure
+    """``learning_curve.png``: episode returns, their running mean, and greedy evaluations
+    against ``x`` (``episode`` or ``timesteps``), drawn by :mod:`robolab.training.learning_curve`."""
+    from robolab.training.learning_curve import Series, draw_curve, running_mean
 
     rows = read_csv(run / METRICS)
     evals = read_csv(run / EVAL)
-    fig = Figure(figsize=(7, 4), dpi=110)
-    ax = fig.add_subplot()
+    series = []
     if rows:
-        xs = np.array([r[x] for r in rows])
-        ys = np.array([r["return"] for r in rows])
-        ax.plot(xs, ys, color="#9ecae1", lw=0.8, label="episode return")
-        window = max(1, min(50, len(ys) // 10 or 1))
-        running = np.convolve(ys, np.ones(window) / window, mode="valid")
-        ax.plot(xs[window - 1 :], running, color="#08519c", lw=1.8, label=f"mean of last {window}")
+        xs = [r[x] for r in rows]
+        ys = [r["return"] for r in rows]
+        running, window = running_mean(ys)
+        series += [
+            Series(xs, ys, "#9ecae1", 1.2, "episode return"),
+            Series(xs[window - 1 :], running, "#08519c", 2.75, f"mean of last {window}"),
+        ]
     if evals:
-        ax.plot(
-            [r[x] for r in evals],
-            [r["mean_return"] for r in evals],
-            "o-",
-            color="#e6550d",
-            ms=3,
-            lw=1.2,
-            label="greedy evaluation",
-        )
-    ax.set_xlabel(x)
-    ax.set_ylabel("return")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    if rows or evals:
-        ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
+        xs = [r[x] for r in evals]
+        ys = [r["mean_return"] for r in evals]
+        series.append(Series(xs, ys, "#e6550d", 1.8, "greedy evaluation", markers=True))
     out = run / CURVE
     with atomic_path(out) as tmp:
-        fig.savefig(tmp, format="png")
+        draw_curve(tmp, series, title, xlabel=x, ylabel="return")
     return out
 
 

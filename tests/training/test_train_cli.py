@@ -586,20 +586,43 @@ def test_evaluate_and_render_refuse_a_negative_seed(tmp_path, capsys) -> None:
     assert "--seed must be an integer >= 0, got -3" in capsys.readouterr().err
 
 
-def test_the_learning_curve_leaves_matplotlibs_global_state_alone(tmp_path) -> None:
-    import matplotlib
+# Libraries that `robolab train` has no use for, and the parser none at all.
+NOT_FOR_TRAIN = ("matplotlib", "pandas", "rliable", "robolab.estimation")
+NOT_FOR_THE_PARSER = (*NOT_FOR_TRAIN, "torch", "stable_baselines3", "robolab.training.train")
 
-    from robolab.training import runs
-    from robolab.training.tabular.loop import train_tabular
 
-    run = train_tabular(_small_config(episodes=10), tmp_path, progress=False).run
-    before = matplotlib.get_backend()
-    matplotlib.use("svg")
-    try:
-        runs.plot_learning_curve(run, "curve")
-        assert matplotlib.get_backend() == "svg"  # pyplot's backend was not switched
-    finally:
-        matplotlib.use(before)
+def _loaded(code: str, modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` (or their submodules) a fresh Python has imported after ``code``."""
+    check = (
+        f"\nimport json, sys\nprint(json.dumps([m for m in {modules!r} "
+        "if any(n == m or n.startswith(m + '.') for n in sys.modules)]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code + check], capture_output=True, text=True, check=True
+    )
+    return json.loads(out.stdout.splitlines()[-1])
+
+
+def test_the_parser_builds_without_the_learning_libraries() -> None:
+    code = "from robolab.cli import build_parser\nbuild_parser().parse_args(['envs'])"
+    assert _loaded(code, NOT_FOR_THE_PARSER) == []
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--algo", "q-learning", "--episodes", "20", "eval_every=10", "eval_episodes=1"],
+        ["--algo", "ppo", "--timesteps", "64", "n_envs=1", "n_steps=32", "batch_size=32"]
+        + ["n_epochs=1", "eval_freq=32", "eval_episodes=1", "checkpoint_freq=32"],
+    ],
+    ids=["tabular", "deep"],
+)
+def test_train_writes_its_run_without_plotting_libraries(tmp_path, argv) -> None:
+    runs_root = tmp_path / "runs"
+    command = ["train", "--env", "robolab/CartPole-v0", *argv, "--json", "--runs", str(runs_root)]
+    code = f"from robolab.cli import main\nassert main({command!r}) == 0"
+    assert _loaded(code, NOT_FOR_TRAIN) == []
+    (run,) = runs_root.iterdir()
     assert (run / "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
