@@ -92,6 +92,14 @@ def _tiny(env_id: str, algo: str, seed: int = 0, **extra):
     return resolve_deep(env_id, algo, overrides=overrides, seed=seed, n_timesteps=160)
 
 
+def test_the_progress_bar_shows_the_steps_and_the_mean_return(tmp_path, capsys) -> None:
+    train_deep(_tiny("robolab/CartPole-v0", "ppo"), runs_root=tmp_path, progress=True)
+    err = capsys.readouterr().err
+    assert "ppo robolab/CartPole-v0" in err and "160/160" in err and "mean_return=" in err
+    train_deep(_tiny("robolab/CartPole-v0", "ppo", seed=1), runs_root=tmp_path, progress=False)
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.parametrize("algo, env_id", PAIRS)
 def test_every_algorithm_trains_on_every_env_it_supports(algo, env_id, tmp_path, capsys) -> None:
     result = train_deep(_tiny(env_id, algo), runs_root=tmp_path, progress=False)

@@ -679,8 +679,9 @@ def _callbacks(
             ]
 
         def _on_step(self) -> bool:
-            wall = self.wall()
-            for r, length in self._ended():
+            ended = self._ended()
+            wall = self.wall() if ended else 0.0
+            for r, length in ended:
                 self.episode += 1
                 self.recent = (self.recent + [r])[-100:]
                 self.metrics.write(
@@ -695,11 +696,12 @@ def _callbacks(
                 )
                 self.logger.record("charts/episodic_return", r)
                 self.logger.record("charts/episodic_length", length)
-            self.bar.update(self.num_timesteps - self.bar.n)
-            if self.recent:
-                self.bar.set_postfix(
-                    mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
-                )
+            if progress:  # a disabled bar still formats its figures: skip them
+                self.bar.update(self.num_timesteps - self.bar.n)
+                if self.recent:
+                    self.bar.set_postfix(
+                        mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
+                    )
             if self.next_ckpt is not None and self.num_timesteps >= self.next_ckpt:
                 save_checkpoint(
                     run,
