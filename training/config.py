@@ -29,7 +29,6 @@ from robolab.checks import (
 from robolab.fileio import input_file_problem
 from robolab.team import check_env_kwargs, team_env_id
 from robolab.training.runs import read_yaml, yaml_reason
-from robolab.training.tabular.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
 from robolab.training.wrappers import import_named, resolve_wrapper
 
 __all__ = [
@@ -87,6 +86,8 @@ class TabularConfig:
 
     def validate(self) -> None:
         """Every setting's type and range, as a :class:`ConfigError` naming the first bad one."""
+        # Here, not at the top: the tabular package (every agent) is no import of a deep run.
+        from robolab.training.tabular.exploration import EXPLORERS, SCHEDULES, STEP_SIZES
 
         def check(name: str, ok: bool, expected: str) -> None:
             if not ok:

@@ -609,19 +609,25 @@ def test_the_parser_builds_without_the_learning_libraries() -> None:
 
 
 @pytest.mark.parametrize(
-    "argv",
+    "argv, unused",
     [
-        ["--algo", "q-learning", "--episodes", "20", "eval_every=10", "eval_episodes=1"],
-        ["--algo", "ppo", "--timesteps", "64", "n_envs=1", "n_steps=32", "batch_size=32"]
-        + ["n_epochs=1", "eval_freq=32", "eval_episodes=1", "checkpoint_freq=32"],
+        (
+            ["--algo", "q-learning", "--episodes", "20", "eval_every=10", "eval_episodes=1"],
+            NOT_FOR_TRAIN,
+        ),
+        (
+            ["--algo", "ppo", "--timesteps", "64", "n_envs=1", "n_steps=32", "batch_size=32"]
+            + ["n_epochs=1", "eval_freq=32", "eval_episodes=1", "checkpoint_freq=32"],
+            (*NOT_FOR_TRAIN, "robolab.training.tabular"),  # a deep run has no table
+        ),
     ],
     ids=["tabular", "deep"],
 )
-def test_train_writes_its_run_without_plotting_libraries(tmp_path, argv) -> None:
+def test_train_loads_no_library_it_does_not_use(tmp_path, argv, unused) -> None:
     runs_root = tmp_path / "runs"
     command = ["train", "--env", "robolab/CartPole-v0", *argv, "--json", "--runs", str(runs_root)]
     code = f"from robolab.cli import main\nassert main({command!r}) == 0"
-    assert _loaded(code, NOT_FOR_TRAIN) == []
+    assert _loaded(code, unused) == []
     (run,) = runs_root.iterdir()
     assert (run / "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
