@@ -100,6 +100,26 @@ def test_the_progress_bar_shows_the_steps_and_the_mean_return(tmp_path, capsys) 
     assert capsys.readouterr().err == ""
 
 
+def test_the_progress_bar_sets_its_mean_return_once_per_step_that_ends_episodes(
+    tmp_path, monkeypatch
+) -> None:
+    from tqdm import tqdm
+
+    real, shown = tqdm.set_postfix, []
+
+    def set_postfix(bar, *args, **kwargs):
+        shown.append(kwargs["mean_return"])
+        return real(bar, *args, **kwargs)
+
+    monkeypatch.setattr(tqdm, "set_postfix", set_postfix)
+    run = train_deep(_tiny("robolab/CartPole-v0", "ppo"), runs_root=tmp_path, progress=True).run
+    rows = runs.read_csv(run / runs.METRICS)
+    ends = {r["timesteps"] for r in rows}  # one env: a step ends at most one episode
+    assert len(shown) == len(ends) and 5 < len(ends) < 160  # not at every one of 160 steps
+    mean = np.mean([r["return"] for r in rows][-100:])
+    assert shown[-1] == f"{mean:.1f}"
+
+
 @pytest.mark.parametrize("algo, env_id", PAIRS)
 def test_every_algorithm_trains_on_every_env_it_supports(algo, env_id, tmp_path, capsys) -> None:
     result = train_deep(_tiny(env_id, algo), runs_root=tmp_path, progress=False)

@@ -642,6 +642,7 @@ def _callbacks(
             self.episode = len(runs.read_csv(run / runs.METRICS))
             self.recent: list[float] = []
             self.postfix: dict[str, str] = {}  # an evaluation's figures (team runs)
+            self.shown_postfix: dict[str, str] | None = None  # the figures on the bar
             self.start = time.perf_counter() - wall_offset
             freq = config.checkpoint_freq
             self.next_ckpt = (start_timesteps // freq + 1) * freq if freq else None
@@ -698,7 +699,9 @@ def _callbacks(
                 self.logger.record("charts/episodic_length", length)
             if progress:  # a disabled bar still formats its figures: skip them
                 self.bar.update(self.num_timesteps - self.bar.n)
-                if self.recent:
+                # The figures change when an episode ends or an evaluation sets new ones.
+                if self.recent and (ended or self.postfix is not self.shown_postfix):
+                    self.shown_postfix = self.postfix
                     self.bar.set_postfix(
                         mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
                     )
