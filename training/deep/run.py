@@ -642,6 +642,7 @@ def _callbacks(
             self.episode = len(runs.read_csv(run / runs.METRICS))
             self.recent: list[float] = []
             self.postfix: dict[str, str] = {}  # an evaluation's figures (team runs)
+            self.shown_postfix: dict[str, str] | None = None  # the figures on the bar
             self.start = time.perf_counter() - wall_offset
             freq = config.checkpoint_freq
             self.next_ckpt = (start_timesteps // freq + 1) * freq if freq else None
@@ -679,8 +680,9 @@ def _callbacks(
             ]
 
         def _on_step(self) -> bool:
-            wall = self.wall()
-            for r, length in self._ended():
+            ended = self._ended()
+            wall = self.wall() if ended else 0.0
+            for r, length in ended:
                 self.episode += 1
                 self.recent = (self.recent + [r])[-100:]
                 self.metrics.write(
@@ -695,11 +697,14 @@ def _callbacks(
                 )
                 self.logger.record("charts/episodic_return", r)
                 self.logger.record("charts/episodic_length", length)
-            self.bar.update(self.num_timesteps - self.bar.n)
-            if self.recent:
-                self.bar.set_postfix(
-                    mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
-                )
+            if progress:  # a disabled bar still formats its figures: skip them
+                self.bar.update(self.num_timesteps - self.bar.n)
+                # The figures change when an episode ends or an evaluation sets new ones.
+                if self.recent and (ended or self.postfix is not self.shown_postfix):
+                    self.shown_postfix = self.postfix
+                    self.bar.set_postfix(
+                        mean_return=f"{np.mean(self.recent):.1f}", **self.postfix, refresh=False
+                    )
             if self.next_ckpt is not None and self.num_timesteps >= self.next_ckpt:
                 save_checkpoint(
                     run,
