@@ -1537,6 +1537,38 @@ LOCALISATION = Page(
 )
 
 
+# --- train_overhead --------------------------------------------------------------------------
+
+TRAIN_OVERHEAD = Page(
+    "train_overhead",
+    (
+        Table(
+            "overhead",
+            title="`robolab train` against a plain stable-baselines3 script of the same run",
+            where={"measurement": "summary"},
+            key=("run_command",),
+            columns=(
+                Column("command", "run_command", code),
+                Column("CPU: robolab / SB3, median", "cpu_ratio.median", times(3), history=True),
+                Column(
+                    "range",
+                    lambda line: (
+                        f"{times(3)(line['cpu_ratio']['min'])} to "
+                        f"{times(3)(line['cpu_ratio']['max'])}"
+                    ),
+                ),
+                Column("robolab CPU, median", "robolab_cpu_s.median", num(2, " s")),
+                Column("SB3 CPU, median", "sb3_cpu_s.median", num(2, " s")),
+                Column("wall: robolab / SB3, median", "wall_ratio.median", times(3)),
+                Column("pairs", "pairs"),
+                Column("target", "target"),
+                Column("met", "met", met),
+            ),
+        ),
+    ),
+)
+
+
 # --- learn_cleaner ---------------------------------------------------------------------------
 
 LEARN_LAYOUTS = ("seed-room-a", "seed-room-b", "seed-room-wind", "seed-office")
@@ -1668,6 +1700,7 @@ PAGES: dict[str, Page] = {
         ESTIMATION,
         ESTIMATES,
         LOCALISATION,
+        TRAIN_OVERHEAD,
         LEARN_CLEANER,
         REPORT_SCREENSHOT,
     )

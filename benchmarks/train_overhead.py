@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from _record import record
+from _record import add_arguments, record
 
 ENV, ALGO, SEED = "robolab/CartPole-v0", "ppo", 0
 TARGET = 1.05
@@ -182,6 +182,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=int, default=5, help="robolab/sb3 pairs (default 5)")
     parser.add_argument("--timesteps", type=int, default=20_000)
+    add_arguments(parser)
     args = parser.parse_args()
     check_peer(args.timesteps)
     shown = commands(Path("TMP"), args.timesteps)
