@@ -1811,6 +1811,38 @@ def _estimators(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     return "; ".join(parts), [run for _, run in found.values()]
 
 
+def _localised(case: str) -> Any:
+    """The particle filter's runs localised within the case's target time on seed-room-a and
+    seed-office, random bounce (``localisation.py``'s lines)."""
+
+    def of(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+        found = {
+            layout: newest(runs, measurement=case, layout=layout, policy="bounce", estimator="pf")
+            for layout in HEADLINE_LAYOUTS
+        }
+        if any(f is None for f in found.values()):
+            return None
+        parts = [percent(0)(line["within_target_fraction"]) for line, _ in found.values()]
+        seconds = LOCALISATION_TARGETS[case][0]
+        ekf = [
+            newest(runs, measurement=case, layout=layout, policy="bounce", estimator="ekf")
+            for layout in HEADLINE_LAYOUTS
+        ]
+        shown = (
+            " / ".join(parts) + f" of {found['seed-room-a'][0]['runs']} runs within {seconds:g} s"
+        )
+        if all(e is not None for e in ekf):
+            shown += (
+                " (EKF: "
+                + " / ".join(percent(0)(e[0]["within_target_fraction"]) for e in ekf)
+                + ")"
+            )
+        runs_shown = {id(r): r for _, r in found.values()}
+        return shown, list(runs_shown.values())
+
+    return of
+
+
 def _optimum(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     found = newest(runs, measurement="planner", layout="seed-office")
     if found is None:
@@ -1865,6 +1897,18 @@ HEADLINE: tuple[Headline, ...] = (
         "estimation",
         _estimators,
         command="python benchmarks/estimation.py --noise-scales 1",
+    ),
+    Headline(
+        "particle filter, the cleaner's start not told: runs localised, seed-room-a / seed-office",
+        "localisation",
+        _localised("global"),
+        command="python benchmarks/localisation.py --only global",
+    ),
+    Headline(
+        "particle filter, the cleaner carried away mid-run: runs recovered, the same",
+        "localisation",
+        _localised("kidnap"),
+        command="python benchmarks/localisation.py --only kidnap",
     ),
     Headline(
         '`gymnasium.make("robolab/CartPole-v0")` against `InvertedPendulum-v5`',
