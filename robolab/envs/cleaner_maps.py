@@ -52,16 +52,23 @@ class CleanerMapsEnv(CleanerEnv):
       46 / 80 / 162 CPU ms at 16 / 24 / 32 pixels on a busy 2-core machine, 1.8 / 3.1 / 6.3
       CPU s of updates per 1,000 env steps at the PPO config's 10 epochs
       (``python benchmarks/cleaner_maps.py --only update``).
-    * ``"vector"``: ``Box(-1, 1, (n + 4 + t,), float32)``, ``t`` = 1 with tile moves
-      (``action_type="tiles"``, ``robolab/CleanerTiles-v0``), else 0:
+    * ``"vector"``: ``Box(-1, 1, (n + 4 + t + p,), float32)``, ``t`` = 1 with tile moves
+      (``action_type="tiles"``, ``robolab/CleanerTiles-v0``), else 0; ``p`` = 3 with
+      ``tile_pose=True``, else 0:
 
-      | Num        | Observation                                   | Unit                  |
-      |------------|-----------------------------------------------|-----------------------|
-      | 0 .. n-1   | rangefinders `range_0..`, noisy               | / 5 m                 |
-      | n, n+1     | forward and leftward body velocity (clipped)  | / 0.4 m/s (top speed) |
-      | n+2        | yaw rate (clipped)                            | / 3.5 rad/s (top rate)|
-      | n+3        | fraction of the free floor cleaned            | -                     |
-      | n+4        | (t = 1) 1 if the last tile move was blocked   | -                     |
+      | Num          | Observation                                   | Unit                  |
+      |--------------|-----------------------------------------------|-----------------------|
+      | 0 .. n-1     | rangefinders `range_0..`, noisy               | / 5 m                 |
+      | n, n+1       | forward and leftward body velocity (clipped)  | / 0.4 m/s (top speed) |
+      | n+2          | yaw rate (clipped)                            | / 3.5 rad/s (top rate)|
+      | n+3          | fraction of the free floor cleaned            | -                     |
+      | n+4          | (t = 1) 1 if the last tile move was blocked   | -                     |
+      | n+4+t, n+5+t | (p = 3) the centre of the robot's tile, ahead of and to the left of the robot | / tile size |
+      | n+6+t        | (p = 3) heading from the nearest of east, north, west, south (counter-clockwise) | / (pi / 4) rad |
+
+      ``tile_pose`` gives the pose within the tile grid that the maps show only to a pixel
+      (0.125 m) and a few degrees: what a policy that drives the wheels from tile centre to
+      tile centre (a tile-move controller's commands, distilled) needs to know when to turn.
 
     ``observation="flat"``: the ``Box`` observation of ``Cleaner-v0`` (pose, velocities,
     rangefinders, coverage patch, coverage), with this env's reward.
@@ -101,6 +108,7 @@ class CleanerMapsEnv(CleanerEnv):
     | `map_size`    | int  | 16        | pixels along a map edge                                |
     | `map_scales`  | int  | 4         | scales                                                 |
     | `map_factor`  | int  | 2         | pixel growth from one scale to the next (linear)       |
+    | `tile_pose`   | bool | False     | add the pose within the tile grid to the vector        |
     | `rewards`     | dict | see above | weights to override: clean, tv, collision, time, complete |
 
     ``info`` also has ``total_variation`` (tile edges of boundary left).
@@ -124,11 +132,18 @@ class CleanerMapsEnv(CleanerEnv):
         map_size: int = 16,
         map_scales: int = 4,
         map_factor: int = 2,
+        tile_pose: bool = False,
         rewards: dict[str, float] | None = None,
         **kwargs: Any,
     ) -> None:
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        if not isinstance(tile_pose, (bool, np.bool_)):
+            raise ValueError(f"tile_pose must be True or False, got {tile_pose!r}")
+        if tile_pose and observation != "maps":
+            raise ValueError(
+                "tile_pose adds to the maps observation's vector; use observation='maps'"
+            )
         if obstacles not in OBSTACLE_MODES:
             raise ValueError(f"obstacles must be one of {OBSTACLE_MODES}, got {obstacles!r}")
         weights = check_rewards(rewards, DEFAULT_REWARDS_V1)
@@ -144,14 +159,14 @@ class CleanerMapsEnv(CleanerEnv):
             # Tile moves: one more entry, whether the last move was blocked (it did not reach
             # its tile), so that a blocked move changes the observation.
             self._vector_extra = 1 if self.action_type == "tiles" else 0
+            self._tile_pose = bool(tile_pose)
+            size = n + 4 + self._vector_extra + (3 if self._tile_pose else 0)
             self.observation_space = spaces.Dict(
                 {
                     "maps": spaces.Box(
                         0, 255, shape=(3 * map_scales, map_size, map_size), dtype=np.uint8
                     ),
-                    "vector": spaces.Box(
-                        -1.0, 1.0, shape=(n + 4 + self._vector_extra,), dtype=np.float32
-                    ),
+                    "vector": spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32),
                 }
             )
             angles = 2 * math.pi * np.arange(n) / n
@@ -184,6 +199,11 @@ class CleanerMapsEnv(CleanerEnv):
     def observation_kind(self) -> str:
         """``"maps"`` (the Dict observation) or ``"flat"`` (the v0 Box)."""
         return self._observation
+
+    @property
+    def tile_pose(self) -> bool:
+        """Whether the vector ends with the pose within the tile grid (``tile_pose``)."""
+        return self._observation == "maps" and self._tile_pose
 
     @property
     def obstacle_mode(self) -> str:
@@ -230,7 +250,7 @@ class CleanerMapsEnv(CleanerEnv):
                 reach = _RANGE_RADIUS + ranges[hit] + 0.5 * self.coverage.cell
                 self._maps.mark_obstacles(x + reach * np.cos(angle), y + reach * np.sin(angle))
         n = len(ranges)
-        vector = np.empty(n + 4 + self._vector_extra, dtype=np.float32)
+        vector = np.empty(self.observation_space["vector"].shape[0], dtype=np.float32)
         vector[:n] = ranges / RANGE_MAX
         vector[n : n + 3] = np.clip(
             np.asarray(self.body_velocity()) * self._velocity_scale, -1.0, 1.0
@@ -238,7 +258,22 @@ class CleanerMapsEnv(CleanerEnv):
         vector[n + 3] = grid.fraction
         if self._vector_extra:
             vector[n + 4] = float(self._move_blocked)
+        if self._tile_pose:
+            vector[n + 4 + self._vector_extra :] = self._pose_in_tile(x, y, h)
         return {"maps": self._maps.observe(x, y, h), "vector": vector}
+
+    def _pose_in_tile(self, x: float, y: float, h: float) -> tuple[float, float, float]:
+        """``tile_pose``: the centre of the tile under (x, y) ahead of and to the left of the
+        robot, in tile sizes, and the heading from the nearest cardinal, in units of pi / 4."""
+        cx, cy = self.frame.center(self.frame.tile_at(x, y))
+        dx, dy = (cx - x) / self._tile_size, (cy - y) / self._tile_size
+        ch, sh = math.cos(h), math.sin(h)
+        off = h - round(h / (math.pi / 2)) * (math.pi / 2)
+        return (
+            max(-1.0, min(1.0, dx * ch + dy * sh)),
+            max(-1.0, min(1.0, -dx * sh + dy * ch)),
+            max(-1.0, min(1.0, off / (math.pi / 4))),
+        )
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         info = super()._info(terms)

@@ -44,6 +44,29 @@ def test_dict_observation_space_and_values() -> None:
     assert obs["vector"][8] > 0.5  # driving forward at most of its top speed
 
 
+def test_tile_pose_is_the_pose_within_the_tile_grid() -> None:
+    env = CleanerMapsEnv(layout="empty-6x6", tile_pose=True, reset_noise_scale=0.0)
+    assert env.tile_pose and env.observation_space["vector"].shape == (8 + 4 + 3,)
+    env.reset(seed=0)
+    x, y = env.frame.center((3, 3))
+    # 0.1 m east and 0.05 m north of the centre, facing north turned 0.2 rad to the left:
+    # the centre lies behind and to the right.
+    env.set_pose(x + 0.1, y + 0.05, math.pi / 2 + 0.2)
+    ahead, left, offset = env._get_obs()["vector"][-3:]
+    h = math.pi / 2 + 0.2
+    assert ahead == pytest.approx((-0.1 * math.cos(h) - 0.05 * math.sin(h)) / 0.5, abs=1e-5)
+    assert left == pytest.approx((0.1 * math.sin(h) - 0.05 * math.cos(h)) / 0.5, abs=1e-5)
+    assert offset == pytest.approx(0.2 / (math.pi / 4), abs=1e-5)
+    assert env.observation_space.contains(env._get_obs())
+    # the tile moves' vector keeps its blocked flag first
+    tiles = CleanerMapsEnv(layout="empty-6x6", action_type="tiles", tile_pose=True)
+    assert tiles.observation_space["vector"].shape == (8 + 4 + 1 + 3,)
+    with pytest.raises(ValueError, match="tile_pose must be True or False"):
+        CleanerMapsEnv(tile_pose="yes")
+    with pytest.raises(ValueError, match="tile_pose adds to the maps observation"):
+        CleanerMapsEnv(observation="flat", tile_pose=True)
+
+
 def test_checkers_pass_in_seen_mode() -> None:
     env = CleanerMapsEnv(obstacles="seen", map_size=16, map_scales=3)
     with warnings.catch_warnings():

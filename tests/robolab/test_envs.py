@@ -377,11 +377,12 @@ def test_the_documented_observation_size_is_the_real_one(env_id: str) -> None:
         assert eval(f"({formula})", {}, names) == space["maps"].shape
         n = len(raw.range_sensor_names)
         t = int(raw.action_type == "tiles")  # tile moves add one entry
+        p = 3 if raw.tile_pose else 0  # tile_pose adds three
         vector = re.search(r'"vector"``: ``Box\(-1, 1, \((.+?),\)', section).group(1)
         rows = _table(section[section.index('"vector"') :])
-        rows = [r for r in rows if t or "(t = 1)" not in r[1]]
-        size = eval(vector, {}, {"n": n, "t": t})
-        assert size == max(_last_index(r[0], {"n": n}) for r in rows) + 1
+        rows = [r for r in rows if (t or "(t = 1)" not in r[1]) and (p or "(p = 3)" not in r[1])]
+        size = eval(vector, {}, {"n": n, "t": t, "p": p})
+        assert size == max(_last_index(r[0], {"n": n, "t": t}) for r in rows) + 1
         assert size == space["vector"].shape[0]
         return
     real = space.n if isinstance(space, gym.spaces.Discrete) else space.shape[0]
