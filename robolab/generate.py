@@ -63,6 +63,7 @@ __all__ = [
     "generate_layout",
     "is_like_builtin",
     "load_layout",
+    "room_params",
 ]
 
 Grid = list[list[str]]
@@ -415,6 +416,14 @@ def _rng(rng_or_seed: SeedLike) -> tuple[np.random.Generator, int | None]:
         return rng_or_seed, None
     seed = check_seed(rng_or_seed)
     return np.random.default_rng(int(seed)), int(seed)
+
+
+def room_params(overrides: dict[str, Any] | None = None) -> RoomParams:
+    """:data:`DEFAULT_PARAMS` with ``overrides`` of its fields (e.g. ``{"max_size": 16}``),
+    checked: an unknown name or a value out of range is a ValueError that names it."""
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ValueError(f"room parameters are a mapping of RoomParams fields, got {overrides!r}")
+    return _params(None, dict(overrides or {}))
 
 
 def _params(params: RoomParams | None, overrides: dict[str, Any]) -> RoomParams:

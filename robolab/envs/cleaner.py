@@ -28,6 +28,7 @@ from robolab.envs.tile_moves import (
     tile_target,
 )
 from robolab.generate import LayoutSource
+from robolab.generate import room_params as room_params_of
 from robolab.geometry import wrap_angle
 from robolab.layouts import Layout, Tile
 
@@ -189,6 +190,7 @@ class CleanerEnv(MujocoEnv):
     | `reset_noise_scale`  | float         | 0.02            | start pose noise (see Starting State)     |
     | `dynamics`           | str           | `"mujoco"`      | `"kinematic"`: tile moves without physics  |
     | `render_mode`, `width`, `height`, `camera` |   | None, 640, 480, `"top"` | as the cart-pole; cameras `top`, `chase` |
+    | `room_params`        | dict          | None            | generated rooms: overrides of :class:`robolab.generate.RoomParams` (e.g. `{"max_size": 16}`); a fixed layout uses none |
 
     ``layout="random"`` (size drawn) or ``"random-WxH"`` (W x H interior tiles) draws a new
     room (:mod:`robolab.generate`) from the env's ``np_random`` at every ``reset``, so the
@@ -258,6 +260,7 @@ class CleanerEnv(MujocoEnv):
         width: int = 640,
         height: int = 480,
         camera: str | int = "top",
+        room_params: dict[str, Any] | None = None,
     ) -> None:
         self._init_kwargs = init_kwargs(locals())
         if action_type not in ACTION_TYPES:
@@ -304,7 +307,10 @@ class CleanerEnv(MujocoEnv):
             ) from None
 
         # A fixed layout, or (random, random-WxH) a new generated room at every reset.
-        self._layouts = LayoutSource.from_spec(layout)
+        # room_params shape generated rooms only: a run trained on them is evaluated on a
+        # built-in layout with its settings, so a fixed layout takes them and uses none.
+        params = None if room_params is None else room_params_of(room_params)
+        self._layouts = LayoutSource.from_spec(layout, params)
         self.layout = self._layouts.default
         # A copy rebuilds from the resolved layout, not from a file that may have moved.
         self._init_kwargs["layout"] = self._layouts if self._layouts.is_random else self.layout

@@ -68,6 +68,27 @@ def test_fixed_layouts_keep_their_room() -> None:
     assert env.model is model  # no rebuild for a fixed room
 
 
+def test_room_params_shape_the_generated_rooms() -> None:
+    from robolab.generate import room_params
+
+    env = CleanerMapsEnv(layout="random", room_params={"min_size": 14, "max_size": 16})
+    sizes = set()
+    for seed in range(4):
+        env.reset(seed=seed)
+        sizes.add((env.layout.width - 2, env.layout.height - 2))  # interior tiles
+        # the room's name with the same parameters regenerates it
+        assert env.layout == load_layout(
+            env.layout.name, params=room_params({"min_size": 14, "max_size": 16})
+        )
+    assert all(14 <= w <= 16 and 14 <= h <= 16 for w, h in sizes)
+    copy.deepcopy(env).reset(seed=9)  # a copy keeps the source and its parameters
+    # a run trained on such rooms plays a built-in layout with its settings
+    fixed = CleanerEnv(layout="seed-room-a", room_params={"max_size": 16})
+    assert fixed.reset(seed=0)[1]["layout"] == "seed-room-a"
+    with pytest.raises(ValueError, match=r"unknown room parameter\(s\) \['max_sise'\]"):
+        CleanerEnv(layout="random", room_params={"max_sise": 16})
+
+
 @pytest.mark.parametrize("cls", [CleanerEnv, CleanerMapsEnv])
 def test_copies_carry_the_current_room(cls: type) -> None:
     env = cls(layout="random-6x6")
