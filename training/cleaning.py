@@ -359,17 +359,25 @@ def evaluate_cleaning(
     keep_episodes: bool = False,
     max_seconds: float | None = None,
     trust_pickles: bool = False,
+    deterministic: bool | None = None,
     **make_kwargs: Any,
 ) -> dict[str, Any]:
     """:func:`clean` of any policy (:func:`robolab.training.policies.resolve`: a run, a shipped
     or built-in policy) on ``layout``, which is anything
     :func:`robolab.generate.load_layout` takes (``random-WxH`` is drawn from ``seed``;
     ``random-WxH@SEED`` is that room); ``make_kwargs`` go to the policy's env (e.g.
-    ``coverage_goal``; the followers take its goal)."""
+    ``coverage_goal``; the followers take its goal); ``deterministic`` a deep run's most likely
+    action (True) or a sample (False) instead of its own setting."""
     from robolab.training.policies import resolve
 
     resolved = resolve(
-        policy, env_id, layout=layout, which=which, trust_pickles=trust_pickles, seed=seed
+        policy,
+        env_id,
+        layout=layout,
+        which=which,
+        trust_pickles=trust_pickles,
+        seed=seed,
+        deterministic=deterministic,
     )
     if not is_cleaner_env(resolved.env_id):
         raise ValueError(

@@ -65,6 +65,7 @@ __all__ = [
     "load_policy",
     "policy_source",
     "resolve",
+    "run_mode",
     "run_of",
 ]
 
@@ -187,6 +188,8 @@ class DeepPolicy:
     read from the code-free files (:mod:`robolab.training.deep.safe_policy`); SB3's pickled files only
     with ``trust_pickles``; ``path`` names one of the run's policy files instead (a
     checkpoint's, say). ``policy`` is the SB3 policy network, ``path`` the file read.
+    ``deterministic`` (True: the most likely action, False: a sample) overrides the run's
+    setting.
     """
 
     def __init__(
@@ -197,6 +200,7 @@ class DeepPolicy:
         *,
         trust_pickles: bool = False,
         path: str | Path | None = None,
+        deterministic: bool | None = None,
     ) -> None:
         run = run_of(run)
         config = runs.load_config(run)
@@ -210,7 +214,7 @@ class DeepPolicy:
             self.source = _Sb3Policy(path, config["algo"], norm_path)
         self.policy = self.source.policy
         self.config = config
-        self.deterministic = bool(config.get("deterministic", True))
+        self.deterministic = run_mode(config, deterministic)
         if not self.deterministic:
             self.source.set_random_seed(seed)
 
@@ -222,6 +226,20 @@ class DeepPolicy:
         if not isinstance(obs, dict):
             obs = np.asarray(obs)
         return self.source.predict(self.normalize(obs), deterministic=self.deterministic)
+
+
+def run_mode(config: dict[str, Any], deterministic: bool | None = None) -> bool:
+    """Whether a deep run with ``config`` acts by its most likely action: ``deterministic``
+    when given, else the run's own ``deterministic`` setting (default True)."""
+    if deterministic is None:
+        return bool(config.get("deterministic", True))
+    _check_mode(deterministic)
+    return deterministic
+
+
+def _check_mode(deterministic: bool | None) -> None:
+    if deterministic is not None and not isinstance(deterministic, bool):
+        raise ValueError(f"deterministic must be True, False or None, got {deterministic!r}")
 
 
 def _check_which(which: str) -> None:
@@ -297,7 +315,8 @@ class Resolved:
     env (a PettingZoo ``ParallelEnv``, observations and actions by robot). ``run`` and
     ``config`` are the run's (None for a built-in), ``policy_file`` the file the policy is read
     from and ``which`` which of the run's policies it is. ``env_kwargs`` go over the run's own
-    (a ``layout`` given to :func:`resolve` among them).
+    (a ``layout`` given to :func:`resolve` among them). ``deterministic`` is how a deep policy
+    acts (True: its most likely action, False: a sample), None for the others.
     """
 
     spec: str
@@ -310,6 +329,7 @@ class Resolved:
     policy_file: Path | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     trust_pickles: bool = False
+    deterministic: bool | None = None
 
     @property
     def label(self) -> str:
@@ -365,7 +385,12 @@ class Resolved:
                 )
             return GreedyTabularPolicy(agent)
         policy = DeepPolicy(
-            self.run, self.which, seed, trust_pickles=self.trust_pickles, path=self.policy_file
+            self.run,
+            self.which,
+            seed,
+            trust_pickles=self.trust_pickles,
+            path=self.policy_file,
+            deterministic=self.deterministic,
         )
         return TeamPolicy(policy) if self.team else policy
 
@@ -376,6 +401,7 @@ class Resolved:
             "env": self.env_id,
             "which": self.which,
             "policy_file": None if self.policy_file is None else str(self.policy_file),
+            "deterministic": self.deterministic,
         }
 
 
@@ -392,6 +418,7 @@ def resolve(
     which: str = "best",
     trust_pickles: bool = False,
     seed: int = 0,
+    deterministic: bool | None = None,
 ) -> Resolved:
     """What ``spec`` names (see the module docstring), acting in ``env_id`` if given.
 
@@ -400,10 +427,14 @@ def resolve(
     whose robots act in the run's spaces (a single robot's policy on every robot). ``layout``
     (a name, map or :class:`robolab.layouts.Layout`; a generated name drawn from ``seed``)
     replaces the room, for the envs that take one and a policy that can act in another room;
-    ``env_kwargs`` are the user's env arguments, checked against the env. Every refusal is a
-    ValueError (or FileNotFoundError) that says what to change.
+    ``env_kwargs`` are the user's env arguments, checked against the env. ``deterministic``
+    makes a deep run (a team's too) act by its most likely action (True) or by a sample
+    (False, seeded by the evaluation's seed) instead of its own ``deterministic`` setting;
+    other policies have no such choice. Every refusal is a ValueError (or FileNotFoundError)
+    that says what to change.
     """
     _check_which(which)
+    _check_mode(deterministic)
     name = str(spec)
     kwargs = dict(env_kwargs or {})
     if name in BUILTIN_POLICIES:
@@ -438,6 +469,12 @@ def resolve(
         resolved = Resolved(
             name, target, kind, team, run, config, which, policy_file, trust_pickles=trust_pickles
         )
+    if deterministic is not None and resolved.kind != "deep":
+        flag = "--deterministic" if deterministic else "--sample"
+        what = "built in" if resolved.kind == "builtin" else f"a {resolved.label} run"
+        raise ValueError(f"{flag} chooses how a deep run acts; {name} is {what}: drop it")
+    if resolved.kind == "deep":
+        resolved.deterministic = run_mode(resolved.config, deterministic)
     if layout is not None:
         if not _takes(resolved.env_id, "layout"):
             raise ValueError(f"{resolved.env_id} takes no layout; drop --layout")
@@ -456,12 +493,20 @@ def load_policy(
     which: str = "best",
     *,
     trust_pickles: bool = False,
+    deterministic: bool | None = None,
     **make_kwargs: Any,
 ) -> tuple[Any, Any]:
     """``(env, policy)`` of :func:`resolve`: ``make_kwargs`` go to the env (e.g.
     ``render_mode``); ``layout`` among them replaces the room."""
     layout = make_kwargs.pop("layout", None)
-    resolved = resolve(spec, env_id, layout=layout, which=which, trust_pickles=trust_pickles)
+    resolved = resolve(
+        spec,
+        env_id,
+        layout=layout,
+        which=which,
+        trust_pickles=trust_pickles,
+        deterministic=deterministic,
+    )
     env = resolved.make_env(**make_kwargs)
     try:
         return env, resolved.make_policy(env)

@@ -280,7 +280,8 @@ def record_video(
     image; ``progress`` shows a progress bar on stderr. The frame size is the env's own
     where it takes none; a ``camera`` (a name or an
     index) is refused by an env that has none to choose from. Returns the file, the frames
-    written and each episode's return (a team's: its coverage too)."""
+    written and each episode's return (a team's: its coverage too), and how a deep policy
+    acted (``deterministic``: True for its most likely action, None for other policies)."""
     from robolab.render import record_episodes
 
     accepted = set(env_arguments(resolved.env_id) or ())
@@ -310,4 +311,5 @@ def record_video(
         )
     finally:
         env.close()
-    return {"env": resolved.env_id, "policy": resolved.spec, "seed": seed, **stats}
+    mode = {"deterministic": resolved.deterministic}
+    return {"env": resolved.env_id, "policy": resolved.spec, "seed": seed, **mode, **stats}

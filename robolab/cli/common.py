@@ -16,6 +16,7 @@ __all__ = [
     "add_episode_seed",
     "add_final",
     "add_json",
+    "add_mode",
     "add_trust",
     "check_count",
     "check_seed",
@@ -109,6 +110,27 @@ def add_trust(p: argparse.ArgumentParser) -> None:
         help="also read SB3's pickled files (best_model.zip, *.pkl) and any env_wrapper or "
         "class a run names: loading them runs the run's code, so only for runs you trust "
         "(by default a run is read from its code-free policy: training/deep/safe_policy.py)",
+    )
+
+
+def add_mode(p: argparse.ArgumentParser) -> None:
+    """``--deterministic`` / ``--sample`` (``args.mode``: True, False, or None for the run's
+    own setting)."""
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--deterministic",
+        dest="mode",
+        action="store_const",
+        const=True,
+        default=None,
+        help="a deep run takes its most likely action (default: the run's own setting)",
+    )
+    mode.add_argument(
+        "--sample",
+        dest="mode",
+        action="store_const",
+        const=False,
+        help="a deep run samples its action (seeded by --seed)",
     )
 
 

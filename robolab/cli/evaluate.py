@@ -11,6 +11,7 @@ from robolab.cli.common import (
     add_episode_seed,
     add_final,
     add_json,
+    add_mode,
     add_trust,
     check_count,
     check_seed,
@@ -43,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_env_settings(p)
     add_episode_seed(p)
     add_final(p)
+    add_mode(p)
     add_trust(p)
     add_json(p)
     p.set_defaults(func=run)
@@ -65,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         which=which(args),
         trust_pickles=args.trust_pickles,
         seed=args.seed,
+        deterministic=args.mode,
     )
     result = evaluate_policy(
         resolved,

@@ -11,6 +11,7 @@ from robolab.cli.common import (
     add_episode_seed,
     add_final,
     add_json,
+    add_mode,
     add_trust,
     check_count,
     check_seed,
@@ -45,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-overlay", action="store_true", help="no step/return text on frames")
     add_env_settings(p)
     add_final(p)
+    add_mode(p)
     add_trust(p)
     add_json(p)
     p.set_defaults(func=run)
@@ -82,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         which=which(args),
         trust_pickles=args.trust_pickles,
+        deterministic=args.mode,
     )
     if args.json:
         print(json.dumps(stats))
@@ -102,6 +105,7 @@ def record(
     which: str = "best",
     trust_pickles: bool = False,
     seed: int = 0,
+    deterministic: bool | None = None,
     **video,
 ) -> dict:
     """Resolve ``policy`` (:func:`robolab.training.policies.resolve`) and record its video."""
@@ -116,5 +120,6 @@ def record(
         which=which,
         trust_pickles=trust_pickles,
         seed=seed,
+        deterministic=deterministic,
     )
     return record_video(resolved, out, seed=seed, **video)

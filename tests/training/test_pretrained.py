@@ -64,3 +64,37 @@ def test_a_report_of_a_shipped_policy_is_written_here(tmp_path, monkeypatch) -> 
     text = page.read_text()
     assert text.startswith("<!DOCTYPE html>") and "robolab/CleanerTiles-v0" in text
     assert not (PRETRAINED / "report.html").exists()
+
+
+def test_the_shipped_cleaner_takes_its_mode_or_a_sample_when_asked(tmp_path) -> None:
+    # The episode above in the policy's mode (measured: 0.974 at 61.8 s); a sample is the
+    # run's own setting (deterministic: false), the default.
+    argv = ["evaluate", "pretrained:cleaner", "--layout", "seed-room-a", "--episodes", "1"]
+    mode = run_json(*argv, "--deterministic")
+    assert mode["deterministic"] is True
+    assert mode["mean_coverage"] >= 0.95
+    assert mode["mean_time_to_goal"] == pytest.approx(61.8, abs=1.0)
+    sample = run_json(*argv)
+    assert sample["deterministic"] is False and run_json(*argv, "--sample") == sample
+    # render plays the same resolution: the same episode in the same mode
+    out = tmp_path / "mode.gif"
+    video = ["render", "pretrained:cleaner", "--layout", "seed-room-a", "--out", str(out)]
+    video += ["--width", "64", "--height", "48", "--max-steps", "5", "--deterministic"]
+    assert run_json(*video)["deterministic"] is True and out.is_file()
+
+
+def test_deterministic_and_sample_are_for_deep_runs_only(tmp_path, capsys) -> None:
+    from robolab.cli import main
+
+    argv = ["train", "--env", "robolab/CartPole-v0", "--algo", "q-learning", "--episodes", "2"]
+    tabular = run_json(*argv, "--runs", str(tmp_path))["run"]
+    exact = ["exact", "--layout", "seed-room-a"]
+    for policy, what in ((exact, "is built in"), ([tabular], "is a q-learning run")):
+        for flag in ("--deterministic", "--sample"):
+            assert main(["evaluate", *policy, "--episodes", "1", flag]) == 2
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and f"{flag} chooses how a deep run acts" in err
+            assert f"{what}: drop it" in err
+    with pytest.raises(SystemExit):  # argparse: one or the other
+        main(["evaluate", "pretrained:cleaner", "--deterministic", "--sample"])
+    assert "not allowed with argument" in capsys.readouterr().err
