@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import scipy.linalg
 
+from robolab.envs.tile_moves import TileMove, bumper_blocked_towards, tile_target
 from robolab.geometry import wrap_angle
 from robolab.linearize import LinearModel, linearize
 
@@ -24,6 +25,7 @@ __all__ = [
     "TeamBounce",
     "TeamRandom",
     "TeamWalkFollower",
+    "TileMoveDriver",
     "TileWalkFollower",
     "builtin_policy",
     "builtin_team_policy",
@@ -248,6 +250,100 @@ class TileWalkFollower:
             return True
         (r0, c0), (r1, c1), (r2, c2) = self.tiles[i - 1], self.tiles[i], self.tiles[i + 1]
         return (r1 - r0, c1 - c0) != (r2 - r1, c2 - c1)
+
+
+class TileMoveDriver:
+    """A tile-move policy driving the continuous cleaner's wheels through the tile-move
+    controller (:class:`robolab.envs.tile_moves.TileMove`): ``obs -> wheel commands`` in
+    [-1, 1] for a :class:`robolab.envs.cleaner_maps.CleanerMapsEnv` with
+    ``action_type="continuous"`` and the maps observation (``robolab/CleanerMaps-v0``).
+
+    ``tile_policy`` is a policy of the tile-move env (``robolab/CleanerTiles-v0``): it takes
+    that env's observation (the same maps; the vector's first ``n + 4`` entries and whether
+    the last move was blocked) and returns a move. At a tile centre the driver asks it for a
+    move, then commands the wheel speeds the controller would, one 50 ms control step at a
+    time, until the move ends: the tile cleaner as it runs in MuJoCo, with one decision per
+    move. Its state (the tile it moves from, the heading its moves are relative to, the move
+    under way) follows the robot whoever drives it: when the robot strays onto another tile
+    the move is dropped and the driver decides again from where the robot is.
+
+    Call :meth:`reset` after every ``env.reset`` (an evaluation does: ``policy.reset``), then
+    once per step with the step's observation. ``decisions`` counts the moves since the reset.
+    The maps the tile policy sees are the wheel env's: a policy trained with
+    ``obstacles="known"`` wants an env with the same setting.
+    """
+
+    def __init__(self, env: gym.Env, tile_policy: Callable[[dict[str, np.ndarray]], Any]) -> None:
+        from robolab.envs.cleaner_maps import CleanerMapsEnv
+
+        raw = env.unwrapped
+        if not isinstance(raw, CleanerMapsEnv) or raw.action_type != "continuous":
+            raise ValueError(
+                "TileMoveDriver drives the continuous maps cleaner (robolab/CleanerMaps-v0)"
+            )
+        if raw.observation_kind != "maps":
+            raise ValueError("TileMoveDriver needs the maps observation (observation='maps')")
+        self.env = raw
+        self.tile_policy = tile_policy
+        self._vector = len(raw.range_sensor_names) + 4
+        self.reset()
+
+    def reset(self) -> None:
+        raw = self.env
+        self._bumper = raw.model.geom("body").id  # the model is rebuilt with each room
+        self._tile = raw.layout.entrance
+        self._heading = raw.heading_index()
+        self._move: TileMove | None = None
+        self._blocked = False
+        self.decisions = 0
+
+    def _decide(self, obs: dict[str, np.ndarray], x: float, y: float) -> None:
+        raw = self.env
+        here = raw.frame.tile_at(x, y)
+        if here != self._tile and raw.layout.is_free(here):
+            self._tile = here  # pushed or driven off its tile: move on from where it is
+        # The tile env's vector: the wheel env's first n + 4 entries (not tile_pose's) and
+        # whether the last move was blocked.
+        vector = np.append(obs["vector"][: self._vector], np.float32(self._blocked))
+        move = int(np.asarray(self.tile_policy({"maps": obs["maps"], "vector": vector})))
+        target, self._heading = tile_target(self._tile, self._heading, move)
+        on_map = 0 <= target[0] < raw.layout.height and 0 <= target[1] < raw.layout.width
+        self._move = TileMove(
+            raw.frame, self._tile, target, self._heading, raw.dt, refuse=not on_map
+        )
+        self._blocked = True  # until the move reaches its tile
+        self.decisions += 1
+
+    def _finish(self) -> None:
+        assert self._move is not None
+        if self._move.reached:
+            self._tile, self._blocked = self._move.target, False
+        self._move = None
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        raw = self.env
+        x, y = raw.robot_position()
+        h = raw.robot_heading()
+        yaw_rate = raw.body_velocity()[2]
+        move = self._move
+        if move is not None and raw.frame.tile_at(x, y) not in (move.tile, move.target):
+            self._move = None  # the robot strayed: decide again from its tile
+            self._heading = raw.heading_index()
+        # A move can end at once (already on its target): at most a few in one step.
+        for _ in range(4):
+            if self._move is None:
+                self._decide(obs, x, y)
+            move = self._move
+            assert move is not None
+            if move.driving:
+                tx, ty = move.target_center
+                if bumper_blocked_towards(raw.data, self._bumper, x, y, math.atan2(ty - y, tx - x)):
+                    move.bump()
+            command = move.command(x, y, h, yaw_rate)
+            if command is not None:
+                return np.array(raw.wheel_speeds(*command), dtype=np.float32)
+            self._finish()
+        return np.zeros(2, dtype=np.float32)
 
 
 class RandomBounce:

@@ -65,6 +65,7 @@ __all__ = [
     "load_model",
     "load_vecnormalize",
     "make_vec",
+    "named_policy_file",
     "parse_policy_kwargs",
     "resolve_deep",
     "resume_deep",
@@ -423,15 +424,18 @@ def load_vecnormalize(path: Path, venv=None):
 
 
 # -- starting from another run's policy (init_from) ----------------------------------------------
-def _init_source(source: str | Path, trusted: bool = False) -> Path:
-    """The policy file ``init_from`` names: a run directory's best policy (else its final
-    one), its code-free JSON (``best_policy.json``) or, trusted, SB3's zip; a shipped policy
-    by name (``pretrained:cleaner``) or its path in the checkout (``models/pretrained/...``,
-    from any directory: :func:`robolab.training.runs.policy_path`)."""
+def named_policy_file(
+    source: str | Path, trusted: bool = False, *, setting: str = "init_from"
+) -> Path:
+    """The policy file a setting (``init_from``, a teacher) names: a run directory's best
+    policy (else its final one), its code-free JSON (``best_policy.json``) or, trusted, SB3's
+    zip; a shipped policy by name (``pretrained:cleaner``) or its path in the checkout
+    (``models/pretrained/...``, from any directory: :func:`robolab.training.runs.policy_path`).
+    A refusal is a ConfigError that starts ``SETTING=SOURCE:``."""
     try:
         path = runs.policy_path(source)
     except FileNotFoundError as err:
-        raise ConfigError(f"init_from={source!r}: {err}") from None
+        raise ConfigError(f"{setting}={source!r}: {err}") from None
     if path.is_dir():
         for safe, pickled in ((BEST_POLICY, BEST_MODEL), (POLICY, MODEL)):
             if (path / f"{safe}.json").is_file():
@@ -441,12 +445,12 @@ def _init_source(source: str | Path, trusted: bool = False) -> Path:
                     raise pickle_refusal(path / pickled, path)
                 return path / pickled
         raise ConfigError(
-            f"init_from={source!r}: {path} has no {BEST_POLICY}.json or {POLICY}.json (nor "
+            f"{setting}={source!r}: {path} has no {BEST_POLICY}.json or {POLICY}.json (nor "
             f"{BEST_MODEL} or {MODEL})"
         )
     if not path.is_file():
         raise ConfigError(
-            f"init_from={source!r} is neither a run directory nor a policy file; give a run "
+            f"{setting}={source!r} is neither a run directory nor a policy file; give a run "
             "directory (e.g. models/pretrained/cleaner) or its best_policy.json"
         )
     if path.suffix != ".json" and not trusted:
@@ -478,7 +482,7 @@ def init_policy(model, source: str | Path, *, trust_pickles: bool = False) -> Pa
 
     ``source`` is read in the code-free format (:mod:`robolab.training.deep.safe_policy`); SB3's model zip
     (a pickle) only with ``trust_pickles``."""
-    path = _init_source(source, trust_pickles)
+    path = named_policy_file(source, trust_pickles)
     if path.suffix == ".json":
         from safetensors.torch import load_model as load_weights
 
