@@ -134,8 +134,9 @@ def is_python(words: list[str]) -> bool:
 
 
 def kind(words: list[str]) -> str | None:
-    """What a command line is: ``robolab``, ``benchmark``, ``ray``, ``make``, ``pip`` or None
-    (not checked)."""
+    """What a command line is: ``robolab``, ``benchmark``, ``ray``, ``make``, ``pip``,
+    ``module`` (``python -m robolab.X`` of a module with a ``build_parser``) or None (not
+    checked)."""
     if not words:
         return None
     if words[0] == "ray":
@@ -146,6 +147,8 @@ def kind(words: list[str]) -> str | None:
         return "robolab"
     if is_python(words) and len(words) > 1 and words[1].startswith("benchmarks/"):
         return "benchmark"
+    if is_python(words) and len(words) > 2 and words[1] == "-m" and words[2].startswith("robolab."):
+        return "module"
     if words[0] == "make":
         return "make"
     pip = words[0] == "pip" or words[0].endswith("/pip") or words[0] == "pip3"
@@ -176,6 +179,26 @@ def check_robolab(argv: list[str]) -> str | None:
     if settings and isinstance(getattr(args, "overrides", None), list):
         extra = [a for a in extra if a not in settings]
     return f"unrecognized arguments: {' '.join(extra)}" if extra else None
+
+
+def check_module(words: list[str]) -> str | None:
+    """None if ``python -m MODULE ARGS`` parses as the module's ``build_parser()`` parses it,
+    else argparse's message (or why the line cannot be checked)."""
+    import importlib
+
+    try:
+        module = importlib.import_module(words[2])
+    except ImportError as err:
+        return f"no module {words[2]}: {err}"
+    if not hasattr(module, "build_parser"):
+        return f"{words[2]} has no build_parser() to check the line with"
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            module.build_parser().parse_args(words[3:])
+    except SystemExit as stop:
+        return None if stop.code == 0 else err.getvalue().strip().splitlines()[-1]
+    return None
 
 
 def make_targets(root: Path = ROOT) -> set[str]:

@@ -37,7 +37,7 @@ SHELL = [b for b in BLOCKS if b.lang in docs_blocks.SHELL]
 YAML = [b for b in BLOCKS if b.lang in ("yaml", "yml")]
 COMMANDS = [(b, line, words) for b in SHELL for line, words in docs_blocks.commands(b)]
 BENCHMARKS = [(b, line, w) for b, line, w in COMMANDS if docs_blocks.kind(w) == "benchmark"]
-IN_PROCESS = [c for c in COMMANDS if docs_blocks.kind(c[2]) in ("robolab", "make", "pip")]
+IN_PROCESS = [c for c in COMMANDS if docs_blocks.kind(c[2]) in ("robolab", "make", "pip", "module")]
 RAY = [(b, line, w) for b, line, w in COMMANDS if docs_blocks.kind(w) == "ray"]
 # Lines the checks must refuse: they prove the checks in the child process can fail.
 BAD_BENCHMARK = ["python", "benchmarks/tabular.py", "--no-such-flag"]
@@ -111,6 +111,8 @@ def test_command_line_parses(command: tuple[Block, int, list[str]]) -> None:
         error = docs_blocks.check_robolab(docs_blocks.robolab_arguments(words))
     elif what == "make":
         error = docs_blocks.check_make(words)
+    elif what == "module":
+        error = docs_blocks.check_module(words)
     else:
         error = docs_blocks.check_pip(words)
     assert error is None, f"{block.path.name}:{line}: {' '.join(words)}: {error}"
@@ -136,6 +138,11 @@ def test_the_checks_refuse_what_would_not_run(child_results: dict[str, str | Non
     assert docs_blocks.check_robolab(["train", "--env", "E", "alpha=0.5", "--seed", "1"]) is None
     assert docs_blocks.check_make(["make", "docs", "nonsense"]) == "no Makefile target nonsense"
     assert "no extra gpu" in docs_blocks.check_pip(["pip", "install", "robolab[gpu]"])
+    distill = ["python", "-m", "robolab.training.deep.distill"]
+    bad = docs_blocks.check_module([*distill, "--teacher", "x", "--roundz", "2"])
+    assert "unrecognized arguments: --roundz" in bad
+    assert docs_blocks.check_module([*distill, "--teacher", "pretrained:cleaner"]) is None
+    assert "has no build_parser" in docs_blocks.check_module(["python", "-m", "robolab.geometry"])
 
 
 def test_command_lines_are_read_as_a_shell_reads_them(tmp_path: Path) -> None:

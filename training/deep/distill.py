@@ -62,7 +62,7 @@ from robolab.training.deep.run import (
 )
 from robolab.training.deep.safe_policy import read_policy, write_policy
 
-__all__ = ["DaggerSettings", "distill", "main", "tile_teacher"]
+__all__ = ["DaggerSettings", "build_parser", "distill", "main", "tile_teacher"]
 
 ENV = "robolab/CleanerMaps-v0"
 TILES = "robolab/CleanerTiles-v0"
@@ -386,9 +386,10 @@ def _flag(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m robolab.training.deep.distill``: one distillation; bad settings end with
-    one line on stderr and exit status 2."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m robolab.training.deep.distill``: ``--teacher``,
+    ``--runs``, ``--json``, a ``--name`` for every other :class:`DaggerSettings` field, and
+    ``key=value`` PPO settings of the run."""
     parser = argparse.ArgumentParser(
         prog="python -m robolab.training.deep.distill", description=__doc__.splitlines()[0]
     )
@@ -400,6 +401,13 @@ def main(argv: list[str] | None = None) -> int:
             kind: Callable[[str], Any] = _flag if f.type in (bool, "bool") else type(f.default)
             parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default)
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="PPO settings of the run")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """One distillation (:func:`build_parser`); bad settings end with one line on stderr and
+    exit status 2."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     settings = DaggerSettings(**{f.name: getattr(args, f.name) for f in fields(DaggerSettings)})
     start_cpu = time.process_time()
