@@ -758,7 +758,7 @@ def _costs_table(summary: Summary) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for run, c in sorted(summary.costs.items(), key=lambda kv: (kv[1]["policy"], kv[0])):
-        evals = ", ".join(
+        evals = "; ".join(
             f"{e['timesteps']:,}: {e['mean_return']:.1f}"
             + ("" if e.get("mean_coverage") is None else f", {e['mean_coverage']:.3f}")
             for e in c.get("run_evaluations") or []
