@@ -1572,6 +1572,33 @@ TRAIN_OVERHEAD = Page(
 # --- learn_cleaner ---------------------------------------------------------------------------
 
 LEARN_LAYOUTS = ("seed-room-a", "seed-room-b", "seed-room-wind", "seed-office")
+LEARN_POLICIES = {
+    "known": "known map",
+    "tuned": "known map, fine-tuned",
+    "unknown": "unknown map",
+    "wheels": "wheels (DAgger)",
+}
+LEARN_MODES = ("deterministic", "sample")
+PHASES = (
+    "gradient_updates",
+    "env_steps",
+    "forward",
+    "evaluations",
+    "imports",
+    "build",
+    "saving",
+    "other",
+)
+TWIN_PARTS = (
+    "move",
+    "rangefinders",
+    "maps_observe",
+    "maps_update",
+    "coverage_sweep",
+    "observation_rest",
+    "new_room",
+    "vecenv_rest",
+)
 
 
 def _seconds_or_never(value: Any) -> str:
@@ -1580,23 +1607,53 @@ def _seconds_or_never(value: Any) -> str:
 
 
 def _learn_order(line: Mapping[str, Any]) -> Any:
-    layout = line.get("layout")
     return (
-        line.get("trained_on") != "generated",
-        str(line.get("trained_on")),
-        _rank(LEARN_LAYOUTS, layout),
-        str(line.get("policy")),
+        _rank(LEARN_LAYOUTS, line.get("layout")),
+        _rank(LEARN_POLICIES, line.get("policy")),
+        _rank(LEARN_MODES, line.get("mode")),
         line.get("seed") if line.get("seed") is not None else -1,
     )
 
 
-def _learn_target(line: Mapping[str, Any]) -> str:
-    if line.get("target") is None:
-        return "-"
-    verdict = met(line.get("met"))
-    if line.get("stretch_met") is not None:
-        verdict += f"; the stretch {met(line['stretch_met'])}"
-    return f"{line['target']}: {verdict}"
+def _learn_targets(line: Mapping[str, Any]) -> str:
+    """Each target of a ``learned_summary`` line: the figure, its bound, met or not and by
+    how much (the median over seeds against the bound)."""
+    parts = []
+    for t in line.get("targets") or []:
+        by = "" if t.get("by") is None else f" ({t['by']:+.3f})"
+        sign = ">=" if t["at_least"] else "<="
+        parts.append(f"{t['figure']} {sign} {t['bound']:g}: {met(t['met'])}{by}")
+    return "; ".join(parts) or "-"
+
+
+def _run_name(value: Any) -> str:
+    return "-" if value is None else f"`{str(value).rstrip('/').rsplit('/', 1)[-1]}`"
+
+
+def _evaluations(line: Mapping[str, Any]) -> str:
+    """A run's own periodic evaluations: timesteps, mean return and (where logged) coverage."""
+    rows = line.get("run_evaluations") or []
+    return (
+        "; ".join(
+            f"{r['timesteps']:,}: {r['mean_return']:.1f}"
+            + ("" if r.get("mean_coverage") is None else f", {r['mean_coverage']:.3f}")
+            for r in rows
+        )
+        or "-"
+    )
+
+
+def _share(field: str, name: str) -> Any:
+    """A phase's CPU seconds and its share of the whole."""
+
+    def value(line: Mapping[str, Any]) -> str:
+        seconds = get(line, f"{field}.{name}")
+        if seconds is None:
+            return "-"
+        share = get(line, f"{field.replace('cpu_seconds', 'share')}.{name}")
+        return f"{seconds:.1f} s ({100 * share:.1f} %)" if share is not None else f"{seconds} s"
+
+    return value
 
 
 LEARN_CLEANER = Page(
@@ -1604,40 +1661,49 @@ LEARN_CLEANER = Page(
     (
         Table(
             "learned",
-            title="PPO on tile moves, evaluated in MuJoCo: median over seeds (min to max)",
+            title="The learned cleaners in MuJoCo, by mode: median over seeds (min to max)",
             where={"measurement": "learned_summary"},
-            key=("trained_on", "layout"),
+            key=("policy", "layout", "mode"),
             order=_learn_order,
-            command="python benchmarks/learn_cleaner.py --only learned",
+            command="python benchmarks/learn_cleaner.py --only summary",
             columns=(
-                Column("trained on", lambda line: f"{line['trained_on']} rooms"),
                 Column("layout", "layout"),
+                Column("policy", _label(LEARN_POLICIES, "policy")),
+                Column("mode", "mode"),
                 Column("seeds", "seeds"),
+                Column("episodes", "episodes"),
                 Column("coverage", "mean_coverage", spread(3), history=True),
+                Column("lowest", "min_coverage", spread(3)),
+                Column("reached 95 %", "reached_fraction", spread(2)),
                 Column("time to 95 %, s", "mean_time_to_goal", spread(1), history=True),
-                Column("/ boustrophedon", "time_over_boustrophedon", spread(2)),
                 Column("/ exact walk", "time_over_exact", spread(2)),
-                Column("training, s", "train_seconds", spread()),
-                Column("target", _learn_target),
+                Column("/ boustrophedon", "time_over_boustrophedon", spread(2)),
+                Column("slowest / boustrophedon", "slowest_over_boustrophedon", spread(2)),
+                Column("collisions/min", "mean_collisions_per_minute", spread(2)),
+                Column("targets", _learn_targets),
             ),
         ),
         Table(
             "seeds",
             title="Each seed",
             where={"measurement": "learned"},
-            key=("trained_on", "seed", "layout"),
+            key=("policy", "seed", "layout", "mode"),
             order=_learn_order,
             command="python benchmarks/learn_cleaner.py --only learned",
             columns=(
-                Column("trained on", lambda line: f"{line['trained_on']} rooms"),
-                Column("seed", "seed"),
                 Column("layout", "layout"),
+                Column("policy", _label(LEARN_POLICIES, "policy")),
+                Column("mode", "mode"),
+                Column("seed", "seed"),
+                Column("run", "run", _run_name),
                 Column("episodes", "episodes"),
                 Column("coverage", "mean_coverage", num(3), history=True),
                 Column("reached 95 %", "reached_fraction", percent(0)),
                 Column("time to 95 %", "mean_time_to_goal", _seconds_or_never, history=True),
+                Column("/ boustrophedon", "time_over_boustrophedon", times(2)),
+                Column("slowest / boustrophedon", "slowest_over_boustrophedon", times(2)),
                 Column("timesteps", "timesteps", num()),
-                Column("training, s", "train_seconds", num()),
+                Column("training, s", "train_wall_seconds", num()),
             ),
         ),
         Table(
@@ -1657,6 +1723,71 @@ LEARN_CLEANER = Page(
                 Column("coverage", "mean_coverage", num(3), history=True),
                 Column("reached 95 %", "reached_fraction", percent(0)),
                 Column("time to 95 %", "mean_time_to_goal", _seconds_or_never, history=True),
+            ),
+        ),
+        Table(
+            "training",
+            title="Training runs: the cost of the training command, and the run's own evaluations",
+            where={"measurement": "train_cost"},
+            key=("run",),
+            order=lambda line: (_rank(LEARN_POLICIES, line.get("policy")), str(line["run"])),
+            command="python benchmarks/learn_cleaner.py --only train-cost",
+            columns=(
+                Column("policy", _label(LEARN_POLICIES, "policy")),
+                Column("run", "run", _run_name),
+                Column("timesteps", "timesteps", num()),
+                Column("CPU", "cpu_seconds", num(0, " s"), history=True),
+                Column("wall", "wall_seconds", num(0, " s")),
+                Column("timesteps per CPU s", "timesteps_per_cpu_second", num(1), history=True),
+                Column("peak memory", "max_rss_mb", num(0, " MB")),
+                Column("evaluations (timesteps: mean return, coverage)", _evaluations),
+            ),
+        ),
+        Table(
+            "profile",
+            title="Where a training run's CPU goes",
+            where={"measurement": "profile"},
+            key=("measurement",),
+            transpose=True,
+            command="python benchmarks/learn_cleaner.py --only profile",
+            columns=(
+                Column("timesteps", "timesteps", num()),
+                Column("CPU", "cpu_seconds", num(1, " s")),
+                Column("wall", "wall_seconds", num(0, " s")),
+                Column("timesteps per CPU s", "timesteps_per_cpu_second", num(0), history=True),
+                Column(
+                    "timesteps per CPU s without the imports",
+                    "timesteps_per_cpu_second_without_imports",
+                    num(0),
+                ),
+                *(
+                    Column(phase.replace("_", " "), _share("phases_cpu_seconds", phase))
+                    for phase in PHASES
+                ),
+            ),
+        ),
+        Table(
+            "twin_step",
+            title="A training step of the kinematic twin, by part (CPU per env step)",
+            where={"measurement": "twin_step"},
+            key=("measurement",),
+            transpose=True,
+            command="python benchmarks/learn_cleaner.py --only profile",
+            columns=(
+                Column("env steps", "env_steps", num()),
+                Column("CPU per env step", "cpu_us_per_env_step", num(1, " us"), history=True),
+                *(
+                    Column(
+                        part.replace("_", " "),
+                        lambda line, p=part: (
+                            "-"
+                            if get(line, f"parts_us_per_env_step.{p}") is None
+                            else f"{get(line, f'parts_us_per_env_step.{p}'):.1f} us "
+                            f"({100 * get(line, f'parts_share.{p}'):.1f} %)"
+                        ),
+                    )
+                    for part in TWIN_PARTS
+                ),
             ),
         ),
     ),
@@ -1736,11 +1867,11 @@ def _follower(policy: str) -> Any:
 
 
 def _learned_cleaner(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
-    """The learned cleaner's time to 95 % on the headline layouts, median over seeds, and its
+    """The shipped cleaner's time to 95 % on the headline layouts, median over seeds, and its
     ratio to the boustrophedon follower: the newest ``learned_summary`` lines of
-    ``learn_cleaner.py`` for the policies trained on generated rooms."""
+    ``learn_cleaner.py`` for the known-map policy in its own mode (sampled)."""
     found = [
-        newest(runs, measurement="learned_summary", trained_on="generated", layout=la)
+        newest(runs, measurement="learned_summary", policy="known", mode="sample", layout=la)
         for la in HEADLINE_LAYOUTS
     ]
     if None in found:
@@ -1748,9 +1879,10 @@ def _learned_cleaner(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     times_ = " / ".join(_seconds(get(line, "mean_time_to_goal.median")) for line, _ in found)
     ratios = " / ".join(times(2)(get(line, "time_over_boustrophedon.median")) for line, _ in found)
     seeds = {len(line.get("seeds") or []) for line, _ in found}
+    reached = " / ".join(percent(0)(get(line, "reached_fraction.median")) for line, _ in found)
     return (
-        f"{times_} ({ratios} the boustrophedon follower's; median of "
-        f"{'/'.join(map(str, sorted(seeds)))} seeds)",
+        f"{times_} ({ratios} the boustrophedon follower's; {reached} of the episodes reach "
+        f"95 %; median of {'/'.join(map(str, sorted(seeds)))} seeds)",
         [run for _, run in found],
     )
 
@@ -1833,10 +1965,11 @@ def _env_step_speed(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
 
 HEADLINE: tuple[Headline, ...] = (
     Headline(
-        "learned cleaner (PPO on generated rooms), time to 95 % of seed-room-a / seed-office",
+        "learned cleaner (PPO on generated rooms, the shipped policy), time to 95 % of "
+        "seed-room-a / seed-office",
         "learn_cleaner",
         _learned_cleaner,
-        command="python benchmarks/learn_cleaner.py --only learned",
+        command="python benchmarks/learn_cleaner.py --only summary",
     ),
     Headline(
         "exact-walk follower, time to 95 % of seed-room-a / seed-office (MuJoCo)",

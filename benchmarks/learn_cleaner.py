@@ -28,9 +28,9 @@ Every measurement is one JSON object on stdout, also appended to
   the rangefinders, the maps, the coverage sweep, the VecEnv's copies), to bound what a batched
   twin could save.
 * ``summary``: from the records in ``learn_cleaner.jsonl`` (the newest for each policy, seed,
-  layout and mode): per policy, layout and mode the median and range over seeds, each target
-  met or missed and by how much; and the table ``docs/_results/learn_cleaner_policies.md``
-  that the guide "Learning to clean" shows.
+  layout and mode): a ``learned_summary`` line per policy, layout and mode with the median
+  and range over seeds and each target met or missed and by how much. ``make results`` makes
+  the tables of ``docs/_results/learn_cleaner.md`` from the lines (``benchmarks/_pages.py``).
 * ``plot``: coverage against simulated time on seed-room-a and seed-office for a learned run
   (``--plot-run``) against the followers and random bounce: ``benchmarks/figures/cleaner_coverage.png``.
 * ``video``: ``robolab render --policy RUN --layout L --out F [--max-steps N]`` for ``--video
@@ -73,7 +73,6 @@ BASELINES = ("exact", "boustrophedon", "bounce")
 MODES = ("deterministic", "sample")
 BUDGET_TIMESTEPS = 3_000_000
 FIGURE = HERE / "figures" / "cleaner_coverage.png"
-TABLE = REPO / "docs" / "_results" / "learn_cleaner_policies.md"
 PLOT_LAYOUTS = ("seed-room-a", "seed-office")
 # what a record keeps of `robolab evaluate --layout --json`
 FIELDS = (
@@ -364,7 +363,7 @@ def bench_saved(args: argparse.Namespace) -> None:
             _runs_info(run),
             result,
             evaluate_command=" ".join(command),
-            source=str(path),
+            evaluation_output=str(path),
         )
 
 
@@ -596,7 +595,7 @@ def _twin_step_split(steps: int = 2000) -> dict[str, Any]:
     }
 
 
-# -- summary and table -------------------------------------------------------------------------
+# -- summary -----------------------------------------------------------------------------------
 _SUMMARY_FIGURES = (
     "mean_coverage",
     "min_coverage",
@@ -608,7 +607,6 @@ _SUMMARY_FIGURES = (
     "slowest_over_boustrophedon",
     "mean_collisions_per_minute",
 )
-POLICY_ORDER = ("known", "tuned", "unknown", "wheels")
 
 
 def _records(path: Path) -> list[dict[str, Any]]:
@@ -617,39 +615,17 @@ def _records(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-@dataclass
-class Summary:
-    """What ``summary`` makes of the records: per policy, layout and mode the spread over
-    seeds and the targets (``policies``); the newest baseline per (policy, layout); the
-    newest training cost per run; the newest profile and twin-step split."""
-
-    policies: list[dict[str, Any]]
-    baselines: dict[tuple[str, str], dict[str, Any]]
-    costs: dict[str, dict[str, Any]]
-    profile: dict[str, Any] | None
-    twin_step: dict[str, Any] | None
-
-
-def summarize(records: list[dict[str, Any]]) -> Summary:
-    """Per policy, layout and mode: the median and range over seeds of the newest record of
-    each seed, and the targets met or missed by the median; the newest of the other kinds."""
+def summarize(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per policy, layout and mode: the median and range over seeds of the newest ``learned``
+    record of each seed, each target met or missed by the median (and by how much), and the
+    training CPU of each seed's newest ``train_cost`` record."""
     newest: dict[tuple, dict[str, Any]] = {}
-    baselines: dict[tuple[str, str], dict[str, Any]] = {}
-    costs: dict[str, dict[str, Any]] = {}
-    last: dict[str, dict[str, Any]] = {}
+    costs: dict[tuple, dict[str, Any]] = {}
     for r in records:
-        kind = r.get("measurement")
-        if kind == "learned":
+        if r.get("measurement") == "learned":
             newest[(r["policy"], r["layout"], r["mode"], r["seed"])] = r
-        elif kind == "baseline":
-            baselines[(r["policy"], r["layout"])] = r
-        elif kind == "train_cost":
-            costs[r["run"]] = r
-        elif kind in ("profile", "twin_step"):
-            last[kind] = r
-    by_seed: dict[tuple, dict[str, Any]] = {}
-    for r in costs.values():
-        by_seed[(r["policy"], r["seed"])] = r
+        elif r.get("measurement") == "train_cost":
+            costs[(r["policy"], r["seed"])] = r
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for (kind, layout, mode, _), r in sorted(newest.items(), key=lambda kv: kv[0][3]):
         groups.setdefault((kind, layout, mode), []).append(r)
@@ -670,194 +646,21 @@ def summarize(records: list[dict[str, Any]]) -> Summary:
                 "episodes": rs[0]["episodes"],
                 "timesteps": _spread([r.get("timesteps") for r in rs]),
                 "train_cpu_seconds": _spread(
-                    [by_seed.get((kind, r["seed"]), {}).get("cpu_seconds") for r in rs]
+                    [costs.get((kind, r["seed"]), {}).get("cpu_seconds") for r in rs]
                 ),
                 **spread,
                 "targets": targets,
                 "met": all(t["met"] for t in targets) if targets else None,
             }
         )
-    return Summary(summaries, baselines, costs, last.get("profile"), last.get("twin_step"))
+    return summaries
 
 
-def _fmt(spread: dict[str, Any], digits: int = 3, unit: str = "") -> str:
-    if spread["median"] is None:
-        return "-"
-    text = f"{spread['median']:.{digits}f}{unit}"
-    if spread["min"] != spread["max"]:
-        text += f" ({spread['min']:.{digits}f} to {spread['max']:.{digits}f})"
-    return text
-
-
-def _order(s: dict[str, Any]) -> tuple:
-    return (
-        LAYOUTS.index(s["layout"]) if s["layout"] in LAYOUTS else len(LAYOUTS),
-        POLICY_ORDER.index(s["policy"]) if s["policy"] in POLICY_ORDER else len(POLICY_ORDER),
-        MODES.index(s["mode"]) if s["mode"] in MODES else len(MODES),
-    )
-
-
-def _marks(targets: list[dict[str, Any]]) -> str:
-    return "; ".join(
-        f"{t['figure']} {'>=' if t['at_least'] else '<='} {t['bound']:g}: "
-        + ("met" if t["met"] else "missed")
-        + ("" if t["by"] is None else f" ({t['by']:+.3f})")
-        for t in targets
-    )
-
-
-def _number(value: float | None, digits: int = 0, unit: str = "") -> str:
-    return "-" if value is None else f"{value:,.{digits}f}{unit}"
-
-
-def _policies_table(summary: Summary) -> list[str]:
-    lines = [
-        "| layout | policy | mode | seeds | N | coverage | lowest | reached 95 % | time to 95 % "
-        "| / exact | / boustrophedon | slowest / boustrophedon | collisions/min | targets |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for s in sorted(summary.policies, key=_order):
-        lines.append(
-            f"| {s['layout']} | {s['policy']} | {s['mode']} | "
-            f"{', '.join(str(x) for x in s['seeds'])} | {s['episodes']} | "
-            f"{_fmt(s['mean_coverage'])} | "
-            f"{_fmt(s['min_coverage'])} | {_fmt(s['reached_fraction'], 2)} | "
-            f"{_fmt(s['mean_time_to_goal'], 1, ' s')} | {_fmt(s['time_over_exact'], 2)} | "
-            f"{_fmt(s['time_over_boustrophedon'], 2)} | "
-            f"{_fmt(s['slowest_over_boustrophedon'], 2)} | "
-            f"{_fmt(s['mean_collisions_per_minute'], 2)} | {_marks(s['targets']) or '-'} |"
-        )
-    return lines
-
-
-def _baselines_table(summary: Summary) -> list[str]:
-    lines = [
-        "| baseline | layout | episodes | coverage | reached 95 % | time to 95 % | collisions/min |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    rows = sorted(
-        summary.baselines.items(),
-        key=lambda kv: (
-            LAYOUTS.index(kv[0][1]) if kv[0][1] in LAYOUTS else len(LAYOUTS),
-            BASELINES.index(kv[0][0]) if kv[0][0] in BASELINES else len(BASELINES),
-        ),
-    )
-    for (name, layout), b in rows:
-        lines.append(
-            f"| {name} | {layout} | {b['episodes']} | {b['mean_coverage']:.3f} | "
-            f"{b['reached_fraction']:.2f} | {_number(b['mean_time_to_goal'], 1, ' s')} | "
-            f"{_number(b['mean_collisions_per_minute'], 2)} |"
-        )
-    return lines
-
-
-def _costs_table(summary: Summary) -> list[str]:
-    lines = [
-        "| policy | run | timesteps | CPU | wall | timesteps per CPU s | peak memory "
-        "| its evaluations (timesteps: mean return, coverage) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for run, c in sorted(summary.costs.items(), key=lambda kv: (kv[1]["policy"], kv[0])):
-        evals = "; ".join(
-            f"{e['timesteps']:,}: {e['mean_return']:.1f}"
-            + ("" if e.get("mean_coverage") is None else f", {e['mean_coverage']:.3f}")
-            for e in c.get("run_evaluations") or []
-        )
-        lines.append(
-            f"| {c['policy']} | `{Path(run).name}` | {_number(c.get('timesteps'))} | "
-            f"{_number(c['cpu_seconds'])} s | {_number(c['wall_seconds'])} s | "
-            f"{_number(c.get('timesteps_per_cpu_second'), 1)} | "
-            f"{_number(c.get('max_rss_mb'))} MB | {evals or '-'} |"
-        )
-    return lines
-
-
-def _profile_table(summary: Summary) -> list[str]:
-    p = summary.profile
-    if p is None:
-        return []
-    # a record's own command is the script's; the command it profiled has a name of its own
-    profiled = p.get("profiled_command", "robolab train under benchmarks/_phases.py")
-    lines = [
-        f"`{profiled}` (`{p['command']}`): {p['timesteps']:,} timesteps in "
-        f"{p['cpu_seconds']:.1f} CPU s and {p['wall_seconds']:.0f} s of wall time "
-        f"({p['timesteps_per_cpu_second']:.0f} timesteps per CPU second, "
-        f"{p['timesteps_per_cpu_second_without_imports']:.0f} without the imports).",
-        "",
-        "| phase | CPU | share |",
-        "| --- | --- | --- |",
-    ]
-    for phase, seconds in p["phases_cpu_seconds"].items():
-        lines.append(
-            f"| {phase.replace('_', ' ')} | {seconds:.1f} s | {p['phases_share'][phase]:.1%} |"
-        )
-    t = summary.twin_step
-    if t is not None:
-        lines += [
-            "",
-            f"A training step of the kinematic twin ({t['env_steps']:,} env steps of random "
-            f"moves in the run's 8 envs): {t['cpu_us_per_env_step']:.0f} CPU us an env step.",
-            "",
-            "| part | CPU per env step | share |",
-            "| --- | --- | --- |",
-        ]
-        for part, us in sorted(t["parts_us_per_env_step"].items(), key=lambda kv: -kv[1]):
-            lines.append(
-                f"| {part.replace('_', ' ')} | {us:.1f} us | {t['parts_share'][part]:.1%} |"
-            )
-    return lines
-
-
-def table(summary: Summary) -> str:
-    """The Markdown the guide shows: the learned policies on each layout and mode beside each
-    other, the baselines, the training costs and the profile, each from the newest records."""
-    parts = [
-        "Learned policies in MuJoCo (`robolab evaluate RUN --layout L --episodes N "
-        "--deterministic` or `--sample`: `python benchmarks/learn_cleaner.py --only learned`), "
-        "N episodes a layout and mode; median over the seeds "
-        "(min to max), time to 95 % of the floor in simulated seconds over the episodes that "
-        "reached it, its ratio to the exact-walk and boustrophedon followers on the same "
-        "rooms and seeds, and the slowest episode's ratio to the boustrophedon follower's "
-        "on its seed:",
-        "",
-        *_policies_table(summary),
-        "",
-        "The followers and random bounce in `robolab/Cleaner-v0` (`python "
-        "benchmarks/learn_cleaner.py --only baselines --episodes 20`):",
-        "",
-        *_baselines_table(summary),
-    ]
-    if summary.costs:
-        parts += [
-            "",
-            "Training runs (`/usr/bin/time -v` of the training command: `python "
-            "benchmarks/learn_cleaner.py --only train-cost`):",
-            "",
-            *_costs_table(summary),
-        ]
-    profile = _profile_table(summary)
-    if profile:
-        parts += [
-            "",
-            "Where the CPU goes (`python benchmarks/learn_cleaner.py --only profile`):",
-            "",
-        ]
-        parts += profile
-    head = (
-        "<!-- Written by `python benchmarks/learn_cleaner.py --only summary` from "
-        "benchmarks/results/learn_cleaner.jsonl; do not edit. -->"
-    )
-    return "\n".join([head, "", *parts]) + "\n"
-
-
-def bench_summary(path: Path = RESULTS / "learn_cleaner.jsonl", out: Path = TABLE) -> None:
-    from robolab.fileio import atomic_write_text
-
-    summary = summarize(_records(path))
-    for s in summary.policies:
-        _emit(measurement="summary", **s)
-    atomic_write_text(out, table(summary))
-    _log(f"learn_cleaner: wrote {out}")
+def bench_summary(path: Path = RESULTS / "learn_cleaner.jsonl") -> None:
+    """A ``learned_summary`` line per policy, layout and mode (:func:`summarize`), for the
+    results page (``make results``)."""
+    for s in summarize(_records(path)):
+        _emit(measurement="learned_summary", **s)
 
 
 # -- plot and videos ---------------------------------------------------------------------------

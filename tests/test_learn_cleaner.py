@@ -1,5 +1,5 @@
-"""benchmarks/learn_cleaner.py's summary: the table the guide shows is what the committed JSON
-lines give, and it takes each seed's newest record and holds the median to the targets."""
+"""benchmarks/learn_cleaner.py's summary: each seed's newest record, the median over seeds held
+to the policy's targets (the ``learned_summary`` lines that ``make results`` shows)."""
 
 from __future__ import annotations
 
@@ -28,14 +28,6 @@ def _learned(seed: int, coverage: float | None, ratio: float | None, **more) -> 
     }
 
 
-def test_the_committed_table_is_what_the_committed_records_give() -> None:
-    records = learn_cleaner._records(learn_cleaner.RESULTS / "learn_cleaner.jsonl")
-    text = learn_cleaner.table(learn_cleaner.summarize(records))
-    assert learn_cleaner.TABLE.read_text() == text, (
-        "run `python benchmarks/learn_cleaner.py --only summary` and commit what it writes"
-    )
-
-
 def test_the_summary_takes_each_seeds_newest_record_and_holds_the_median_to_the_targets() -> None:
     records = [
         _learned(0, 0.50, 2.0),  # replaced by seed 0's newer record
@@ -44,8 +36,7 @@ def test_the_summary_takes_each_seeds_newest_record_and_holds_the_median_to_the_
         _learned(2, 0.97, 0.80),
         _learned(0, 0.20, None, mode="deterministic"),
     ]
-    summary = learn_cleaner.summarize(records)
-    by_mode = {s["mode"]: s for s in summary.policies}
+    by_mode = {s["mode"]: s for s in learn_cleaner.summarize(records)}
     sample = by_mode["sample"]
     assert sample["seeds"] == [0, 1, 2]
     assert sample["mean_coverage"] == {"median": 0.96, "min": 0.94, "max": 0.97, "missing": 0}
@@ -57,6 +48,18 @@ def test_the_summary_takes_each_seeds_newest_record_and_holds_the_median_to_the_
     mode = by_mode["deterministic"]
     assert mode["met"] is False and mode["targets"][1]["value"] is None
     assert mode["targets"][1]["by"] is None and not mode["targets"][1]["met"]
-    text = learn_cleaner.table(summary)
-    assert "| seed-room-a | unknown | sample | 0, 1, 2 | 20 | 0.960 (0.940 to 0.970) |" in text
-    assert "time_over_boustrophedon <= 1: met (-0.100)" in text
+
+
+def test_the_targets_of_the_known_map_policy_need_every_episode_to_the_goal() -> None:
+    # a time over the episodes that reached the goal says nothing of the others
+    (office,) = learn_cleaner.summarize(
+        [
+            _learned(0, 0.9, None, policy="known", layout="seed-office", reached_fraction=0.8)
+            | {"time_over_exact": 1.2}
+        ]
+    )
+    reached, time = office["targets"]
+    assert (reached["figure"], reached["met"]) == ("reached_fraction", False)
+    assert reached["by"] == pytest.approx(-0.2)
+    assert (time["figure"], time["met"]) == ("time_over_exact", True)
+    assert office["met"] is False

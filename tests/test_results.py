@@ -346,7 +346,12 @@ def _write(folder: Path, script: str, lines: list[dict]) -> None:
 
 
 def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> None:
-    summary = {"measurement": "learned_summary", "trained_on": "generated", "seeds": [0, 1, 2]}
+    summary = {
+        "measurement": "learned_summary",
+        "policy": "known",
+        "mode": "sample",
+        "seeds": [0, 1, 2],
+    }
     _write(
         tmp_path,
         "learn_cleaner",
@@ -358,6 +363,7 @@ def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> No
                 layout="seed-room-a",
                 mean_time_to_goal={"median": 71.0},
                 time_over_boustrophedon={"median": 0.86},
+                reached_fraction={"median": 1.0},
             ),
             _line(
                 "t1",
@@ -365,9 +371,11 @@ def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> No
                 layout="seed-office",
                 mean_time_to_goal={"median": 438.5},
                 time_over_boustrophedon={"median": 1.09},
+                reached_fraction={"median": 0.85},
             ),
-            # trained on one room: not the headline's figure
-            _line("t1", **{**summary, "trained_on": "seed-room-a"}, layout="seed-room-a"),
+            # another policy, and the shipped one in the other mode: not the headline's figure
+            _line("t1", **{**summary, "policy": "unknown"}, layout="seed-room-a"),
+            _line("t1", **{**summary, "mode": "deterministic"}, layout="seed-office"),
         ],
     )
     comparison = {"measurement": "comparison", "noise_scale": 1.0, "mode": "open-loop"}
@@ -391,9 +399,10 @@ def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> No
     text = _tables.headline(_pages.HEADLINE, tmp_path)
     rows = {li.split("](")[0].lstrip("| ["): li for li in text.splitlines() if li.startswith("| [")}
     learned = next(v for k, v in rows.items() if k.startswith("learned cleaner"))
-    assert "| 71 s / 438.5 s (0.86x / 1.09x the boustrophedon follower's; median of 3 seeds) |" in (
-        learned
-    )
+    assert (
+        "| 71 s / 438.5 s (0.86x / 1.09x the boustrophedon follower's; 100 % / 85 % of the "
+        "episodes reach 95 %; median of 3 seeds) |"
+    ) in learned
     assert "(docs/results.md#learning-to-clean-benchmarkslearn_cleanerpy)" in learned
     assert "Kalman filter 0.0255 m/s and 0.0381 rad/s; finite differences 0.141 m/s" in text
     exact = next(v for k, v in rows.items() if k.startswith("exact-walk follower"))
