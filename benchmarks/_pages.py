@@ -1602,8 +1602,8 @@ TWIN_PARTS = (
 
 
 def _seconds_or_never(value: Any) -> str:
-    """Simulated seconds to the goal; None: the goal was not reached."""
-    return "never" if value is None else as_written(" s")(value)
+    """Simulated seconds to the goal (a mean over episodes: to 0.1 s); None: not reached."""
+    return "never" if value is None else num(1, " s")(value)
 
 
 def _learn_order(line: Mapping[str, Any]) -> Any:
@@ -1643,7 +1643,7 @@ def _evaluations(line: Mapping[str, Any]) -> str:
     )
 
 
-def _share(field: str, name: str) -> Any:
+def _phase_cpu(field: str, name: str) -> Any:
     """A phase's CPU seconds and its share of the whole."""
 
     def value(line: Mapping[str, Any]) -> str:
@@ -1736,9 +1736,9 @@ LEARN_CLEANER = Page(
                 Column("policy", _label(LEARN_POLICIES, "policy")),
                 Column("run", "run", _run_name),
                 Column("timesteps", "timesteps", num()),
-                Column("CPU", "cpu_seconds", num(0, " s"), history=True),
+                Column("CPU", "cpu_seconds", num(0, " s")),
                 Column("wall", "wall_seconds", num(0, " s")),
-                Column("timesteps per CPU s", "timesteps_per_cpu_second", num(1), history=True),
+                Column("timesteps per CPU s", "timesteps_per_cpu_second", num(1)),
                 Column("peak memory", "max_rss_mb", num(0, " MB")),
                 Column("evaluations (timesteps: mean return, coverage)", _evaluations),
             ),
@@ -1761,7 +1761,7 @@ LEARN_CLEANER = Page(
                     num(0),
                 ),
                 *(
-                    Column(phase.replace("_", " "), _share("phases_cpu_seconds", phase))
+                    Column(phase.replace("_", " "), _phase_cpu("phases_cpu_seconds", phase))
                     for phase in PHASES
                 ),
             ),
@@ -1876,13 +1876,14 @@ def _learned_cleaner(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     ]
     if None in found:
         return None
-    times_ = " / ".join(_seconds(get(line, "mean_time_to_goal.median")) for line, _ in found)
+    seconds = num(1, " s")
+    times_ = " / ".join(seconds(get(line, "mean_time_to_goal.median")) for line, _ in found)
     ratios = " / ".join(times(2)(get(line, "time_over_boustrophedon.median")) for line, _ in found)
-    seeds = {len(line.get("seeds") or []) for line, _ in found}
+    seeds = sorted({len(line.get("seeds") or []) for line, _ in found})
     reached = " / ".join(percent(0)(get(line, "reached_fraction.median")) for line, _ in found)
     return (
         f"{times_} ({ratios} the boustrophedon follower's; {reached} of the episodes reach "
-        f"95 %; median of {'/'.join(map(str, sorted(seeds)))} seeds)",
+        f"95 %; median of {'/'.join(map(str, seeds))} seed{'' if seeds == [1] else 's'})",
         [run for _, run in found],
     )
 

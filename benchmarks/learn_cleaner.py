@@ -425,7 +425,7 @@ def _gnu_time(path: Path) -> dict[str, float]:
 
 
 def _load(path: Path) -> dict[str, Any]:
-    """The 1-minute load average sampled during the run: mean, min, max, samples."""
+    """The 1-minute figure of /proc/loadavg sampled during the run: mean, min, max, samples."""
     ones = [float(line.split()[1]) for line in path.read_text().splitlines() if line.strip()]
     if not ones:
         return {"samples": 0}

@@ -400,7 +400,7 @@ def test_the_headline_reads_each_benchmarks_newest_figures(tmp_path: Path) -> No
     rows = {li.split("](")[0].lstrip("| ["): li for li in text.splitlines() if li.startswith("| [")}
     learned = next(v for k, v in rows.items() if k.startswith("learned cleaner"))
     assert (
-        "| 71 s / 438.5 s (0.86x / 1.09x the boustrophedon follower's; 100 % / 85 % of the "
+        "| 71.0 s / 438.5 s (0.86x / 1.09x the boustrophedon follower's; 100 % / 85 % of the "
         "episodes reach 95 %; median of 3 seeds) |"
     ) in learned
     assert "(docs/results.md#learning-to-clean-benchmarkslearn_cleanerpy)" in learned
