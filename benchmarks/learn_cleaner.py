@@ -71,7 +71,6 @@ TILES, WHEELS = "robolab/CleanerTiles-v0", "robolab/CleanerMaps-v0"
 LAYOUTS = ("seed-room-a", "seed-room-b", "seed-room-wind", "seed-office")
 BASELINES = ("exact", "boustrophedon", "bounce")
 MODES = ("deterministic", "sample")
-BUDGET_TIMESTEPS = 3_000_000
 FIGURE = HERE / "figures" / "cleaner_coverage.png"
 PLOT_LAYOUTS = ("seed-room-a", "seed-office")
 # what a record keeps of `robolab evaluate --layout --json`
