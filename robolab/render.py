@@ -104,8 +104,56 @@ def backend_error(err: BaseException | None = None) -> RuntimeError:
     return RuntimeError(text)
 
 
+def add_decor(
+    scene: mujoco.MjvScene,
+    kind: int,
+    rgba: np.ndarray,
+    *,
+    size: np.ndarray | None = None,
+    pos: np.ndarray | None = None,
+    mat: np.ndarray | None = None,
+    connect: tuple[float, np.ndarray, np.ndarray] | None = None,
+) -> bool:
+    """Add a decoration geom (not the model's) to ``scene``: a ``kind`` (``mjtGeom``) of
+    ``size`` at ``pos``, or, with ``connect=(width, from, to)``, a connector between two
+    points; False when the scene has no room left.
+
+    ``mjv_initGeom`` leaves a slot's category, object and camera distance as the last frame
+    left them; MuJoCo sorts translucent geoms by that distance, so they are set here: a
+    stale one drew a copy's frame unlike its original's.
+    """
+    if scene.ngeom >= scene.maxgeom:
+        return False
+    geom = scene.geoms[scene.ngeom]
+    zero = np.zeros(3)
+    mujoco.mjv_initGeom(
+        geom,
+        kind,
+        zero if size is None else size,
+        zero if pos is None else pos,
+        _EYE if mat is None else mat,
+        rgba,
+    )
+    if connect is not None:
+        width, start, end = connect
+        mujoco.mjv_connector(geom, kind, width, start, end)
+    geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+    geom.objtype = mujoco.mjtObj.mjOBJ_UNKNOWN
+    geom.objid = -1
+    geom.segid = -1
+    head = (np.asarray(scene.camera[0].pos) + np.asarray(scene.camera[1].pos)) / 2
+    geom.camdist = float(np.linalg.norm(np.asarray(geom.pos) - head))
+    scene.ngeom += 1
+    return True
+
+
+_EYE = np.eye(3).ravel()
+
+
 class FrameRenderer:
     """An offscreen ``mujoco.Renderer`` with a clear error when no GL backend works."""
+
+    _drawn = False  # whether a frame was drawn yet (see __init__)
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
         width, height = check_frame_size(width, height)
@@ -118,6 +166,9 @@ class FrameRenderer:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as err:  # GL failures surface as several exception types
             raise backend_error(err) from err
+        # A new renderer's first frame comes out lighter than every later one of the same
+        # state (27,452 of 76,800 pixels of a 320 x 240 cleaner frame differ): the first
+        # frame is drawn twice, so that a frame depends on the state alone.
 
     @property
     def scene(self) -> mujoco.MjvScene:
@@ -131,16 +182,27 @@ class FrameRenderer:
         depth: bool = False,
         decorate: Callable[[mujoco.MjvScene], None] | None = None,
     ) -> np.ndarray:
+        if not self._drawn:
+            self._draw(data, camera, decorate)
+            self._drawn = True
+        if depth:
+            self._renderer.enable_depth_rendering()
+            try:
+                return self._draw(data, camera, decorate)
+            finally:
+                self._renderer.disable_depth_rendering()
+        return self._draw(data, camera, decorate)
+
+    def _draw(
+        self,
+        data: mujoco.MjData,
+        camera: int,
+        decorate: Callable[[mujoco.MjvScene], None] | None,
+    ) -> np.ndarray:
         self._renderer.update_scene(data, camera=camera)
         if decorate is not None:
             decorate(self._renderer.scene)
         with _interrupts_as_such():
-            if depth:
-                self._renderer.enable_depth_rendering()
-                try:
-                    return self._renderer.render()
-                finally:
-                    self._renderer.disable_depth_rendering()
             return self._renderer.render()
 
     def close(self) -> None:

@@ -342,8 +342,8 @@ def test_the_narration_check_lets_plain_text_be(plain: str) -> None:
 
 def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
     """The hand-written pages, the env docstrings their pages are made of, every module of
-    the packages and every benchmark script (docstrings and comments) say what the code
-    does, not how it came to be."""
+    the packages, every benchmark script and every shipped settings file (docstrings and
+    comments) say what the code does, not how it came to be."""
     pages = list(docs_blocks.doc_files())
     texts = {str(p.relative_to(ROOT)): p.read_text() for p in pages}
     for entry in ENTRIES:
@@ -356,6 +356,14 @@ def test_the_docs_and_the_code_do_not_narrate_the_work() -> None:
     benchmarks = sorted((ROOT / "benchmarks").glob("*.py"))
     assert len(benchmarks) > 10
     for path in benchmarks:
+        texts[str(path.relative_to(ROOT))] = path.read_text()
+    settings = [
+        *(ROOT / "training" / "configs").rglob("*.yaml"),
+        *(ROOT / "models").rglob("*.yaml"),
+    ]
+    settings += sorted((ROOT / "benchmarks").rglob("*.yaml"))
+    assert len(settings) > 5
+    for path in settings:
         texts[str(path.relative_to(ROOT))] = path.read_text()
     found = {k: [m.group(0) for m in DIARY.finditer(v)] for k, v in texts.items()}
     assert {k: v for k, v in found.items() if v} == {}

@@ -112,26 +112,36 @@ def warn_no_render_mode() -> None:
 _MJ_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
+# What mj_step leaves computed at the start of its last substep, while mj_forward of the
+# restored state computes it at the end: the sensors (a frame draws the rangefinders' rays
+# from them) and the cameras and lights that follow a body. A copy takes them as they were read.
+_AS_READ = ("sensordata", "cam_xpos", "cam_xmat", "light_xpos", "light_xdir")
+
+
 def physics_state(model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
     """What a copy of ``data`` needs to go on exactly: MuJoCo's integration state (time,
-    positions, velocities, controls, applied forces, warm start) and its warning counters."""
+    positions, velocities, controls, applied forces, warm start), its warning counters and
+    the sensors, cameras and lights as the last step left them."""
     physics = np.empty(mujoco.mj_stateSize(model, _MJ_STATE))
     mujoco.mj_getState(model, data, physics, _MJ_STATE)
     return {
         "integration": physics,
         "warnings": data.warning.number.copy(),
         "warning_info": data.warning.lastinfo.copy(),
+        "derived": {name: getattr(data, name).copy() for name in _AS_READ},
     }
 
 
 def restore_physics(model: mujoco.MjModel, data: mujoco.MjData, state: dict[str, Any]) -> None:
     """Put :func:`physics_state`'s ``state`` into ``data`` (of the same model). mj_forward
-    recomputes the derived quantities (positions, contacts, sensors) for readers and frames;
-    it changes no state."""
+    recomputes the derived quantities (positions, contacts) for readers and frames, and the
+    sensors, cameras and lights are put back as they were read; it changes no state."""
     mujoco.mj_setState(model, data, state["integration"], _MJ_STATE)
     data.warning.number[:] = state["warnings"]
     data.warning.lastinfo[:] = state["warning_info"]
     mujoco.mj_forward(model, data)
+    for name, value in state.get("derived", {}).items():
+        getattr(data, name)[:] = value
 
 
 class MujocoEnv(gym.Env):

@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from robolab import assets
+from robolab import render as _render
 from robolab.checks import check_number
 from robolab.envs.base import STEP_BEFORE_RESET, MujocoEnv, ResetNeeded, episode_over, init_kwargs
 from robolab.geometry import TWO_PI, wrap_angle
@@ -130,7 +131,9 @@ class CartPoleEnv(MujocoEnv):
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
         force_levels = check_number("force_levels", force_levels, 2, MAX_FORCE_LEVELS, integer=True)
-        angle_threshold = check_number("angle_threshold", angle_threshold, 0.0, math.pi, low_open=True)
+        angle_threshold = check_number(
+            "angle_threshold", angle_threshold, 0.0, math.pi, low_open=True
+        )
         position_threshold = check_number(
             "position_threshold", position_threshold, 0.0, low_open=True
         )
@@ -296,26 +299,20 @@ class CartPoleEnv(MujocoEnv):
         cart_z = float(self.model.body("cart").pos[2])
         y = float(self.model.body("pole").pos[1]) - 0.05  # just in front of the true pole
         color = np.array([1.0, 0.2, 0.6, 0.55], dtype=np.float32)
-        eye = np.eye(3).ravel()
-        box = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(
-            box,
+        _render.add_decor(
+            scene,
             mujoco.mjtGeom.mjGEOM_BOX,
-            np.array([0.2, 0.02, 0.08]),
-            np.array([x, y, cart_z]),
-            eye,
             color,
-        )
-        scene.ngeom += 1
-        rod = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(
-            rod, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, color
+            size=np.array([0.2, 0.02, 0.08]),
+            pos=np.array([x, y, cart_z]),
         )
         tip = np.array([x + math.sin(theta), y, cart_z + math.cos(theta)])
-        mujoco.mjv_connector(
-            rod, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.02, np.array([x, y, cart_z]), tip
+        _render.add_decor(
+            scene,
+            mujoco.mjtGeom.mjGEOM_CAPSULE,
+            color,
+            connect=(0.02, np.array([x, y, cart_z]), tip),
         )
-        scene.ngeom += 1
 
     def is_terminal(self, state: np.ndarray) -> bool:
         """Balance termination: ``|theta| > angle_threshold`` or ``|x| > position_threshold``."""

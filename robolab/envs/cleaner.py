@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from robolab import render as _render
 from robolab.checks import check_number, check_rewards
 from robolab.envs.base import STEP_BEFORE_RESET, MujocoEnv, ResetNeeded, episode_over, init_kwargs
 from robolab.envs.room import CoverageGrid, RoomFrame, build_room, push_direction
@@ -950,24 +951,20 @@ class CleanerEnv(MujocoEnv):
 
 
 _CLEANED_PAINT = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
-_EYE = np.eye(3).ravel()
 
 
 def draw_cleaned(scene: mujoco.MjvScene, coverage: CoverageGrid) -> bool:
     """Add the cleaned floor of ``coverage`` to ``scene`` as flat translucent boxes; False
     when the scene ran out of geoms."""
     for x0, x1, y0, y1 in coverage.cleaned_boxes():
-        if scene.ngeom >= scene.maxgeom:
-            return False
-        mujoco.mjv_initGeom(
-            scene.geoms[scene.ngeom],
+        if not _render.add_decor(
+            scene,
             mujoco.mjtGeom.mjGEOM_BOX,
-            np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
-            np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
-            _EYE,
             _CLEANED_PAINT,
-        )
-        scene.ngeom += 1
+            size=np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
+            pos=np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
+        ):
+            return False
     return True
 
 
@@ -981,19 +978,10 @@ def draw_trail(
     longer than ``max_jump`` m; False when the scene ran out of geoms."""
     color = np.array([*rgb, 0.9], dtype=np.float32)
     for (xa, ya), (xb, yb) in zip(points, points[1:], strict=False):
-        if scene.ngeom >= scene.maxgeom:
-            return False
         if max_jump is not None and math.hypot(xb - xa, yb - ya) > max_jump:
             continue
-        geom = scene.geoms[scene.ngeom]
         # GL lines, not capsules: a few hundred tessellated capsules cut the frame rate 8x.
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), _EYE, color)
-        mujoco.mjv_connector(
-            geom,
-            mujoco.mjtGeom.mjGEOM_LINE,
-            3.0,
-            np.array([xa, ya, 0.006]),
-            np.array([xb, yb, 0.006]),
-        )
-        scene.ngeom += 1
+        ends = (np.array([xa, ya, 0.006]), np.array([xb, yb, 0.006]))
+        if not _render.add_decor(scene, mujoco.mjtGeom.mjGEOM_LINE, color, connect=(3.0, *ends)):
+            return False
     return True

@@ -120,7 +120,8 @@ class CleanerMapsEnv(CleanerEnv):
     total-variation term, like every reward term, is the truth's.
 
     ## Version History
-    * v1: maps observation, total-variation reward term.
+    * v0: initial version (robolab 0.1 named it ``robolab/Cleaner-v1``; that id is a
+      deprecated alias in 0.2).
     """
 
     def __init__(

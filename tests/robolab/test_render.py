@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import copy
 import os
 import signal
 
@@ -204,6 +205,42 @@ def test_large_frames_grow_the_offscreen_buffer() -> None:
     env = gym.make("robolab/CartPole-v0", render_mode="rgb_array", width=1600, height=900)
     env.reset(seed=0)
     assert env.render().shape == (900, 1600, 3)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["robolab/Cleaner-v0", "robolab/CartPole-v0"])
+def test_a_frame_depends_on_the_state_alone(env_id: str) -> None:
+    """A new renderer's first frame is the frame every later render of that state gives (a
+    fresh context once drew its first frame lighter), and a second renderer's agrees."""
+    env = gym.make(env_id, render_mode="rgb_array", width=160, height=120).unwrapped
+    env.reset(seed=0)
+    frames = [env.render() for _ in range(3)]
+    twin = copy.deepcopy(env)
+    for frame in [*frames[1:], twin.render()]:
+        np.testing.assert_array_equal(frame, frames[0])
+    env.close()
+    twin.close()
+
+
+def test_a_decoration_takes_its_own_camera_distance() -> None:
+    """A slot that held another geom last frame gets the decoration's own sort distance and
+    category, not what the slot held (MuJoCo sorts translucent geoms by that distance)."""
+    import mujoco
+
+    env = gym.make("robolab/Cleaner-v0", render_mode="rgb_array", width=64, height=48).unwrapped
+    env.reset(seed=0)
+    env.render()
+    scene = env._renderer.scene
+    slot = scene.geoms[scene.ngeom]
+    slot.camdist, slot.category, slot.objid = 123.0, int(mujoco.mjtCatBit.mjCAT_DYNAMIC), 7
+    pos = np.array([1.0, 1.0, 0.003])
+    rgba = np.array([0.2, 0.4, 1.0, 0.5], dtype=np.float32)
+    assert render.add_decor(scene, mujoco.mjtGeom.mjGEOM_BOX, rgba, size=np.full(3, 0.1), pos=pos)
+    head = (np.asarray(scene.camera[0].pos) + np.asarray(scene.camera[1].pos)) / 2
+    assert slot.camdist == pytest.approx(np.linalg.norm(pos - head), rel=1e-6)
+    assert slot.category == mujoco.mjtCatBit.mjCAT_DECOR and slot.objid == -1
+    scene.ngeom = scene.maxgeom
+    assert not render.add_decor(scene, mujoco.mjtGeom.mjGEOM_BOX, rgba, pos=pos)
     env.close()
 
 

@@ -89,6 +89,8 @@ def test_a_team_copy_steps_exactly_as_the_original(env_id: str, kwargs: dict, ho
 def test_a_copy_of_a_rendered_team_draws_the_same_frame(env_id: str) -> None:
     env = make_team(env_id, render_mode="rgb_array", width=96, height=64)
     env.reset(seed=0)
+    for a in env.possible_agents:
+        env.action_space(a).seed(0)
     for _ in range(3):
         env.step({a: env.action_space(a).sample() for a in env.agents})
     frame = env.render()

@@ -124,7 +124,7 @@ robolab/CleanerTiles-v0:
   learning_rate: 0.0003
   policy_kwargs: "dict(features_extractor_class='robolab.training.deep.extractors:MapsExtractor', net_arch=[128, 128])"
 
-# The team of cleaners (issue 13): one policy shared by every robot (SuperSuit turns the
+# The team of cleaners: one policy shared by every robot (SuperSuit turns the
 # PettingZoo ParallelEnv into an SB3 VecEnv of n_envs x robots slots; timesteps count every
 # robot's). Short episodes (max_steps 600: 30 s) so that a brief run sees many. Evaluations
 # (training/deep/run.py's team evaluation: the team's return, success and coverage) play whole
@@ -154,7 +154,7 @@ robolab/TeamCleaner-v0:
   learning_rate: 0.0003
   policy_kwargs: "dict(net_arch=[128, 128])"
 
-# The team on tile moves (issue 13): every robot sees exactly what CleanerTiles-v0's robot
+# The team on tile moves: every robot sees exactly what CleanerTiles-v0's robot
 # sees, so the team starts from the shipped single cleaner's policy (init_from: its
 # parameters, not its optimiser) and PPO shares one policy between the robots (n_envs teams
 # x 2 robots = 8 slots, CleanerTiles-v0's 8 envs). As CleanerTiles-v0: generated rooms,
