@@ -15,7 +15,7 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["Terminated", "sigterm_as_interrupt"]
+__all__ = ["Remembered", "Terminated", "remembered_interrupts", "sigterm_as_interrupt"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -72,3 +72,54 @@ def sigterm_as_interrupt() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGTERM, old)
         _FORKS["handler"] = previous
+
+
+class Remembered:
+    """The Ctrl-C or SIGTERM that arrived while :func:`remembered_interrupts` was active."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def check(self) -> None:
+        """Raise the interrupt that arrived, if one did: KeyboardInterrupt for Ctrl-C,
+        :class:`Terminated` for SIGTERM."""
+        if self.signum is not None:
+            raise Terminated if self.signum == signal.SIGTERM else KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def remembered_interrupts() -> Iterator[Remembered]:
+    """Remember each Ctrl-C and SIGTERM while the block runs, then handle it as before.
+
+    Python raises a signal's exception at the next bytecode, wherever that is: inside a
+    ``__del__`` or a ctypes callback the exception is printed and dropped ("Exception
+    ignored in ...") and the command runs on. A loop that calls :meth:`Remembered.check`
+    between steps stops at the next one all the same. In a thread other than the main one
+    nothing is remembered (signals reach only the main thread).
+    """
+    seen = Remembered()
+    if threading.current_thread() is not threading.main_thread():
+        yield seen
+        return
+    previous: dict[int, Any] = {}
+
+    def handler(signum: int, frame: Any) -> None:
+        seen.signum = signum
+        before = previous[signum]
+        if callable(before):
+            before(signum, frame)
+        elif before == signal.SIG_DFL and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        before = signal.getsignal(signum)
+        if before in (signal.SIG_IGN, None):
+            continue  # ignored stays ignored; None: set outside Python
+        previous[signum] = before
+        signal.signal(signum, handler)
+    try:
+        yield seen
+    finally:
+        for signum, before in previous.items():
+            if signal.getsignal(signum) is handler:  # not changed since (SIGTERM's once)
+                signal.signal(signum, before)

@@ -27,6 +27,7 @@ import numpy as np
 
 from robolab import _gl
 from robolab.fileio import atomic_path, disk_full_error, is_disk_full
+from robolab.interrupts import remembered_interrupts
 
 __all__ = [
     "LOW_DISK_BYTES",
@@ -444,6 +445,8 @@ class FrameWriter:
     def __enter__(self) -> FrameWriter:
         self._stack = contextlib.ExitStack()
         try:
+            # an interrupt Python dropped (raised inside a __del__) still stops the next frame
+            self._interrupts = self._stack.enter_context(remembered_interrupts())
             self.video = self._stack.enter_context(VideoWriter(self.path, self.fps))
             self.bar = self._stack.enter_context(
                 _maybe_progress(f"render {self.path.name}", self.progress)
@@ -462,6 +465,7 @@ class FrameWriter:
 
     def write(self, frame: np.ndarray, lines: list[str]) -> None:
         """One frame; ``lines`` under the label (the first line after it)."""
+        self._interrupts.check()
         if self.overlay:
             head = f"{self.label}  " if self.label else ""
             frame = overlay_text(frame, [head + lines[0], *lines[1:]])

@@ -244,6 +244,30 @@ def test_a_decoration_takes_its_own_camera_distance() -> None:
     env.close()
 
 
+@pytest.mark.parametrize(
+    ("signum", "raised"), [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, None)]
+)
+def test_an_interrupt_python_dropped_still_stops_the_next_frame(tmp_path, signum, raised) -> None:
+    """A Ctrl-C or SIGTERM whose exception was raised where Python drops it (inside a
+    ``__del__``) stops the video at the next frame, and the frames so far are kept."""
+    from robolab.interrupts import Terminated, sigterm_as_interrupt
+
+    class Dropping:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signum)  # its exception is raised here, and dropped
+
+    out = tmp_path / "clip.mp4"
+    with sigterm_as_interrupt():
+        with pytest.raises(raised or Terminated):
+            with render.FrameWriter(out, 25, overlay=False, label="", progress=False) as writer:
+                writer.write(_frames(1)[0], [""])
+                Dropping()  # collected at once: the signal lands in its __del__
+                for frame in _frames(50):
+                    writer.write(frame, [""])
+    assert _count_frames(out) >= 1
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def _tiny_tmpfs(path) -> bool:
     """Mount a 200 kB tmpfs at ``path`` (root only); False where mounting is not permitted."""
     import subprocess
