@@ -1888,6 +1888,24 @@ def _learned_cleaner(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
     )
 
 
+def _explorer(runs: Sequence[Run]) -> tuple[str, list[Run]] | None:
+    """The shipped exploring cleaner (``pretrained:cleaner-explorer``, the unknown-map run of
+    seed 1) in its own mode: coverage and time to 95 % on the headline layouts."""
+    found = [
+        newest(runs, measurement="learned", policy="unknown", mode="sample", seed=1, layout=la)
+        for la in HEADLINE_LAYOUTS
+    ]
+    if None in found:
+        return None
+    coverage = " / ".join(num(3)(line["mean_coverage"]) for line, _ in found)
+    seconds = " / ".join(num(1, " s")(line.get("mean_time_to_goal")) for line, _ in found)
+    reached = " / ".join(percent(0)(line.get("reached_fraction")) for line, _ in found)
+    return (
+        f"coverage {coverage}; {seconds} to 95 % ({reached} of the episodes reach it)",
+        list({id(run): run for _, run in found}.values()),
+    )
+
+
 def _learners(env: str, field: str) -> Any:
     """The IQM over seeds of every learner swept on ``env`` (``sweep.py``'s learning lines)."""
 
@@ -2003,6 +2021,13 @@ HEADLINE: tuple[Headline, ...] = (
         "learn_cleaner",
         _learned_cleaner,
         command="python benchmarks/learn_cleaner.py --only summary",
+    ),
+    Headline(
+        "learned cleaner not handed the room's walls (`pretrained:cleaner-explorer`), "
+        "seed-room-a / seed-office",
+        "learn_cleaner",
+        _explorer,
+        command="python benchmarks/learn_cleaner.py --only learned",
     ),
     Headline(
         "exact-walk follower, time to 95 % of seed-room-a / seed-office (MuJoCo)",

@@ -34,6 +34,20 @@ def test_the_shipped_cleaner_cleans_a_room_it_never_saw() -> None:
     assert out["followers"]["boustrophedon"]["mean_time_to_goal"] == pytest.approx(82.9, abs=1.0)
 
 
+def test_the_exploring_cleaner_cleans_a_room_it_does_not_know() -> None:
+    # Its maps show only the walls its rays have hit; one seeded episode in MuJoCo on the
+    # held-out seed-room-a (measured: 0.954 at 62.3 s, 0.75x the boustrophedon follower's).
+    explorer = runs.policy_path("pretrained:cleaner-explorer")
+    config = runs.load_config(explorer)
+    assert config["env_kwargs"] == {"layout": "random", "obstacles": "seen"}
+    assert not list(explorer.glob("*.zip")) and not list(explorer.glob("*.pkl"))
+    out = run_json(
+        "evaluate", "pretrained:cleaner-explorer", "--layout", "seed-room-a", "--episodes", "1"
+    )
+    assert out["mean_coverage"] >= 0.95 and out["reached_fraction"] == 1.0
+    assert out["time_over_boustrophedon"] < 1.0
+
+
 def test_shipped_policies_are_listed_and_reached_by_name(tmp_path, monkeypatch, capsys) -> None:
     from robolab.cli import main
 
