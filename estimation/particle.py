@@ -15,12 +15,13 @@ step vectorised over the particles:
   EKF linearises into ``Q = L M L^T``) times ``motion_scale^2``. The map is part of the
   motion model: a particle the odometry drives nearer than ``clearance`` to a wall stops
   against it, as the bumper stops the robot while its wheels slip and the encoders count
-  on; one whose centre lies inside a box is dropped (weight 0); and one on a push tile is
-  carried along the tile's push, and for four steps after it leaves the tile (the robot
-  slides on), by draws of ``push_steps`` (the mean and spread of the displacement the
-  odometry does not see, measured on the simulated robot), so that a room with push tiles
-  does not throw the filter off each time the robot crosses one. Each particle keeps the
-  direction of its last push and the steps since, and carries them through resampling.
+  on; one whose centre lies inside a box is dropped (weight 0). A push tile makes the robot
+  slide, beyond what its odometry sees (:class:`PushSlide`): each particle carries a slide
+  velocity that grows along the tile's push while the particle is on the tile and then
+  brakes to a stop, so that a room with push tiles does not throw the filter off each time
+  the robot crosses one (the robot that drives along a push stays on the tile longer and
+  slides ten centimetres a step by the time it leaves). Each particle keeps its slide
+  velocity through resampling.
 * **update** (``z``: the rangefinder readings; NaN or negative entries are dropped): each
   ray's reading is scored by its end point in the room's likelihood field
   (:class:`robolab.estimation.likelihood_field.LikelihoodField`, ``likelihood="field"``, the
@@ -38,8 +39,10 @@ step vectorised over the particles:
   and after an annealed update the copies that resampling makes are spread apart
   (roughening, by a share of the annealed excess), so that they can explore around the
   particles that survived. A tracking filter updates with the true sigma.
-* **estimate**: ``x`` is the weighted mean (the heading a circular mean), ``P`` the weighted
-  covariance with the heading residuals wrapped, both of the posterior after the update.
+* **estimate**: ``x`` is the weighted mean (the heading a circular mean) of the posterior's
+  heaviest mode after the update (:func:`mode_moments`: the whole set's when it is one
+  mode), ``P`` the weighted second moment of every particle about ``x`` with the heading
+  residuals wrapped.
 * **resample** when the effective sample size falls below ``resample_below`` N, or when
   random particles are due: systematic (low-variance) resampling
   (:func:`robolab.estimation.resampling.systematic_resample`). The number of particles is chosen
@@ -47,7 +50,18 @@ step vectorised over the particles:
   ``min_particles`` and ``max_particles``, or fixed with ``particles=N``. KLD is the
   default because the two regimes of this filter want counts fifty times apart: a belief
   spread over seed-office's floor needs tens of thousands of particles, a robot that knows
-  where it is a few hundred, and a fixed count pays the first all the time.
+  where it is a few hundred, and a fixed count pays the first all the time. While the
+  posterior is spread (its position standard deviation above ``spread_radius`` or its
+  heading's above ``spread_heading``: several modes, in rooms that look alike) at least
+  ``spread_particles`` are kept. KLD-sampling counts the histogram bins the particles
+  occupy, and two tight modes a room apart occupy few; but each mode's share of the weight
+  wanders by the Monte Carlo error of its particles' likelihoods, every step, while the
+  readings cannot tell the modes apart, and with a few hundred particles the right mode
+  dies out within seconds. Measured on seed-office (random bounce from a random pose; two
+  of 50 runs): with 500 particles the mode in the room that is seed-office's other right
+  room turned by 180 degrees lost its last particle after 5 to 7 s of equal likelihoods,
+  before a ray through a door told them apart (8.65 s); with 5,000 both runs localised (4.7
+  and 8.65 s; 4.7 and 7.2 s with the estimate of the heaviest mode).
 * **augmented MCL**: ``w_slow`` and ``w_fast`` follow the average likelihood of the
   readings (per reading, so the number of rays does not matter) with the rates
   ``alpha_slow`` and ``alpha_fast``; when the short-term average falls below half the
@@ -59,7 +73,11 @@ step vectorised over the particles:
   other step of a robot that knows where it is; with KLD-sampling each such dip would
   raise the count to its maximum. Measured on seed-room-a: ``w_fast / w_slow`` stayed
   above 0.88 over 10 runs x 400 steps of the exact walk, and fell below 0.5 nine to
-  thirteen steps after a kidnapping, 3 runs of random bounce.)
+  thirteen steps after a kidnapping, 3 runs of random bounce.) From the uniform belief the
+  averages start with the first update that needs no annealing, so that the low likelihood
+  of the readings under a belief spread over the room does not hold the random particles
+  back for the next thousand steps (``1 / alpha_slow``), after the robot is found and lost
+  again.
 
 :meth:`ParticleLocalization.reset` starts from a Gaussian prior ``(x0, P0)`` like the other
 localisers; :meth:`ParticleLocalization.reset_global` from the uniform belief over the free
@@ -71,7 +89,7 @@ makes a run reproducible. ``nis`` stays None (the filter has no Gaussian innovat
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -100,27 +118,25 @@ from robolab.estimation.resampling import (
 from robolab.geometry import wrap_angle
 from robolab.layouts import PUSH, Layout
 
-__all__ = ["LIKELIHOODS", "PUSH_FORCE", "PUSH_STEPS", "ParticleLocalization", "particle_moments"]
+__all__ = [
+    "LIKELIHOODS",
+    "DEFAULT_PUSH",
+    "PUSH_FORCE",
+    "ParticleLocalization",
+    "PushSlide",
+    "mode_moments",
+    "particle_moments",
+]
 
 LIKELIHOODS = ("field", "raycast")
-# The displacement a push tile gives the robot in a control step beyond what its odometry
-# sees (m), as (mean along the push, spread along, spread across): on the tile, then in each
-# of the four steps after the robot leaves it (it slides on, slowing). Measured on
-# seed-room-wind at the env's default push force (PUSH_FORCE N; random bounce and the exact
-# walk, 4 to 6 seeds each): on the tile 0.023 m (sd 0.014; 1587 steps), then 0.034 (0.012),
-# 0.024 (0.011), 0.014 (0.008), 0.003 (0.006), across about 0.002 to 0.004. The spreads on
-# the tile are wider here, for the robot's speed as it comes on, which the filter does not
-# know.
+# The push force (N) of the env's default, at which PushSlide's defaults were measured.
 PUSH_FORCE = 30.0
-PUSH_STEPS = (
-    (0.023, 0.02, 0.003),
-    (0.034, 0.012, 0.004),
-    (0.024, 0.011, 0.004),
-    (0.014, 0.008, 0.003),
-    (0.003, 0.006, 0.003),
-)
-# A particle's age (steps since its last push) when it has none to slide on from.
-_NO_PUSH = 1 << 30
+# The slide's gain on a push tile at PUSH_FORCE and its braking off the tiles (m/s^2, see
+# PushSlide): the braking is the wheels' grip; a push tile's force, per newton, accelerates
+# the robot by PUSH_GAIN (m/s^2), less that grip while it is on the tile.
+PUSH_ACCEL = 3.7
+PUSH_BRAKE = 4.0
+PUSH_GAIN = (PUSH_ACCEL + PUSH_BRAKE) / PUSH_FORCE
 # Poses cast per block by the ray-cast likelihood (bounds its (poses, rays, boxes) arrays).
 _CAST_BLOCK = 512
 # Bisection steps of the annealed sigma (a factor of 1.02 at the end between sigma and 1 m).
@@ -129,6 +145,62 @@ _SIGMA_STEPS = 9
 _SIGMA_MAX = 0.5
 # Added to P's diagonal so that a set of coincident particles still has an invertible P.
 _P_FLOOR = 1e-12
+# The size of a mode of the belief (mode_moments): half a tile, about 30 degrees.
+MODE_RADIUS = 0.5
+MODE_HEADING = 0.5
+
+
+@dataclass(frozen=True)
+class PushSlide:
+    """How a push tile moves the robot beyond what its odometry sees: the robot slides.
+
+    The slide velocity ``v`` (m/s, world frame) gains ``accel * dt`` along the tile's push in
+    each control step that starts with the robot's centre over a push tile (the simulator
+    pushes by that tile, with a constant force the wheels' grip partly resists), and off the
+    tiles its speed falls by ``brake * dt`` a step until it is 0. The robot moves by the mean
+    of ``v`` over a step on the tile, by the new ``v`` in a step off it. Each step's gain or
+    loss is drawn with the relative standard deviation ``spread`` (the robot's speed and
+    heading as it comes on change it), and while the robot slides (on a tile, or ``v`` not
+    0) each step also moves it by ``jitter`` (m, standard deviation in x and in y) and turns
+    it by ``turn`` (rad, standard deviation): the gyro's two samples a step miss more of
+    the turn of a robot that slides.
+
+    The defaults are measured on seed-room-wind at the env's 30 N (random bounce, 20 seeds x
+    60 s, noise-free sensors, the displacement beyond the odometry along the push): in the
+    k-th step on a tile 5.7, 14.9, 24.5, 32.7, 42.7 mm for k = 1 to 5 (sd 1.4 to 5 mm;
+    driving along the push, 7.1 to 46 mm with sd up to 10 mm, and 83 mm at k = 8), a
+    velocity gaining 9.3 mm a step each step (3.7 m/s^2); after leaving a tile from the k-th
+    step, 36.7, 26.7, 15.8, 6.3, 0.7 mm (k = 5) and 29.3, 17.1, 8.9, 2.2 mm (k = 4): it loses
+    10 mm a step each step (4.0 m/s^2) until it stops; across the push 2 to 6 mm. The
+    heading's error after the odometry: 0.72 degrees rms a step on a tile, 0.76 in the five
+    steps after, 1.15 in steps that slid more than 4 cm (0.31 elsewhere; the odometry noise
+    model's, for a robot driving straight, 0.02).
+    :meth:`for_force` scales the push with the force: at 60 N the gain measured 29 to 36 mm
+    a step each step (the rule: 29), at 15 N the robot crept by 2 to 6 mm a step and did not
+    build up speed (the rule: no gain).
+    """
+
+    accel: float = PUSH_ACCEL
+    brake: float = PUSH_BRAKE
+    spread: float = 0.5
+    jitter: float = 0.003
+    turn: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("accel", "brake", "spread", "jitter", "turn"):
+            check_number(f"PushSlide.{name}", getattr(self, name), 0)
+
+    @classmethod
+    def for_force(cls, force: float) -> PushSlide | None:
+        """The slide of a push tile of ``force`` N: ``accel`` the force's push less the
+        wheels' grip (0 below about 15 N), None without a force."""
+        force = check_number("push force (N)", force, 0)
+        if force == 0.0:
+            return None
+        return cls(accel=max(PUSH_GAIN * force - PUSH_BRAKE, 0.0))
+
+
+DEFAULT_PUSH = PushSlide()
 
 
 def _push_grid(layout: Layout) -> np.ndarray | None:
@@ -158,6 +230,58 @@ def particle_moments(particles: np.ndarray, weights: np.ndarray) -> tuple[np.nda
     return x, P
 
 
+def _second_moment(particles: np.ndarray, weights: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The weighted second moment of the poses about ``x`` (heading residuals wrapped)."""
+    e = particles - x
+    e[:, 2] = wrap_angle(e[:, 2])
+    P = (e * weights[:, None]).T @ e
+    return 0.5 * (P + P.T) + _P_FLOOR * np.eye(3)
+
+
+def mode_moments(
+    particles: np.ndarray,
+    weights: np.ndarray,
+    radius: float = MODE_RADIUS,
+    heading: float = MODE_HEADING,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, P)`` of weighted poses (N, 3) that may hold several modes: ``x`` the mean of the
+    heaviest one, ``P`` the second moment of every pose about ``x``.
+
+    As ROS's amcl reports the mean of its heaviest particle cluster: the weighted mean of a
+    belief with two modes lies between them, where the robot is not. The poses are binned
+    in cells of ``radius`` x ``radius`` x ``heading`` (m, m, rad); the heaviest cell's
+    weighted mean seeds the mode, and ``x`` is the weighted mean (the heading a circular
+    mean) of the poses within ``radius`` in x and y and ``heading`` of the seed, taken
+    twice (a mean shift). ``P`` about ``x`` is the covariance of the error ``truth - x``
+    under the belief (the covariance plus the offset of the mode from the mean). A belief
+    whose poses all lie within a quarter of those sizes of their mean is one mode: its
+    :func:`particle_moments`.
+    """
+    x, P = particle_moments(particles, weights)
+    if P[0, 0] + P[1, 1] < (radius / 4) ** 2 and P[2, 2] < (heading / 4) ** 2:
+        return x, P
+    cell = np.floor(particles[:, :2] / radius).astype(np.intp)
+    cell -= cell.min(axis=0)
+    turn = np.floor(wrap_angle(particles[:, 2]) / heading).astype(np.intp)
+    turn -= turn.min()
+    sides = cell.max(axis=0) + 1
+    which = (cell[:, 0] * sides[1] + cell[:, 1]) * (int(turn.max()) + 1) + turn
+    heaviest = which == int(np.argmax(np.bincount(which, weights=weights)))
+    x = particle_moments(particles[heaviest], _normalised(weights[heaviest]))[0]
+    for _ in range(2):
+        near = (np.abs(particles[:, :2] - x[:2]) < radius).all(axis=1) & (
+            np.abs(wrap_angle(particles[:, 2] - x[2])) < heading
+        )
+        x = particle_moments(particles[near], _normalised(weights[near]))[0]
+    return x, _second_moment(particles, weights, x)
+
+
+def _normalised(w: np.ndarray) -> np.ndarray:
+    """``w`` scaled to sum to 1 (uniform if it sums to 0)."""
+    total = float(w.sum())
+    return w / total if total > 0.0 else np.full(len(w), 1.0 / len(w))
+
+
 class ParticleLocalization(Estimator):
     """Augmented Monte Carlo localisation with KLD-sampling (see the module notes).
 
@@ -170,6 +294,10 @@ class ParticleLocalization(Estimator):
             ``min_particles`` and ``max_particles``.
         kld_epsilon, kld_delta, kld_bins: KLD-sampling's bound, its confidence and the bin
             sizes (m, m, rad).
+        spread_particles, spread_radius, spread_heading: with KLD-sampling, at least
+            ``spread_particles`` (at most ``max_particles``) while the posterior's position
+            standard deviation exceeds ``spread_radius`` (m) or its heading's
+            ``spread_heading`` (rad).
         resample_below: resample when the effective sample size falls below this share of N.
         temper_below: anneal the likelihood so that the effective sample size after an
             update stays at least this share of N.
@@ -183,10 +311,8 @@ class ParticleLocalization(Estimator):
         roughening: after resampling from an annealed update, copies are spread by this
             share of the annealed excess ``sqrt(sigma_eff^2 - range_sigma^2)``.
         clearance: the least distance (m) from the robot's centre to any box.
-        push_steps: the displacement per control step along a push (mean, standard
-            deviation) and across it (standard deviation), m: on a push tile, then in each
-            step after leaving it; None: no push model. :meth:`for_env` scales the default
-            by the env's push force over 30 N.
+        push: the slide a push tile gives the robot (:class:`PushSlide`); None: no push
+            model. :meth:`for_env` takes it from the env's push force.
         resolution: the likelihood field's grid step (m).
         seed: seeds the filter's generator.
 
@@ -222,6 +348,9 @@ class ParticleLocalization(Estimator):
         kld_epsilon: float = 0.01,
         kld_delta: float = 0.01,
         kld_bins: tuple[float, float, float] = (0.1, 0.1, math.radians(10.0)),
+        spread_particles: int = 5_000,
+        spread_radius: float = 0.2,
+        spread_heading: float = 0.2,
         resample_below: float = 0.5,
         temper_below: float = 0.05,
         mix: float = 0.05,
@@ -232,7 +361,7 @@ class ParticleLocalization(Estimator):
         alpha_fast: float = 0.1,
         inject_below: float = 0.5,
         clearance: float = ROBOT_RADIUS,
-        push_steps: Sequence[tuple[float, float, float]] | None = PUSH_STEPS,
+        push: PushSlide | None = DEFAULT_PUSH,
         resolution: float = 0.01,
         seed: Any = None,
     ) -> None:
@@ -264,6 +393,9 @@ class ParticleLocalization(Estimator):
         if len(bins) != 3 or not all(b > 0 and math.isfinite(b) for b in bins):
             raise ValueError(f"kld_bins must be three sizes > 0 (m, m, rad), got {kld_bins!r}")
         self.kld_bins = bins
+        self.spread_particles = check_number("spread_particles", spread_particles, 1, integer=True)
+        self.spread_radius = check_number("spread_radius (m)", spread_radius, 0)
+        self.spread_heading = check_number("spread_heading (rad)", spread_heading, 0)
         self.resample_below = check_number("resample_below", resample_below, 0, 1)
         self.temper_below = check_number("temper_below", temper_below, 0, 1, high_open=True)
         self.mix = check_number("mix", mix, 0, 1, high_open=True)
@@ -279,17 +411,9 @@ class ParticleLocalization(Estimator):
             )
         self.inject_below = check_number("inject_below", inject_below, 0, 1, low_open=True)
         self.clearance = check_number("clearance", clearance, 0)
-        self.push_steps = None if push_steps is None else np.array(push_steps, dtype=float)
-        if self.push_steps is not None and (
-            self.push_steps.ndim != 2
-            or self.push_steps.shape[1] != 3
-            or len(self.push_steps) == 0
-            or self.push_steps[:, 1:].min() < 0
-        ):
-            raise ValueError(
-                "push_steps is rows of (mean along, sd along, sd across) in m, on the tile "
-                f"then after it, the spreads >= 0; got {push_steps!r}"
-            )
+        if push is not None and not isinstance(push, PushSlide):
+            raise ValueError(f"push must be a PushSlide or None, got {push!r}")
+        self.push = push
         self._push = _push_grid(range_model.layout)
         self.field = LikelihoodField(
             range_model.layout, range_model.tile_size, resolution, min_height=0.0
@@ -301,10 +425,10 @@ class ParticleLocalization(Estimator):
         self._particles = np.zeros((1, 3))
         self._w = np.ones(1)
         self._posterior = (self._particles, self._w)
-        self._push_dir = np.zeros((1, 2))
-        self._push_age = np.full(1, _NO_PUSH)
+        self._slide = np.zeros((1, 2))
         self._w_slow: float | None = None
         self._w_fast: float | None = None
+        self._settled = True
         self.sigma_eff = self.range_sigma
         self.ess = 1.0
         self._reach = 1.0
@@ -312,14 +436,11 @@ class ParticleLocalization(Estimator):
     @classmethod
     def for_env(cls, env: Any, **kwargs: Any) -> ParticleLocalization:
         """A filter with the env's geometry, control step, rangefinder model and push force
-        (the default ``push_steps`` scaled by it over 30 N, the force they were measured at)."""
+        (:meth:`PushSlide.for_force`)."""
         raw = as_cleaner(env)
         kwargs = {**CleanerGeometry.from_env(raw).localizer_settings(), **kwargs}
-        if "push_steps" not in kwargs:
-            scale = raw.push_force / PUSH_FORCE
-            kwargs["push_steps"] = (
-                [tuple(scale * v for v in row) for row in PUSH_STEPS] if scale > 0 else None
-            )
+        if "push" not in kwargs:
+            kwargs["push"] = PushSlide.for_force(raw.push_force)
         return cls(RangeModel.from_env(raw), **kwargs)
 
     def seed(self, seed: Any) -> None:
@@ -361,20 +482,23 @@ class ParticleLocalization(Estimator):
         self,
         particles: np.ndarray,
         weights: np.ndarray | None = None,
-        push: tuple[np.ndarray, np.ndarray] | None = None,
+        slide: np.ndarray | None = None,
+        *,
+        moments: bool = True,
     ) -> None:
-        """The particle set, its weights (uniform by default) and its push memory (the last
-        push's direction and the steps since; none by default)."""
-        if push is None:
-            push = (np.zeros((len(particles), 2)), np.full(len(particles), _NO_PUSH))
-        self._push_dir, self._push_age = push
+        """The particle set, its weights (uniform by default) and its slide velocities (none
+        by default); with ``moments``, ``x`` and ``P`` of it (a caller that keeps the
+        estimate it had skips them)."""
+        self._slide = np.zeros((len(particles), 2)) if slide is None else slide
         self._particles = particles
         self._w = np.full(len(particles), 1.0 / len(particles)) if weights is None else weights
-        self._x, self._P = particle_moments(self._particles, self._w)
-        self._posterior = (self._particles, self._w)
+        if moments:
+            self._x, self._P = mode_moments(self._particles, self._w)
+            self._posterior = (self._particles, self._w)
 
-    def _start(self) -> None:
+    def _start(self, settled: bool = True) -> None:
         self._w_slow = self._w_fast = None
+        self._settled = settled
         self.sigma_eff = self.range_sigma
         self.ess = float(self.n_particles)
 
@@ -395,7 +519,7 @@ class ParticleLocalization(Estimator):
         self._zero_counters()
         self._set(self.field.sample_free(n, self.clearance, self.rng))
         self._ready = True
-        self._start()
+        self._start(settled=False)
 
     # -- the interface's hooks ---------------------------------------------------------------
     def _check_u(self, u: Any) -> tuple[float, float, float]:
@@ -428,40 +552,50 @@ class ParticleLocalization(Estimator):
                 "not a plausible step of the robot"
             )
         moved, weights = self._apply_map(moved)
-        self._set(moved, weights, (self._push_dir, self._push_age))
+        self._set(moved, weights, self._slide)
 
     def _carry(self, before: np.ndarray, moved: np.ndarray) -> np.ndarray:
-        """Particles that started the step on a push tile (as the simulator pushes: by the
-        tile under the centre at the step's start), or left one fewer than
-        ``len(push_steps)`` steps ago, carried along that push by a draw of
-        ``push_steps``; their push memory updated."""
-        grid, tile = self._push, self.range_model.tile_size
+        """Particles on a push tile at the step's start (as the simulator pushes: by the
+        tile under the centre) or still sliding, moved by their slide (:class:`PushSlide`);
+        their slide velocities updated."""
+        grid, tile, m = self._push, self.range_model.tile_size, self.push
         rows = np.clip((grid.shape[0] - before[:, 1] / tile).astype(np.intp), 0, grid.shape[0] - 1)
         cols = np.clip((before[:, 0] / tile).astype(np.intp), 0, grid.shape[1] - 1)
         push = grid[rows, cols]  # (N, 2) world directions, 0 off the push tiles
         on = push.any(axis=1)
-        self._push_dir[on] = push[on]
-        self._push_age = np.where(on, 0, np.minimum(self._push_age + 1, _NO_PUSH))
-        live = np.flatnonzero(self._push_age < len(self.push_steps))
+        live = np.flatnonzero(on | self._slide.any(axis=1))
         if live.size == 0:
             return moved
-        mean, sd_along, sd_across = self.push_steps[self._push_age[live]].T
-        along = mean + sd_along * self.rng.standard_normal(live.size)
-        across = sd_across * self.rng.standard_normal(live.size)
-        d = self._push_dir[live]
+        on, push = on[live], push[live]
+        v0 = self._slide[live]
+        gain = np.maximum(1.0 + m.spread * self.rng.standard_normal(live.size), 0.0) * self.dt
+        v1 = v0 + (m.accel * gain * on)[:, None] * push
+        speed = np.hypot(v0[:, 0], v0[:, 1])
+        off = ~on & (speed > 0.0)
+        brake = np.maximum(speed[off] - m.brake * gain[off], 0.0) / speed[off]
+        v1[off] = v0[off] * brake[:, None]
+        # on the tile the mean velocity over the step, off it the new one (as measured)
+        step = np.where(on[:, None], 0.5 * (v0 + v1), v1) * self.dt
+        step += m.jitter * self.rng.standard_normal(step.shape)
         moved = moved.copy()
-        moved[live, 0] += along * d[:, 0] - across * d[:, 1]
-        moved[live, 1] += along * d[:, 1] + across * d[:, 0]
+        moved[live, :2] += step
+        if m.turn:
+            moved[live, 2] = wrap_angle(
+                moved[live, 2] + m.turn * self.rng.standard_normal(live.size)
+            )
+        self._slide = self._slide.copy()
+        self._slide[live] = v1
         return moved
 
     def _apply_map(self, moved: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The map's part of the motion model: a particle the odometry drives nearer than
-        ``clearance`` to a surface stops against it (moved back out along the distance's
-        gradient to ``clearance``), as the robot's bumper stops the robot while its wheels
-        slip and its encoders count on; a particle whose centre lies inside a box cannot be
+        ``clearance`` to a surface stops against it, as the robot's bumper stops the robot
+        while its wheels slip and its encoders count on: somewhere along the step (a uniform
+        share of its travel), then moved back out along the distance's gradient to
+        ``clearance``; a particle whose centre lies inside a box cannot be
         (weight 0), unless every particle does (then the readings decide: ``rescued``)."""
         weights = self._w
-        if self.push_steps is not None and self._push is not None:
+        if self.push is not None and self._push is not None:
             moved = self._carry(self._particles, moved)
         d, grad = self.field.distance_and_gradient(moved[:, 0], moved[:, 1])
         near = d < self.clearance
@@ -477,11 +611,19 @@ class ParticleLocalization(Estimator):
             weights = weights / weights.sum()
         push = near & ~inside
         if push.any():
-            g = grad[push]
-            norm = np.maximum(np.sqrt((g * g).sum(axis=1)), 1e-9)
+            idx = np.flatnonzero(push)
             moved = moved.copy()
-            moved[push, :2] += ((self.clearance - d[push]) / norm)[:, None] * g
-            self.pushed += int(np.count_nonzero(push))
+            # the bumper stopped the robot somewhere along the step, its wheels slipping for
+            # the rest: a uniform share of the step's travel, then out to clearance
+            start = self._particles[idx, :2]
+            share = self.rng.random(idx.size)[:, None]
+            moved[idx, :2] = start + share * (moved[idx, :2] - start)
+            d, g = self.field.distance_and_gradient(moved[idx, 0], moved[idx, 1])
+            norm = np.maximum(np.sqrt((g * g).sum(axis=1)), 1e-9)
+            moved[idx, :2] += (np.maximum(self.clearance - d, 0.0) / norm)[:, None] * g
+            self.pushed += idx.size
+            # a robot stopped by a wall slides no more
+            self._slide = np.where(push[:, None], 0.0, self._slide)
         return moved, weights
 
     def _correct(self, z: np.ndarray | None) -> None:
@@ -503,11 +645,6 @@ class ParticleLocalization(Estimator):
         lik = self._log_likelihood(r2, self.range_sigma)
         _, log_evidence = normalise(log_prior + lik)
         w_avg = math.exp(log_evidence / k)
-        if self._w_slow is None:
-            self._w_slow = self._w_fast = w_avg
-        else:
-            self._w_slow += self.alpha_slow * (w_avg - self._w_slow)
-            self._w_fast += self.alpha_fast * (w_avg - self._w_fast)
 
         # the annealed sigma falls by at most anneal_rate a step
         sigma = max(self.range_sigma, self.anneal_rate * self.sigma_eff)
@@ -518,20 +655,27 @@ class ParticleLocalization(Estimator):
         if ess < self.temper_below * len(weights):
             sigma, weights, ess = self._anneal(r2, log_prior, sigma)
         self.sigma_eff, self.ess = sigma, ess
+        # From the uniform belief the averages start with the first update that needs no
+        # annealing: the readings' likelihood under a belief spread over the room is far
+        # below a right belief's, and a long-term average that remembered it would keep
+        # w_fast above it, and the random particles out, for a thousand steps.
+        self._settled = self._settled or sigma == self.range_sigma
+        if self._settled and self._w_slow is None:
+            self._w_slow = self._w_fast = w_avg
+        elif self._settled:
+            self._w_slow += self.alpha_slow * (w_avg - self._w_slow)
+            self._w_fast += self.alpha_fast * (w_avg - self._w_fast)
         self._reach = max(float(np.mean(z[valid])), 0.3)
-        self._set(self._particles, weights, (self._push_dir, self._push_age))
+        self._set(self._particles, weights, self._slide)
         self.updates += 1
 
         p_random = 0.0
-        if self.alpha_fast and self._w_slow > 0.0:
+        if self.alpha_fast and self._w_slow:
             # 1 - w_fast / (inject_below w_slow): none until the short-term average falls
             # below that share of the long-term one, all when it reaches 0
             p_random = max(0.0, 1.0 - self._w_fast / (self.inject_below * self._w_slow))
         if ess < self.resample_below * len(weights) or p_random > 0.0:
-            x, P, posterior = self._x, self._P, self._posterior
-            self._resample(p_random)
-            # the estimate is the posterior's, before resampling
-            self._x, self._P, self._posterior = x, P, posterior
+            self._resample(p_random)  # the estimate stays the posterior's
 
     # -- the measurement model ---------------------------------------------------------------
     def log_likelihood(self, z: Any, poses: Any, sigma: float | None = None) -> np.ndarray:
@@ -630,17 +774,22 @@ class ParticleLocalization(Estimator):
             kept = kept + rng.standard_normal(kept.shape) * (spread, spread, spread / self._reach)
             kept[:, 2] = wrap_angle(kept[:, 2])
         parts = [p for p in (kept, randoms) if p is not None and len(p)]
-        dirs = [np.zeros((n_random, 2))]
-        ages = [np.full(n_random, _NO_PUSH)]
-        if index is not None:  # the copies keep their particle's push memory
-            dirs.insert(0, self._push_dir[index])
-            ages.insert(0, self._push_age[index])
+        slides = [np.zeros((n_random, 2))]
+        if index is not None:  # the copies keep their particle's slide
+            slides.insert(0, self._slide[index])
         self._set(
             np.concatenate(parts) if len(parts) > 1 else parts[0].copy(),
-            push=(np.concatenate(dirs), np.concatenate(ages)),
+            slide=np.concatenate(slides),
+            moments=False,
         )
         self.resamples += 1
         self.injected += n_random
+
+    def _spread(self) -> bool:
+        """Whether the posterior (``x``, ``P``) is spread: its position standard deviation
+        above ``spread_radius`` or its heading's above ``spread_heading``."""
+        P = self._P
+        return bool(P[0, 0] + P[1, 1] > self.spread_radius**2 or P[2, 2] > self.spread_heading**2)
 
     def _kld(self, p_random: float) -> tuple[int, np.ndarray]:
         """Fox's KLD-sampling: draw candidates (i.i.d. from the weights, each replaced by a
@@ -649,7 +798,10 @@ class ParticleLocalization(Estimator):
         rng, w = self.rng, self._w
         cumulative = np.cumsum(w)
         cumulative[-1] = 1.0
-        size = min(self.max_particles, max(2 * self.min_particles, 2 * self.n_particles))
+        least = self.min_particles
+        if self._spread():
+            least = min(self.max_particles, max(least, self.spread_particles))
+        size = min(self.max_particles, max(2 * least, 2 * self.n_particles))
         poses = np.empty((0, 3))
         is_random = np.empty(0, dtype=bool)
         while True:
@@ -664,7 +816,7 @@ class ParticleLocalization(Estimator):
             is_random = np.concatenate((is_random, new_random))
             n = kld_count(
                 self._bins(poses),
-                self.min_particles,
+                least,
                 self.max_particles,
                 self.kld_epsilon,
                 self.kld_delta,

@@ -20,9 +20,14 @@ from robolab.estimation.likelihood_field import LikelihoodField, signed_distance
 from robolab.estimation.localization import make_localizer, run_localization
 from robolab.estimation.metrics import chi2_band, localisation_scores
 from robolab.estimation.models import ENCODERS, CartPoleModels, simulate
-from robolab.estimation.odometry import odometry_step, odometry_steps
-from robolab.estimation.particle import ParticleLocalization, particle_moments
-from robolab.estimation.placement import random_free_pose, uninformed_prior
+from robolab.estimation.odometry import odometry_input, odometry_step, odometry_steps, read_sensors
+from robolab.estimation.particle import (
+    ParticleLocalization,
+    PushSlide,
+    mode_moments,
+    particle_moments,
+)
+from robolab.estimation.placement import place_robot, random_free_pose, uninformed_prior
 from robolab.estimation.rangefinder import RangeModel
 from robolab.estimation.resampling import (
     effective_sample_size,
@@ -224,6 +229,49 @@ def test_particle_filter_interface_and_moments(room) -> None:
     assert np.ptp(parts[:, 2]) > 6.2
 
 
+def test_the_estimate_is_the_heaviest_mode() -> None:
+    rng = np.random.default_rng(8)
+    a = rng.normal([1.0, 1.0, math.pi - 0.01], [0.01, 0.01, 0.02], (700, 3))  # astride +-pi
+    a[:, 2] = wrap_angle(a[:, 2])
+    b = rng.normal([4.0, 3.0, -1.0], 0.01, (300, 3))
+    parts, w = np.vstack([a, b]), np.full(1000, 1e-3)
+    x, P = mode_moments(parts, w)
+    mode, _ = particle_moments(a, np.full(700, 1 / 700))
+    assert x[:2] == pytest.approx(mode[:2], abs=1e-9)
+    assert abs(wrap_angle(x[2] - mode[2])) < 1e-9
+    # the mean of both lies between the modes, where no particle is
+    mean, _ = particle_moments(parts, w)
+    assert np.hypot(*(mean[:2] - x[:2])) > 1.0
+    # P: the second moment about x, the far mode's offset in it
+    assert P[0, 0] == pytest.approx(0.3 * 3.0**2, rel=0.02)
+    assert P[1, 1] == pytest.approx(0.3 * 2.0**2, rel=0.02)
+    assert np.allclose(P, P.T) and np.all(np.linalg.eigvalsh(P) > 0)
+    # one mode: its moments
+    x1, P1 = mode_moments(a, np.full(700, 1 / 700))
+    assert np.allclose(x1, mode) and np.allclose(P1, particle_moments(a, np.full(700, 1 / 700))[1])
+
+
+def test_augmented_mcl_averages_start_once_the_belief_has_settled(room) -> None:
+    # From the uniform belief the readings' likelihood is far below a right belief's; the
+    # averages start with the first update that needs no annealing.
+    rng = np.random.default_rng(9)
+    z = read_sensors(room, rng)["ranges"]
+    truth = _pose(room)
+    pf = make_localizer("pf", room, seed=9)
+    pf.reset_global()
+    for _ in range(100):
+        pf.update(z)
+        if pf.sigma_eff == pf.range_sigma:
+            break
+        assert pf._w_slow is None and pf._w_fast is None
+    assert pf.sigma_eff == pf.range_sigma and pf._w_slow is not None
+    known = make_localizer("pf", room, seed=9)
+    known.reset(truth, np.diag([1e-6, 1e-6, 1e-6]))
+    known.update(z)
+    assert known._w_slow is not None  # a Gaussian start averages from the first update
+    assert pf._w_slow > 0.5 * known._w_slow
+
+
 def test_a_particle_driven_into_a_wall_stops_against_it(room) -> None:
     pf = make_localizer("pf", room, seed=5, particles=50, motion_scale=0.0)
     # tile (6, 1): the wall of row 7 is 0.25 m south of its centre
@@ -231,11 +279,15 @@ def test_a_particle_driven_into_a_wall_stops_against_it(room) -> None:
     pf.reset(x0, np.diag([1e-8, 1e-8, 1e-8]))
     assert signed_distance("seed-room-a", [x0[:2]])[0] == pytest.approx(0.25)
     # the encoders count 15 cm towards the wall (the wheels slip against it): the bumper
-    # stops the robot with its centre a radius from the face
+    # stopped the robot somewhere along the step, its centre at least a radius from the face
     turns = 0.15 / pf.wheel_radius
     pf.predict({"d_left": turns, "d_right": turns, "gyro_z": 0.0})
     gaps = signed_distance("seed-room-a", pf.particles[:, :2])
-    assert gaps == pytest.approx(ROBOT_RADIUS, abs=1e-3) and pf.pushed == 50
+    assert pf.pushed == 50
+    assert gaps.min() > ROBOT_RADIUS - 1e-3 and gaps.max() < 0.25
+    # a uniform share of the 15 cm: 7 of 15 cm end at the face, the rest short of it
+    at_face = np.mean(gaps < ROBOT_RADIUS + 1e-3)
+    assert 0.3 < at_face < 0.65 and np.ptp(gaps[gaps > ROBOT_RADIUS + 1e-3]) > 0.04
     assert pf.particles[:, 0] == pytest.approx(0.75, abs=1e-3)
     # a particle whose centre would lie inside the wall cannot be: it loses its weight
     pf.reset(x0, np.diag([1e-8, 1e-8, 1e-8]))
@@ -247,42 +299,90 @@ def test_a_particle_driven_into_a_wall_stops_against_it(room) -> None:
     assert pf.x[1] == pytest.approx(0.75, abs=1e-4)
 
 
-def test_push_tiles_carry_the_particles_along_their_push() -> None:
+def test_push_tiles_make_the_particles_slide() -> None:
     env = gym.make("robolab/Cleaner-v0", layout="seed-room-wind", sensor_noise=0.0)
     raw = env.unwrapped
-    pf = make_localizer("pf", raw, seed=7, particles=2000, motion_scale=0.0)
-    assert pf.push_steps[0] == pytest.approx((0.023, 0.02, 0.003))  # at the default 30 N
+    assert make_localizer("pf", raw).push == PushSlide.for_force(30.0)
+    assert PushSlide.for_force(30.0).accel == pytest.approx(PushSlide().accel)  # measured there
+    exact = PushSlide(spread=0.0, jitter=0.0)
+    pf = make_localizer("pf", raw, seed=7, particles=2000, motion_scale=0.0, push=exact)
     rest = {"d_left": 0.0, "d_right": 0.0, "gyro_z": 0.0}
+    dt, a, b = pf.dt, exact.accel * pf.dt**2, exact.brake * pf.dt**2  # m per step per step
     # tile (1, 4) of seed-room-wind is a yellow tile: it pushes south (-y)
     assert raw.layout.char((1, 4)) == "Y"
     x0 = np.array([*raw.frame.center((1, 4)), 0.0])
     pf.reset(x0, np.diag([1e-8, 1e-8, 1e-8]))
-    pf.predict(rest)
-    shift = pf.particles[:, :2] - x0[:2]
-    assert shift[:, 1].mean() == pytest.approx(-0.023, abs=2e-3)
-    assert shift[:, 1].std() == pytest.approx(0.02, rel=0.1)
-    assert shift[:, 0].std() == pytest.approx(0.003, rel=0.1)
-    # put on a plain tile, they slide on along that push for four steps, then stop
+    steps = []
+    for _ in range(3):  # on the tile the slide gains speed: the k-th step a (k - 1/2)
+        before = pf.particles[:, 1]
+        pf.predict(rest)
+        steps.append(float((pf.particles[:, 1] - before).mean()))
+    assert steps == pytest.approx([-0.5 * a, -1.5 * a, -2.5 * a], rel=1e-6)
+    # put on a plain tile, they slide on, losing b a step, until they stop
     x1 = np.array([*raw.frame.center((2, 3)), 0.0])
     moved = pf.particles
     moved[:, :2] = x1[:2]
-    pf._set(moved, push=(pf._push_dir, pf._push_age))
+    pf._set(moved, slide=pf._slide)
     slides = []
-    for _ in range(5):
+    for _ in range(4):
         before = pf.particles[:, 1]
         pf.predict(rest)
         slides.append(float((pf.particles[:, 1] - before).mean()))
-    assert slides == pytest.approx([-0.034, -0.024, -0.014, -0.003, 0.0], abs=1.5e-3)
-    # a particle that never met a push tile does not move; no push force, no push model
+    assert slides == pytest.approx([-(3 * a - b), -(3 * a - 2 * b), 0.0, 0.0], abs=1e-9)
+    # the spreads: each step's gain drawn with a relative spread, and a jitter while sliding
+    pf = make_localizer("pf", raw, seed=7, particles=4000, motion_scale=0.0)
+    pf.reset(x0, np.diag([1e-8, 1e-8, 1e-8]))
+    pf.predict(rest)
+    shift = pf.particles[:, :2] - x0[:2]
+    m = pf.push
+    assert shift[:, 1].mean() == pytest.approx(-0.5 * a, abs=3e-4)
+    assert shift[:, 1].std() == pytest.approx(math.hypot(0.5 * a * m.spread, m.jitter), rel=0.1)
+    assert shift[:, 0].std() == pytest.approx(m.jitter, rel=0.1)
+    assert dt == pytest.approx(0.05)
+    # a particle that never met a push tile does not move
     pf.reset(x1, np.diag([1e-8, 1e-8, 1e-8]))
     pf.predict(rest)
     assert np.abs(pf.particles[:, :2] - x1[:2]).max() < 1e-3
+    # the push grows with the force beyond the wheels' grip; no force, no push model
+    assert PushSlide.for_force(60.0).accel == pytest.approx(11.4)
+    assert PushSlide.for_force(15.0).accel == 0.0
     calm = gym.make("robolab/Cleaner-v0", layout="seed-room-wind", push_force=0.0)
-    assert make_localizer("pf", calm.unwrapped).push_steps is None
-    with pytest.raises(ValueError, match="push_steps"):
-        ParticleLocalization(RangeModel("seed-room-wind"), push_steps=[(0.1, -1.0, 0.0)])
+    assert make_localizer("pf", calm.unwrapped).push is None
+    with pytest.raises(ValueError, match="PushSlide.accel"):
+        PushSlide(accel=-1.0)
+    with pytest.raises(ValueError, match="PushSlide or None"):
+        ParticleLocalization(RangeModel("seed-room-wind"), push=(0.1, 0.0, 0.0))
     env.close()
     calm.close()
+
+
+def test_a_robot_driving_along_a_push_is_tracked() -> None:
+    # Driving up across seed-room-wind's blue tile (it pushes up too), the robot stays on it
+    # for seven steps and leaves it sliding 8 to 10 cm a step beyond its odometry. Measured
+    # (3 seeds): the PF's position error at most 4.8 to 6.4 cm, 1 cm or less at the end; a
+    # fixed displacement per step on and after the tile (2.3 cm, then 3.4, 2.4, 1.4, 0.3)
+    # lost the robot, 0.47 to 1.19 m off.
+    env = gym.make("robolab/Cleaner-v0", layout="seed-room-wind", sensor_noise=0.0)
+    obs, _ = env.reset(seed=0)
+    raw = env.unwrapped
+    assert raw.layout.char((4, 6)) == "B"
+    for seed in range(3):
+        x0 = np.array([*raw.frame.center((5, 6)), math.pi / 2])
+        obs = place_robot(raw, x0, obs)
+        rng = np.random.default_rng(seed)
+        pf = make_localizer("pf", raw, seed=seed)
+        pf.reset(x0, np.diag([1e-6, 1e-6, 1e-6]))
+        reading = read_sensors(raw, rng)
+        errors = []
+        for _ in range(30):
+            obs, *_ = env.step(np.array([1.0, 1.0]))
+            new = read_sensors(raw, rng)
+            x, _ = pf.step(odometry_input(reading, new), new["ranges"])
+            reading = new
+            errors.append(math.hypot(*(x[:2] - raw.robot_position())))
+        assert raw.robot_position()[1] > 2.5  # it crossed the tile and slid on
+        assert max(errors) < 0.08 and errors[-1] < 0.02
+    env.close()
 
 
 def test_particle_filter_tracks_as_well_as_the_ekf() -> None:
@@ -344,6 +444,21 @@ def test_global_localisation_finds_the_robot_and_the_ekf_does_not() -> None:
     assert ekf["localised"] == 0
     err = out["true"][:, -1] - out["estimators"]["pf"]["x"][:, -1]
     assert np.hypot(err[:, 0], err[:, 1]).max() < 0.02
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [23, 27])
+def test_both_of_two_rooms_that_look_alike_are_kept(seed: int) -> None:
+    # seed-office's two right-hand rooms are each other turned by 180 degrees but for their
+    # doors: while the robot sees no door the readings fit both equally. Measured: with
+    # 500 particles the right room's mode died out within 5 to 7 s and neither run was
+    # localised in 60 s; kept by spread_particles, a ray through a door picks the right one
+    # (localised after 4.7 and 7.2 s).
+    out = run_localization(
+        "seed-office", steps=200, seed=seed, estimators=("pf",), policy="bounce", start="random"
+    )
+    loc = out["estimators"]["pf"]["localisation"]
+    assert loc["localised"] == 1 and loc["seconds"][0] < 10.0
 
 
 @pytest.mark.slow
