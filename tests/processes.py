@@ -4,6 +4,7 @@ process a command starts ends with it."""
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -51,7 +52,9 @@ def alive(pid: int) -> bool:
 
 
 def start_robolab(*argv: str, cwd: Path) -> subprocess.Popen:
-    """``robolab ARGV`` in a new process, this checkout first on the path."""
+    """``robolab ARGV`` in a new process, this checkout first on the path, with Ctrl-C's
+    default action (a suite started in the background of a shell ignores SIGINT, and a
+    child would inherit that: a test's Ctrl-C would then do nothing)."""
     return subprocess.Popen(
         [sys.executable, "-m", "robolab.cli", *argv],
         cwd=cwd,
@@ -59,7 +62,13 @@ def start_robolab(*argv: str, cwd: Path) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONPATH": str(REPO)},
+        preexec_fn=default_sigint,
     )
+
+
+def default_sigint() -> None:
+    """Give this (child) process Ctrl-C's default action: for a Popen's preexec_fn."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def wait_until(proc: subprocess.Popen, ready: Callable[[], bool], what: str) -> None:

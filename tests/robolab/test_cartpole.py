@@ -178,8 +178,14 @@ def test_lqr_refuses_other_envs() -> None:
     [
         ({"reset_noise_scale": 1e6}, r"reset_noise_scale must be a number in \[0, 0.20944\]"),
         ({"reset_noise_scale": 0.3}, "inside angle_threshold and position_threshold"),
-        ({"position_threshold": 0.1, "angle_threshold": 1.0, "reset_noise_scale": 0.2}, r"\[0, 0.1\]"),
-        ({"task": "swingup", "reset_noise_scale": 3.5}, r"\[0, 3\], got 3.5 \(the cart must start on its rail"),
+        (
+            {"position_threshold": 0.1, "angle_threshold": 1.0, "reset_noise_scale": 0.2},
+            r"\[0, 0.1\]",
+        ),
+        (
+            {"task": "swingup", "reset_noise_scale": 3.5},
+            r"\[0, 3\], got 3.5 \(the cart must start on its rail",
+        ),
         ({"angle_threshold": 0.0}, r"angle_threshold must be a number in \(0, 3.14159\]"),
         ({"position_threshold": float("inf")}, "position_threshold must be a number > 0"),
         ({"force_levels": 10**9}, r"force_levels must be an integer in \[2, 1001\]"),

@@ -357,6 +357,7 @@ def test_plan_and_evaluate_take_a_generated_room_by_seed(capsys) -> None:
         plan("--layout", "random-6x6", "--seed", "3"),
         plan("--layout", "random-6x6", "--seed", "4"),
     )
+
     def walk(result: dict) -> tuple:
         return result["exact"]["moves"], result["exact"]["tiles"]
 
@@ -365,8 +366,24 @@ def test_plan_and_evaluate_take_a_generated_room_by_seed(capsys) -> None:
     assert walk(plan("--layout", "random-6x6@3")) == walk(a)  # the name regenerates it
     assert main(["plan", "--layout", "random-3x3"]) == 2
     assert "random-3x3 is too small" in capsys.readouterr().err
-    assert main(["evaluate", "random", "--env", "robolab/GridRoom-v0", "--layout",
-                 "random-6x6", "--seed", "3", "--episodes", "1", "--json"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "random",
+                "--env",
+                "robolab/GridRoom-v0",
+                "--layout",
+                "random-6x6",
+                "--seed",
+                "3",
+                "--episodes",
+                "1",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
 
 

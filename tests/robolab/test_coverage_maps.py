@@ -116,7 +116,9 @@ def test_incremental_updates_match_a_recomputation(obstacles: str) -> None:
         fresh.mark_obstacles((ix + 0.5) * 0.25, (iy + 0.5) * 0.25)
     fresh.sync(truth)
     for heading in (0.0, 1.0, 2.5):
-        np.testing.assert_array_equal(maps.observe(3.0, 2.0, heading), fresh.observe(3.0, 2.0, heading))
+        np.testing.assert_array_equal(
+            maps.observe(3.0, 2.0, heading), fresh.observe(3.0, 2.0, heading)
+        )
 
 
 def test_seen_mode_marks_only_what_the_rays_hit_and_cleaning_unmarks() -> None:

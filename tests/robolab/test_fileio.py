@@ -35,9 +35,10 @@ def test_failed_write_keeps_old_file_and_leaves_no_part(tmp_path):
 
 def test_full_disk_names_the_directory(tmp_path):
     target = tmp_path / "model.zip"
-    with pytest.raises(DiskFullError, match=f"no space left on {tmp_path}"), atomic_path(
-        target
-    ) as tmp:
+    with (
+        pytest.raises(DiskFullError, match=f"no space left on {tmp_path}"),
+        atomic_path(target) as tmp,
+    ):
         tmp.write_bytes(b"x")
         raise OSError(errno.ENOSPC, "No space left on device")
     assert list(tmp_path.iterdir()) == []

@@ -392,7 +392,9 @@ def test_frames_of_large_maps_shrink_their_tiles_to_fit() -> None:
 
 
 def test_maps_too_large_to_draw_are_refused_before_any_frame() -> None:
-    with pytest.raises(ValueError, match=r"1100 x 3 tiles: too large to draw .*at most 1024 tiles a side"):
+    with pytest.raises(
+        ValueError, match=r"1100 x 3 tiles: too large to draw .*at most 1024 tiles a side"
+    ):
         GridRoomEnv(layout=_corridor(1100), render_mode="rgb_array")
     env = GridRoomEnv(layout=_corridor(1100))  # without frames, any size
     env.reset(seed=0)

@@ -247,7 +247,9 @@ def test_a_decoration_takes_its_own_camera_distance() -> None:
 @pytest.mark.parametrize(
     ("signum", "raised"), [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, None)]
 )
-def test_an_interrupt_python_dropped_still_stops_the_next_frame(tmp_path, signum, raised) -> None:
+def test_an_interrupt_python_dropped_still_stops_the_next_frame(
+    tmp_path, request, signum, raised
+) -> None:
     """A Ctrl-C or SIGTERM whose exception was raised where Python drops it (inside a
     ``__del__``) stops the video at the next frame, and the frames so far are kept."""
     from robolab.interrupts import Terminated, sigterm_as_interrupt
@@ -257,6 +259,8 @@ def test_an_interrupt_python_dropped_still_stops_the_next_frame(tmp_path, signum
             os.kill(os.getpid(), signum)  # its exception is raised here, and dropped
 
     out = tmp_path / "clip.mp4"
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as a command has it
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, before))
     with sigterm_as_interrupt():
         with pytest.raises(raised or Terminated):
             with render.FrameWriter(out, 25, overlay=False, label="", progress=False) as writer:

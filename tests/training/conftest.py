@@ -12,6 +12,7 @@ def ctrl_c_after_first_checkpoint(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """A deep run gets SIGINT (Ctrl-C) right after its first periodic checkpoint; the list
     fills with the timesteps of every checkpoint saved. ``monkeypatch.undo()`` ends it."""
     import robolab.training.deep.run as deep
+
     real, saved = deep.save_checkpoint, []
 
     def save_then_ctrl_c(run, model, venv, keep, *args, **kwargs):
@@ -23,7 +24,6 @@ def ctrl_c_after_first_checkpoint(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 
     monkeypatch.setattr(deep, "save_checkpoint", save_then_ctrl_c)
     return saved
-
 
 
 @pytest.fixture

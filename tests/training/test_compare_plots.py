@@ -130,7 +130,6 @@ def test_plots_are_drawn_without_rliables_plot_utils(sweep, tmp_path):
     assert compare_plots.FIGURES == PLOTS
 
 
-
 def _compare_drawing(sweep, tmp_path_factory):
     """``robolab compare`` in a new process, once its drawing process runs: (process, the
     drawing process's pids, the output directory)."""

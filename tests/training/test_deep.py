@@ -28,6 +28,7 @@ from robolab.training.deep.run import (
     train_deep,
 )
 from robolab.training.policies import DeepPolicy
+from tests.processes import default_sigint
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -35,6 +36,7 @@ REPO = Path(__file__).resolve().parents[2]
 def intact_checkpoints(run: Path) -> list[tuple[dict, str | None]]:
     """The run's checkpoint manifests, newest first, each with its problem (None: intact)."""
     return [(manifest, problem) for _, manifest, problem in runs.intact_checkpoints(run)]
+
 
 TINY = {
     "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1},
@@ -209,7 +211,13 @@ def test_sigint_then_resume_continues_at_the_saved_timestep(tmp_path) -> None:
     ]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
-        cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        cmd,
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=default_sigint,
     )
     _wait_for(
         lambda: (
@@ -341,7 +349,10 @@ def _one_line_error(capsys, argv: list[str]) -> str:
             "features_extractor_kwargs: {feature_dim: 3}}",
             "policy_kwargs.features_extractor_kwargs has no argument 'feature_dim'",
         ),
-        ("policy_kwargs=dict(net_arch=[", "policy_kwargs 'dict(net_arch=[' is not a dict(...) expression"),
+        (
+            "policy_kwargs=dict(net_arch=[",
+            "policy_kwargs 'dict(net_arch=[' is not a dict(...) expression",
+        ),
     ],
 )
 def test_bad_deep_settings_are_refused_before_anything_is_made(
@@ -573,8 +584,15 @@ def test_cleaner_v1_trains_through_its_config(tmp_path, capsys) -> None:
     config = resolve_deep(
         "robolab/CleanerMaps-v0",
         "ppo",
-        overrides={"n_envs": 1, "n_steps": 32, "batch_size": 32, "n_epochs": 1,
-                   "eval_freq": 32, "eval_episodes": 1, "max_episode_steps": 32},
+        overrides={
+            "n_envs": 1,
+            "n_steps": 32,
+            "batch_size": 32,
+            "n_epochs": 1,
+            "eval_freq": 32,
+            "eval_episodes": 1,
+            "max_episode_steps": 32,
+        },
         n_timesteps=64,
     )
     result = train_deep(config, runs_root=tmp_path, progress=False)
@@ -587,6 +605,7 @@ def test_cleaner_v1_trains_through_its_config(tmp_path, capsys) -> None:
 def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, monkeypatch) -> None:
     # train_env_kwargs reach the training envs only; the evaluation env is MuJoCo's.
     import robolab.training.deep.run as deep
+
     made = []
     real = deep.make_vec
 
@@ -599,9 +618,16 @@ def test_the_tile_cleaner_trains_in_its_twin_and_is_chosen_in_mujoco(tmp_path, m
     config = resolve_deep(
         "robolab/CleanerTiles-v0",
         "ppo",
-        overrides={"n_envs": 1, "n_steps": 32, "batch_size": 32, "n_epochs": 1,
-                   "eval_freq": 32, "eval_episodes": 1, "max_episode_steps": 8,
-                   "env_kwargs": {"layout": "empty-6x6"}},
+        overrides={
+            "n_envs": 1,
+            "n_steps": 32,
+            "batch_size": 32,
+            "n_epochs": 1,
+            "eval_freq": 32,
+            "eval_episodes": 1,
+            "max_episode_steps": 8,
+            "env_kwargs": {"layout": "empty-6x6"},
+        },
         n_timesteps=64,
     )
     assert config.train_env_kwargs == {"dynamics": "kinematic", "max_episode_steps": 500}
@@ -630,15 +656,22 @@ def test_a_bad_extractor_name_is_refused_before_training(tmp_path) -> None:
         resolve_deep(
             "robolab/CleanerMaps-v0",
             "ppo",
-            overrides={"policy_kwargs": {"features_extractor_class": "robolab.training.deep.extractors:Nope"}},
+            overrides={
+                "policy_kwargs": {
+                    "features_extractor_class": "robolab.training.deep.extractors:Nope"
+                }
+            },
         )
 
 
 def test_a_deep_run_applies_its_env_wrapper_in_training_and_evaluation(tmp_path) -> None:
     from robolab.training.policies import load_policy
 
-    config = _tiny("robolab/CartPoleContinuous-v0", "ppo",
-                   env_wrapper="robolab.estimation.observe:KalmanObservation")
+    config = _tiny(
+        "robolab/CartPoleContinuous-v0",
+        "ppo",
+        env_wrapper="robolab.estimation.observe:KalmanObservation",
+    )
     venv = make_vec(config)
     assert type(venv.envs[0]).__name__ == "KalmanObservation"  # SB3 wraps its Monitor
     venv.close()
@@ -658,6 +691,7 @@ def test_eval_same_episodes_plays_the_same_episodes_at_every_evaluation(
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     import robolab.training.deep.run as deep
+
     starts: list[np.ndarray] = []
 
     class Record(VecEnvWrapper):

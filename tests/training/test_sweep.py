@@ -28,6 +28,7 @@ from robolab.training.experiments.sweep import (
     run_sweep,
 )
 from robolab.training.tabular.loop import train_tabular
+from tests.processes import default_sigint
 
 from .at_episode import at_episode, hold_for_ctrl_c
 
@@ -197,6 +198,7 @@ def test_a_different_spec_is_refused_in_the_same_directory(tmp_path, small_spec)
 
 def test_a_failing_trial_is_its_row_not_the_sweeps_end(tmp_path, monkeypatch):
     import robolab.training.tabular.loop
+
     real = robolab.training.tabular.loop.train_tabular
 
     def flaky(config, *args, **kwargs):
@@ -242,6 +244,7 @@ def _sweep_process(
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
 
 
@@ -418,6 +421,7 @@ def test_the_pool_runs_longer_trials_first(tmp_path):
 
 def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, monkeypatch):
     import robolab.training.experiments.sweep
+
     real = robolab.training.experiments.sweep.run_trial
 
     def dies(trial, run_dir):
@@ -425,7 +429,9 @@ def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, mo
             os._exit(3)  # the worker process ends without a row (killed, out of memory)
         return real(trial, run_dir)
 
-    monkeypatch.setattr(robolab.training.experiments.sweep, "run_trial", dies)  # the pool forks: workers see it
+    monkeypatch.setattr(
+        robolab.training.experiments.sweep, "run_trial", dies
+    )  # the pool forks: workers see it
     spec = parse_spec({"env": CARTPOLE, "algo": "q-learning", "seeds": 2, "overrides": SMALL})
     messages: list[str] = []
     result = run_sweep(spec, tmp_path / "sweep", workers=1, log=messages.append)
@@ -438,6 +444,7 @@ def test_a_worker_that_dies_is_a_failed_trial_and_the_sweep_goes_on(tmp_path, mo
 # -- limits, exit codes and messages ---------------------------------------------------------------
 def test_a_failed_trial_makes_the_command_exit_non_zero_and_names_it(tmp_path, monkeypatch, capsys):
     import robolab.training.tabular.loop
+
     real = robolab.training.tabular.loop.train_tabular
 
     def flaky(config, *args, **kwargs):
@@ -445,7 +452,9 @@ def test_a_failed_trial_makes_the_command_exit_non_zero_and_names_it(tmp_path, m
             raise RuntimeError("the env could not be built on this worker")
         return real(config, *args, **kwargs)
 
-    monkeypatch.setattr(robolab.training.tabular.loop, "train_tabular", flaky)  # the pool forks: workers see it
+    monkeypatch.setattr(
+        robolab.training.tabular.loop, "train_tabular", flaky
+    )  # the pool forks: workers see it
     spec = write_spec(
         tmp_path / "s.yaml", env=CARTPOLE, algo="q-learning", seeds=3, overrides=SMALL
     )
@@ -702,3 +711,46 @@ def test_a_head_that_dies_mid_sweep_ends_with_robolabs_summary(tmp_path, ray_hea
     assert [r["status"] for r in read_trials(out)] == ["done", "done", "interrupted", "interrupted"]
     assert not (out / ".sweep-token").exists()
     assert "Traceback" not in stderr
+
+
+def test_trials_that_die_with_their_head_stop_the_sweep_with_its_reason(tmp_path, monkeypatch):
+    """When every running trial fails because its node died and the head's port refuses
+    connections, the sweep stops with the cluster named, whichever comes first (a test of the
+    order, with a stand-in for Ray: on a real cluster the tasks can fail before the port is
+    next looked at)."""
+    import types
+
+    from robolab.training.experiments import sweep as sweep_module
+
+    class NodeDiedError(Exception):
+        pass
+
+    class FakeRay:
+        exceptions = types.SimpleNamespace(NodeDiedError=NodeDiedError)
+
+        def is_initialized(self) -> bool:
+            return True  # connected already: nothing to start or shut down
+
+        def remote(self, **_: object):
+            return lambda fn: types.SimpleNamespace(remote=lambda *a: object())
+
+        def wait(self, refs, num_returns, timeout):
+            return refs[:num_returns], refs[num_returns:]
+
+        def get(self, ref):
+            raise NodeDiedError("the node running this task died")
+
+        def cancel(self, ref, force=False) -> None:
+            pass
+
+    monkeypatch.setattr(sweep_module, "_import_ray", lambda: FakeRay())
+    monkeypatch.setattr(
+        sweep_module, "_unreachable", lambda address, timeout: "nothing is listening at it"
+    )
+    rows = []
+    todo = [sweep_module.Trial(i, CARTPOLE, "q-learning", i) for i in range(2)]
+    stopped = sweep_module._run_ray(
+        tmp_path, todo, "127.0.0.1:1", lambda t, row: rows.append(row), ship=False
+    )
+    assert stopped == "the Ray cluster at 127.0.0.1:1 went away (nothing is listening at it)"
+    assert [r["status"] for r in rows] == ["interrupted", "interrupted"]

@@ -84,6 +84,7 @@ def test_ctrl_c_keeps_a_checkpoint_and_resume_finishes_the_team_run(
     tmp_path, monkeypatch, ctrl_c_after_first_checkpoint
 ):
     import robolab.training.deep.run as deep
+
     saved = ctrl_c_after_first_checkpoint
     overrides = {**TINY, "checkpoint_freq": 64}
     config = resolve_deep("robolab/TeamCleaner-v0", "ppo", n_timesteps=256, overrides=overrides)

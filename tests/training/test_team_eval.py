@@ -82,6 +82,7 @@ def test_best_model_is_the_policy_of_the_best_evaluation(team_run):
 
 def test_evaluation_seeds_follow_eval_same_episodes(tmp_path, monkeypatch):
     import robolab.training.team_runs as team_runs
+
     real, played = team_runs.evaluate_team, {}
 
     def record(env, policy, seeds):
@@ -125,6 +126,7 @@ def test_ctrl_c_then_resume_keeps_one_evaluation_per_eval_freq(
     tmp_path, monkeypatch, ctrl_c_after_first_checkpoint
 ):
     import robolab.training.deep.run as deep
+
     saved = ctrl_c_after_first_checkpoint
     result = train_deep(_tiny(1024, checkpoint_freq=384), tmp_path, progress=False)
     # The checkpoint at 384 (3 rollouts of 128), stopped at the next step: the evaluation at

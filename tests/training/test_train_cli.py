@@ -22,6 +22,7 @@ from robolab.training.tabular.discretize import (
     DiscretizeObservation,
     tabular_env,
 )
+from tests.processes import default_sigint
 
 from .at_episode import KILL_9, at_episode
 
@@ -303,6 +304,7 @@ def _start_training(
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONPATH": str(REPO)},
+        preexec_fn=default_sigint,
     )
 
 
@@ -406,16 +408,22 @@ def test_a_run_hands_back_its_best_evaluation_and_final_on_request(tmp_path, cap
     run = Path(summary["run"])
     evals = [float(r["mean_return"]) for r in _metrics(run, "eval.csv")]
     best = 10 * (int(np.argmax(evals)) + 1)  # the first of the highest evaluations
-    assert read_extra(run / "q_table_best.npz")["episode"] == best == summary["best_eval"]["episode"]
+    assert (
+        read_extra(run / "q_table_best.npz")["episode"] == best == summary["best_eval"]["episode"]
+    )
     assert summary["best_eval"]["mean_return"] == max(evals)
     assert TabularAgent.load(run / "q_table_best.npz").episode == best
     assert TabularAgent.load(run / "q_table.npz").episode == 60
 
     figures = {}
     for which in ("best", "final"):
-        assert main(["evaluate", str(run), "--episodes", "5", "--json"] + (
-            ["--final"] if which == "final" else []
-        )) == 0
+        assert (
+            main(
+                ["evaluate", str(run), "--episodes", "5", "--json"]
+                + (["--final"] if which == "final" else [])
+            )
+            == 0
+        )
         figures[which] = json.loads(capsys.readouterr().out)
         env, policy = load_policy(run, which=which)
         assert figures[which]["mean_return"] == evaluate(env, policy, 5)["mean_return"]
@@ -426,6 +434,7 @@ def test_a_run_hands_back_its_best_evaluation_and_final_on_request(tmp_path, cap
 
 def _sigterm_at(monkeypatch, episode: int) -> None:
     from robolab.training.tabular import loop as train
+
     real, count = train.run_episode, [0]
 
     def run_episode(env, agent):

@@ -1181,6 +1181,13 @@ def _run_ray(
                         if stopping or _cluster_gone(ray, err):
                             error = None if stopping else "its Ray node died; rerun to run it"
                             row = {"status": "interrupted", "error": error}
+                            if not stopping and stopped is None:
+                                # a lost node, or the head itself: the port says which, now
+                                # (the trials of a dead head can all fail before the next
+                                # look at its port)
+                                why = _unreachable(address, 5.0)
+                                if why is not None:
+                                    stopped = f"the Ray cluster at {address} went away ({why})"
                         else:
                             row = {"status": "failed", "error": _one_line(err)[:300]}
                         finished(t, row | {"wall_time": None})
