@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import functools
+import math
 import os
 import shutil
 import subprocess
@@ -114,10 +115,12 @@ def add_decor(
     pos: np.ndarray | None = None,
     mat: np.ndarray | None = None,
     connect: tuple[float, np.ndarray, np.ndarray] | None = None,
+    head: tuple[float, float, float] | None = None,
 ) -> bool:
     """Add a decoration geom (not the model's) to ``scene``: a ``kind`` (``mjtGeom``) of
     ``size`` at ``pos``, or, with ``connect=(width, from, to)``, a connector between two
-    points; False when the scene has no room left.
+    points; False when the scene has no room left. ``head``: :func:`camera_head` of the
+    scene, for a caller that adds many (it is the same for every geom of a frame).
 
     ``mjv_initGeom`` leaves a slot's category, object and camera distance as the last frame
     left them; MuJoCo sorts translucent geoms by that distance, so they are set here: a
@@ -142,10 +145,18 @@ def add_decor(
     geom.objtype = mujoco.mjtObj.mjOBJ_UNKNOWN
     geom.objid = -1
     geom.segid = -1
-    head = (np.asarray(scene.camera[0].pos) + np.asarray(scene.camera[1].pos)) / 2
-    geom.camdist = float(np.linalg.norm(np.asarray(geom.pos) - head))
+    hx, hy, hz = camera_head(scene) if head is None else head
+    x, y, z = geom.pos
+    geom.camdist = math.hypot(x - hx, y - hy, z - hz)
     scene.ngeom += 1
     return True
+
+
+def camera_head(scene: mujoco.MjvScene) -> tuple[float, float, float]:
+    """The point MuJoCo measures a geom's camera distance from: the middle of the scene's
+    two (stereo) cameras."""
+    a, b = scene.camera[0].pos, scene.camera[1].pos
+    return (float(a[0] + b[0]) / 2, float(a[1] + b[1]) / 2, float(a[2] + b[2]) / 2)
 
 
 _EYE = np.eye(3).ravel()

@@ -956,6 +956,7 @@ _CLEANED_PAINT = np.array([0.25, 0.6, 1.0, 0.45], dtype=np.float32)
 def draw_cleaned(scene: mujoco.MjvScene, coverage: CoverageGrid) -> bool:
     """Add the cleaned floor of ``coverage`` to ``scene`` as flat translucent boxes; False
     when the scene ran out of geoms."""
+    head = _render.camera_head(scene)
     for x0, x1, y0, y1 in coverage.cleaned_boxes():
         if not _render.add_decor(
             scene,
@@ -963,6 +964,7 @@ def draw_cleaned(scene: mujoco.MjvScene, coverage: CoverageGrid) -> bool:
             _CLEANED_PAINT,
             size=np.array([(x1 - x0) / 2, (y1 - y0) / 2, 0.001]),
             pos=np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.003]),
+            head=head,
         ):
             return False
     return True
@@ -977,11 +979,14 @@ def draw_trail(
     """Add a trail (x, y points) to ``scene`` as GL lines in colour ``rgb``, skipping segments
     longer than ``max_jump`` m; False when the scene ran out of geoms."""
     color = np.array([*rgb, 0.9], dtype=np.float32)
+    head = _render.camera_head(scene)
     for (xa, ya), (xb, yb) in zip(points, points[1:], strict=False):
         if max_jump is not None and math.hypot(xb - xa, yb - ya) > max_jump:
             continue
         # GL lines, not capsules: a few hundred tessellated capsules cut the frame rate 8x.
         ends = (np.array([xa, ya, 0.006]), np.array([xb, yb, 0.006]))
-        if not _render.add_decor(scene, mujoco.mjtGeom.mjGEOM_LINE, color, connect=(3.0, *ends)):
+        if not _render.add_decor(
+            scene, mujoco.mjtGeom.mjGEOM_LINE, color, connect=(3.0, *ends), head=head
+        ):
             return False
     return True
